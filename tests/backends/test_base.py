@@ -25,8 +25,20 @@ def test_request_normalises_and_round_trips():
     r = ExperimentRequest(key="k", axes=["M1", "M2"], mode="machine", noise={"feedrate": 1350},
                           gains={"M2": {"KF": 3, "KP": np.int64(60)}, "M1": {"KP": 50.0}})
     assert r.axes == ("M1", "M2")
-    assert list(r.gains["M2"]) == ["KP", "KF"] and isinstance(r.gains["M2"]["KP"], float)
+    # The caller's factor order is kept (the campaign file's order), values become floats.
+    assert list(r.gains["M2"]) == ["KF", "KP"] and isinstance(r.gains["M2"]["KP"], float)
     assert ExperimentRequest.from_dict(r.to_dict()) == r
+
+
+def test_request_takes_free_factor_names_and_safety_limits():
+    r = ExperimentRequest(key="k", axes=("x",), gains={"x": {"Pgain": 2.5, "FF1": 1.0}},
+                          safety={"following_error_limit": 0.5})
+    assert dict(r.gains["x"]) == {"Pgain": 2.5, "FF1": 1.0}
+    assert r.to_dict()["safety"] == {"following_error_limit": 0.5}
+    assert ExperimentRequest.from_dict(r.to_dict()) == r
+    with pytest.raises(ValueError):
+        ExperimentRequest(key="k", axes=("x",), gains={"x": {"Pgain": 1.0}},
+                          safety={"following_error_limit": math.inf})
 
 
 @pytest.mark.parametrize(
@@ -36,7 +48,7 @@ def test_request_normalises_and_round_trips():
         {"axes": ()},
         {"axes": ("M5", "M5")},
         {"gains": {}},
-        {"gains": {"M5": {"Kp": 1.0}}},
+        {"gains": {"M5": {"": 1.0}}},
         {"gains": {"M5": {"KP": float("nan")}}},
         {"gains": {"M5": {"KP": True}}},
         {"gains": {"M5": {"KP": 1.0}, "M6": {"KP": 1.0}}},

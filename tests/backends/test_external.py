@@ -39,7 +39,7 @@ def test_the_request_arrives_on_stdin_as_documented():
     assert outcome.metrics["request"] == {
         "key": "k", "axes": ["M5"], "mode": "axis", "noise": {"feedrate": 4000.0},
         "gains": {"M5": {"KP": 80.0, "KI": 4.0, "KL": 800.0, "KF": 100.0}},
-        "extra": {"extra_option": "fig11"},
+        "extra": {"extra_option": "fig11"}, "safety": {},
     }
 
 

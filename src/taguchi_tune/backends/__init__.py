@@ -7,7 +7,6 @@ pulls in the compiled plant).
 
 from taguchi_tune.backends.analytic import AnalyticBackend, AnalyticModel
 from taguchi_tune.backends.base import (
-    GAIN_NAMES,
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
@@ -25,7 +24,6 @@ from taguchi_tune.backends.manual import (
 )
 
 __all__ = [
-    "GAIN_NAMES",
     "AnalyticBackend",
     "AnalyticModel",
     "ExperimentBackend",

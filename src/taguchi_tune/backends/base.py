@@ -24,7 +24,6 @@ from typing import Any, Literal, Self, get_args
 import numpy as np
 
 __all__ = [
-    "GAIN_NAMES",
     "ExperimentBackend",
     "ExperimentOutcome",
     "ExperimentRequest",
@@ -33,10 +32,6 @@ __all__ = [
     "SingleRunBackend",
     "iter_parallel",
 ]
-
-#: The gains of the paper's position loop (Fig. 5): proportional, integral, integrator
-#: saturation limit and velocity feed-forward; ``KD`` (derivative) is allowed, defaulting to 0.
-GAIN_NAMES = ("KP", "KI", "KL", "KF", "KD")
 
 Mode = Literal["axis", "machine"]
 OutcomeStatus = Literal["done", "failed", "tripped"]
@@ -66,8 +61,10 @@ class ExperimentRequest:
         The axes that move, e.g. ``("M5",)`` in Design of Experiment I or ``("M1", ..., "M8")``
         in Design of Experiment II (section 5).
     gains
-        ``axis -> {"KP": ..., "KI": ..., "KL": ..., "KF": ...}`` (the paper's Fig. 5 gains; ``KD``
-        optional). Every axis in ``axes`` must have gains.
+        ``axis -> {factor: value}`` in the campaign's factor order, e.g. the paper's Fig. 5
+        gains ``{"KP": ..., "KI": ..., "KL": ..., "KF": ...}`` or LinuxCNC's ``{"Pgain": ...,
+        "FF1": ...}`` (names are free; the backend's :meth:`ExperimentBackend.check` refuses
+        those it does not know). Every axis in ``axes`` must have gains.
     noise
         The noise-factor levels in physical units, e.g. ``{"feedrate": 4000.0}`` (pulse/50 ms in
         Design of Experiment I, Table 2).
@@ -76,6 +73,9 @@ class ExperimentRequest:
         together on the machine path).
     extra
         Backend-specific options (JSON-serialisable), e.g. a path name or a seed.
+    safety
+        Safety limits every backend must enforce or refuse at :meth:`ExperimentBackend.check`,
+        e.g. ``{"following_error_limit": 2000.0}`` in the backend's position units.
 
     Raises
     ------
@@ -89,6 +89,7 @@ class ExperimentRequest:
     noise: Mapping[str, float] = field(default_factory=dict)
     mode: Mode = "axis"
     extra: Mapping[str, Any] = field(default_factory=dict)
+    safety: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.key, str) or not self.key.strip():
@@ -104,19 +105,22 @@ class ExperimentRequest:
             if axis not in self.gains:
                 raise ValueError(f"experiment {self.key}: no gains for axis {axis}")
             given = self.gains[axis]
-            unknown = set(given) - set(GAIN_NAMES)
-            if unknown:
-                raise ValueError(f"experiment {self.key}: unknown gain(s) {sorted(unknown)}")
-            # Canonical order KP, KI, KL, KF, KD, whatever order the caller used.
+            for name in given:
+                if not isinstance(name, str) or not name:
+                    raise ValueError(f"experiment {self.key}: factor names must be non-empty "
+                                     f"strings, got {name!r}")
+            # The caller's order (the campaign file's factor order) is kept everywhere.
             gains[axis] = {
-                name: _finite(given[name], f"experiment {self.key}: {axis}.{name}")
-                for name in GAIN_NAMES
-                if name in given
+                name: _finite(value, f"experiment {self.key}: {axis}.{name}")
+                for name, value in given.items()
             }
         extra_axes = set(self.gains) - set(axes)
         if extra_axes:
             raise ValueError(f"experiment {self.key}: gains for axes not run: {sorted(extra_axes)}")
         noise = {k: _finite(v, f"experiment {self.key}: noise {k}") for k, v in self.noise.items()}
+        safety = {k: _finite(v, f"experiment {self.key}: safety {k}")
+                  for k, v in self.safety.items()}
+        object.__setattr__(self, "safety", safety)
         object.__setattr__(self, "gains", gains)
         object.__setattr__(self, "noise", noise)
         object.__setattr__(self, "extra", dict(self.extra))
@@ -130,6 +134,7 @@ class ExperimentRequest:
             "noise": dict(self.noise),
             "mode": self.mode,
             "extra": dict(self.extra),
+            "safety": dict(self.safety),
         }
 
     @classmethod
@@ -142,6 +147,7 @@ class ExperimentRequest:
             noise=data.get("noise", {}),
             mode=data.get("mode", "axis"),
             extra=data.get("extra", {}),
+            safety=data.get("safety", {}),
         )
 
 
@@ -241,8 +247,23 @@ class ExperimentBackend(ABC):
     ) -> Iterator[tuple[int, ExperimentOutcome]]:
         """Run ``requests``; yield ``(index into requests, outcome)`` as each one finishes."""
 
+    def check(self, requests: Sequence[ExperimentRequest]) -> None:  # noqa: B027 - optional
+        """Refuse, before anything runs or is written, requests this backend cannot run.
+
+        Called by the engine on every planned batch before the first experiment (docs/
+        backends.md, "check before run"). Implementations raise
+        :class:`~taguchi_tune.errors.InputError` with one line naming the problem: an unknown
+        axis, factor or noise name, a mode the backend cannot run, a safety limit it cannot
+        enforce. The default accepts everything.
+        """
+
     def describe(self) -> dict[str, Any]:
-        """What this backend is and can do, as a JSON-serialisable document (for reports)."""
+        """What this backend is and can do, as a JSON-serialisable document (for reports).
+
+        Keys the report reads: ``name``; ``plant`` (one line: what is being tuned);
+        ``units`` (``{"position": "counts", "velocity": ..., <noise name>: ...}``);
+        ``details`` (``[[label, value], ...]`` shown as they are).
+        """
         return {"name": self.name}
 
     def close(self) -> None:  # noqa: B027 - optional hook, nothing to release by default

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 from taguchi_tune.backends.base import (
-    GAIN_NAMES,
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
@@ -71,7 +70,8 @@ class MeasurementsNeeded(RuntimeFailure):
 
 
 def _sheet_columns(requests: Sequence[ExperimentRequest]) -> list[str]:
-    gains = [g for g in GAIN_NAMES if any(g in r.gains[a] for r in requests for a in r.axes)]
+    # Factor columns in the order the requests name them (the campaign file's order).
+    gains = list(dict.fromkeys(g for r in requests for a in r.axes for g in r.gains[a]))
     noise: dict[str, None] = {}
     for request in requests:
         noise.update(dict.fromkeys(request.noise))

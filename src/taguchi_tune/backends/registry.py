@@ -1,0 +1,121 @@
+"""Backend kinds by name: ``[backend] kind = "..."`` -> options model and factory.
+
+Adding a backend is one module that calls :func:`register` and one entry in
+:data:`_BUILTIN_MODULES` (or, for a backend in another package, an entry point in the group
+``taguchi_tune.backends``). The campaign file's ``[backend]`` table is validated by the kind's own
+pydantic model, so each backend names and checks its own keys (docs/backends.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
+
+from taguchi_tune.backends.base import ExperimentBackend
+from taguchi_tune.control.factors import Factor
+
+__all__ = ["BackendContext", "BackendKind", "register", "lookup", "kinds", "build_backend"]
+
+
+@dataclass(frozen=True)
+class BackendContext:
+    """What a backend needs to know about the campaign it serves.
+
+    Parameters
+    ----------
+    base_dir
+        The campaign file's folder: relative paths in ``[backend]`` are resolved against it.
+    state_dir
+        A folder owned by this campaign, the same across ``resume`` (locks, recovery state).
+    seed
+        The campaign seed (simulated plants derive their noise from it).
+    factors
+        The campaign's factors, in the campaign file's order.
+    axes
+        The campaign's axes and their options (``{"M5": {"motor": "CSMG-04"}, ...}``).
+    """
+
+    base_dir: Path
+    state_dir: Path
+    seed: int = 0
+    factors: Sequence[Factor] = ()
+    axes: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class BackendKind:
+    """One registered backend kind."""
+
+    kind: str
+    options: type[BaseModel]
+    build: Callable[[Any, BackendContext], ExperimentBackend]
+    summary: str = ""
+
+
+_REGISTRY: dict[str, BackendKind] = {}
+
+#: Built-in kinds, imported on first use (the simulator pulls in the compiled plant).
+_BUILTIN_MODULES = {
+    "simulator": "taguchi_tune.backends.simulator",
+    "external": "taguchi_tune.backends.external",
+    "manual": "taguchi_tune.backends.manual",
+    "analytic": "taguchi_tune.backends.analytic",
+}
+
+
+def register(kind: str, options: type[BaseModel],
+             build: Callable[[Any, BackendContext], ExperimentBackend], summary: str = "") -> None:
+    """Register a backend kind.
+
+    Parameters
+    ----------
+    kind
+        The name used in ``[backend] kind``.
+    options
+        Pydantic model of the ``[backend]`` table (``kind`` included, unknown keys forbidden).
+    build
+        ``build(options, context) -> ExperimentBackend``.
+    summary
+        One line for ``--help`` and docs.
+    """
+    _REGISTRY[kind] = BackendKind(kind, options, build, summary)
+
+
+def _load_plugins() -> None:
+    for ep in entry_points(group="taguchi_tune.backends"):
+        if ep.name not in _REGISTRY:
+            ep.load()
+
+
+def kinds() -> list[str]:
+    """Every known backend kind."""
+    _load_plugins()
+    return sorted(set(_REGISTRY) | set(_BUILTIN_MODULES))
+
+
+def lookup(kind: str) -> BackendKind:
+    """The registered kind ``kind`` (built-ins are imported on demand).
+
+    Raises
+    ------
+    KeyError
+        For an unknown kind (the message lists the known ones).
+    """
+    if kind not in _REGISTRY and kind in _BUILTIN_MODULES:
+        importlib.import_module(_BUILTIN_MODULES[kind])
+    if kind not in _REGISTRY:
+        _load_plugins()
+    if kind not in _REGISTRY:
+        raise KeyError(f"unknown backend kind {kind!r} (known: {', '.join(kinds())})")
+    return _REGISTRY[kind]
+
+
+def build_backend(options: BaseModel, context: BackendContext) -> ExperimentBackend:
+    """Make the backend that ``options`` (a validated ``[backend]`` table) describes."""
+    return lookup(str(getattr(options, "kind"))).build(options, context)
