@@ -22,9 +22,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.registry import BackendContext, register
 
 __all__ = ["AnalyticBackend", "AnalyticModel"]
 
@@ -158,4 +161,20 @@ class AnalyticBackend(ExperimentBackend):
 
     def describe(self) -> dict[str, Any]:
         """Name and the model's optimum."""
-        return {"name": self.name, "optimum": dict(self.model.optimum)}
+        return {"name": self.name, "plant": "closed-form test characteristic (analytic)",
+                "optimum": dict(self.model.optimum)}
+
+
+class AnalyticOptions(BaseModel):
+    """``[backend] kind = "analytic"``: no options."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    kind: Literal["analytic"] = "analytic"
+
+
+def _build(options: AnalyticOptions, context: BackendContext) -> AnalyticBackend:
+    return AnalyticBackend()
+
+
+register("analytic", AnalyticOptions, _build, "a closed-form characteristic, for tests and demos")

@@ -269,10 +269,24 @@ class ExperimentBackend(ABC):
     def close(self) -> None:  # noqa: B027 - optional hook, nothing to release by default
         """Release what the backend holds (processes, connections). Idempotent."""
 
+    #: Called as ``on_start(index)`` when an experiment of the running batch really starts
+    #: (possibly from a worker thread); set by :meth:`run_batch`.
+    _on_start: Callable[[int], None] | None = None
+
+    def notify_start(self, index: int) -> None:
+        """Tell the caller that request ``index`` of the running batch starts now.
+
+        Backends call it as each experiment begins (a batch backend for all at once); one that
+        never does leaves the start time to be taken when the result arrives.
+        """
+        if self._on_start is not None:
+            self._on_start(index)
+
     def run_batch(
         self,
         requests: Sequence[ExperimentRequest],
         on_result: Callable[[int, ExperimentOutcome], None] | None = None,
+        on_start: Callable[[int], None] | None = None,
     ) -> list[ExperimentOutcome]:
         """Run ``requests`` and return their outcomes in the same order.
 
@@ -283,16 +297,27 @@ class ExperimentBackend(ABC):
         on_result
             Called as ``on_result(index, outcome)`` after each experiment finishes (before the
             next result is collected), e.g. to commit it to the store.
+        on_start
+            Called as ``on_start(index)`` when an experiment starts (any thread).
         """
         outcomes: list[ExperimentOutcome | None] = [None] * len(requests)
-        for index, outcome in self.iter_results(requests):
-            outcomes[index] = outcome
-            if on_result is not None:
-                on_result(index, outcome)
+        self._on_start = on_start
+        try:
+            self._collect(requests, outcomes, on_result)
+        finally:
+            self._on_start = None
         missing = [i for i, o in enumerate(outcomes) if o is None]
         if missing:
             raise RuntimeError(f"backend {self.name} returned no outcome for requests {missing}")
         return [o for o in outcomes if o is not None]
+
+    def _collect(self, requests: Sequence[ExperimentRequest],
+                 outcomes: list[ExperimentOutcome | None],
+                 on_result: Callable[[int, ExperimentOutcome], None] | None) -> None:
+        for index, outcome in self.iter_results(requests):
+            outcomes[index] = outcome
+            if on_result is not None:
+                on_result(index, outcome)
 
     def __enter__(self) -> Self:
         return self
@@ -320,23 +345,31 @@ def iter_parallel(
     run_one: Callable[[ExperimentRequest], ExperimentOutcome],
     requests: Sequence[ExperimentRequest],
     max_workers: int = 1,
+    on_start: Callable[[int], None] | None = None,
 ) -> Iterator[tuple[int, ExperimentOutcome]]:
     """Run ``run_one`` over ``requests`` on a thread pool; yield ``(index, outcome)`` as each ends.
 
     An exception raised by ``run_one`` becomes a failed outcome naming it. With
     ``max_workers == 1`` the requests run one after the other in order, in the calling thread.
-    If the caller stops iterating, experiments not yet started are cancelled.
+    If the caller stops iterating, experiments not yet started are cancelled. ``on_start(index)``
+    is called as each experiment begins (in the thread that runs it).
     """
     if max_workers < 1:
         raise ValueError("max_workers must be at least 1")
+
+    def start(index: int, request: ExperimentRequest) -> ExperimentOutcome:
+        if on_start is not None:
+            on_start(index)
+        return _guarded(run_one, request)
+
     if max_workers == 1:
         for index, request in enumerate(requests):
-            yield index, _guarded(run_one, request)
+            yield index, start(index, request)
         return
     executor = ThreadPoolExecutor(max_workers=max_workers, thread_name_prefix="experiment")
     try:
         futures: dict[Future[ExperimentOutcome], int] = {
-            executor.submit(_guarded, run_one, request): index
+            executor.submit(start, index, request): index
             for index, request in enumerate(requests)
         }
         pending = set(futures)
@@ -373,7 +406,7 @@ class SingleRunBackend(ExperimentBackend):
         self, requests: Sequence[ExperimentRequest]
     ) -> Iterator[tuple[int, ExperimentOutcome]]:
         """Run the requests on ``workers`` threads; yield results as they finish."""
-        return iter_parallel(self.run_one, requests, self.workers)
+        return iter_parallel(self.run_one, requests, self.workers, self.notify_start)
 
     def describe(self) -> dict[str, Any]:
         """Name and number of parallel workers."""

@@ -25,7 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend
+from taguchi_tune.backends.registry import BackendContext, register
 
 __all__ = ["ExternalProgramBackend", "parse_reply"]
 
@@ -111,6 +117,10 @@ def _parse(stdout: str, request: ExperimentRequest) -> ExperimentOutcome:
             raise _BadReply(f"y per axis: missing {missing}, not requested {unknown}")
     elif raw_y is not None:
         y = _number(raw_y, "y")
+    for axis, value in ([("", y)] if y is not None else []) + list((y_axes or {}).items()):
+        if value < 0:
+            # The index y (and every error metric) is a sum of magnitudes: never negative.
+            raise _BadReply(f"y{' of axis ' + axis if axis else ''} is negative ({value:g})")
     if status == "failed":
         return ExperimentOutcome("failed", y, y_axes, metrics, traces, message or "failed")
     if status == "tripped":
@@ -129,7 +139,10 @@ class ExternalProgramBackend(SingleRunBackend):
         The program and its arguments, as a list or a shell-like string (split with
         :func:`shlex.split`; no shell is involved).
     timeout_s
-        Wall-clock limit per experiment; the process group is killed beyond it.
+        Wall-clock limit per experiment; beyond it the process group gets SIGTERM, then
+        SIGKILL after ``grace_s``.
+    grace_s
+        Seconds between SIGTERM and SIGKILL (a rig program stops its motion on SIGTERM).
     workers
         How many programs may run at the same time (the default 1 suits one rig).
     cwd
@@ -147,6 +160,7 @@ class ExternalProgramBackend(SingleRunBackend):
         workers: int = 1,
         cwd: str | os.PathLike[str] | None = None,
         env: Mapping[str, str] | None = None,
+        grace_s: float = 5.0,
     ) -> None:
         super().__init__(workers)
         self.command = shlex.split(command) if isinstance(command, str) else list(command)
@@ -155,6 +169,7 @@ class ExternalProgramBackend(SingleRunBackend):
         if timeout_s <= 0:
             raise ValueError("timeout_s must be positive")
         self.timeout_s = float(timeout_s)
+        self.grace_s = float(grace_s)
         self.cwd = None if cwd is None else os.fspath(cwd)
         self.env = None if env is None else {**os.environ, **env}
 
@@ -181,7 +196,7 @@ class ExternalProgramBackend(SingleRunBackend):
         try:
             stdout, stderr = proc.communicate(payload, timeout=self.timeout_s)
         except subprocess.TimeoutExpired:
-            _kill_group(proc)
+            _stop_group(proc, self.grace_s)
             stdout, stderr = _drain(proc)
             return ExperimentOutcome.failed(
                 _with_stderr(f"timed out after {self.timeout_s:g} s", stderr)
@@ -221,8 +236,68 @@ def _drain(proc: subprocess.Popen[str]) -> tuple[str, str]:
         return "", ""
 
 
+def _stop_group(proc: subprocess.Popen[str], grace_s: float) -> None:
+    # SIGTERM first, so that a rig program can stop its motion and release the hardware.
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        return
+    try:
+        proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        pass
+    _kill_group(proc)
+
+
 def _kill_group(proc: subprocess.Popen[str]) -> None:
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except ProcessLookupError:
         pass
+
+
+class ExternalOptions(BaseModel):
+    """``[backend] kind = "external"``: the program, its environment and limits."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    kind: Literal["external"] = "external"
+    #: ``"python3 rig.py --port 1"`` (split like a shell, no shell) or ``["python3", ...]``.
+    command: str | list[str]
+    env: dict[str, str] = Field(default_factory=dict)
+    timeout_s: float = Field(default=600.0, gt=0, le=7 * 24 * 3600)
+    grace_s: float = Field(default=5.0, ge=0, le=3600)
+    workers: int = Field(default=1, ge=1, le=64)
+    #: Working directory (default: the campaign file's folder).
+    cwd: str | None = None
+
+    @field_validator("command")
+    @classmethod
+    def _not_empty(cls, value: str | list[str]) -> str | list[str]:
+        try:
+            parts = shlex.split(value) if isinstance(value, str) else list(value)
+        except ValueError as exc:
+            raise ValueError(f"cannot split the command: {exc}") from None
+        if not parts or not parts[0].strip():
+            raise ValueError("the command is empty")
+        return value
+
+
+def _resolve(base: Path, text: str) -> str:
+    # A relative path names a file beside the campaign file (recorded absolute).
+    path = Path(text)
+    return str(path if path.is_absolute() else (base / path).resolve())
+
+
+def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgramBackend:
+    parts = shlex.split(options.command) if isinstance(options.command, str) \
+        else list(options.command)
+    if "/" in parts[0]:
+        parts[0] = _resolve(context.base_dir, parts[0])
+    cwd = _resolve(context.base_dir, options.cwd) if options.cwd else str(context.base_dir)
+    return ExternalProgramBackend(parts, timeout_s=options.timeout_s, workers=options.workers,
+                                  cwd=cwd, env=options.env, grace_s=options.grace_s)
+
+
+register("external", ExternalOptions, _build,
+         "any program: one JSON request on stdin, one JSON reply on stdout")

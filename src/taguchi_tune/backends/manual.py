@@ -19,15 +19,19 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import (
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
 )
+from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.errors import InputError, RuntimeFailure, location
 
 __all__ = ["ManualBackend", "MeasurementsNeeded", "read_measurements", "sheet_keys", "write_sheet"]
@@ -270,7 +274,16 @@ class ManualBackend(ExperimentBackend):
 
     def describe(self) -> dict[str, Any]:
         """Name and run sheet."""
-        return {"name": self.name, "sheet": str(self.sheet_path)}
+        return {"name": self.name, "plant": "experiments run by hand from a run sheet",
+                "sheet": str(self.sheet_path), "details": [["run sheet", str(self.sheet_path)]]}
+
+    def check(self, requests: Sequence[ExperimentRequest]) -> None:
+        """A person cannot be made to enforce a limit: refuse safety limits at planning."""
+        for r in requests:
+            if r.safety:
+                raise InputError(f"the manual backend cannot enforce the safety limit(s) "
+                                 f"{', '.join(r.safety)}: set them on the drive and remove "
+                                 "them from [safety]")
 
     def iter_results(
         self, requests: Sequence[ExperimentRequest]
@@ -322,3 +335,26 @@ class ManualBackend(ExperimentBackend):
         while (target := self.sheet_path.with_suffix(f".{number}{suffix}")).exists():
             number += 1
         self.sheet_path.rename(target)
+
+
+class ManualOptions(BaseModel):
+    """``[backend] kind = "manual"``: the run sheet (default: ``NAME-runsheet.csv``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    kind: Literal["manual"] = "manual"
+    sheet: str | None = None
+
+
+def _sheet_name(campaign: str) -> str:
+    # The campaign's name becomes a file name: keep it inside the campaign's folder.
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", campaign).strip("._") or "campaign"
+    return f"{safe}-runsheet.csv"
+
+
+def _build(options: ManualOptions, context: BackendContext) -> ManualBackend:
+    sheet = Path(options.sheet or _sheet_name(context.campaign))
+    return ManualBackend(sheet if sheet.is_absolute() else context.base_dir / sheet)
+
+
+register("manual", ManualOptions, _build, "a person runs each experiment from a CSV run sheet")

@@ -39,6 +39,8 @@ class BackendContext:
         The campaign's factors, in the campaign file's order.
     axes
         The campaign's axes and their options (``{"M5": {"motor": "CSMG-04"}, ...}``).
+    campaign
+        The campaign's name (a run sheet's default file name derives from it).
     """
 
     base_dir: Path
@@ -46,6 +48,7 @@ class BackendContext:
     seed: int = 0
     factors: Sequence[Factor] = ()
     axes: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    campaign: str = "campaign"
 
 
 @dataclass(frozen=True)

@@ -18,12 +18,15 @@ from __future__ import annotations
 import dataclasses
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
-from taguchi_tune.campaign.config import CampaignConfig
+from taguchi_tune.backends.registry import BackendContext, register
+from taguchi_tune.control.factors import PAPER_LOOP
+from taguchi_tune.errors import InputError
 
 __all__ = ["SimulatorBackend", "experiment_seed"]
 
@@ -49,33 +52,106 @@ class SimulatorBackend(ExperimentBackend):
 
     Parameters
     ----------
-    config
-        The campaign: its seed, the machine's unit variation and the safety limits.
+    seed
+        The campaign seed: unit-to-unit variation and every run's noise derive from it.
+    unit_variation
+        Whether identical motors differ unit to unit (the paper's Table 5).
+    motors
+        Axes outside the Eclipse (any name) simulated alone as the named motor class.
     keep_traces
         Store the 50 ms traces of every experiment (position and velocity error per axis;
         tool-tip contour error for machine runs).
     """
 
     name = "simulator"
+    #: The factors the simulated position loop understands (the paper's Fig. 5).
+    FACTORS = tuple(f.name for f in PAPER_LOOP)
+    #: The safety limits it enforces (a following-error trip, docs/plant-model.md).
+    SAFETY = ("following_error_limit",)
 
-    def __init__(self, config: CampaignConfig, keep_traces: bool = True) -> None:
+    def __init__(self, seed: int = 0, unit_variation: bool = True,
+                 motors: Mapping[str, str] | None = None, keep_traces: bool = True) -> None:
         from taguchi_tune.plant.eclipse import ACTUATED_AXES, MachineModel
 
-        self.config = config
+        self.seed = int(seed)
         self.keep_traces = keep_traces
-        variation = 0.03 if config.machine.unit_variation else 0.0
-        self.model = MachineModel(unit_seed=config.seed, unit_variation=variation)
+        variation = 0.03 if unit_variation else 0.0
+        self.model = MachineModel(unit_seed=self.seed, unit_variation=variation)
         self._axes = dict(zip(ACTUATED_AXES, self.model.axis_models(), strict=True))
+        self.motors = dict(motors or {})
 
     def describe(self) -> dict[str, Any]:
         """The plant and its settings, for reports."""
-        return {"name": self.name, "machine": "eclipse", "unit_seed": self.model.unit_seed,
-                "unit_variation": self.model.unit_variation}
+        return {"name": self.name,
+                "plant": "simulated Eclipse parallel-mechanism machine tool (8 servo axes)",
+                "machine": "eclipse", "unit_seed": self.model.unit_seed,
+                "unit_variation": self.model.unit_variation,
+                "units": {"position": "counts", "velocity": "pulse/50 ms",
+                          "feedrate": "pulse/50 ms", "feedrate_m_per_min": "m/min"},
+                "details": [["plant", "built-in Eclipse simulator"],
+                            ["unit seed", str(self.model.unit_seed)],
+                            ["unit variation", f"{self.model.unit_variation:g}"]]}
+
+    def check(self, requests: Sequence[ExperimentRequest]) -> None:
+        """Refuse factors, axes, motors, noise and modes the simulator cannot run."""
+        from taguchi_tune.plant import MOTOR_NAMES
+        from taguchi_tune.plant.eclipse import ACTUATED_AXES
+
+        for r in requests:
+            for axis, gains in r.gains.items():
+                unknown = [g for g in gains if g not in self.FACTORS]
+                if unknown:
+                    raise InputError(f"the simulator does not know factor(s) "
+                                     f"{', '.join(unknown)} (its position loop has "
+                                     f"{', '.join(self.FACTORS)})")
+                missing = [g for g in ("KP", "KI", "KL", "KF") if g not in gains]
+                if missing:
+                    raise InputError(f"the simulator needs factor(s) {', '.join(missing)}")
+            for name in r.safety:
+                if name not in self.SAFETY:
+                    raise InputError(f"the simulator cannot enforce the safety limit {name}")
+            if r.mode == "machine":
+                if set(r.axes) != set(ACTUATED_AXES):
+                    raise InputError("machine runs of the simulated Eclipse move all of "
+                                     f"{', '.join(ACTUATED_AXES)}; this campaign has "
+                                     f"{', '.join(r.axes)} (disable [doe2] or name them all)")
+                self._positive(r, "feedrate_m_per_min")
+                if r.safety:
+                    raise InputError("the simulated Eclipse's machine runs use each drive's own "
+                                     "following-error trip; [safety] limits apply to axis "
+                                     "runs only: remove them or disable [doe2]")
+                continue
+            self._positive(r, "feedrate")
+            for axis in r.axes:
+                motor = self.motors.get(axis)
+                if motor is not None and motor not in MOTOR_NAMES:
+                    raise InputError(f"axis {axis}: unknown motor {motor!r} (the simulator has "
+                                     f"{', '.join(MOTOR_NAMES)})")
+                if axis in self._axes:
+                    if motor is not None and motor != self._axes[axis].motor:
+                        raise InputError(f"axis {axis} of the Eclipse is a "
+                                         f"{self._axes[axis].motor}, not a {motor}")
+                elif motor is None:
+                    raise InputError(f"axis {axis} is not an Eclipse axis "
+                                     f"({', '.join(ACTUATED_AXES)}): name its motor class")
+
+    @staticmethod
+    def _positive(r: ExperimentRequest, name: str) -> None:
+        if name not in r.noise:
+            raise InputError(f"the simulator's {r.mode} runs need the noise factor {name!r}, "
+                             f"got {', '.join(r.noise) or 'none'}")
+        if r.noise[name] <= 0:
+            raise InputError(f"noise {name} must be positive, got {r.noise[name]:g}")
 
     # ------------------------------------------------------------------------- axis runs
-    def _overrides(self, axis: str) -> tuple[str, dict[str, float]]:
+    def _overrides(self, axis: str, safety: Mapping[str, float]) -> tuple[str, dict[str, float]]:
         from taguchi_tune.plant import axis_model
 
+        if axis not in self._axes:
+            changed = {}
+            if "following_error_limit" in safety:
+                changed["fe_limit"] = float(safety["following_error_limit"])
+            return self.motors[axis], changed
         unit = self._axes[axis]
         base = axis_model(unit.motor)
         changed = {}
@@ -84,9 +160,8 @@ class SimulatorBackend(ExperimentBackend):
             if isinstance(value, int | float) and not isinstance(value, bool) \
                     and value != getattr(base, f.name):
                 changed[f.name] = float(value)
-        limit = self.config.safety.following_error_limit
-        if limit is not None:
-            changed["fe_limit"] = float(limit)
+        if "following_error_limit" in safety:
+            changed["fe_limit"] = float(safety["following_error_limit"])
         return unit.motor, changed
 
     def _run_axis(self, requests: Sequence[ExperimentRequest]) -> list[ExperimentOutcome]:
@@ -95,10 +170,10 @@ class SimulatorBackend(ExperimentBackend):
         sims = []
         for r in requests:
             (axis,) = r.axes
-            motor, overrides = self._overrides(axis)
+            motor, overrides = self._overrides(axis, r.safety)
             sims.append(AxisRequest(motor=motor, gains=_gains(r.gains[axis]),
                                     feedrate=float(r.noise["feedrate"]), axis=axis,
-                                    seed=experiment_seed(self.config.seed, r.key),
+                                    seed=experiment_seed(self.seed, r.key),
                                     overrides=overrides))
         outcomes = []
         for r, res in zip(requests, simulate(sims), strict=True):
@@ -131,7 +206,7 @@ class SimulatorBackend(ExperimentBackend):
 
         sims = [MachineRequest(gains={a: _gains(g) for a, g in r.gains.items()},
                                feedrate_m_per_min=float(r.noise["feedrate_m_per_min"]),
-                               connected=True, seed=experiment_seed(self.config.seed, r.key))
+                               connected=True, seed=experiment_seed(self.seed, r.key))
                 for r in requests]
         outcomes = []
         for r, res in zip(requests, simulate_machine(sims, self.model), strict=True):
@@ -193,3 +268,24 @@ class SimulatorBackend(ExperimentBackend):
                             for _ in batch]
             # ExperimentOutcome itself refuses a non-finite y (a failed batch above).
             yield from zip(indices, outcomes, strict=True)
+
+
+class SimulatorOptions(BaseModel):
+    """``[backend] kind = "simulator"``: the built-in Eclipse (docs/plant-model.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    kind: Literal["simulator"] = "simulator"
+    machine: Literal["eclipse"] = "eclipse"
+    #: Identical motors differ unit to unit (the paper's Table 5).
+    unit_variation: bool = True
+
+
+def _build(options: SimulatorOptions, context: BackendContext) -> SimulatorBackend:
+    motors = {a: str(o["motor"]) for a, o in context.axes.items() if o.get("motor")}
+    return SimulatorBackend(seed=context.seed, unit_variation=options.unit_variation,
+                            motors=motors)
+
+
+register("simulator", SimulatorOptions, _build,
+         "the built-in simulated Eclipse machine tool and its servo axes")

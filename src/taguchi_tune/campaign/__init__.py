@@ -9,7 +9,7 @@ from taguchi_tune.campaign.config import CampaignConfig, load_campaign
 from taguchi_tune.campaign.engine import CampaignEngine
 from taguchi_tune.campaign.session import campaign_status, resume_campaign, start_campaign
 from taguchi_tune.campaign.store import CampaignStore
-from taguchi_tune.campaign.windows import StageRule, Window, next_windows
+from taguchi_tune.tuning.windows import StageRule, Window, next_windows
 
 __all__ = [
     "CampaignConfig",

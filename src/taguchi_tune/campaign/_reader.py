@@ -57,6 +57,13 @@ class StoreReader:
         rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
         return [StageRecord.from_row(row) for row in rows]
 
+    def stage_by_index(self, index: int) -> StageRecord:
+        """One stage by its 0-based index in the campaign (``KeyError`` if there is none)."""
+        row = self._conn.execute("SELECT * FROM stage WHERE idx = ?", (index,)).fetchone()
+        if row is None:
+            raise KeyError(f"no stage with index {index} in {self.path}")
+        return StageRecord.from_row(row)
+
     def stage(self, stage_id: int) -> StageRecord:
         """One stage by id (``KeyError`` if there is none)."""
         row = self._conn.execute("SELECT * FROM stage WHERE id = ?", (stage_id,)).fetchone()

@@ -96,6 +96,10 @@ class CampaignRecord:
         The summary document written when the campaign completes (``None`` before).
     writer
         The taguchi-tune version that created the store.
+    failure
+        Why a failed campaign stopped (the experiments' own messages); ``None`` otherwise.
+    elapsed_s
+        Seconds every process that worked on the campaign spent on it, added up.
     """
 
     name: str
@@ -106,6 +110,8 @@ class CampaignRecord:
     status: str
     summary: Any
     writer: str
+    failure: str | None = None
+    elapsed_s: float = 0.0
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> CampaignRecord:
@@ -119,6 +125,8 @@ class CampaignRecord:
             status=row["status"],
             summary=load_json(row["summary_json"]),
             writer=row["writer"],
+            failure=row["failure"],
+            elapsed_s=float(row["elapsed_s"]),
         )
 
 
@@ -131,7 +139,11 @@ class StageRecord:
     id, index
         Store id and 0-based position in the campaign (unique; the planning key).
     name, kind
-        Display name and the engine's stage kind (e.g. ``"doe1"``, ``"doe2"``, ``"baseline"``).
+        Display name and the stage's role: ``"baseline"``, ``"stage"``, ``"confirmation"`` or
+        ``"trial"`` (:data:`taguchi_tune.tuning.base.Role`).
+    study, parent
+        The study it belongs to (``"doe1/M5"``) and the index of the stage it follows up (a
+        confirmation's stage), or ``None``.
     plan
         Level windows, array and assignment, as the engine wrote them.
     analysis, decision, confirmation
@@ -145,6 +157,8 @@ class StageRecord:
     name: str
     kind: str
     plan: Any
+    study: str
+    parent: int | None
     analysis: Any
     decision: Any
     confirmation: Any
@@ -161,6 +175,8 @@ class StageRecord:
             name=row["name"],
             kind=row["kind"],
             plan=load_json(row["plan_json"]),
+            study=row["study"],
+            parent=row["parent"],
             analysis=load_json(row["analysis_json"]),
             decision=load_json(row["decision_json"]),
             confirmation=load_json(row["confirmation_json"]),

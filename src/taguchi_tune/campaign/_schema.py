@@ -18,6 +18,7 @@ __all__ = [
     "EXPERIMENT_STATUSES",
     "FINISHED",
     "SCHEMA_VERSION",
+    "STAGE_ROLES",
     "STAGE_STATUSES",
     "CAMPAIGN_STATUSES",
     "check_store",
@@ -28,10 +29,14 @@ __all__ = [
 APPLICATION_ID = 0x5467546E
 #: Version of the layout below. Version 0 was the pre-release layout (no attempts counter, no
 #: per-axis y); ``tests/fixtures/store_schema_v0.sqlite`` keeps one to test the message.
-SCHEMA_VERSION = 1
+#: Version 2 added stage roles and parents, the campaign's failure reason and elapsed time
+#: across processes, and failed experiments that ``resume --retry-failed`` may run again.
+SCHEMA_VERSION = 2
 
 CAMPAIGN_STATUSES = ("running", "complete", "failed")
 STAGE_STATUSES = ("planned", "running", "done")
+#: What a stage is for (:data:`taguchi_tune.tuning.base.Role`).
+STAGE_ROLES = ("baseline", "stage", "confirmation", "trial")
 EXPERIMENT_STATUSES = ("pending", "running", "done", "failed", "tripped")
 FINISHED = ("done", "failed", "tripped")
 
@@ -47,13 +52,17 @@ CREATE TABLE campaign (
     updated_at    TEXT NOT NULL,
     status        TEXT NOT NULL CHECK (status IN {CAMPAIGN_STATUSES}),
     summary_json  TEXT,
+    failure       TEXT,
+    elapsed_s     REAL NOT NULL DEFAULT 0 CHECK (elapsed_s >= 0),
     writer        TEXT NOT NULL
 );
 CREATE TABLE stage (
     id                 INTEGER PRIMARY KEY,
     idx                INTEGER NOT NULL UNIQUE,
     name               TEXT NOT NULL,
-    kind               TEXT NOT NULL,
+    kind               TEXT NOT NULL CHECK (kind IN {STAGE_ROLES}),
+    study              TEXT NOT NULL DEFAULT '',
+    parent             INTEGER,
     plan_json          TEXT NOT NULL,
     analysis_json      TEXT,
     decision_json      TEXT,
@@ -84,9 +93,11 @@ CREATE TABLE experiment (
 CREATE INDEX experiment_by_stage ON experiment(stage_id, seq);
 CREATE INDEX experiment_by_status ON experiment(status);
 
--- Finished experiments are immutable (Optuna's FrozenTrial): no update, no delete.
+-- Finished experiments are immutable (Optuna's FrozenTrial): no update, no delete; the one
+-- exception is a failed experiment put back to pending to be run again (resume --retry-failed).
 CREATE TRIGGER experiment_finished_is_immutable
 BEFORE UPDATE ON experiment WHEN OLD.status IN {FINISHED}
+    AND NOT (OLD.status = 'failed' AND NEW.status = 'pending')
 BEGIN SELECT RAISE(ABORT, 'finished experiments are immutable'); END;
 CREATE TRIGGER experiment_finished_not_deleted
 BEFORE DELETE ON experiment WHEN OLD.status IN {FINISHED}
@@ -96,6 +107,7 @@ CREATE TRIGGER experiment_state_machine
 BEFORE UPDATE OF status ON experiment
 WHEN NOT (
     (OLD.status = 'pending' AND NEW.status IN ('pending', 'running'))
+    OR (OLD.status = 'failed' AND NEW.status = 'pending')
     OR (OLD.status = 'running'
         AND NEW.status IN ('running', 'pending', 'done', 'failed', 'tripped'))
 )

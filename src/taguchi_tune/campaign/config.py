@@ -1,45 +1,53 @@
-"""The campaign file (TOML): what to tune, on what, how, and when to stop (DESIGN.md §4).
+"""The campaign file (TOML): what to tune, on what, how, and when to stop (docs/campaigns.md).
 
-A campaign names the backend and the machine, the axes and their motor groups with one
-representative axis per group (the paper's M2, M5, M7), the controllable factors (the gains,
-integer or real, with bounds) and each group's first level windows (the paper's Table 2), the
-noise factors of Design of Experiment I (feedrate in pulse/50 ms) and II (spindle-nose feedrate
-in m/min), the quality characteristic, the array, the stage and stop rules, safety limits and the
-seed. Everything is validated on load (pydantic, unknown keys rejected); errors name the key and
-its line (:func:`taguchi_tune.io.tomlfile.validate_model`).
+A campaign names the backend (whose ``[backend]`` table its own options model validates, see
+:mod:`taguchi_tune.backends.registry`), its controllable factors as data (any names, integer or
+real, bounds, resolution, unit — :class:`taguchi_tune.control.factors.Factor`), its axes —
+alone (``[axes.X]``) or in motor groups with one representative each (the paper's M2, M5, M7,
+Section 4) — with initial gains and first level windows, the quality characteristic and S/N
+type, the procedure (Design of Experiment I on representatives, optionally Design of
+Experiment II on all axes together, each with its noise factor and tuning strategy), safety
+limits and the seed. Everything is validated on load (pydantic, unknown keys rejected, no NaN or
+infinity); errors name the key and its line (:func:`taguchi_tune.io.tomlfile.validate_model`).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from taguchi_tune.backends.registry import lookup
+from taguchi_tune.control.factors import Factor, check_factor_name
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.tomlfile import TomlDocument, load_toml, validate_model
 
 __all__ = [
     "CampaignConfig",
+    "AxisConfig",
     "GroupConfig",
     "FactorConfig",
+    "Group",
     "load_campaign",
+    "campaign_from_dict",
     "check_campaign",
-    "GAINS",
 ]
-
-#: The paper's four gains (Fig. 5): proportional, integral, integrator limit, feed-forward.
-GAINS = ("KP", "KI", "KL", "KF")
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class FactorConfig(_Strict):
-    """One controllable factor (a gain): integer or real, and its bounds."""
+    """One controllable factor: integer or real, bounds, resolution, unit, description."""
 
     integer: bool = True
     bounds: tuple[float, float] = (0.0, 1.0e6)
+    resolution: float | None = Field(default=None, gt=0)
+    unit: str = Field(default="", max_length=32)
+    description: str = Field(default="", max_length=200)
 
     @model_validator(mode="after")
     def _ordered(self) -> FactorConfig:
@@ -47,49 +55,41 @@ class FactorConfig(_Strict):
             raise ValueError("bounds must be [lower, upper] with lower < upper")
         return self
 
+    def factor(self, name: str) -> Factor:
+        """The :class:`Factor` this entry defines."""
+        return Factor(name, self.integer, self.bounds[0], self.bounds[1], self.resolution,
+                      self.unit, self.description)
+
 
 class GroupConfig(_Strict):
-    """A motor group: identical motors, one representative axis tuned in Design of Experiment I."""
+    """Axes with identical motors: one representative is tuned alone (Design of Experiment I)."""
 
-    motor: str
+    motor: str | None = None
     axes: list[str] = Field(min_length=1)
-    representative: str
+    representative: str | None = None
     initial: dict[str, float]
     windows: dict[str, list[float]]
 
 
-class BackendConfig(_Strict):
-    """Which back-end runs the experiments."""
+class AxisConfig(_Strict):
+    """One axis: its own initial gains and first windows, or only options of a grouped axis."""
 
-    kind: Literal["simulator", "external", "manual", "analytic"] = "simulator"
-    command: list[str] | None = None
-    timeout_s: float = Field(default=600.0, gt=0)
-    workers: int = Field(default=1, ge=1, le=64)
-    sheet: str | None = None
-
-    @model_validator(mode="after")
-    def _needs(self) -> BackendConfig:
-        if self.kind == "external" and not self.command:
-            raise ValueError("the external backend needs command = [program, args...]")
-        return self
-
-
-class MachineConfig(_Strict):
-    """The plant: the built-in Eclipse model (with its seed of unit-to-unit variation)."""
-
-    kind: Literal["eclipse"] = "eclipse"
-    unit_variation: bool = True
+    motor: str | None = None
+    initial: dict[str, float] | None = None
+    windows: dict[str, list[float]] | None = None
 
 
 class QualityConfig(_Strict):
-    """The quality characteristic: the paper's index y, smaller-the-better."""
+    """The quality characteristic: which response, and which S/N ratio (Section 2, step 2)."""
 
-    characteristic: Literal["y"] = "y"
-    sn: Literal["smaller"] = "smaller"
+    #: ``y`` (the paper's index of position and velocity errors) or any metric the backend
+    #: returns, e.g. ``max_following_error``.
+    response: str = "y"
+    sn: Literal["smaller", "larger", "nominal", "nominal1"] = "smaller"
 
 
 class RuleConfig(_Strict):
-    """Thresholds of the window rule (:class:`taguchi_tune.campaign.windows.StageRule`)."""
+    """Thresholds of the window rule (:class:`taguchi_tune.tuning.windows.StageRule`)."""
 
     weak_delta_db: float = Field(default=0.5, ge=0)
     weak_fraction: float = Field(default=0.15, ge=0, le=1)
@@ -98,23 +98,42 @@ class RuleConfig(_Strict):
     narrow_factor: float = Field(default=3.0, ge=1)
 
 
+def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
+    if len(noise) != 1:
+        raise ValueError("give exactly one noise factor: {name = [level, level, ...]}")
+    (name, levels), = noise.items()
+    check_factor_name(name, "noise factor")
+    if not levels:
+        raise ValueError(f"noise factor {name} needs at least one level")
+    return noise
+
+
 class Doe1Config(_Strict):
-    """Design of Experiment I: staged tuning of each group's representative axis alone."""
+    """Design of Experiment I: each group's representative axis alone, stage after stage."""
 
     enabled: bool = True
-    feedrates: list[float] = Field(default=[1350.0, 4000.0, 6800.0], min_length=1)
+    noise: dict[str, list[float]] = Field(
+        default_factory=lambda: {"feedrate": [1350.0, 4000.0, 6800.0]})
+    strategy: str = "taguchi"
     array: str = "auto"
     max_stages: int = Field(default=4, ge=1, le=20)
     min_gain_db: float = Field(default=0.5, ge=0)
     rule: RuleConfig = Field(default_factory=RuleConfig)
 
+    @model_validator(mode="after")
+    def _noise(self) -> Doe1Config:
+        _one_noise(self.noise)
+        return self
+
 
 class Doe2Config(_Strict):
-    """Design of Experiment II: all axes together on the machine path."""
+    """Design of Experiment II: all axes together on the machine path (Section 5)."""
 
-    enabled: bool = True
+    enabled: bool = False
     mode: Literal["paper", "joint", "both"] = "paper"
-    feedrates_m_per_min: list[float] = Field(default=[0.6, 1.2, 2.4], min_length=1)
+    noise: dict[str, list[float]] = Field(
+        default_factory=lambda: {"feedrate_m_per_min": [0.6, 1.2, 2.4]})
+    strategy: str = "taguchi"
     stages: int = Field(default=2, ge=1, le=10)
     min_gain_db: float = Field(default=0.0, ge=0)
     #: First windows: the Design of Experiment I gains at the centre, spaced by this many of the
@@ -126,90 +145,236 @@ class Doe2Config(_Strict):
     rule: RuleConfig = Field(
         default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0))
 
+    @model_validator(mode="after")
+    def _noise(self) -> Doe2Config:
+        _one_noise(self.noise)
+        return self
+
 
 class SafetyConfig(_Strict):
-    """Safety limits applied to every experiment."""
+    """Safety limits sent with every request; a backend that cannot enforce one refuses."""
 
     following_error_limit: float | None = Field(default=None, gt=0)
+
+    def limits(self) -> dict[str, float]:
+        """The limits that are set, as sent in each request."""
+        return {k: float(v) for k, v in self.model_dump().items() if v is not None}
+
+
+class ReferenceConfig(_Strict):
+    """Published results to compare with (only where the campaign asks for it)."""
+
+    source: Literal["lee-kim-2000"]
+
+
+class BackendTable(BaseModel):
+    """The ``[backend]`` table: ``kind`` plus the kind's own keys (validated by its model)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    kind: str = "simulator"
 
 
 class CampaignConfig(_Strict):
     """The whole campaign file."""
 
-    name: str = "campaign"
+    name: str = Field(default="campaign", min_length=1, max_length=120)
     seed: int = 0
-    backend: BackendConfig = Field(default_factory=BackendConfig)
-    machine: MachineConfig = Field(default_factory=MachineConfig)
+    #: Failed (not tripped) experiments are run again up to this many times.
+    retries: int = Field(default=1, ge=0, le=10)
+    backend: BackendTable = Field(default_factory=BackendTable)
     quality: QualityConfig = Field(default_factory=QualityConfig)
-    factors: dict[str, FactorConfig] = Field(
-        default_factory=lambda: {g: FactorConfig() for g in GAINS}
-    )
-    groups: dict[str, GroupConfig] = Field(min_length=1)
+    factors: dict[str, FactorConfig] = Field(min_length=1)
+    groups: dict[str, GroupConfig] = Field(default_factory=dict)
+    axes: dict[str, AxisConfig] = Field(default_factory=dict)
     doe1: Doe1Config = Field(default_factory=Doe1Config)
     doe2: Doe2Config = Field(default_factory=Doe2Config)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    reference: ReferenceConfig | None = None
+    #: Display units for the report and status (override what the backend says).
+    units: dict[str, str] = Field(default_factory=dict)
+    #: Folder relative paths are resolved against (default: the campaign file's folder,
+    #: recorded absolute in the store).
+    base_dir: str | None = None
 
     @model_validator(mode="after")
     def _cross_checks(self) -> CampaignConfig:
+        if any(c in self.name for c in "\x00\n\r"):
+            raise ValueError("the campaign name must be one printable line")
+        for name in self.factors:
+            check_factor_name(name)
+        if not self.groups and not self.axes:
+            raise ValueError("name at least one axis: [axes.NAME] or [groups.NAME]")
         seen: set[str] = set()
-        for name, group in self.groups.items():
+        for gname, group in self.groups.items():
             for axis in group.axes:
+                check_factor_name(axis, "axis")
                 if axis in seen:
-                    raise ValueError(f"axis {axis} is in more than one group ({name})")
+                    raise ValueError(f"axis {axis} is in more than one group ({gname})")
                 seen.add(axis)
+        for axis in self.axes:
+            check_factor_name(axis, "axis")
         return self
 
+    # ------------------------------------------------------------------ derived views
     @property
-    def axes(self) -> list[str]:
-        """Every axis, in group order."""
-        return [a for g in self.groups.values() for a in g.axes]
+    def factor_list(self) -> tuple[Factor, ...]:
+        """The factors as :class:`Factor`, in the campaign file's order."""
+        return tuple(f.factor(n) for n, f in self.factors.items())
 
-    def group_of(self, axis: str) -> str:
+    @property
+    def all_groups(self) -> dict[str, Group]:
+        """Every group: the declared ones, then each ungrouped axis as a group of its own."""
+        out: dict[str, Group] = {}
+        for gname, g in self.groups.items():
+            out[gname] = Group(gname, tuple(g.axes), g.representative or g.axes[0], g.motor,
+                               dict(g.initial), {k: list(v) for k, v in g.windows.items()})
+        grouped = {a for g in self.groups.values() for a in g.axes}
+        for axis, a in self.axes.items():
+            if axis in grouped:
+                continue
+            out[axis] = Group(axis, (axis,), axis, a.motor, dict(a.initial or {}),
+                              {k: list(v) for k, v in (a.windows or {}).items()})
+        return out
+
+    @property
+    def axis_names(self) -> list[str]:
+        """Every axis, in the campaign file's order (groups first, then ungrouped axes)."""
+        return [a for g in self.all_groups.values() for a in g.axes]
+
+    def group_of(self, axis: str) -> Group:
         """The group an axis belongs to."""
-        for name, group in self.groups.items():
+        for group in self.all_groups.values():
             if axis in group.axes:
-                return name
+                return group
         raise KeyError(axis)
 
+    def motor_of(self, axis: str) -> str | None:
+        """The motor an axis names (its own entry first, then its group's)."""
+        own = self.axes.get(axis)
+        if own is not None and own.motor:
+            return own.motor
+        return self.group_of(axis).motor
 
-def check_campaign(config: CampaignConfig, doc: TomlDocument) -> None:
-    """Windows and initial gains name known factors and lie inside the factors' bounds."""
+    def axis_options(self) -> dict[str, dict[str, Any]]:
+        """``{axis: {"motor": ...}}`` for the backend context."""
+        return {a: ({"motor": m} if (m := self.motor_of(a)) else {}) for a in self.axis_names}
+
+    def to_document(self) -> dict[str, Any]:
+        """JSON form, in the file's key order (stored; :func:`campaign_from_dict` reads it)."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+
+class Group:
+    """A motor group after normalisation (declared, or one ungrouped axis)."""
+
+    __slots__ = ("name", "axes", "representative", "motor", "initial", "windows")
+
+    def __init__(self, name: str, axes: tuple[str, ...], representative: str,
+                 motor: str | None, initial: dict[str, float],
+                 windows: dict[str, list[float]]) -> None:
+        self.name = name
+        self.axes = axes
+        self.representative = representative
+        self.motor = motor
+        self.initial = initial
+        self.windows = windows
+
+
+def _where(doc: TomlDocument | None, path: tuple[str | int, ...]) -> str | None:
+    return doc.where(path) if doc is not None else ".".join(str(p) for p in path)
+
+
+def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> None:
+    """Cross-checks the models cannot make alone: names, windows and initial gains vs bounds.
+
+    Raises
+    ------
+    InputError
+        Naming the key (and its line when ``doc`` is given).
+    """
+    factors = {f.name: f for f in config.factor_list}
     for gname, group in config.groups.items():
-        if group.representative not in group.axes:
+        if group.representative is not None and group.representative not in group.axes:
             raise InputError(f"representative {group.representative!r} is not one of the "
                              f"group's axes {group.axes}",
-                             doc.where(("groups", gname, "representative")))
-        for what, table in (("initial", group.initial), ("windows", group.windows)):
-            for factor in table:
-                if factor not in config.factors:
-                    raise InputError(
-                        f"unknown factor {factor!r} (factors: {', '.join(config.factors)})",
-                        doc.where(("groups", gname, what, factor)),
-                    )
-        for factor in config.factors:
-            if factor not in group.windows:
-                raise InputError(f"no first window for factor {factor}",
-                                 doc.where(("groups", gname, "windows")))
-            if factor not in group.initial:
-                raise InputError(f"no initial value for factor {factor}",
-                                 doc.where(("groups", gname, "initial")))
-        for factor, levels in group.windows.items():
-            lo, hi = config.factors[factor].bounds
-            where = doc.where(("groups", gname, "windows", factor))
-            if len(levels) < 2 or any(b <= a for a, b in zip(levels, levels[1:], strict=False)):
-                raise InputError("a window needs at least two strictly ascending levels", where)
-            if levels[0] < lo or levels[-1] > hi:
-                raise InputError(f"window {levels} lies outside the bounds [{lo:g}, {hi:g}]",
-                                 where)
-            if config.factors[factor].integer and any(not float(v).is_integer() for v in levels):
-                raise InputError(f"{factor} is an integer gain; window {levels} is not", where)
-        lens = {len(v) for v in group.windows.values()}
-        if len(lens) != 1:
-            raise InputError("every window of a group needs the same number of levels",
-                             doc.where(("groups", gname, "windows")))
+                             _where(doc, ("groups", gname, "representative")))
+    grouped = {a for g in config.groups.values() for a in g.axes}
+    for axis, a in config.axes.items():
+        if axis in grouped and (a.initial is not None or a.windows is not None):
+            raise InputError(f"axis {axis} belongs to a group: its initial gains and windows "
+                             "come from the group", _where(doc, ("axes", axis)))
+    for g in config.all_groups.values():
+        table = "groups" if g.name in config.groups else "axes"
+        _check_group(g, factors, doc, (table, g.name))
+    lookup_backend_options(config, doc)
 
 
-def load_campaign(path: str) -> tuple[CampaignConfig, TomlDocument]:
+def _check_group(g: Group, factors: Mapping[str, Factor], doc: TomlDocument | None,
+                 at: tuple[str, str]) -> None:
+    for what, table in (("initial", g.initial), ("windows", g.windows)):
+        for factor in table:
+            if factor not in factors:
+                raise InputError(f"unknown factor {factor!r} (factors: {', '.join(factors)})",
+                                 _where(doc, (*at, what, factor)))
+    for name, f in factors.items():
+        if name not in g.windows:
+            raise InputError(f"no first window for factor {name}", _where(doc, (*at, "windows")))
+        if name not in g.initial:
+            raise InputError(f"no initial value for factor {name}", _where(doc, (*at, "initial")))
+        value = g.initial[name]
+        where = _where(doc, (*at, "initial", name))
+        if not f.contains(value):
+            raise InputError(f"initial {name} = {value:g} lies outside its bounds "
+                             f"[{f.lower:g}, {f.upper:g}]", where)
+        if f.integer and not float(value).is_integer():
+            raise InputError(f"{name} is an integer factor; initial value {value:g} is not",
+                             where)
+    for name, levels in g.windows.items():
+        f = factors[name]
+        where = _where(doc, (*at, "windows", name))
+        if len(levels) < 2 or any(b <= a for a, b in zip(levels, levels[1:], strict=False)):
+            raise InputError("a window needs at least two strictly ascending levels", where)
+        if levels[0] < f.lower or levels[-1] > f.upper:
+            raise InputError(f"window {levels} lies outside the bounds [{f.lower:g}, "
+                             f"{f.upper:g}]", where)
+        if f.integer and any(not float(v).is_integer() for v in levels):
+            raise InputError(f"{name} is an integer factor; window {levels} is not", where)
+        if not f.integer and f.resolution is not None \
+                and any(f.round(v) != v for v in levels):
+            raise InputError(f"window {levels} is not on {name}'s resolution "
+                             f"{f.resolution:g}", where)
+    lens = {len(v) for v in g.windows.values()}
+    if len(lens) != 1:
+        raise InputError("every window of a group needs the same number of levels",
+                         _where(doc, (*at, "windows")))
+
+
+def lookup_backend_options(config: CampaignConfig, doc: TomlDocument | None = None) -> BaseModel:
+    """Validate the ``[backend]`` table with its kind's own options model.
+
+    Raises
+    ------
+    InputError
+        Unknown kind, unknown key, bad value — naming the key (and line).
+    """
+    table = config.backend.model_dump()
+    try:
+        kind = lookup(config.backend.kind)
+    except KeyError as exc:
+        raise InputError(str(exc.args[0]), _where(doc, ("backend", "kind"))) from None
+    if doc is not None:
+        sub = TomlDocument(path=doc.path, data={"backend": table}, lines=doc.lines)
+        return validate_model(kind.options, sub, ("backend",))
+    try:
+        return kind.options.model_validate(table)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(p) for p in ("backend", *err["loc"]))
+        raise InputError(err["msg"].removeprefix("Value error, "), key) from None
+
+
+def load_campaign(path: str | Path) -> tuple[CampaignConfig, TomlDocument]:
     """Read, validate and cross-check a campaign file.
 
     Returns
@@ -217,7 +382,21 @@ def load_campaign(path: str) -> tuple[CampaignConfig, TomlDocument]:
     (CampaignConfig, TomlDocument)
         The validated configuration and the parsed document (its text goes into the store).
     """
-    doc = load_toml(path)
+    doc = load_toml(str(path))
     config = validate_model(CampaignConfig, doc)
     check_campaign(config, doc)
     return config, doc
+
+
+def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign") -> CampaignConfig:
+    """Validate a campaign given as a mapping (from Python, or read back from a store).
+
+    Raises
+    ------
+    InputError
+        Naming the key of the first problem.
+    """
+    doc = TomlDocument(path=where, data=dict(data))
+    config = validate_model(CampaignConfig, doc)
+    check_campaign(config, doc)
+    return config

@@ -1,24 +1,35 @@
 """Start, resume and inspect a campaign stored in SQLite (``run`` / ``resume`` / ``status``).
 
-The store keeps the campaign file's text and validated configuration, so ``resume`` needs only
-the store: it re-opens it (taking the writer's lock, returning interrupted experiments to
-pending), rebuilds the backend and runs the engine, which skips every experiment already done.
+The store keeps the validated configuration in the campaign file's order (and the file's text,
+for people), so ``resume`` needs only the store — also for a store made from Python. Before the
+store is even created, the backend checks the planned experiments
+(:meth:`~taguchi_tune.backends.base.ExperimentBackend.check`): a campaign it cannot run is one
+clear line and nothing is written.
 """
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from taguchi_tune.backends.factory import make_backend
-from taguchi_tune.campaign.config import CampaignConfig, check_campaign, load_campaign
+from taguchi_tune.backends.base import ExperimentBackend
+from taguchi_tune.backends.registry import BackendContext, build_backend
+from taguchi_tune.campaign.config import (
+    CampaignConfig,
+    campaign_from_dict,
+    load_campaign,
+    lookup_backend_options,
+)
 from taguchi_tune.campaign.engine import CampaignEngine
+from taguchi_tune.campaign.procedure import planned_requests
 from taguchi_tune.campaign.progress import Progress
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.errors import InputError
-from taguchi_tune.io.tomlfile import TomlDocument, validate_model
 
-__all__ = ["start_campaign", "resume_campaign", "campaign_status", "default_store_path"]
+__all__ = ["start_campaign", "resume_campaign", "campaign_status", "default_store_path",
+           "make_backend", "prepare"]
 
 
 def default_store_path(campaign_file: str | Path) -> Path:
@@ -26,8 +37,45 @@ def default_store_path(campaign_file: str | Path) -> Path:
     return Path(campaign_file).with_suffix(".sqlite")
 
 
-def _run(store: CampaignStore, config: CampaignConfig, progress: Progress | None) -> dict[str, Any]:
-    backend = make_backend(config, Path(store.path).resolve().parent)
+def _state_dir(store_path: str | Path) -> Path:
+    path = Path(store_path).resolve()
+    return path.parent / f".{path.name}.state"
+
+
+def make_backend(config: CampaignConfig, store_path: str | Path) -> ExperimentBackend:
+    """The backend the campaign names, built through the backend registry.
+
+    Relative paths in ``[backend]`` are resolved against the campaign file's folder
+    (``config.base_dir``, recorded absolute in the store), else the store's folder.
+    """
+    options = lookup_backend_options(config)
+    base = Path(config.base_dir) if config.base_dir else Path(store_path).resolve().parent
+    context = BackendContext(base_dir=base, state_dir=_state_dir(store_path), seed=config.seed,
+                             factors=config.factor_list, axes=config.axis_options(),
+                             campaign=config.name)
+    return build_backend(options, context)
+
+
+def prepare(config: CampaignConfig, store_path: str | Path,
+            backend: ExperimentBackend | None = None) -> ExperimentBackend:
+    """The campaign's backend (or ``backend``), having checked every planned experiment.
+
+    Raises
+    ------
+    InputError
+        When the backend cannot run the campaign (unknown axis, factor, noise, mode, limit).
+    """
+    backend = backend or make_backend(config, store_path)
+    try:
+        backend.check(planned_requests(config))
+    except BaseException:
+        backend.close()
+        raise
+    return backend
+
+
+def _run(store: CampaignStore, config: CampaignConfig, backend: ExperimentBackend,
+         progress: Progress | None) -> dict[str, Any]:
     try:
         return CampaignEngine(config, store, backend, progress).run()
     finally:
@@ -36,73 +84,136 @@ def _run(store: CampaignStore, config: CampaignConfig, progress: Progress | None
             progress.close()
 
 
-def start_campaign(campaign_file: str | Path, store_path: str | Path | None = None,
-                   progress: Progress | None = None) -> dict[str, Any]:
-    """Validate a campaign file, create its store and run it to the end.
+def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
+                   store_path: str | Path | None = None, progress: Progress | None = None,
+                   backend: ExperimentBackend | None = None) -> dict[str, Any]:
+    """Validate a campaign, check it with its backend, create its store and run it to the end.
+
+    Parameters
+    ----------
+    campaign
+        A campaign file, a mapping of the same content, or a :class:`CampaignConfig`.
+    store_path
+        The new store (default: the campaign file with ``.sqlite``; required otherwise).
+    progress
+        Progress reporter.
+    backend
+        A backend object to use instead of the one the campaign names.
 
     Raises
     ------
     InputError
-        A bad campaign file, or a store that exists already (use ``resume``).
+        A bad campaign, one the backend cannot run, or a store that exists already.
+    CampaignFailed
+        When a measurement gave no result (the store says so).
     """
-    config, _doc = load_campaign(str(campaign_file))
-    path = Path(store_path) if store_path else default_store_path(campaign_file)
+    text = ""
+    if isinstance(campaign, CampaignConfig):
+        config = campaign
+    elif isinstance(campaign, Mapping):
+        config = campaign_from_dict(campaign)
+    else:
+        config, _doc = load_campaign(campaign)
+        text = Path(campaign).read_text(encoding="utf-8")
+        if config.base_dir is None:
+            config = config.model_copy(
+                update={"base_dir": str(Path(campaign).resolve().parent)})
+    if store_path is None:
+        if isinstance(campaign, CampaignConfig | Mapping):
+            raise InputError("a campaign given as data needs a store path")
+        store_path = default_store_path(campaign)
+    path = Path(store_path)
     if path.exists():
         raise InputError(f"store {path} exists already: continue it with "
                          f"`taguchi-tune resume {path}`, or choose another --store")
-    text = Path(campaign_file).read_text(encoding="utf-8")
-    store = CampaignStore.create(path, config.name, config.model_dump(mode="json"), text)
+    backend = prepare(config, path, backend)
+    try:
+        store = CampaignStore.create(path, config.name, config.to_document(), text)
+    except BaseException:
+        backend.close()
+        raise
     with store:
-        return _run(store, config, progress)
+        return _run(store, config, backend, progress)
 
 
-def _config_of(store: CampaignStore) -> CampaignConfig:
-    # From the stored TOML text, not the canonical (key-sorted) JSON: the order of factors and
-    # groups decides the array columns, so it must be the file's own order.
-    doc = TomlDocument.parse(store.campaign().source_text, f"{store.path} (stored campaign)")
-    config = validate_model(CampaignConfig, doc)
-    check_campaign(config, doc)
-    return config
+def stored_config(store: CampaignStore) -> CampaignConfig:
+    """The campaign's configuration as stored (in the campaign file's order)."""
+    record = store.campaign()
+    config = record.config
+    if isinstance(config, str):  # pragma: no cover - defensive: written as a JSON object
+        config = json.loads(config)
+    return campaign_from_dict(config, f"{store.path} (stored campaign)")
 
 
-def resume_campaign(store_path: str | Path, progress: Progress | None = None) -> dict[str, Any]:
-    """Continue a campaign from its store; a complete one just returns its summary."""
+def resume_campaign(store_path: str | Path, progress: Progress | None = None,
+                    backend: ExperimentBackend | None = None,
+                    retry_failed: bool = False) -> dict[str, Any]:
+    """Continue a campaign from its store; a complete one just returns its summary.
+
+    Parameters
+    ----------
+    store_path
+        The store.
+    progress
+        Progress reporter.
+    backend
+        A backend object to use instead of the one the campaign names.
+    retry_failed
+        Put failed experiments back to pending first (after the rig was fixed).
+    """
     with CampaignStore.open(store_path) as store:
         record = store.campaign()
         if record.status == "complete" and record.summary is not None:
             return dict(record.summary)
-        return _run(store, _config_of(store), progress)
+        config = stored_config(store)
+        if retry_failed:
+            store.retry_failed()
+        elif record.status == "failed":
+            store.set_campaign_status("running")
+        runner = prepare(config, store_path, backend)
+        return _run(store, config, runner, progress)
 
 
 def campaign_status(store_path: str | Path) -> dict[str, Any]:
     """The summary of a store (read-only; works while a writer runs).
 
     A complete campaign gives its summary document; an unfinished one the stage it stopped in,
-    the experiments by status and the best gains found so far.
+    the experiments by status and the best gains found so far; a failed one its reason.
     """
     with CampaignStore.open(store_path, readonly=True) as store:
         record = store.campaign()
         stages = store.stages()
         counts = store.counts()
-        stage_docs = [{"index": s.index, "name": s.name, "kind": s.kind, "status": s.status,
+        stage_docs = [{"index": s.index, "name": s.name, "role": s.kind, "study": s.study,
+                       "parent": s.parent, "status": s.status,
                        "windows": (s.plan or {}).get("windows"),
                        "gain_db": (s.decision or {}).get("gain_db"),
                        "gains": (s.decision or {}).get("gains")} for s in stages]
         if record.status == "complete" and record.summary is not None:
-            return {**record.summary, "complete": True, "stages": stage_docs, "counts": counts}
+            return {**record.summary, "complete": True, "status": "complete",
+                    "stages": stage_docs, "counts": counts}
         unfinished = [s for s in stages if s.status != "done"]
         stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
         best = next((d["gains"] for d in reversed(stage_docs) if d["gains"]), None)
         records = store.experiments()
+        failed = record.status == "failed"
+        if failed:
+            advice = (f"fix the cause, then `taguchi-tune resume {store_path} --retry-failed` "
+                      "runs the failed experiments again and continues")
+        else:
+            advice = (f"taguchi-tune resume {store_path} runs the {counts.get('pending', 0)} "
+                      "pending experiments and continues from there")
         return {
             "campaign": record.name,
             "complete": False,
+            "status": record.status,
+            "failure": record.failure,
             "stopped_in": stopped,
-            "next": f"taguchi-tune resume {store_path} runs the {counts.get('pending', 0)} "
-                    "pending experiments and continues from there",
+            "next": advice,
             "best_gains_so_far": best,
             "stages": stage_docs,
             "counts": counts,
             "machine_runs": len(records),
             "experiments": sum(len(r.request.axes) for r in records),
+            "elapsed_s": record.elapsed_s,
         }

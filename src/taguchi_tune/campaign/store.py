@@ -283,6 +283,18 @@ class CampaignStore(StoreReader):
         with self._write() as conn:
             conn.execute("UPDATE campaign SET status = ?, updated_at = ?", (status, self._now()))
 
+    def set_failure(self, reason: str) -> None:
+        """Mark the campaign failed, with the reason (the experiments' own messages)."""
+        with self._write() as conn:
+            conn.execute("UPDATE campaign SET status = 'failed', failure = ?, updated_at = ?",
+                         (reason, self._now()))
+
+    def add_elapsed(self, seconds: float) -> None:
+        """Add this process's working time to the campaign's elapsed time."""
+        with self._write() as conn:
+            conn.execute("UPDATE campaign SET elapsed_s = elapsed_s + ?, updated_at = ?",
+                         (max(float(seconds), 0.0), self._now()))
+
     def set_summary(self, document: Any) -> None:
         """Store the campaign's summary document (JSON-serialisable), e.g. once complete."""
         with self._write() as conn:
@@ -292,8 +304,12 @@ class CampaignStore(StoreReader):
             )
 
     # ------------------------------------------------------------------------------ stages
-    def add_stage(self, index: int, name: str, kind: str, plan: Any) -> int:
+    def add_stage(self, index: int, name: str, kind: str, plan: Any, *, study: str = "",
+                  parent: int | None = None) -> int:
         """Add the stage at ``index`` (or find it, when it exists with the same content).
+
+        ``kind`` is the stage's role (:data:`_schema.STAGE_ROLES`), ``study`` the study it
+        belongs to and ``parent`` the index of the stage it follows up.
 
         Returns
         -------
@@ -319,9 +335,9 @@ class CampaignStore(StoreReader):
                 return int(row["id"])
             now = self._now()
             cursor = conn.execute(
-                "INSERT INTO stage (idx, name, kind, plan_json, status, created_at, updated_at) "
-                "VALUES (?, ?, ?, ?, 'planned', ?, ?)",
-                (index, name, kind, plan_json, now, now),
+                "INSERT INTO stage (idx, name, kind, study, parent, plan_json, status, "
+                "created_at, updated_at) VALUES (?, ?, ?, ?, ?, ?, 'planned', ?, ?)",
+                (index, name, kind, study, parent, plan_json, now, now),
             )
             return int(cursor.lastrowid or 0)
 
@@ -415,7 +431,10 @@ class CampaignStore(StoreReader):
         return [self.experiment(key) for key in keys]
 
     def claim(self, ids: Sequence[int]) -> list[ExperimentRecord]:
-        """Mark pending experiments *running* (``attempts += 1``) before running them.
+        """Mark pending experiments *running* (reserved for this writer) before the batch runs.
+
+        ``attempts`` and ``started_at`` change only when an experiment really starts
+        (:meth:`started`), so experiments queued behind a crash keep their true history.
 
         Raises
         ------
@@ -439,15 +458,39 @@ class CampaignStore(StoreReader):
                     )
                 if new == "running":
                     conn.execute(
-                        "UPDATE experiment SET status = 'running', attempts = attempts + 1, "
-                        "started_at = ? WHERE id = ?",
-                        (self._now(), experiment_id),
+                        "UPDATE experiment SET status = 'running' WHERE id = ?", (experiment_id,)
                     )
                 else:
                     conn.execute(
                         "UPDATE experiment SET status = ? WHERE id = ?", (new, experiment_id)
                     )
         return [self._record(experiment_id) for experiment_id in ids]
+
+    def started(self, experiment_id: int, at: datetime | None = None) -> None:
+        """A claimed experiment started (now, or ``at``): ``attempts += 1``, true start time."""
+        when = (at or self._clock()).isoformat()
+        with self._write() as conn:
+            row = self._row(experiment_id)
+            if row["status"] != "running":
+                raise StoreStateError(f"experiment {row['key']} is {row['status']}; claim it "
+                                      "before it starts")
+            conn.execute("UPDATE experiment SET attempts = attempts + 1, started_at = ? "
+                         "WHERE id = ?", (when, experiment_id))
+
+    def retry_failed(self) -> list[str]:
+        """Put every failed experiment back to *pending* (``resume --retry-failed``).
+
+        Returns the keys. Done and tripped experiments stay immutable; a failed campaign is
+        marked running again.
+        """
+        with self._write() as conn:
+            keys = [r["key"] for r in conn.execute(
+                "SELECT key FROM experiment WHERE status = 'failed' ORDER BY id")]
+            conn.execute("UPDATE experiment SET status = 'pending', y = NULL, y_axes_json = NULL,"
+                         " finished_at = NULL WHERE status = 'failed'")
+            conn.execute("UPDATE campaign SET status = 'running', failure = NULL, updated_at = ?",
+                         (self._now(),))
+        return keys
 
     def record(self, experiment_id: int, outcome: ExperimentOutcome) -> ExperimentRecord:
         """Commit the ``outcome`` of a running experiment (one transaction); it is final.

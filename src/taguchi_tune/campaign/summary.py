@@ -1,16 +1,16 @@
-"""The campaign summary: per-axis S/N increase and mean-y reduction (the paper's Fig. 14).
+"""The campaign summary: per-axis S/N increase and mean reduction (the paper's Fig. 14).
 
-The document is the ``demo --json`` / ``status --json`` contract of DESIGN.md §5::
+The document is the ``demo --json`` / ``status --json`` contract (docs/campaigns.md)::
 
     {"axes": {"M1": {"initial_gains", "final_gains", "sn_initial", "sn_final",
                      "sn_increase_db", "mean_initial", "mean_final", "mean_reduction_pct"}, ...},
      "average_sn_increase_db", "average_mean_reduction_pct", "experiments", "machine_runs",
-     "elapsed_s", "complete", ...}
+     "elapsed_s", "complete", "factors", "units", "plant", ...}
 
 ``machine_runs`` counts stored experiments (one run of the machine or of an axis at one noise
-level each); ``experiments`` counts axis-experiments, i.e. the y values obtained (a Design of
-Experiment II machine run measures eight axes). The paper's averages for comparison: 8.5 dB and
-61.4 % (Section 5).
+level each); ``experiments`` counts axis-experiments, i.e. the responses obtained (a Design of
+Experiment II machine run measures every axis). ``reference`` holds published results only when
+the campaign file asks for them (``[reference]``).
 """
 
 from __future__ import annotations
@@ -21,25 +21,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from taguchi_tune.campaign.config import CampaignConfig
+from taguchi_tune.tuning.base import Measurement
 
 if TYPE_CHECKING:
-    from taguchi_tune.campaign.engine import Measurement, StudyOutcome
+    from taguchi_tune.campaign.engine import StudyOutcome
     from taguchi_tune.campaign.store import CampaignStore
 
-__all__ = ["build_summary", "axis_rows", "PAPER_AVERAGES", "PAPER_FIG14"]
-
-#: The paper's Fig. 14 (Section 5): per servomotor S/N increase (dB) and mean-y reduction (%)
-#: of the final Taguchi tuning against the vendor's manual tuning, and their averages.
-PAPER_FIG14 = {
-    "M1": (5.8, 47.4), "M2": (6.1, 49.2), "M3": (7.3, 56.5), "M4": (12.0, 75.7),
-    "M5": (7.9, 59.7), "M6": (7.6, 57.6), "M7": (10.7, 70.6), "M8": (10.9, 71.9),
-}
-PAPER_AVERAGES: dict[str, Any] = {
-    "sn_increase_db": 8.5,
-    "mean_reduction_pct": 61.4,
-    "axes": {a: {"sn_increase_db": sn, "mean_reduction_pct": red}
-             for a, (sn, red) in PAPER_FIG14.items()},
-}
+__all__ = ["build_summary", "axis_rows"]
 
 
 def axis_rows(axes: list[str], initial: Measurement, final: Measurement) -> dict[str, Any]:
@@ -55,7 +43,7 @@ def axis_rows(axes: list[str], initial: Measurement, final: Measurement) -> dict
             "sn_increase_db": final.sn[a] - initial.sn[a],
             "mean_initial": m0,
             "mean_final": m1,
-            "mean_reduction_pct": 100.0 * (m0 - m1) / m0,
+            "mean_reduction_pct": 100.0 * (m0 - m1) / m0 if m0 else 0.0,
         }
     return rows
 
@@ -65,50 +53,66 @@ def _averages(rows: Mapping[str, Mapping[str, Any]]) -> tuple[float, float]:
             float(np.mean([r["mean_reduction_pct"] for r in rows.values()])))
 
 
+def _history(stages: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    keys = ("stage", "gain_db", "sn_after", "chosen", "adopted", "gains", "stop")
+    return [{k: s.get(k) for k in keys} for s in stages]
+
+
 def build_summary(
     config: CampaignConfig,
-    doe1: Mapping[str, tuple[Measurement, StudyOutcome]],
-    baseline: Measurement | None,
-    start: Measurement | None,
+    doe1: Mapping[str, StudyOutcome],
     doe2: Mapping[str, StudyOutcome],
     store: CampaignStore,
-    elapsed_s: float,
+    backend: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Assemble the summary document from the engine's results."""
+    """Assemble the summary document from the studies' outcomes."""
     doc: dict[str, Any] = {"campaign": config.name, "complete": True}
     doe1_doc = {}
-    for group, (base, result) in doe1.items():
-        axis = config.groups[group].representative
-        row = axis_rows([axis], base, result.measurement)[axis]
+    for group, result in doe1.items():
+        (axis,) = result.study.spec.axes
+        row = axis_rows([axis], result.start, result.result)[axis]
         doe1_doc[axis] = {**row, "group": group, "stages": len(result.stages),
-                          "history": [{k: s[k] for k in ("stage", "gain_db", "sn_after",
-                                                          "chosen", "adopted", "gains")}
-                                      for s in result.stages]}
+                          "stop": result.stop_reason, "history": _history(result.stages)}
     doc["doe1"] = doe1_doc
-    if baseline is not None and start is not None and doe2:
-        axes = config.axes
+    initial = doe2.get("initial")
+    layouts = {k: v for k, v in doe2.items() if k != "initial"}
+    if initial is not None and layouts:
+        axes = config.axis_names
+        baseline = initial.start
+        start = next(iter(layouts.values())).start
         modes: dict[str, dict[str, Any]] = {}
-        for mode, result in doe2.items():
-            rows = axis_rows(axes, baseline, result.measurement)
+        for mode, result in layouts.items():
+            rows = axis_rows(axes, baseline, result.result)
             sn_avg, red_avg = _averages(rows)
             modes[mode] = {"average_sn_increase_db": sn_avg, "average_mean_reduction_pct": red_avg,
                            "machine_runs": result.machine_runs, "stages": len(result.stages),
-                           "axes": rows}
+                           "stop": result.stop_reason, "axes": rows}
         best = max(modes, key=lambda m: float(modes[m]["average_sn_increase_db"]))
         doc["doe2"] = {"start": axis_rows(axes, baseline, start), "modes": modes,
                        "best_mode": best}
         doc["axes"] = modes[best]["axes"]
         doc["final_from"] = f"DOE-II {best} mode"
     else:
-        doc["axes"] = {a: {k: v for k, v in r.items() if k not in ("group", "stages", "history")}
+        doc["axes"] = {a: {k: v for k, v in r.items()
+                           if k not in ("group", "stages", "history", "stop")}
                        for a, r in doe1_doc.items()}
         doc["final_from"] = "DOE-I"
     sn_avg, red_avg = _averages(doc["axes"])
     doc["average_sn_increase_db"] = sn_avg
     doc["average_mean_reduction_pct"] = red_avg
-    doc["paper"] = PAPER_AVERAGES
+    doc["factors"] = [{"name": f.name, "integer": f.integer, "bounds": [f.lower, f.upper],
+                       "resolution": f.resolution, "unit": f.unit,
+                       "description": f.description} for f in config.factor_list]
+    doc["quality"] = {"response": config.quality.response, "sn": config.quality.sn}
+    described = dict(backend or {})
+    doc["plant"] = str(described.get("plant", described.get("name", config.backend.kind)))
+    doc["units"] = {**dict(described.get("units") or {}), **config.units}
+    if config.reference is not None:
+        from taguchi_tune.paper import reference
+
+        doc["reference"] = reference(config.reference.source)
     records = store.experiments()
     doc["machine_runs"] = len(records)
     doc["experiments"] = sum(len(r.request.axes) for r in records)
-    doc["elapsed_s"] = elapsed_s
+    doc["elapsed_s"] = store.campaign().elapsed_s
     return doc

@@ -2,7 +2,7 @@
 
 import pytest
 
-from taguchi_tune.campaign.windows import StageRule, Window, next_windows
+from taguchi_tune.tuning.windows import StageRule, Window, next_windows
 from taguchi_tune.errors import InputError
 
 # The paper's Table 3: L9 level codes (KP, KI, KL, KF) and the printed S/N column (dB).

@@ -26,6 +26,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
+from taguchi_tune.control.factors import Factor, quantize
 from taguchi_tune.errors import InputError
 
 __all__ = ["Window", "StageRule", "WindowDecision", "next_windows", "window_around"]
@@ -45,6 +46,8 @@ class Window:
         Whether the gain only takes integer values (the DSP controller's gains do).
     lower, upper
         Bounds every level must respect.
+    resolution
+        Real-valued gains are rounded to multiples of it (``None``: not rounded).
     """
 
     name: str
@@ -52,6 +55,13 @@ class Window:
     integer: bool = True
     lower: float = 0.0
     upper: float = math.inf
+    resolution: float | None = None
+
+    @classmethod
+    def of(cls, factor: Factor, levels: Sequence[float]) -> Window:
+        """A window of ``factor`` (its name, integrality, bounds and resolution)."""
+        return cls(factor.name, tuple(float(v) for v in levels), factor.integer, factor.lower,
+                   factor.upper, factor.resolution)
 
     def __post_init__(self) -> None:
         if len(self.levels) < 2:
@@ -110,14 +120,20 @@ class WindowDecision:
         }
 
 
+def _grain(window: Window) -> float | None:
+    """The smallest distinct spacing of a window's levels (1 for integers, the resolution)."""
+    return 1.0 if window.integer else window.resolution
+
+
 def _make_levels(window: Window, start: float, step: float, n: int) -> tuple[float, ...]:
     values = [start + i * step for i in range(n)]
-    if window.integer:
-        rounded = [float(round(v)) for v in values]
-        # Integer gains: keep the levels distinct even when the step falls below 1.
+    grain = _grain(window)
+    if grain is not None:
+        rounded = [quantize(v, window.resolution, window.integer) for v in values]
+        # Keep the levels distinct even when the step falls below the grain.
         for i in range(1, n):
             if rounded[i] <= rounded[i - 1]:
-                rounded[i] = rounded[i - 1] + 1.0
+                rounded[i] = quantize(rounded[i - 1] + grain, window.resolution, window.integer)
         values = rounded
     return tuple(values)
 
@@ -129,8 +145,9 @@ def _fit(window: Window, levels: Sequence[float]) -> bool:
 def _centered(window: Window, center: float, step: float) -> tuple[float, ...]:
     """Levels of spacing ``step`` around ``center``, slid inside the bounds if needed."""
     n = len(window.levels)
-    if window.integer:
-        step = max(step, 1.0)
+    grain = _grain(window)
+    if grain is not None:
+        step = max(step, grain)
     start = center - step * (n - 1) / 2
     start = max(start, window.lower)
     start = min(start, window.upper - step * (n - 1))
@@ -210,7 +227,7 @@ def next_windows(
 
 def window_around(
     value: float, step: float, *, integer: bool = True, lower: float = 0.0,
-    upper: float = math.inf, name: str = "gain", n: int = 3,
+    upper: float = math.inf, name: str = "gain", n: int = 3, resolution: float | None = None,
 ) -> Window:
     """A window of ``n`` levels spaced ``step`` that contains ``value``.
 
@@ -218,13 +235,19 @@ def window_around(
     (the paper's Table 5 puts the Design of Experiment I gains at an edge level, e.g. KI 1 in
     1/3/5). Used to open Design of Experiment II around the Design of Experiment I result.
     """
-    proto = Window(name, (lower, lower + 1.0), integer, lower, upper) if math.isfinite(
-        lower) else Window(name, (value - 1, value), integer, lower, upper)
+    if math.isfinite(lower) and math.isfinite(upper):
+        proto = Window(name, (lower, upper), integer, lower, upper, resolution)
+    elif math.isfinite(lower):
+        proto = Window(name, (lower, lower + 1.0), integer, lower, upper, resolution)
+    else:
+        proto = Window(name, (value - 1, value), integer, lower, upper, resolution)
     if integer:
         step = max(float(round(step)), 1.0)
+    elif resolution is not None:
+        step = max(quantize(step, resolution), resolution)
     half = (n - 1) // 2
     for start in (value - half * step, value, value - (n - 1) * step):
         levels = _make_levels(proto, start, step, n)
         if _fit(proto, levels):
-            return Window(name, levels, integer, lower, upper)
-    return Window(name, _centered(proto, value, step / 3.0), integer, lower, upper)
+            return Window(name, levels, integer, lower, upper, resolution)
+    return Window(name, _centered(proto, value, step / 3.0), integer, lower, upper, resolution)

@@ -1,0 +1,79 @@
+"""Tuning strategies by name: ``[doe1] strategy = "..."`` -> a :class:`Strategy` for a study.
+
+Adding a strategy is one module with a ``build(context) -> Strategy`` function and one entry in
+:data:`_BUILTIN_MODULES` (or an entry point in the group ``taguchi_tune.strategies``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any, Literal
+
+from taguchi_tune.tuning.base import Strategy
+from taguchi_tune.tuning.windows import Window
+
+__all__ = ["StudyContext", "register", "build_strategy", "strategies"]
+
+
+@dataclass(frozen=True)
+class StudyContext:
+    """What a strategy is built from: the study's first windows and the campaign's options.
+
+    Parameters
+    ----------
+    windows
+        The first window of every slot ``(axis, factor)``, in the campaign's factor order
+        (strategies that search a box use the windows' span inside the factors' bounds).
+    options
+        The campaign file's section of this study (``[doe1]`` or ``[doe2]``), as a mapping.
+    label
+        Prefix of stage names, e.g. ``"DOE-I M5"``.
+    design
+        ``"per-axis"`` or ``"joint"`` (how a multi-axis study lays out its factors).
+    seed
+        For strategies that draw random numbers (derived from the campaign seed and study).
+    """
+
+    windows: Mapping[tuple[str, str], Window]
+    options: Mapping[str, Any] = field(default_factory=dict)
+    label: str = ""
+    design: Literal["per-axis", "joint"] = "per-axis"
+    seed: int = 0
+
+
+_REGISTRY: dict[str, Callable[[StudyContext], Strategy]] = {}
+
+_BUILTIN_MODULES = {"taguchi": "taguchi_tune.tuning.taguchi"}
+
+
+def register(name: str, build: Callable[[StudyContext], Strategy]) -> None:
+    """Register ``build(context) -> Strategy`` under ``name``."""
+    _REGISTRY[name] = build
+
+
+def strategies() -> list[str]:
+    """Every known strategy name."""
+    for ep in entry_points(group="taguchi_tune.strategies"):
+        if ep.name not in _REGISTRY:
+            ep.load()
+    return sorted(set(_REGISTRY) | set(_BUILTIN_MODULES))
+
+
+def build_strategy(name: str, context: StudyContext) -> Strategy:
+    """The strategy ``name`` for one study.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name (the message lists the known ones).
+    """
+    if name not in _REGISTRY and name in _BUILTIN_MODULES:
+        importlib.import_module(_BUILTIN_MODULES[name])
+    if name not in _REGISTRY:
+        strategies()
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown strategy {name!r} (known: {', '.join(strategies())})")
+    return _REGISTRY[name](context)

@@ -1,0 +1,368 @@
+"""The Taguchi staged-window strategy (the paper's Sections 4 and 5; docs/campaigns.md).
+
+Stage after stage, the study's factors take the levels of their windows on an orthogonal
+array, every row measured at every noise level (Table 3: 9 rows x 3 feedrates). Each stage:
+
+1. analyse each axis on its own slots (S/N response table, ANOVA, additive optimum; Fig. 7);
+2. confirm: measure the additive optimum at every noise level (predicted vs measured S/N);
+3. choose: the confirmed optimum, or the best row actually run when that measured better
+   (the paper adopted its best row, run 8 of Table 3);
+4. adopt the choice when it beats the gains the stage started from;
+5. move the windows (:mod:`taguchi_tune.tuning.windows`, Table 4) and stop when a stage gains
+   less than ``min_gain_db`` or after ``max_stages``.
+
+The same rule serves the three designs of a study: one axis on its own array (Design of
+Experiment I), every axis's gains on the same columns of one array (the paper's Design of
+Experiment II: machine run ``r`` sets every axis to row ``r``; Table 5) or all slots in one
+joint array (L81(3^40)) that keeps every axis's gains orthogonal to the others'.
+
+Tripped or failed experiments count as :data:`PENALTY_FACTOR` times the stage's worst measured
+response (a drive that trips is the worst possible outcome) without inventing a measurement.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from taguchi_tune.doe.analysis import TaguchiAnalysis, analyze
+from taguchi_tune.doe.arrays import OrthogonalArray
+from taguchi_tune.doe.selection import select_array
+from taguchi_tune.tuning.base import (
+    Batch,
+    Candidate,
+    Decision,
+    Gains,
+    History,
+    Measured,
+    Measurement,
+    Proposal,
+    Stop,
+    Strategy,
+    StudySpec,
+)
+from taguchi_tune.tuning.registry import StudyContext, register
+from taguchi_tune.tuning.windows import StageRule, Window, WindowDecision, next_windows
+
+__all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiStrategy", "penalised"]
+
+Slot = tuple[str, str]  # (axis, factor)
+
+#: A tripped or failed experiment counts as this many times the worst measured response of its
+#: stage (divided by it for larger-the-better): the S/N then steers away from what caused it.
+PENALTY_FACTOR = 10.0
+
+
+def penalised(values: np.ndarray, sn: str) -> tuple[np.ndarray, int]:
+    """Replace missing (NaN) responses by the penalty; return the array and how many.
+
+    Raises
+    ------
+    ValueError
+        When nothing was measured (the engine stops the campaign before that happens).
+    """
+    arr = np.array(values, dtype=float)
+    missing = ~np.isfinite(arr)
+    if missing.all():
+        raise ValueError("no experiment of the stage gave a measurement")
+    if sn == "larger":
+        arr[missing] = np.nanmin(arr) / PENALTY_FACTOR
+    else:
+        arr[missing] = PENALTY_FACTOR * np.nanmax(np.abs(arr))
+    return arr, int(missing.sum())
+
+
+@dataclass(frozen=True)
+class StageDecision:
+    """Why a stage ended where it did (stored with the stage, read by summary and report)."""
+
+    stage: int
+    name: str
+    windows: Mapping[str, list[float]]
+    predicted_sn: Mapping[str, float | None]
+    confirmed_sn: Mapping[str, float]
+    best_run: int
+    best_run_sn: Mapping[str, float]
+    chosen: Literal["additive", "best-run"]
+    adopted: bool
+    sn_before: float
+    sn_after: float
+    gain_db: float
+    penalised: int
+    gains: Gains
+    window_decisions: tuple[tuple[str, WindowDecision], ...]
+    stop: str | None = None
+
+    @property
+    def chosen_label(self) -> str:
+        """For people: ``"additive optimum (confirmed)"`` or ``"best run 8"``."""
+        return ("additive optimum (confirmed)" if self.chosen == "additive"
+                else f"best run {self.best_run}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (``chosen`` is the label; ``choice`` the typed value)."""
+        return {
+            "stage": self.stage, "name": self.name, "windows": dict(self.windows),
+            "predicted_sn": dict(self.predicted_sn), "confirmed_sn": dict(self.confirmed_sn),
+            "best_run": self.best_run, "best_run_sn": dict(self.best_run_sn),
+            "chosen": self.chosen_label, "choice": self.chosen, "adopted": self.adopted,
+            "sn_before": self.sn_before, "sn_after": self.sn_after, "gain_db": self.gain_db,
+            "penalised": self.penalised, "gains": self.gains, "stop": self.stop,
+            "window_decisions": [d.to_dict() | {"axis": a} for a, d in self.window_decisions],
+        }
+
+
+@dataclass
+class _State:
+    """The strategy's state after replaying a history (never stored: always derived)."""
+
+    windows: dict[Slot, Window]
+    current: Measurement
+    stage: int = 0
+    finest: dict[Slot, float] = field(default_factory=dict)
+    decisions: list[StageDecision] = field(default_factory=list)
+    stop: str | None = None
+
+
+class TaguchiStrategy(Strategy):
+    """Staged level windows on an orthogonal array, confirmation, adopt, move (Section 4).
+
+    Parameters
+    ----------
+    windows
+        The first window of every slot ``(axis, factor)``, in the campaign's factor order.
+    max_stages, min_gain_db
+        Stop after this many stages, or when a stage gains less than this (dB).
+    rule
+        The window rule's thresholds.
+    design
+        ``"per-axis"``: every axis's factors on the same columns of one array (one axis in
+        Design of Experiment I, the paper's Design of Experiment II); ``"joint"``: all slots
+        in one array.
+    array
+        ``"auto"`` (the smallest standard array, :func:`taguchi_tune.doe.select_array`) or a
+        catalogue name.
+    label
+        Prefix of the stage names (``"DOE-I M5"``).
+    """
+
+    name = "taguchi"
+
+    def __init__(self, windows: Mapping[Slot, Window], *, max_stages: int = 4,
+                 min_gain_db: float = 0.5, rule: StageRule | None = None,
+                 design: Literal["per-axis", "joint"] = "per-axis", array: str = "auto",
+                 label: str = "") -> None:
+        self.first = dict(windows)
+        self.max_stages = max_stages
+        self.min_gain_db = min_gain_db
+        self.rule = rule or StageRule()
+        self.design = design
+        self.label = label
+        self.array, self.columns = self._assign(array)
+
+    # ----------------------------------------------------------------------- the design
+    def _assign(self, array: str) -> tuple[OrthogonalArray, dict[Slot, int]]:
+        n_levels = {len(w.levels) for w in self.first.values()}
+        if len(n_levels) != 1:
+            raise ValueError("every window of a study needs the same number of levels")
+        (n,) = n_levels
+        forced = None if array == "auto" else array
+        if self.design == "joint":
+            names = {f"{a}.{g}": n for (a, g) in self.first}
+            assignment = select_array(names, array=forced)
+            return assignment.array, {(a, g): assignment.columns[f"{a}.{g}"]
+                                      for (a, g) in self.first}
+        factors = list(dict.fromkeys(g for (_, g) in self.first))
+        assignment = select_array({g: n for g in factors}, array=forced)
+        return assignment.array, {(a, g): assignment.columns[g] for (a, g) in self.first}
+
+    def plan(self, spec: StudySpec, windows: Mapping[Slot, Window]) -> dict[str, Any]:
+        """JSON description of a stage (stored with it)."""
+        return {
+            "design": {"array": self.array.name,
+                       "columns": {f"{a}.{g}": c + 1 for (a, g), c in self.columns.items()},
+                       "axes": list(spec.axes), "noise": {spec.noise_name: list(
+                           spec.noise_levels)}, "mode": spec.mode, "layout": self.design},
+            "windows": {f"{a}.{g}": list(w.levels) for (a, g), w in windows.items()},
+        }
+
+    def gains_of_row(self, windows: Mapping[Slot, Window], row: int,
+                     axes: Sequence[str]) -> Gains:
+        """Physical gains of every axis in array row ``row`` (0-based)."""
+        gains: Gains = {a: {} for a in axes}
+        matrix = self.array.matrix
+        for (axis, factor), col in self.columns.items():
+            gains[axis][factor] = windows[(axis, factor)].value(int(matrix[row, col]))
+        return gains
+
+    # ---------------------------------------------------------------------- the analysis
+    def analyse(self, spec: StudySpec, windows: Mapping[Slot, Window],
+                y: Mapping[str, np.ndarray]) -> dict[str, TaguchiAnalysis]:
+        """Analyse each axis on its own slots; ``y[axis]`` is rows x noise levels (penalised)."""
+        result = {}
+        matrix = self.array.matrix
+        for axis in spec.axes:
+            slots = [s for s in self.columns if s[0] == axis]
+            table: dict[str, Any] = {"run": np.arange(1, self.array.runs + 1)}
+            for slot in slots:
+                table[slot[1]] = matrix[:, self.columns[slot]]
+            responses = [f"y{j + 1}" for j in range(len(spec.noise_levels))]
+            for j, name in enumerate(responses):
+                table[name] = y[axis][:, j]
+            result[axis] = analyze(table, [g for _, g in slots], responses, sn=spec.sn,
+                                   level_values={g: windows[(a, g)].levels for a, g in slots})
+        return result
+
+    def _optimum(self, windows: Mapping[Slot, Window],
+                 analyses: Mapping[str, TaguchiAnalysis], base: Gains) -> Gains:
+        gains = {a: dict(g) for a, g in base.items()}
+        for (axis, factor) in self.columns:
+            level = analyses[axis].optimum.levels[factor]
+            gains[axis][factor] = windows[(axis, factor)].value(int(level))
+        return gains
+
+    # --------------------------------------------------------------------- replay + step
+    def _replay(self, history: History) -> tuple[_State, dict[str, TaguchiAnalysis] | None]:
+        """The state after the history, and the analysis of a stage awaiting confirmation."""
+        spec = history.spec
+        state = _State(windows=dict(self.first), current=history.start)
+        pending: dict[str, TaguchiAnalysis] | None = None
+        stage_y: dict[str, np.ndarray] = {}
+        stage_missing = 0
+        for measured in history.batches:
+            if measured.batch.role == "stage":
+                state.stage += 1
+                for slot, w in state.windows.items():
+                    state.finest[slot] = min(w.step, state.finest.get(slot, math.inf))
+                stage_y = {axis: penalised(measured.y[axis], spec.sn)[0] for axis in spec.axes}
+                stage_missing = measured.missing
+                pending = self.analyse(spec, state.windows, stage_y)
+            elif measured.batch.role == "confirmation" and pending is not None:
+                self._conclude(state, spec, pending, stage_y, stage_missing, measured)
+                pending = None
+        return state, pending
+
+    def _conclude(self, state: _State, spec: StudySpec, analyses: Mapping[str, TaguchiAnalysis],
+                  y: Mapping[str, np.ndarray], missing: int, confirmation: Measured) -> None:
+        axes = spec.axes
+        (gains,) = [c.gains for c in confirmation.batch.candidates]
+        confirmed = spec.measurement(gains, {a: confirmation.y[a][0] for a in axes})
+        row_sn = np.mean([[float(r.sn if r.sn is not None else -math.inf)
+                           for r in analyses[a].runs] for a in axes], axis=0)
+        best_row = int(np.argmax(row_sn))
+        best_gains = {a: {**state.current.gains[a], **g}
+                      for a, g in self.gains_of_row(state.windows, best_row, axes).items()}
+        best = Measurement(gains=best_gains,
+                           y={a: tuple(float(v) for v in y[a][best_row]) for a in axes},
+                           sn={a: float(analyses[a].runs[best_row].sn or -math.inf)
+                               for a in axes})
+        if confirmed.mean_sn() >= float(row_sn[best_row]):
+            chosen, choice = confirmed, "additive"
+        else:
+            chosen, choice = best, "best-run"
+        before = state.current.mean_sn()
+        after = chosen.mean_sn()
+        gain = after - before
+        adopted = gain > 0
+        if adopted:
+            state.current = chosen
+        decisions: list[tuple[Slot, WindowDecision]] = []
+        for axis in axes:
+            slots = [s for s in self.columns if s[0] == axis]
+            table = analyses[axis].response_table["sn"]
+            assert table is not None
+            response = {g: list(table.levels[g]) for _, g in slots}
+            for slot, d in zip(slots, next_windows([state.windows[s] for s in slots], response,
+                                                   self.rule), strict=True):
+                decisions.append((slot, d))
+        stop = None
+        if gain < self.min_gain_db:
+            stop = f"the stage gained {gain:+.2f} dB, less than min_gain_db {self.min_gain_db:g}"
+        elif state.stage >= self.max_stages:
+            stop = f"max_stages {self.max_stages} reached"
+        state.decisions.append(StageDecision(
+            stage=state.stage, name=self._stage_name(state.stage),
+            windows={f"{a}.{g}": list(w.levels) for (a, g), w in state.windows.items()},
+            predicted_sn={a: analyses[a].optimum.predicted_sn for a in axes},
+            confirmed_sn=dict(confirmed.sn), best_run=best_row + 1, best_run_sn=dict(best.sn),
+            chosen=choice, adopted=adopted, sn_before=before, sn_after=after, gain_db=gain,
+            penalised=missing, gains={a: dict(g) for a, g in state.current.gains.items()},
+            window_decisions=tuple((a, d) for (a, _), d in decisions), stop=stop))
+        state.windows = {slot: d.new for slot, d in decisions}
+        state.stop = stop
+
+    def _stage_name(self, stage: int) -> str:
+        return f"{self.label} stage {stage}".strip()
+
+    def propose(self, history: History) -> Proposal:
+        """Next stage, its confirmation, or stop (with the decision of a concluded stage)."""
+        spec = history.spec
+        state, pending = self._replay(history)
+        decisions: tuple[Decision, ...] = ()
+        if state.decisions and history.batches \
+                and history.batches[-1].batch.role == "confirmation":
+            d = state.decisions[-1]
+            stage_index = len(history.batches) - 2
+            decisions = (Decision(stage_index, d.to_dict(), self._analysis_json(history,
+                                                                                stage_index)),)
+        if pending is not None:
+            base = state.current.gains
+            optimum = self._optimum(state.windows, pending, base)
+            name = self._stage_name(state.stage)
+            batch = Batch("confirmation", f"{name} confirmation",
+                          f"{spec.key}/s{state.stage}/confirm",
+                          (Candidate(optimum, ""),), {"gains": optimum},
+                          parent=len(history.batches) - 1)
+            return Proposal(batch, decisions)
+        if state.stop is not None:
+            return Proposal(Stop(state.stop), decisions)
+        s = state.stage + 1
+        rows = tuple(Candidate({a: {**state.current.gains[a], **g} for a, g in
+                                self.gains_of_row(state.windows, r, spec.axes).items()},
+                               f"r{r + 1}") for r in range(self.array.runs))
+        batch = Batch("stage", self._stage_name(s), f"{spec.key}/s{s}", rows,
+                      self.plan(spec, state.windows))
+        return Proposal(batch, decisions)
+
+    def _analysis_json(self, history: History, stage_index: int) -> dict[str, Any]:
+        # Re-derived for storage; the analysis is deterministic in the stage's data.
+        sub = History(history.spec, history.start, history.batches[:stage_index + 1])
+        state, pending = self._replay(sub)
+        assert pending is not None
+        return {a: an.to_dict() for a, an in pending.items()}
+
+    def pending_analysis(self, history: History) -> dict[str, TaguchiAnalysis] | None:
+        """The analysis of the last stage when its confirmation is still to come."""
+        return self._replay(history)[1]
+
+    def result(self, history: History) -> Measurement:
+        """The adopted gains and their measurement."""
+        return self._replay(history)[0].current
+
+    def decisions(self, history: History) -> list[StageDecision]:
+        """Every concluded stage's decision, in order."""
+        return self._replay(history)[0].decisions
+
+    def finest_steps(self, history: History) -> dict[Slot, float]:
+        """The finest step each slot was run with (opens Design of Experiment II's windows)."""
+        return self._replay(history)[0].finest
+
+    def summary(self, history: History) -> dict[str, Any]:
+        """Stages and their decisions for the campaign summary."""
+        return {"stages": [d.to_dict() for d in self.decisions(history)]}
+
+
+def _build(context: StudyContext) -> TaguchiStrategy:
+    o = context.options
+    rule = o.get("rule") or {}
+    return TaguchiStrategy(context.windows, max_stages=int(o.get("max_stages", o.get("stages", 4))),
+                           min_gain_db=float(o.get("min_gain_db", 0.5)),
+                           rule=StageRule(**rule), design=context.design,
+                           array=str(o.get("array", "auto")), label=context.label)
+
+
+register("taguchi", _build)
