@@ -19,7 +19,7 @@ def test_the_packaged_campaign_is_valid(tmp_path, campaign_text):
     path = tmp_path / "c.toml"
     path.write_text(campaign_text())
     config, _ = load_campaign(str(path))
-    assert config.axes == [f"M{i}" for i in range(1, 9)]
+    assert config.axis_names == [f"M{i}" for i in range(1, 9)]
     assert config.groups["II"].windows["KP"] == [40, 70, 100]  # the paper's Table 2
     assert config.groups["II"].initial == {"KP": 80, "KI": 4, "KL": 800, "KF": 100}  # Table 1
 

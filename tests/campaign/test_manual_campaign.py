@@ -15,6 +15,14 @@ name = "M5 by hand"
 [backend]
 kind = "manual"
 sheet = "m5-runsheet.csv"
+[factors.KP]
+bounds = [1, 2000]
+[factors.KI]
+bounds = [0, 100]
+[factors.KL]
+bounds = [0, 32767]
+[factors.KF]
+bounds = [0, 4000]
 [groups.II]
 motor = "CSMG-04"
 axes = ["M5"]

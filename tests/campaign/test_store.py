@@ -86,6 +86,10 @@ def test_state_machine_pending_running_done(store):
     with pytest.raises(StoreStateError, match="claim it before recording"):
         store.record(records[0].id, ExperimentOutcome("done", y=0.05))
     (claimed,) = store.claim([records[0].id])
+    # Claimed (reserved) is not started: attempts and the start time wait for the real start.
+    assert (claimed.status, claimed.attempts, claimed.started_at) == ("running", 0, None)
+    store.started(records[0].id)
+    claimed = store.experiment(records[0].key)
     assert (claimed.status, claimed.attempts) == ("running", 1)
     assert claimed.started_at is not None and claimed.finished_at is None
     with pytest.raises(StoreStateError, match="it is running, not pending"):
@@ -201,7 +205,7 @@ def test_outcome_fields_round_trip(store):
     )
     (rec,) = store.plan_experiments(stage, [req])
     assert rec.request == req
-    assert list(rec.request.gains["M1"]) == ["KP", "KF"]
+    assert list(rec.request.gains["M1"]) == ["KF", "KP"]  # the caller's (campaign's) order
     store.claim([rec.id])
     traces = {"t": np.linspace(0, 1, 7), "e": np.arange(7, dtype=np.int32)}
     out = ExperimentOutcome("done", y_axes={"M1": 0.02, "M2": 0.04},
@@ -227,13 +231,17 @@ def test_experiments_filters_and_counts(store):
 
 def test_writable_open_returns_running_to_pending(store):
     _, records = planned(store, 2)
-    store.claim([records[0].id])
+    store.claim([records[0].id, records[1].id])
+    store.started(records[0].id)  # the second was queued behind it when the process died
     store.close()
     with CampaignStore.open(store.path) as again:
-        assert again.recovered == (records[0].key,)
+        assert again.recovered == (records[0].key, records[1].key)
         rec = again.experiment(records[0].key)
         assert (rec.status, rec.attempts) == ("pending", 1)
+        assert again.experiment(records[1].key).attempts == 0  # never started
         (rec,) = again.claim([rec.id])
+        again.started(rec.id)
+        rec = again.experiment(rec.key)
         assert rec.attempts == 2  # the interrupted run is repeated, and that is recorded
     with CampaignStore.open(store.path, readonly=True) as reader:
         assert reader.recovered == ()
@@ -243,8 +251,27 @@ def test_writable_open_returns_running_to_pending(store):
 def test_release_returns_to_pending(store):
     _, records = planned(store, 1)
     store.claim([records[0].id])
+    store.started(records[0].id)
     (rec,) = store.release([records[0].id])
     assert (rec.status, rec.attempts) == ("pending", 1)
+
+
+def test_retry_failed_puts_failed_back_to_pending_and_nothing_else(store):
+    _, records = planned(store, 3)
+    store.claim([r.id for r in records])
+    for r, outcome in zip(records, (ExperimentOutcome("done", y=0.1),
+                                    ExperimentOutcome.failed("no reply"),
+                                    ExperimentOutcome("tripped", message="FE")), strict=True):
+        store.started(r.id)
+        store.record(r.id, outcome)
+    store.set_failure("DOE-I x initial gains: no experiment gave a measurement")
+    assert store.campaign().status == "failed"
+    assert store.retry_failed() == [records[1].key]
+    assert [store.experiment(r.key).status for r in records] == ["done", "pending", "tripped"]
+    assert (store.campaign().status, store.campaign().failure) == ("running", None)
+    with pytest.raises(sqlite3.IntegrityError):  # done stays immutable, also by trigger
+        store._conn.execute("UPDATE experiment SET status = 'pending' WHERE id = ?",
+                            (records[0].id,))
 
 
 def test_readonly_refuses_writes(store):
@@ -280,7 +307,7 @@ def test_old_schema_fixture_gets_a_clear_message(tmp_path):
         with pytest.raises(InputError) as info:
             CampaignStore.open(old, readonly=readonly)
         message = str(info.value)
-        assert f"store {old} was written by schema version 0; this taguchi-tune reads version 1" \
+        assert f"store {old} was written by schema version 0; this taguchi-tune reads version 2" \
             in message
         assert "taguchi-tune run CAMPAIGN.toml --store NEW.sqlite" in message
 

@@ -104,10 +104,11 @@ def test_kill_9_while_recording_loses_nothing_committed(store_path):
         for r in done:
             assert r.y is not None and r.finished_at is not None and r.attempts == 1
         assert all(r.status in ("done", "pending") for r in records)
-        # The experiment that was running when the process died is pending again, once tried.
+        # The experiment that was running when the process died is pending again, tried once
+        # (or not at all, when the kill fell between its claim and its start).
         assert len(store.recovered) <= 1
         for key in store.recovered:
-            assert (by_key[key].status, by_key[key].attempts) == ("pending", 1)
+            assert by_key[key].status == "pending" and by_key[key].attempts in (0, 1)
         untouched = [r for r in records if r.status == "pending" and r.key not in store.recovered]
         assert all(r.attempts == 0 for r in untouched)
         assert len(done) + len(store.recovered) + len(untouched) == 60

@@ -43,6 +43,7 @@ class StoreMachine(RuleBasedStateMachine):
     def claim(self, i: int) -> None:
         if self.status[i] == "pending":
             self.store.claim([self.ids[i]])
+            self.store.started(self.ids[i])  # the engine's sequence: reserve, then start
             self.status[i] = "running"
             self.attempts[i] += 1
         else:

@@ -35,7 +35,7 @@ def plain_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def unfinished_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     evil_name = f'name = "Rig {EVIL} & co"'
     text = campaign_text(**QUICK, **{'name = "Eclipse: Lee & Kim (2000) end to end"': evil_name})
-    return run_campaign(tmp_path_factory.mktemp("unfinished"), text, FlakyBackend(stop_after=40))
+    return run_campaign(tmp_path_factory.mktemp("unfinished"), text, FlakyBackend(stop_after=50))
 
 
 @pytest.fixture(scope="session")

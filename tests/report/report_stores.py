@@ -28,6 +28,11 @@ from taguchi_tune.campaign.store import CampaignStore
 
 EVIL = "<script>alert('x')</script>"
 
+#: The packaged campaign's backend table (replaced to run it on another backend).
+SIMULATOR_BACKEND = """kind = "simulator"
+machine = "eclipse"
+unit_variation = true          # identical motors differ unit to unit (Table 5)"""
+
 
 def campaign_text(**replace: str) -> str:
     text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
@@ -39,7 +44,7 @@ def campaign_text(**replace: str) -> str:
 
 #: The paper campaign made quick: analytic plant, fewer stages, the per-axis DOE-II only.
 QUICK = {
-    'kind = "simulator"': 'kind = "analytic"',
+    SIMULATOR_BACKEND: 'kind = "analytic"',
     "max_stages = 4": "max_stages = 2",
     'mode = "both"': 'mode = "paper"',
     "stages = 2": "stages = 1",
@@ -81,6 +86,9 @@ class TracingBackend(ExperimentBackend):
             traces = synthetic_traces(requests[i], outcome.y)
             yield i, ExperimentOutcome(outcome.status, outcome.y, outcome.y_axes,
                                        outcome.metrics, traces, outcome.message)
+
+    def describe(self) -> dict[str, object]:
+        return {**self.inner.describe(), "name": self.name}
 
 
 class FlakyBackend(ExperimentBackend):
@@ -141,7 +149,8 @@ def make_handmade_store(folder: Path) -> Path:
                            "noise": {"load": loads},
                            "columns": {f"{EVIL_AXIS}.{f}": i + 1 for i, f in enumerate(factors)}},
                 "windows": {f"{EVIL_AXIS}.{f}": v for f, v in windows.items()}}
-        stage_id = store.add_stage(0, f"Stage {EVIL} stage 1", "stage", plan)
+        stage_id = store.add_stage(0, f"Stage {EVIL} stage 1", "stage", plan,
+                                   study=f"Stage {EVIL}")
         requests = []
         for r in range(array.runs):
             codes = array.matrix[r]

@@ -17,7 +17,8 @@ def test_complete_campaign_overview(traced_store: Path) -> None:
         records = store.experiments()
         summary = store.campaign().summary
         stages = store.stages()
-    assert m.complete and m.backend == "analytic" and m.plant == "eclipse"
+    # The plant is what the backend says it drives (its describe()), not a guess.
+    assert m.complete and m.backend == "analytic" and m.plant.startswith("closed-form")
     assert m.axes == ("M1", "M2", "M3", "M4", "M5", "M6", "M7", "M8")
     assert m.machine_runs == len(records)
     assert m.experiments == sum(len(r.request.axes) for r in records)

@@ -54,7 +54,7 @@ def write_new_store(
             conn.execute(
                 "INSERT INTO campaign (id, name, config_json, source_text, created_at, "
                 "updated_at, status, writer) VALUES (1, ?, ?, ?, ?, ?, 'running', ?)",
-                (name, dump_json(config), source_text, now, now, __version__),
+                (name, dump_json(config, ordered=True), source_text, now, now, __version__),
             )
             conn.execute("COMMIT")
         finally:

@@ -40,9 +40,16 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def dump_json(value: Any) -> str:
-    """Canonical JSON text (sorted keys, numpy values made plain, NaN -> null)."""
-    return json.dumps(_plain(value), sort_keys=True, separators=(",", ":"), allow_nan=False)
+def dump_json(value: Any, ordered: bool = True) -> str:
+    """JSON text of a stored document (numpy values made plain, NaN -> null).
+
+    Keys keep their order (``ordered=False`` sorts them): requests, plans, decisions and the
+    configuration keep the campaign file's factor and axis order, which decides array columns
+    and the order of every table; the documents are built deterministically, so equal plans
+    give equal text.
+    """
+    return json.dumps(_plain(value), sort_keys=not ordered, separators=(",", ":"),
+                      allow_nan=False)
 
 
 def load_json(text: str | None) -> Any:
@@ -100,6 +107,8 @@ class CampaignRecord:
         Why a failed campaign stopped (the experiments' own messages); ``None`` otherwise.
     elapsed_s
         Seconds every process that worked on the campaign spent on it, added up.
+    backend
+        The backend's :meth:`describe` document (plant, units, details) of the last run.
     """
 
     name: str
@@ -112,6 +121,7 @@ class CampaignRecord:
     writer: str
     failure: str | None = None
     elapsed_s: float = 0.0
+    backend: Any = None
 
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> CampaignRecord:
@@ -127,6 +137,7 @@ class CampaignRecord:
             writer=row["writer"],
             failure=row["failure"],
             elapsed_s=float(row["elapsed_s"]),
+            backend=load_json(row["backend_json"]),
         )
 
 

@@ -53,6 +53,7 @@ CREATE TABLE campaign (
     status        TEXT NOT NULL CHECK (status IN {CAMPAIGN_STATUSES}),
     summary_json  TEXT,
     failure       TEXT,
+    backend_json  TEXT,
     elapsed_s     REAL NOT NULL DEFAULT 0 CHECK (elapsed_s >= 0),
     writer        TEXT NOT NULL
 );
@@ -60,7 +61,7 @@ CREATE TABLE stage (
     id                 INTEGER PRIMARY KEY,
     idx                INTEGER NOT NULL UNIQUE,
     name               TEXT NOT NULL,
-    kind               TEXT NOT NULL CHECK (kind IN {STAGE_ROLES}),
+    kind               TEXT NOT NULL,
     study              TEXT NOT NULL DEFAULT '',
     parent             INTEGER,
     plan_json          TEXT NOT NULL,

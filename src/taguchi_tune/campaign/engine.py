@@ -131,7 +131,8 @@ class CampaignEngine:
         """Plan a batch's experiments in the store, run those not done, return all records."""
         index = self._index
         self._index += 1
-        stage_id = self.store.add_stage(index, batch.name, batch.role, dict(batch.plan),
+        plan = {**batch.plan, "study_name": study.spec.name}
+        stage_id = self.store.add_stage(index, batch.name, batch.role, plan,
                                         study=study.spec.key, parent=parent)
         records = self.store.plan_experiments(stage_id, list(requests))
         todo = [r for r in records if r.status == "pending"]
@@ -301,6 +302,7 @@ class CampaignEngine:
         self._index = 0
         self._tick = time.perf_counter()
         self._baselines = {}
+        self.store.set_backend(self.backend.describe())
         try:
             doe1 = {s.group: self.run_study(s) for s in doe1_studies(self.config)}
             doe2 = {s.mode_label: self.run_study(s)

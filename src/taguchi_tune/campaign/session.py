@@ -190,8 +190,8 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
                        "gain_db": (s.decision or {}).get("gain_db"),
                        "gains": (s.decision or {}).get("gains")} for s in stages]
         if record.status == "complete" and record.summary is not None:
-            return {**record.summary, "complete": True, "status": "complete",
-                    "stages": stage_docs, "counts": counts}
+            return {**record.summary, "complete": True, "stages": stage_docs,
+                    "counts": counts}
         unfinished = [s for s in stages if s.status != "done"]
         stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
         best = next((d["gains"] for d in reversed(stage_docs) if d["gains"]), None)

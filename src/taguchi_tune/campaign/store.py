@@ -289,6 +289,12 @@ class CampaignStore(StoreReader):
             conn.execute("UPDATE campaign SET status = 'failed', failure = ?, updated_at = ?",
                          (reason, self._now()))
 
+    def set_backend(self, description: Any) -> None:
+        """Keep the backend's description (plant, units, details) for status and report."""
+        with self._write() as conn:
+            conn.execute("UPDATE campaign SET backend_json = ?, updated_at = ?",
+                         (dump_json(description), self._now()))
+
     def add_elapsed(self, seconds: float) -> None:
         """Add this process's working time to the campaign's elapsed time."""
         with self._write() as conn:
@@ -308,8 +314,14 @@ class CampaignStore(StoreReader):
                   parent: int | None = None) -> int:
         """Add the stage at ``index`` (or find it, when it exists with the same content).
 
-        ``kind`` is the stage's role (:data:`_schema.STAGE_ROLES`), ``study`` the study it
-        belongs to and ``parent`` the index of the stage it follows up.
+        Parameters
+        ----------
+        index
+            0-based position in the campaign (the planning key).
+        name, kind, plan
+            Display name, role (:data:`_schema.STAGE_ROLES`) and JSON plan.
+        study, parent
+            The study it belongs to and the index of the stage it follows up.
 
         Returns
         -------
@@ -412,7 +424,7 @@ class CampaignStore(StoreReader):
             self.stage(stage_id)
             now = self._now()
             for seq, request in enumerate(requests):
-                text = dump_json(request.to_dict())
+                text = dump_json(request.to_dict(), ordered=True)
                 row = conn.execute(
                     "SELECT stage_id, request_json FROM experiment WHERE key = ?", (request.key,)
                 ).fetchone()
@@ -458,7 +470,8 @@ class CampaignStore(StoreReader):
                     )
                 if new == "running":
                     conn.execute(
-                        "UPDATE experiment SET status = 'running' WHERE id = ?", (experiment_id,)
+                        "UPDATE experiment SET status = 'running', started_at = NULL WHERE id = ?",
+                        (experiment_id,),
                     )
                 else:
                     conn.execute(
@@ -467,7 +480,15 @@ class CampaignStore(StoreReader):
         return [self._record(experiment_id) for experiment_id in ids]
 
     def started(self, experiment_id: int, at: datetime | None = None) -> None:
-        """A claimed experiment started (now, or ``at``): ``attempts += 1``, true start time."""
+        """A claimed experiment started (now, or ``at``): ``attempts += 1``, true start time.
+
+        Parameters
+        ----------
+        experiment_id
+            The experiment, claimed (*running*).
+        at
+            When it started (UTC); default now.
+        """
         when = (at or self._clock()).isoformat()
         with self._write() as conn:
             row = self._row(experiment_id)
@@ -518,6 +539,10 @@ class CampaignStore(StoreReader):
                 raise StoreStateError(
                     f"experiment {row['key']} is {row['status']}; claim it before recording"
                 )
+            if row["started_at"] is None:
+                # Nobody said when it started: it started, and its start is taken as now.
+                conn.execute("UPDATE experiment SET attempts = attempts + 1, started_at = ? "
+                             "WHERE id = ?", (self._now(), experiment_id))
             conn.execute(
                 "UPDATE experiment SET status = ?, y = ?, y_axes_json = ?, metrics_json = ?, "
                 "traces = ?, message = ?, finished_at = ? WHERE id = ?",

@@ -5,8 +5,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from taguchi_tune.campaign.config import GAINS
-
 __all__ = ["format_summary", "format_status"]
 
 
@@ -16,20 +14,16 @@ def _gains(g: Mapping[str, float] | None) -> str:
     return " ".join(f"{k}={v:g}" for k, v in g.items())
 
 
-def _slot_order(item: tuple[str, Any]) -> tuple[str, int, str]:
-    # Stored documents have sorted keys; show the gains in the paper's order KP, KI, KL, KF.
-    axis, _, gain = item[0].rpartition(".")
-    return (axis, GAINS.index(gain) if gain in GAINS else len(GAINS), gain)
-
-
 def format_summary(doc: Mapping[str, Any]) -> str:
-    """The per-axis table of the paper's Fig. 14 with the averages against the paper's."""
+    """The per-axis table (the paper's Fig. 14), with published values where the campaign asks.
+    """
     lines = [f"Campaign: {doc.get('campaign', '')}   (final gains from {doc.get('final_from')})",
              ""]
-    paper = doc.get("paper", {})
+    paper = doc.get("reference") or {}
     fig14 = paper.get("axes", {})
     head = (f"{'axis':<5} {'initial gains':<32} {'final gains':<32} {'S/N init':>9} "
-            f"{'S/N final':>9} {'dS/N dB':>8} {'mean y -%':>9} {'paper dB':>8} {'paper %':>8}")
+            f"{'S/N final':>9} {'dS/N dB':>8} {'mean -%':>9}"
+            + (f" {'paper dB':>8} {'paper %':>8}" if paper else ""))
     lines += [head, "-" * len(head)]
     for axis, r in doc["axes"].items():
         ref = fig14.get(axis)
@@ -39,11 +33,11 @@ def format_summary(doc: Mapping[str, Any]) -> str:
             f"{axis:<5} {_gains(r['initial_gains']):<32} {_gains(r['final_gains']):<32} "
             f"{r['sn_initial']:9.2f} {r['sn_final']:9.2f} {r['sn_increase_db']:8.2f} "
             f"{r['mean_reduction_pct']:9.1f}{ref_text}")
-    lines += ["-" * len(head),
-              f"average S/N increase {doc['average_sn_increase_db']:.2f} dB "
-              f"(paper {paper.get('sn_increase_db', 8.5)} dB); average mean-y reduction "
-              f"{doc['average_mean_reduction_pct']:.1f} % (paper "
-              f"{paper.get('mean_reduction_pct', 61.4)} %)"]
+    average = (f"average S/N increase {doc['average_sn_increase_db']:.2f} dB"
+               + (f" (paper {paper['sn_increase_db']} dB)" if paper else "")
+               + f"; average mean reduction {doc['average_mean_reduction_pct']:.1f} %"
+               + (f" (paper {paper['mean_reduction_pct']} %)" if paper else ""))
+    lines += ["-" * len(head), average]
     modes = doc.get("doe2", {}).get("modes", {})
     if len(modes) > 1:
         lines.append("")
@@ -61,8 +55,10 @@ def format_summary(doc: Mapping[str, Any]) -> str:
 
 def format_status(doc: Mapping[str, Any]) -> str:
     """Stages with their windows and gains, the counts, and what ``resume`` would do."""
-    lines = [f"Campaign: {doc.get('campaign', '')}   "
-             f"{'complete' if doc.get('complete') else 'unfinished'}"]
+    state = doc.get("status") or ("complete" if doc.get("complete") else "unfinished")
+    lines = [f"Campaign: {doc.get('campaign', '')}   {state}"]
+    if doc.get("failure"):
+        lines.append(f"failed: {doc['failure']}")
     counts = doc.get("counts", {})
     lines.append("experiments: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     lines.append("")
@@ -72,7 +68,7 @@ def format_status(doc: Mapping[str, Any]) -> str:
             line += f"   gain {s['gain_db']:+.2f} dB"
         lines.append(line)
         if s.get("windows"):
-            items = sorted(s["windows"].items(), key=_slot_order)
+            items = list(s["windows"].items())
             windows = "; ".join(f"{k} {'/'.join(f'{v:g}' for v in lv)}" for k, lv in items[:8])
             more = len(s["windows"]) - 8
             tail = f" (+{more} more)" if more > 0 else ""

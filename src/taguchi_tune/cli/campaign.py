@@ -32,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Continue an interrupted campaign: nothing done is run "
                        "again, nothing committed is lost.")
     p.add_argument("store", help="store file (.sqlite)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="run the failed experiments again (after the rig was fixed)")
     _common(p)
     p.set_defaults(handler=_resume)
 
@@ -84,7 +86,8 @@ def _run(args: argparse.Namespace) -> int:
 def _resume(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.session import resume_campaign
 
-    return _guarded(args, lambda progress: resume_campaign(args.store, progress))
+    return _guarded(args, lambda progress: resume_campaign(args.store, progress,
+                                                           retry_failed=args.retry_failed))
 
 
 def _status(args: argparse.Namespace) -> int:

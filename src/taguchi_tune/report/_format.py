@@ -6,7 +6,7 @@ import math
 import re
 from collections.abc import Iterable, Mapping
 
-__all__ = ["GAIN_ORDER", "anchor", "duration", "gain", "gains_text", "num", "ordered", "sig"]
+__all__ = ["anchor", "duration", "gain", "gains_text", "num", "ordered", "sig"]
 
 
 def num(value: float | None, digits: int = 2) -> str | None:
@@ -29,18 +29,13 @@ def gain(value: float) -> str:
     return f"{v:.0f}" if v.is_integer() else f"{v:.4g}"
 
 
-#: The paper's order of the position-loop gains (Fig. 5); the store keeps JSON keys sorted.
-GAIN_ORDER = ("KP", "KI", "KL", "KF", "KD")
-
-
 def ordered(names: Iterable[str]) -> list[str]:
-    """Gain names in the paper's order, other names after them in their given order."""
-    names = list(names)
-    return [g for g in GAIN_ORDER if g in names] + [n for n in names if n not in GAIN_ORDER]
+    """Factor names in their stored order: the campaign file's (the store keeps key order)."""
+    return list(dict.fromkeys(names))
 
 
 def gains_text(gains: Mapping[str, float] | None) -> str:
-    """``KP=80 KI=2 KL=500 KF=300`` (the paper's order)."""
+    """``KP=80 KI=2 KL=500 KF=300`` (the campaign's factor order)."""
     if not gains:
         return "\u2014"
     return " ".join(f"{k}={gain(gains[k])}" for k in ordered(gains))

@@ -12,13 +12,13 @@ traces at the chosen gains (Figs. 8, 10 and 13). An appendix lists every failed 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from taguchi_tune.campaign.study import PENALTY_FACTOR
+from taguchi_tune.tuning.taguchi import PENALTY_FACTOR
 from taguchi_tune.report import figures
 from taguchi_tune.report._format import anchor, duration, gain, gains_text, num, ordered, sig
 from taguchi_tune.report.blocks import (
@@ -45,8 +45,12 @@ def _overview(m: ReportModel) -> list[Block]:
                       for k, levels in m.noise.items()) or "\u2014"
     counts = ", ".join(f"{n} {s}" for s, n in m.counts.items() if n) or "none"
     status = "complete" if m.complete else f"unfinished (store status {m.status})"
+    factors = "; ".join(f"{f.get('name')}" + (f" ({f['unit']})" if f.get("unit") else "")
+                        + (f": {f['description']}" if f.get("description") else "")
+                        for f in m.factors) or "\u2014"
     rows = [("Campaign", m.name), ("Status", status),
             ("Backend", m.backend), ("Plant / machine", m.plant or "\u2014"),
+            *m.details, ("Tuned factors", factors),
             ("Axes", ", ".join(m.axes) or "\u2014"), ("Noise factor levels", noise),
             ("Orthogonal arrays", ", ".join(m.arrays) or "\u2014"),
             ("Axis-experiments (y values)", str(m.experiments)),
@@ -57,7 +61,10 @@ def _overview(m: ReportModel) -> list[Block]:
     out: list[Block] = [Heading(2, "Summary", "summary"),
                         Table("Campaign", ("item", "value"),
                               tuple((Cell(k), Cell(v)) for k, v in rows), "overview")]
-    if not m.complete:
+    if m.failure:
+        out.append(Notice("warning", f"This campaign failed: {m.failure}. {m.next_step or ''}"
+                          .strip()))
+    elif not m.complete:
         where = f"it stopped in {m.stopped_in}" if m.stopped_in else "no stage has started yet"
         out.append(Notice("warning", f"This campaign is unfinished: {where}. "
                                      f"{m.next_step or ''}".strip()))
@@ -73,26 +80,39 @@ def _final(m: ReportModel) -> list[Block]:
                              tuple((Cell(a), Cell(gains_text(g)))
                                    for a, g in m.best_gains_so_far.items()), "best-so-far"))
         return out
-    def paper(axis: str, key: str) -> Cell:
+    # Published values only where the campaign file asked for a reference (the paper's own).
+    with_paper = bool(m.paper)
+
+    def paper(axis: str, key: str) -> tuple[Cell, ...]:
+        if not with_paper:
+            return ()
         value = m.paper_axes.get(axis, {}).get(key)
-        return cell(None if value is None else f"{value:g}")
+        return (cell(None if value is None else f"{value:g}"),)
+
+    def paper_avg(key: str) -> tuple[Cell, ...]:
+        return (cell(f"{m.paper[key]:g}"),) if with_paper and key in m.paper else (
+            (Cell(""),) if with_paper else ())
 
     rows = [(cell(r.axis), cell(gains_text(r.initial_gains)), cell(gains_text(r.final_gains)),
              cell(num(r.sn_initial)), cell(num(r.sn_final)), cell(num(r.sn_increase_db)),
-             paper(r.axis, "sn_increase_db"), cell(num(r.mean_reduction_pct, 1)),
-             paper(r.axis, "mean_reduction_pct")) for r in m.axis_results]
+             *paper(r.axis, "sn_increase_db"), cell(num(r.mean_reduction_pct, 1)),
+             *paper(r.axis, "mean_reduction_pct")) for r in m.axis_results]
     rows.append((Cell("average", True), Cell(""), Cell(""), Cell(""), Cell(""),
                  Cell(num(m.averages.get("sn_increase_db")) or "", True, True),
-                 cell(f"{m.paper.get('sn_increase_db', 8.5):g}"),
+                 *paper_avg("sn_increase_db"),
                  Cell(num(m.averages.get("mean_reduction_pct"), 1) or "", True, True),
-                 cell(f"{m.paper.get('mean_reduction_pct', 61.4):g}")))
+                 *paper_avg("mean_reduction_pct")))
+    ref = ("paper (dB)",) if with_paper else ()
+    ref_pct = ("paper (%)",) if with_paper else ()
     out.append(Table(f"Final gains from {m.final_from}" if m.final_from else "Final gains",
                      ("axis", "initial gains", "final gains", "S/N initial (dB)",
-                      "S/N final (dB)", "S/N increase (dB)", "paper (dB)",
-                      "mean y reduction (%)", "paper (%)"),
+                      "S/N final (dB)", "S/N increase (dB)", *ref,
+                      "mean reduction (%)", *ref_pct),
                      tuple(rows), "final"))
-    out.append(FigureBlock("summary", "S/N increase and mean-y reduction per axis (bars), the "
-                           "paper's Fig. 14 values (grey) and averages (dashed)",
+    caption = ("S/N increase and mean reduction per axis (bars)" + (
+        f", the published values of {m.reference} (grey) and averages (dashed)"
+        if with_paper else ""))
+    out.append(FigureBlock("summary", caption,
                            partial(figures.summary_figure, m.axis_results, m.averages, m.paper,
                                    m.paper_axes),
                            "summary"))
@@ -170,12 +190,12 @@ def _windows(m: ReportModel) -> list[Block]:
     return out
 
 
-def _trace_blocks(name: str, title: str, runs: Sequence[TraceRun], axes: Sequence[str]
-                  ) -> list[Block]:
+def _trace_blocks(name: str, title: str, runs: Sequence[TraceRun], axes: Sequence[str],
+                  units: Mapping[str, str]) -> list[Block]:
     out: list[Block] = []
     if figures.has_errors(runs, axes):
         out.append(FigureBlock(f"{name}-errors", f"{title}: position and velocity errors",
-                               partial(figures.trace_figure, title, runs, axes), "traces"))
+                               partial(figures.trace_figure, title, runs, axes, units), "traces"))
     else:
         out.append(Paragraph("No traces stored for these runs (this backend logs none), so "
                              "there is no error plot."))
@@ -200,7 +220,7 @@ def _measurements(m: ReportModel) -> list[Block]:
     for mv in m.measurements:
         name = f"m{mv.index}-{anchor(mv.name)}"
         out += [Heading(3, mv.name, name), _measurement_table(mv, mv.name),
-                *_trace_blocks(name, mv.name, mv.traces, mv.axes)]
+                *_trace_blocks(name, mv.name, mv.traces, mv.axes, m.units)]
     return out
 
 
@@ -301,7 +321,7 @@ def _prediction_table(s: StageView) -> Table | None:
                  tuple(rows), "prediction")
 
 
-def _stage(s: StageView) -> list[Block]:
+def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
     name = f"s{s.index}-{anchor(s.name)}"
     out: list[Block] = [Heading(3, s.name, name)]
     d = s.decision
@@ -336,11 +356,11 @@ def _stage(s: StageView) -> list[Block]:
                                   for w in d["window_decisions"])))
     if s.best_run_traces:
         out += _trace_blocks(f"{name}-best", f"{s.name}: best run {(d or {}).get('best_run')} "
-                             "(chosen gains)", s.best_run_traces, s.axes)
+                             "(chosen gains)", s.best_run_traces, s.axes, units)
     if s.confirmation is not None:
         c = s.confirmation
         out.append(_measurement_table(c, f"{c.name} (the additive optimum)"))
-        out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes)
+        out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes, units)
     return out
 
 
@@ -359,5 +379,5 @@ def build_document(m: ReportModel) -> list[Block]:
     if m.stages:
         out.append(Heading(2, "Stages", "stages"))
         for s in m.stages:
-            out += _stage(s)
+            out += _stage(s, m.units)
     return out + _problem_list(m)

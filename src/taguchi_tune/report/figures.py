@@ -248,8 +248,9 @@ def has_contour(run: TraceRun) -> bool:
     return CONTOUR_TRACES <= set(run.arrays)
 
 
-def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str]) -> Figure:
-    """Position (counts) and velocity (pulse/50 ms) errors against time at fixed gains.
+def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
+                 units: Mapping[str, str] | None = None) -> Figure:
+    """Position and velocity errors against time at fixed gains, in the backend's units.
 
     One axis (Design of Experiment I, Figs. 6, 8, 10): one line per noise level. Several axes
     (Design of Experiment II, Figs. 12 and 13): one column per noise level, one line per axis.
@@ -279,15 +280,20 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str]) -> F
                     colour = _COLOURS[(k if len(axes) > 1 else j) % len(_COLOURS)]
                     ax.plot(*decimate(t, np.asarray(data)), label=label, color=colour,
                             linewidth=0.8)
+        units = units or {}
+        pos = f"position error ({units['position']})" if units.get("position") \
+            else "position error"
+        vel = f"velocity error ({units['velocity']})" if units.get("velocity") \
+            else "velocity error"
         if len(axes) == 1:
-            panels[0, 0].set_title("position error (counts)")
-            panels[0, 1].set_title("velocity error (pulse/50 ms)")
+            panels[0, 0].set_title(pos)
+            panels[0, 1].set_title(vel)
             for ax in panels[0]:
                 ax.set_xlabel("time (s)")
             panels[0, 0].legend(loc="upper right")
         else:
-            panels[0, 0].set_ylabel("position error\n(counts)")
-            panels[0, 1].set_ylabel("velocity error\n(pulse/50 ms)")
+            panels[0, 0].set_ylabel(pos.replace(" (", "\n("))
+            panels[0, 1].set_ylabel(vel.replace(" (", "\n("))
             for j in range(len(runs)):
                 panels[j, 1].set_xlabel("time (s)")
             fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",

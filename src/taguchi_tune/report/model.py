@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import math
 import os
-import re
 from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
 from taguchi_tune.campaign.store import CampaignStore
-from taguchi_tune.campaign.study import axis_sn
+from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.report._format import ordered
 from taguchi_tune.report.views import (
     AxisResult,
@@ -42,8 +41,9 @@ __all__ = [
     "load_report_model",
 ]
 
-_STAGE_NUMBER = re.compile(r"\s+stage\s+\d+$")
 _PAPER_KEYS = ("sn_increase_db", "mean_reduction_pct")
+#: Stage roles that measure one gain set (no array): shown as measurements.
+_MEASUREMENTS = ("baseline", "confirmation")
 
 
 
@@ -59,8 +59,15 @@ def _traces(store: CampaignStore, records: list[ExperimentRecord]) -> tuple[Trac
                  for r in records if r.has_traces)
 
 
+def _sn(values: list[float], kind: str) -> float | None:
+    try:
+        return float(sn_ratio(values, kind))  # type: ignore[arg-type]
+    except ValueError:
+        return None
+
+
 def _measurement(store: CampaignStore, stage: StageRecord,
-                 records: list[ExperimentRecord]) -> MeasurementView:
+                 records: list[ExperimentRecord], sn_kind: str) -> MeasurementView:
     axes = records[0].request.axes if records else ()
     noise_name, levels = _noise_of(records)
     y = {a: tuple(r.y_of(a) for r in records) for a in axes}
@@ -71,7 +78,7 @@ def _measurement(store: CampaignStore, stage: StageRecord,
         if a in stored_sn and stored_sn[a] is not None:
             sn[a] = float(stored_sn[a])  # the engine's value, penalty included
         elif y[a] and all(v is not None for v in y[a]):
-            sn[a] = axis_sn([float(v) for v in y[a] if v is not None])
+            sn[a] = _sn([float(v) for v in y[a] if v is not None], sn_kind)
         else:
             sn[a] = None
     gains = (stage.plan or {}).get("gains") or (records[0].request.gains if records else {})
@@ -81,8 +88,8 @@ def _measurement(store: CampaignStore, stage: StageRecord,
 
 
 def _run_rows(stage: StageRecord, records: list[ExperimentRecord], axes: tuple[str, ...],
-              n_noise: int) -> dict[str, tuple[RunRow, ...]]:
-    # The engine plans every row at every noise level in that order (StudyStage.requests), so
+              n_noise: int, sn_kind: str) -> dict[str, tuple[RunRow, ...]]:
+    # The engine plans every candidate at every noise level in that order, so
     # a record's plan position gives its row and level.
     n_rows = math.ceil(len(records) / n_noise) if n_noise else 0
     analysed = {a: {int(r["run"]): r for r in (stage.analysis or {}).get(a, {}).get("runs", [])}
@@ -98,7 +105,7 @@ def _run_rows(stage: StageRecord, records: list[ExperimentRecord], axes: tuple[s
             if info is not None and info.get("sn") is not None:
                 sn: float | None = float(info["sn"])
             elif y and all(v is not None for v in y):
-                sn = axis_sn([float(v) for v in y if v is not None])
+                sn = _sn([float(v) for v in y if v is not None], sn_kind)
             else:
                 sn = None
             values = dict(cells[0].request.gains.get(axis, {})) if cells else {}
@@ -108,7 +115,7 @@ def _run_rows(stage: StageRecord, records: list[ExperimentRecord], axes: tuple[s
 
 
 def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRecord],
-           confirmation: MeasurementView | None) -> StageView:
+           confirmation: MeasurementView | None, sn_kind: str) -> StageView:
     plan = stage.plan or {}
     design = plan.get("design", {})
     axes = tuple(design.get("axes") or (records[0].request.axes if records else ()))
@@ -123,14 +130,15 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
     analysis = stage.analysis
     preferred = {a: {f: int(v) for f, v in analysis[a]["optimum"]["levels"].items()}
                  for a in axes if analysis and a in analysis}
-    runs = _run_rows(stage, records, axes, max(len(levels), 1))
+    runs = _run_rows(stage, records, axes, max(len(levels), 1), sn_kind)
     decision = stage.decision
     best_traces: tuple[TraceRun, ...] = ()
-    if decision and str(decision.get("chosen", "")).startswith("best run"):
+    if decision and decision.get("choice") == "best-run":
         row = int(decision.get("best_run", 0)) - 1
         best_traces = _traces(store, [r for r in records
                                       if r.seq // max(len(levels), 1) == row])
-    return StageView(stage.index, stage.name, stage.status, _STAGE_NUMBER.sub("", stage.name),
+    return StageView(stage.index, stage.name, stage.status,
+                     str(plan.get("study_name") or stage.study),
                      str(design.get("array", "")), str(design.get("mode", "")), axes,
                      noise_name, levels, windows, preferred, runs, analysis, decision,
                      confirmation, best_traces)
@@ -183,13 +191,18 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         by_stage: dict[int, list[ExperimentRecord]] = {s.id: [] for s in stage_records}
         for e in experiments:
             by_stage[e.stage_id].append(e)
-        measured = {s.name: _measurement(store, s, by_stage[s.id])
-                    for s in stage_records if s.kind == "measurement"}
-        stages = tuple(_stage(store, s, by_stage[s.id], measured.get(f"{s.name} confirmation"))
-                       for s in stage_records if s.kind != "measurement")
-    confirmations = {f"{s.name} confirmation" for s in stages}
-    measurements = tuple(m for name, m in measured.items() if name not in confirmations)
+        sn_kind = str(((record.config or {}).get("quality") or {}).get("sn", "smaller"))
+        measured = {s.index: _measurement(store, s, by_stage[s.id], sn_kind)
+                    for s in stage_records if s.kind in _MEASUREMENTS}
+        follow_ups = {s.parent: s.index for s in stage_records
+                      if s.kind == "confirmation" and s.parent is not None}
+        stages = tuple(_stage(store, s, by_stage[s.id],
+                              measured.get(follow_ups.get(s.index, -1)), sn_kind)
+                       for s in stage_records if s.kind not in _MEASUREMENTS)
+    measurements = tuple(m for index, m in measured.items()
+                         if index not in follow_ups.values())
     config = record.config or {}
+    described = record.backend if isinstance(record.backend, Mapping) else {}
     summary = record.summary if isinstance(record.summary, Mapping) else None
     complete = record.status == "complete" and summary is not None
     status = {} if complete else campaign_status(str(store_path))
@@ -206,13 +219,17 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
     averages = ({"sn_increase_db": float(summary["average_sn_increase_db"]),
                  "mean_reduction_pct": float(summary["average_mean_reduction_pct"])}
                 if summary and "average_sn_increase_db" in summary else {})
-    from taguchi_tune.campaign.summary import PAPER_AVERAGES
-
-    paper: Mapping[str, Any] = (summary or {}).get("paper") or PAPER_AVERAGES
+    paper: Mapping[str, Any] = (summary or {}).get("reference") or {}
+    units = {**dict(described.get("units") or {}), **dict(config.get("units") or {})}
     return ReportModel(
         store_path=str(store_path), name=record.name, status=record.status, complete=complete,
         backend=str((config.get("backend") or {}).get("kind", "unknown")),
-        plant=str((config.get("machine") or {}).get("kind", "")),
+        plant=str(described.get("plant", "")),
+        units=units,
+        factors=tuple({"name": n, **dict(f)} for n, f in (config.get("factors") or {}).items()
+                      if isinstance(f, Mapping)),
+        details=tuple((str(k), str(v)) for k, v in described.get("details") or ()),
+        failure=record.failure, reference=str(paper.get("citation", "")),
         config=config, axes=_axes_of(config, experiments), noise=noise, arrays=arrays,
         experiments=sum(len(e.request.axes) for e in experiments),
         machine_runs=len(experiments), counts=counts,

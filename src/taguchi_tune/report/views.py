@@ -168,7 +168,13 @@ class ReportModel:
     store_path, name, status, complete
         The store, the campaign name, the store status and whether it finished.
     backend, plant
-        The backend kind (``simulator``, ``external``, ...) and the plant/machine kind.
+        The backend kind (``simulator``, ``external``, ...) and what it drives (its
+        ``describe()["plant"]``).
+    units, factors, details
+        Display units (``position``, ``velocity``, noise names), the campaign's factor
+        definitions (name, unit, ...) and the backend's own details (HAL files, ...).
+    failure, reference
+        Why a failed campaign stopped; the citation of the published results compared with.
     config
         The validated campaign configuration.
     axes, noise, arrays
@@ -197,6 +203,11 @@ class ReportModel:
     complete: bool
     backend: str
     plant: str
+    units: Mapping[str, str]
+    factors: tuple[Mapping[str, Any], ...]
+    details: tuple[tuple[str, str], ...]
+    failure: str | None
+    reference: str
     config: Mapping[str, Any]
     axes: tuple[str, ...]
     noise: Mapping[str, tuple[float, ...]]
