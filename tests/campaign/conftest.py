@@ -5,7 +5,6 @@ from pathlib import Path
 
 import pytest
 
-
 #: The packaged campaign's backend table (replace it to run the campaign on another backend).
 SIMULATOR_BACKEND = """kind = "simulator"
 machine = "eclipse"

@@ -2,8 +2,8 @@
 
 import pytest
 
-from taguchi_tune.tuning.windows import StageRule, Window, next_windows
 from taguchi_tune.errors import InputError
+from taguchi_tune.tuning.windows import StageRule, Window, next_windows
 
 # The paper's Table 3: L9 level codes (KP, KI, KL, KF) and the printed S/N column (dB).
 L9 = [(1, 1, 1, 1), (1, 2, 2, 2), (1, 3, 3, 3), (2, 1, 2, 3), (2, 2, 3, 1),

@@ -21,13 +21,10 @@ import shlex
 import signal
 import subprocess
 from collections.abc import Mapping, Sequence
-from typing import Any
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
-
-from pathlib import Path
-from typing import Literal
-
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend

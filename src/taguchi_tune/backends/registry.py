@@ -121,4 +121,5 @@ def lookup(kind: str) -> BackendKind:
 
 def build_backend(options: BaseModel, context: BackendContext) -> ExperimentBackend:
     """Make the backend that ``options`` (a validated ``[backend]`` table) describes."""
-    return lookup(str(getattr(options, "kind"))).build(options, context)
+    kind = options.model_dump().get("kind")
+    return lookup(str(kind)).build(options, context)

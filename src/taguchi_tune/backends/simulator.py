@@ -98,7 +98,7 @@ class SimulatorBackend(ExperimentBackend):
         from taguchi_tune.plant.eclipse import ACTUATED_AXES
 
         for r in requests:
-            for axis, gains in r.gains.items():
+            for gains in r.gains.values():
                 unknown = [g for g in gains if g not in self.FACTORS]
                 if unknown:
                     raise InputError(f"the simulator does not know factor(s) "

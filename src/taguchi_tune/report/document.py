@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from taguchi_tune.tuning.taguchi import PENALTY_FACTOR
 from taguchi_tune.report import figures
 from taguchi_tune.report._format import anchor, duration, gain, gains_text, num, ordered, sig
 from taguchi_tune.report.blocks import (
@@ -33,6 +32,7 @@ from taguchi_tune.report.blocks import (
     cell,
 )
 from taguchi_tune.report.model import MeasurementView, ReportModel, StageView, TraceRun
+from taguchi_tune.tuning.taguchi import PENALTY_FACTOR
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -61,7 +61,7 @@ def _traces(store: CampaignStore, records: list[ExperimentRecord]) -> tuple[Trac
 
 def _sn(values: list[float], kind: str) -> float | None:
     try:
-        return float(sn_ratio(values, kind))  # type: ignore[arg-type]
+        return float(sn_ratio(values, kind))
     except ValueError:
         return None
 

@@ -145,7 +145,7 @@ class StudySpec:
         arr = np.asarray(y, dtype=float)
         if not np.all(np.isfinite(arr)):
             return -math.inf
-        return float(sn_ratio(arr, self.sn))  # type: ignore[arg-type]
+        return float(sn_ratio(arr, self.sn))
 
     def measurement(self, gains: Gains, y: Mapping[str, Sequence[float]],
                     penalised: int = 0) -> Measurement:

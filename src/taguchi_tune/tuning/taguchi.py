@@ -260,6 +260,7 @@ class TaguchiStrategy(Strategy):
                            y={a: tuple(float(v) for v in y[a][best_row]) for a in axes},
                            sn={a: float(analyses[a].runs[best_row].sn or -math.inf)
                                for a in axes})
+        choice: Literal["additive", "best-run"]
         if confirmed.mean_sn() >= float(row_sn[best_row]):
             chosen, choice = confirmed, "additive"
         else:
