@@ -7,7 +7,9 @@ store held by another process) are :class:`RuntimeFailure`: exit code 1.
 
 from __future__ import annotations
 
-__all__ = ["InputError", "RuntimeFailure", "TaguchiTuneError", "location"]
+import errno
+
+__all__ = ["InputError", "RuntimeFailure", "TaguchiTuneError", "describe_os_error", "location"]
 
 
 class TaguchiTuneError(Exception):
@@ -52,3 +54,35 @@ def location(
     if key is not None:
         parts.append(f"key '{key}'")
     return ", ".join(parts)
+
+
+# Errors of the user's own paths (a typo, a folder, no permission): exit 2. Everything else (disk
+# full, I/O error, a read-only file system, too many open files) is the system's: exit 1.
+_USER_ERRNOS = frozenset({
+    errno.ENOENT, errno.EACCES, errno.EPERM, errno.EISDIR, errno.ENOTDIR, errno.EEXIST,
+    errno.ENAMETOOLONG, errno.ELOOP, errno.EINVAL,
+})
+
+
+def describe_os_error(exc: OSError) -> tuple[str, int]:
+    """One line for an :class:`OSError` and the exit code it deserves.
+
+    Parameters
+    ----------
+    exc
+        The error (``PermissionError``, ``IsADirectoryError``, ``FileNotFoundError``, a full
+        disk ...).
+
+    Returns
+    -------
+    tuple of (str, int)
+        ``"FILE: reason"`` (the file when the error names one) and 2 for an error of the user's
+        paths (missing, a folder, no permission) or 1 for an error of the system (disk full,
+        I/O error, read-only file system).
+    """
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    files = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+    if exc.errno == errno.ENOSPC:
+        reason += " (free some space and run the command again)"
+    message = f"{' -> '.join(files)}: {reason}" if files else reason
+    return message, 2 if exc.errno in _USER_ERRNOS else 1

@@ -97,11 +97,18 @@ def write_sheet(
     extra_rows
         Rows of other experiments to keep at the end, as read (a person's entries are never
         dropped).
+
+    Raises
+    ------
+    InputError
+        When the sheet may not be written (:func:`taguchi_tune.io.output.check_output`: its
+        folder does not exist, it is a store, or an existing file that is not a CSV file).
     """
-    sheet = Path(path)
+    from taguchi_tune.io.output import atomic_output, check_output
+
+    sheet = check_output(path, "csv")
     columns = _sheet_columns(requests)
-    tmp = sheet.with_name(f".{sheet.name}.tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as handle:
+    with atomic_output(sheet) as handle:  # a person's file is never left half-written
         writer = csv.DictWriter(handle, fieldnames=columns, restval="", extrasaction="ignore")
         writer.writeheader()
         for request in requests:
@@ -113,7 +120,6 @@ def write_sheet(
                 writer.writerow(row)
         for extra in extra_rows:
             writer.writerow(dict(extra))
-    tmp.replace(sheet)  # a person's file is never left half-written
     return sheet
 
 

@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from taguchi_tune.campaign._records import CampaignRecord, ExperimentRecord, StageRecord
+from taguchi_tune.io.names import csv_text
+from taguchi_tune.io.output import atomic_output
 
 __all__ = ["flatten", "write_csv", "write_json"]
 
@@ -71,13 +73,23 @@ def _columns(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write ``rows`` as CSV with the union of their columns (blank where a row has none)."""
+    """Write ``rows`` as CSV with the union of their columns (blank where a row has none).
+
+    Written atomically; text cells that a spreadsheet would run as formulas are defused
+    (:func:`taguchi_tune.io.names.csv_text`).
+    """
     columns = _columns(rows)
-    with path.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns, restval="")
+    with atomic_output(path) as handle:
+        writer = csv.DictWriter(handle, fieldnames=[csv_text(c) for c in columns], restval="")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+            writer.writerow({csv_text(k): _cell(v) for k, v in row.items()})
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    return csv_text(value) if isinstance(value, str) else value
 
 
 def _clean(value: Any) -> Any:
@@ -102,6 +114,6 @@ def write_json(
         "stages": [asdict(stage) for stage in stages],
         "experiments": rows,
     }
-    with path.open("w", encoding="utf-8") as handle:
+    with atomic_output(path) as handle:
         json.dump(_clean(document), handle, indent=2, allow_nan=False)
         handle.write("\n")

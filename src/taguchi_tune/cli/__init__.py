@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import sqlite3
 import sys
 from collections.abc import Sequence
 
 from taguchi_tune import __version__
-from taguchi_tune.errors import InputError, TaguchiTuneError
+from taguchi_tune.errors import InputError, TaguchiTuneError, describe_os_error
 
 __all__ = ["main", "build_parser"]
 
@@ -59,13 +60,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(handler(args) or 0)
     except InputError as exc:
-        print(f"taguchi-tune {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(args.command, "error", str(exc), 2)
     except TaguchiTuneError as exc:
-        print(f"taguchi-tune {args.command}: failed: {exc}", file=sys.stderr)
-        return 1
+        return _fail(args.command, "failed", str(exc), 1)
+    except OSError as exc:  # the one place where file-system errors become a line and a code
+        if isinstance(exc, BrokenPipeError):
+            return 0
+        message, code = describe_os_error(exc)
+        return _fail(args.command, "error" if code == 2 else "failed", message, code)
+    except sqlite3.OperationalError as exc:  # locked, I/O error, disk full while reading a store
+        return _fail(args.command, "failed", f"store: {exc}", 1)
+    except sqlite3.DatabaseError as exc:  # a damaged store, found while reading it
+        return _fail(args.command, "error", f"the store is damaged: {exc}", 2)
     except KeyboardInterrupt:
         print(f"taguchi-tune {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        return 0
+
+
+def _fail(command: str, label: str, message: str, code: int) -> int:
+    # Exactly one line, whatever the message holds.
+    line = " ".join(message.split())
+    print(f"taguchi-tune {command}: {label}: {line}", file=sys.stderr)
+    return code

@@ -52,6 +52,8 @@ def register(subparsers: Any) -> None:
                    help="with --sn none: minimise or maximise the mean (default: max)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="F.png|F.svg", help="write the main-effects plots to F")
+    p.add_argument("--force", action="store_true",
+                   help="let --plot replace an existing file that is not a plot of its kind")
     p.set_defaults(handler=_run)
 
 
@@ -61,8 +63,10 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.plot is not None:
         from taguchi_tune.doe.plots import check_plot_path
+        from taguchi_tune.io.output import check_output, kind_of_suffix
 
-        check_plot_path(args.plot)
+        check_output(check_plot_path(args.plot), kind_of_suffix(args.plot, "png"),
+                     inputs=[args.file], force=args.force)
     table = read_experiment_csv(args.file, factors=_names(args.factors),
                                 responses=_names(args.responses), levels=args.levels)
     from taguchi_tune.doe.analysis import analyze  # after reading: file errors come fast
@@ -80,7 +84,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from taguchi_tune.doe.plots import plot_main_effects
 
-        plot_main_effects(result, args.plot)
+        plot_main_effects(result, args.plot, inputs=[args.file], force=args.force)
     if args.json:
         print_json(result.to_dict())
     else:

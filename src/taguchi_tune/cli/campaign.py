@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="write every experiment of a store as CSV or JSON")
     p.add_argument("store", help="store file (.sqlite)")
     p.add_argument("-o", "--output", required=True, help="output file (.csv or .json)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output file that is not a CSV / JSON file")
     p.set_defaults(handler=_export)
 
 
@@ -103,10 +105,13 @@ def _status(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.store import CampaignStore
     from taguchi_tune.errors import InputError
+    from taguchi_tune.io.output import check_output
 
     out = str(args.output)
     if not out.endswith((".csv", ".json")):
         raise InputError(f"{out}: the output must end in .csv or .json")
+    check_output(out, "csv" if out.endswith(".csv") else "json", inputs=[args.store],
+                 force=args.force)
     with CampaignStore.open(args.store, readonly=True) as store:
         (store.export_csv if out.endswith(".csv") else store.export_json)(out)
         n = len(store.experiments())

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 __all__ = ["register"]
 
@@ -19,6 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("file", help="design file (TOML)")
     p.add_argument("-o", "--output", help="write the sheet to this CSV file instead of stdout")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output file that is not a CSV file")
     p.add_argument(
         "--layout",
         choices=["long", "wide"],
@@ -34,8 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from taguchi_tune.doe.design import DesignSpec, design_from_spec
+    from taguchi_tune.io.output import check_output, write_text
     from taguchi_tune.io.tomlfile import load_toml, validate_model
 
+    if args.output:  # refused before any work, and nothing written
+        check_output(args.output, "csv", inputs=[args.file], force=args.force)
     doc = load_toml(args.file)
     spec = validate_model(DesignSpec, doc)
     design = design_from_spec(spec)
@@ -47,10 +51,7 @@ def _run(args: argparse.Namespace) -> int:
         table = design.run_sheet(randomize=randomize, seed=seed)
     text = table.to_csv(index=False, lineterminator="\n")
     if args.output:
-        out = Path(args.output)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(out)  # never a half-written sheet
+        out = write_text(args.output, text, "csv", inputs=[args.file], force=args.force)
         a = design.assignment
         print(
             f"{out}: {len(table)} lines; {a.array.name}, "

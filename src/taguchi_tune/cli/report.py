@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", help="report file (default: the store with .html / .md)")
     p.add_argument("--format", choices=("html", "md"),
                    help="report format (default: from the output's extension, else html)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing output file that is not a report (never a store)")
     p.add_argument("--json", action="store_true",
                    help='print {"report": path, "format": ...} as JSON')
     p.set_defaults(handler=_report)
@@ -35,12 +37,23 @@ def _format_of(args: argparse.Namespace) -> str:
     return "html"
 
 
+def _default_output(store: Path, fmt: str) -> Path:
+    from taguchi_tune.errors import InputError
+
+    output = store.with_suffix(f".{fmt}")
+    if output.name == store.name:  # a store named camp.html: its report would replace it
+        raise InputError("the default report name is the store itself; give the report a "
+                         "name with -o", str(store))
+    return output
+
+
 def _report(args: argparse.Namespace) -> int:
     from taguchi_tune.report import write_report
 
     fmt = _format_of(args)
-    output = Path(args.output) if args.output else Path(args.store).with_suffix(f".{fmt}")
-    path = write_report(args.store, output, format=fmt)  # type: ignore[arg-type]
+    output = Path(args.output) if args.output else _default_output(Path(args.store), fmt)
+    path = write_report(args.store, output, format=fmt,  # type: ignore[arg-type]
+                        force=args.force)
     if args.json:
         from taguchi_tune.cli._output import print_json
 

@@ -44,11 +44,30 @@ def register(subparsers: Any) -> None:
                         "machining path")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     parser.add_argument("--csv", help="write the per-sample traces to this CSV file")
-    parser.add_argument("--plot", help="write position and velocity errors (Fig. 6) to a file")
+    parser.add_argument("--plot", help="write position and velocity errors (Fig. 6) to a file "
+                        "(.png, .svg or .pdf)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing --csv / --plot file of another kind")
     parser.set_defaults(handler=_run)
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    # Before simulating: a refused output costs nothing and writes nothing.
+    from taguchi_tune.doe.plots import check_plot_path
+    from taguchi_tune.io.output import check_output, kind_of_suffix
+
+    inputs = [f for f in (args.gains_file, args.path_file) if f]
+    if args.csv:
+        check_output(args.csv, "csv", inputs=inputs, force=args.force)
+    if args.plot:
+        check_output(check_plot_path(args.plot), kind_of_suffix(args.plot, "png"),
+                     inputs=inputs, force=args.force)
+    if args.csv and args.plot and args.csv == args.plot:
+        raise InputError("--csv and --plot name the same file", args.csv)
+
+
 def _run(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     if args.machine == "eclipse":
         try:
             module = importlib.import_module("taguchi_tune.plant.eclipse")
@@ -123,10 +142,10 @@ def _write_csv(results: list[Any], path: str) -> None:
         frame.insert(0, "feedrate", r.request.feedrate)
         frame.insert(0, "axis", r.request.axis)
         frames.append(frame)
-    try:
-        pd.concat(frames).to_csv(path, index=False)
-    except OSError as exc:
-        raise InputError(f"cannot write CSV: {exc}", str(path)) from None
+    from taguchi_tune.io.output import atomic_output
+
+    with atomic_output(path) as handle:
+        pd.concat(frames).to_csv(handle, index=False, lineterminator="\n")
 
 
 def _plot(results: list[Any], path: str) -> None:
@@ -146,9 +165,10 @@ def _plot(results: list[Any], path: str) -> None:
     ax_p.set_title(f"{results[0].request.axis}: position and velocity errors (cf. paper Fig. 6)")
     ax_p.legend()
     fig.tight_layout()
+    from taguchi_tune.io.output import atomic_output, kind_of_suffix
+
     try:
-        fig.savefig(path)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot write plot: {exc}", str(path)) from None
+        with atomic_output(path, binary=True) as handle:
+            fig.savefig(handle, format=kind_of_suffix(path, "png"))
     finally:
         plt.close(fig)

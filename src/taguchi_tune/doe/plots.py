@@ -7,6 +7,8 @@ matplotlib is imported lazily with the non-interactive Agg backend.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,7 +34,9 @@ def check_plot_path(path: str | Path) -> Path:
     return p
 
 
-def plot_main_effects(result: TaguchiAnalysis, path: str | Path) -> Path:
+def plot_main_effects(result: TaguchiAnalysis, path: str | Path, *,
+                      inputs: Sequence[str | os.PathLike[str]] = (),
+                      force: bool = False) -> Path:
     """Write the main-effects plots of ``result`` to ``path`` (.png, .svg or .pdf).
 
     Parameters
@@ -40,14 +44,25 @@ def plot_main_effects(result: TaguchiAnalysis, path: str | Path) -> Path:
     result
         The analysis to plot.
     path
-        Output file; its extension picks the format.
+        Output file; its extension picks the format. Written atomically, under the rules of
+        :func:`taguchi_tune.io.output.check_output` (never over an input or a store, never
+        over a file of another kind unless ``force``; the folder must exist).
+    inputs
+        The files the analysis was read from (never written over).
+    force
+        Replace an existing file of another kind.
 
     Returns
     -------
     pathlib.Path
         The file written.
     """
+    from taguchi_tune.io.names import plot_text
+    from taguchi_tune.io.output import atomic_output, check_output, kind_of_suffix
+
     p = check_plot_path(path)
+    fmt = kind_of_suffix(p, "png")
+    check_output(p, fmt, inputs=inputs, force=force)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -69,18 +84,16 @@ def plot_main_effects(result: TaguchiAnalysis, path: str | Path) -> Path:
             if f in result.level_values:
                 ax.set_xticklabels([f"{v:g}" for v in result.level_values[f]])
             if r == 0:
-                ax.set_title(f)
+                ax.set_title(plot_text(f))
             if r == len(tables) - 1:
                 ax.set_xlabel("level")
             if c == 0:
                 ax.set_ylabel("mean of S/N (dB)" if key == "sn" else "mean of means")
     fig.suptitle("Main effects plots")
     fig.tight_layout()
-    p.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig.savefig(p)
-    except OSError as exc:
-        raise InputError(f"cannot write the plot: {exc.strerror}", location(file=str(p))) from None
+        with atomic_output(p, binary=True) as handle:
+            fig.savefig(handle, format=fmt)
     finally:
         plt.close(fig)
     return p

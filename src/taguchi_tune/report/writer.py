@@ -8,6 +8,7 @@ from typing import Literal
 
 from taguchi_tune import __version__
 from taguchi_tune.errors import InputError, location
+from taguchi_tune.io.output import atomic_output, check_output
 
 __all__ = ["REPORT_FORMATS", "write_report"]
 
@@ -18,7 +19,7 @@ REPORT_FORMATS: tuple[str, ...] = ("html", "md")
 
 
 def write_report(store_path: str | os.PathLike[str], output_path: str | os.PathLike[str],
-                 format: ReportFormat = "html") -> Path:
+                 format: ReportFormat = "html", *, force: bool = False) -> Path:
     """Write the report of a campaign store.
 
     Parameters
@@ -32,6 +33,9 @@ def write_report(store_path: str | os.PathLike[str], output_path: str | os.PathL
     format
         ``"html"``: one self-contained page (inline CSS and SVG, no script, no network);
         ``"md"``: Markdown for docs and tickets.
+    force
+        Replace an existing output file that is not a report of this format (never the store,
+        another store or a folder; :func:`taguchi_tune.io.output.check_output`).
 
     Returns
     -------
@@ -41,8 +45,9 @@ def write_report(store_path: str | os.PathLike[str], output_path: str | os.PathL
     Raises
     ------
     InputError
-        An unknown format, a store that does not exist or is not a taguchi-tune store, or an
-        output folder that does not exist.
+        An unknown format, a store that does not exist or is not a taguchi-tune store, an
+        output folder that does not exist, or an output that may not be written (the store
+        itself, another store, a file of another kind).
     """
     from taguchi_tune.report.document import build_document
     from taguchi_tune.report.model import load_report_model
@@ -50,9 +55,7 @@ def write_report(store_path: str | os.PathLike[str], output_path: str | os.PathL
     if format not in REPORT_FORMATS:
         raise InputError(f"unknown report format {format!r}; use one of "
                          f"{', '.join(REPORT_FORMATS)}")
-    out = Path(output_path)
-    if not out.parent.is_dir():
-        raise InputError("the output folder does not exist", location(file=str(out.parent)))
+    out = check_output(output_path, format, inputs=[store_path], force=force)
     model = load_report_model(store_path)
     blocks = build_document(model)
     if format == "html":
@@ -64,8 +67,10 @@ def write_report(store_path: str | os.PathLike[str], output_path: str | os.PathL
         from taguchi_tune.report.markdown import render_markdown
 
         folder = f"{out.stem}_files"
+        if (out.parent / folder).exists() and not (out.parent / folder).is_dir():
+            raise InputError("exists and is not a folder (the report's figures go there)",
+                             location(file=str(out.parent / folder)))
         text = render_markdown(blocks, out.parent / folder, folder)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, out)  # a reader never sees half a report
+    with atomic_output(out) as handle:  # a reader never sees half a report
+        handle.write(text)
     return out

@@ -100,8 +100,13 @@ def _plot(results: list[Any], filename: str) -> None:
     ax_c.set_ylabel("contour error mm")
     ax_c.legend()
     fig.tight_layout()
-    fig.savefig(filename)
-    plt.close(fig)
+    from taguchi_tune.io.output import atomic_output, kind_of_suffix
+
+    try:
+        with atomic_output(filename, binary=True) as handle:
+            fig.savefig(handle, format=kind_of_suffix(filename, "png"))
+    finally:
+        plt.close(fig)
 
 
 def simulate_cli(args: argparse.Namespace) -> int:
@@ -155,10 +160,10 @@ def simulate_cli(args: argparse.Namespace) -> int:
             frame = r.to_pandas()
             frame.insert(0, "feedrate_m_per_min", r.request.feedrate_m_per_min)
             frames.append(frame)
-        try:
-            pd.concat(frames).to_csv(args.csv, index=False)
-        except OSError as exc:
-            raise InputError(f"cannot write CSV: {exc}", str(args.csv)) from None
+        from taguchi_tune.io.output import atomic_output
+
+        with atomic_output(args.csv) as handle:
+            pd.concat(frames).to_csv(handle, index=False, lineterminator="\n")
     if getattr(args, "plot", None):
         _plot(results, args.plot)
     if getattr(args, "json", False):
