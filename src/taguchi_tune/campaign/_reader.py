@@ -7,11 +7,12 @@ holds the store (WAL readers see the last committed state and never block the wr
 
 from __future__ import annotations
 
+import json
 import os
 import sqlite3
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -22,8 +23,23 @@ from taguchi_tune.campaign._records import (
     StageRecord,
     decode_traces,
 )
+from taguchi_tune.errors import InputError
 
-__all__ = ["StoreReader"]
+__all__ = ["StoreDamaged", "StoreReader"]
+
+R = TypeVar("R")
+
+# What a damaged row raises while it is decoded: bad JSON, a JSON value of the wrong shape, a
+# NULL where text belongs, a request that does not validate.
+_DECODE_ERRORS = (json.JSONDecodeError, TypeError, KeyError, ValueError, AttributeError,
+                  IndexError)
+
+
+class StoreDamaged(InputError):
+    """A store whose content cannot be read back (hand-edited, or written by a broken tool).
+
+    The message names what is damaged (the row and column) and what can still be read.
+    """
 
 # Every column but the traces blob, which is read only on demand; the table is aliased ``e``.
 _EXPERIMENT_COLUMNS = (
@@ -48,21 +64,76 @@ class StoreReader:
         self._conn = conn
         self.path = path
 
+    # ----------------------------------------------------------------------------- damage
+    def readable_parts(self) -> str:
+        """What can still be read from the store, for the message of a damaged one.
+
+        Counts made with plain SQL, which never decode a JSON column, e.g. ``"campaign
+        'paper', 8 stages, 531 experiments (531 done)"``.
+        """
+        parts: list[str] = []
+        try:
+            row = self._conn.execute("SELECT name FROM campaign").fetchone()
+            parts.append(f"campaign {row[0]!r}" if row is not None else "no campaign row")
+        except sqlite3.Error:
+            parts.append("no campaign table")
+        for table, label in (("stage", "stages"), ("experiment", "experiments")):
+            try:
+                n = self._conn.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0]
+            except sqlite3.Error:
+                parts.append(f"no {table} table")
+                continue
+            text = f"{n} {label}"
+            if table == "experiment" and n:
+                try:
+                    done = self._conn.execute(
+                        "SELECT COUNT(*) FROM experiment WHERE status = 'done'").fetchone()[0]
+                    text += f" ({done} done)"
+                except sqlite3.Error:
+                    pass
+            parts.append(text)
+        return ", ".join(parts)
+
+    def _damaged(self, what: str, exc: BaseException | None = None) -> StoreDamaged:
+        detail = ""
+        if exc is not None:
+            text = str(exc)
+            detail = f" ({type(exc).__name__}: {text[:60]}{'...' if len(text) > 60 else ''})"
+        return StoreDamaged(f"store {self.path} is damaged: {what}{detail}; still readable: "
+                            f"{self.readable_parts()}")
+
+    def _decode(self, build: Callable[[sqlite3.Row], R], row: sqlite3.Row, what: str) -> R:
+        try:
+            return build(row)
+        except _DECODE_ERRORS as exc:
+            column = _bad_column(row)
+            raise self._damaged(f"{what}{f', column {column}' if column else ''} cannot be "
+                                "read", exc) from None
+
     def campaign(self) -> CampaignRecord:
-        """The campaign row."""
-        return CampaignRecord.from_row(self._conn.execute("SELECT * FROM campaign").fetchone())
+        """The campaign row.
+
+        Raises
+        ------
+        StoreDamaged
+            When the row is missing or one of its columns cannot be decoded.
+        """
+        row = self._conn.execute("SELECT * FROM campaign").fetchone()
+        if row is None:
+            raise self._damaged("the campaign row is missing")
+        return self._decode(CampaignRecord.from_row, row, "the campaign row")
 
     def stages(self) -> list[StageRecord]:
-        """All stages in index order."""
+        """All stages in index order (:class:`StoreDamaged` when one cannot be decoded)."""
         rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
-        return [StageRecord.from_row(row) for row in rows]
+        return [self._decode(StageRecord.from_row, row, _stage_label(row)) for row in rows]
 
     def stage(self, stage_id: int) -> StageRecord:
         """One stage by id (``KeyError`` if there is none)."""
         row = self._conn.execute("SELECT * FROM stage WHERE id = ?", (stage_id,)).fetchone()
         if row is None:
             raise KeyError(f"no stage with id {stage_id} in {self.path}")
-        return StageRecord.from_row(row)
+        return self._decode(StageRecord.from_row, row, _stage_label(row))
 
     def _row(self, experiment_id: int) -> sqlite3.Row:
         row = self._conn.execute(
@@ -73,7 +144,10 @@ class StoreReader:
         return row
 
     def _record(self, experiment_id: int) -> ExperimentRecord:
-        return ExperimentRecord.from_row(self._row(experiment_id))
+        return self._experiment(self._row(experiment_id))
+
+    def _experiment(self, row: sqlite3.Row) -> ExperimentRecord:
+        return self._decode(ExperimentRecord.from_row, row, f"experiment {row['key']!r}")
 
     def experiment(self, key: str) -> ExperimentRecord:
         """One experiment by key (``KeyError`` if there is none)."""
@@ -82,7 +156,7 @@ class StoreReader:
         ).fetchone()
         if row is None:
             raise KeyError(f"no experiment {key!r} in {self.path}")
-        return ExperimentRecord.from_row(row)
+        return self._experiment(row)
 
     def experiments(
         self, stage_id: int | None = None, status: str | Sequence[str] | None = None
@@ -109,7 +183,7 @@ class StoreReader:
             f"SELECT {_EXPERIMENT_COLUMNS} FROM experiment e JOIN stage s ON s.id = e.stage_id"
             f"{' WHERE ' + ' AND '.join(where) if where else ''} ORDER BY s.idx, e.seq"
         )
-        return [ExperimentRecord.from_row(row) for row in self._conn.execute(sql, params)]
+        return [self._experiment(row) for row in self._conn.execute(sql, params)]
 
     def counts(self) -> dict[str, int]:
         """Number of experiments in each status (every status present, zeros included)."""
@@ -125,12 +199,22 @@ class StoreReader:
         ).fetchone()
         if row is None:
             raise KeyError(f"no experiment with id {experiment_id} in {self.path}")
-        return decode_traces(row["traces"])
+        try:
+            return decode_traces(row["traces"])
+        except Exception as exc:  # zlib.error, zipfile.BadZipFile, a bad array header
+            raise self._damaged(f"the traces of experiment id {experiment_id} cannot be read",
+                                exc) from None
 
     def export_rows(self) -> list[dict[str, Any]]:
         """Every experiment as one flat row (see ``docs/store.md`` for the columns)."""
         stages = {stage.id: stage for stage in self.stages()}
-        return [_export.flatten(rec, stages[rec.stage_id]) for rec in self.experiments()]
+        rows = []
+        for rec in self.experiments():
+            if rec.stage_id not in stages:
+                raise self._damaged(f"experiment {rec.key!r} belongs to stage id "
+                                    f"{rec.stage_id}, which is missing")
+            rows.append(_export.flatten(rec, stages[rec.stage_id]))
+        return rows
 
     def export_csv(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`export_rows` as CSV (one row per experiment)."""
@@ -139,3 +223,28 @@ class StoreReader:
     def export_json(self, path: str | os.PathLike[str]) -> None:
         """Write the campaign, its stages and :meth:`export_rows` as one JSON document."""
         _export.write_json(Path(path), self.campaign(), self.stages(), self.export_rows())
+
+
+def _stage_label(row: sqlite3.Row) -> str:
+    try:
+        return f"stage {row['idx']} ({row['name']!r})"
+    except (IndexError, KeyError):
+        return "a stage row"
+
+
+def _bad_column(row: sqlite3.Row) -> str | None:
+    # The first JSON column that does not parse, or a NOT NULL text column that is NULL.
+    for column in row.keys():
+        value = row[column]
+        if column.endswith("_json"):
+            if value is None:
+                continue
+            try:
+                json.loads(value)
+            except (TypeError, ValueError):
+                return str(column)
+    for column in row.keys():
+        if row[column] is None and not column.endswith("_json") and column not in (
+                "y", "traces", "started_at", "finished_at", "summary_json"):
+            return str(column)
+    return None

@@ -156,5 +156,31 @@ def check_store(conn: sqlite3.Connection, path: str) -> None:
         )
     if not _TABLES <= tables:
         raise InputError(
-            f"store {path} is damaged: missing table(s) {sorted(_TABLES - tables)}"
+            f"store {path} is damaged: missing table(s) {', '.join(sorted(_TABLES - tables))}"
         )
+    for table, expected in _expected_columns().items():
+        try:
+            present = {row[1] for row in conn.execute(f"PRAGMA table_info({table})")}
+        except sqlite3.DatabaseError as exc:
+            raise InputError(f"store {path} is damaged: table {table} ({exc})") from None
+        missing = [c for c in expected if c not in present]
+        if missing:
+            raise InputError(f"store {path} is damaged: table {table} lacks column(s) "
+                             f"{', '.join(missing)}")
+
+
+_COLUMNS: dict[str, tuple[str, ...]] = {}
+
+
+def _expected_columns() -> dict[str, tuple[str, ...]]:
+    # The columns of this version's layout, read once from the DDL itself.
+    if not _COLUMNS:
+        conn = sqlite3.connect(":memory:")
+        try:
+            create_schema(conn)
+            for table in sorted(_TABLES):
+                _COLUMNS[table] = tuple(
+                    row[1] for row in conn.execute(f"PRAGMA table_info({table})"))
+        finally:
+            conn.close()
+    return _COLUMNS

@@ -22,6 +22,7 @@ Guarantees (tested in ``tests/campaign/test_store*.py``):
 
 from __future__ import annotations
 
+import fcntl
 import os
 import sqlite3
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -34,7 +35,7 @@ from urllib.parse import quote
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign import _schema
 from taguchi_tune.campaign._create import write_new_store
-from taguchi_tune.campaign._lock import StoreLock
+from taguchi_tune.campaign._lock import StoreLock, lock_path
 from taguchi_tune.campaign._reader import StoreReader
 from taguchi_tune.campaign._records import (
     CampaignRecord,
@@ -61,6 +62,30 @@ class StoreStateError(RuntimeFailure):
 
 def _utc_now() -> datetime:
     return datetime.now(UTC)
+
+
+def _quiescent(path: str) -> bool:
+    """Whether no process writes ``path`` and its WAL holds nothing (all of it is in the file)."""
+    try:
+        if os.path.getsize(f"{path}-wal") > 0:
+            return False
+    except FileNotFoundError:
+        pass
+    except OSError:
+        return False
+    try:
+        fd = os.open(lock_path(path), os.O_RDONLY)
+    except FileNotFoundError:
+        return True  # never opened for writing since it was created elsewhere
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return False  # a writer holds it
+    finally:
+        os.close(fd)  # closing drops the shared lock at once: a writer may start any time
+    return True
 
 
 class CampaignStore(StoreReader):
@@ -200,7 +225,10 @@ class CampaignStore(StoreReader):
     ) -> CampaignStore:
         try:
             if lock is None:
-                uri = f"file:{quote(os.path.abspath(path))}?mode=ro"
+                # No writer and nothing in the WAL: read the file as it is, creating no -wal and
+                # -shm files beside it (a plain read-only open of a WAL database leaves them).
+                params = "mode=ro&immutable=1" if _quiescent(path) else "mode=ro"
+                uri = f"file:{quote(os.path.abspath(path))}?{params}"
                 conn = sqlite3.connect(uri, uri=True, isolation_level=None)
             else:
                 conn = sqlite3.connect(path, isolation_level=None)

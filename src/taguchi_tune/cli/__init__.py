@@ -78,7 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _fail(command: str, label: str, message: str, code: int) -> int:
-    # Exactly one line, whatever the message holds.
-    line = " ".join(message.split())
+    # Exactly one line, whatever the message holds, and no control character for the terminal.
+    from taguchi_tune.io.names import terminal_text
+
+    line = terminal_text(" ".join(message.split()))
     print(f"taguchi-tune {command}: {label}: {line}", file=sys.stderr)
     return code

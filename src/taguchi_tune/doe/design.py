@@ -20,6 +20,7 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from taguchi_tune.doe.selection import ArrayAssignment, select_array
+from taguchi_tune.io.values import LevelValue, Name
 
 __all__ = [
     "Factor",
@@ -161,7 +162,7 @@ class Design:
 
 class _FactorSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    levels: list[float | int | str] = Field(min_length=2, max_length=5)
+    levels: list[LevelValue] = Field(min_length=2, max_length=5)
 
     @field_validator("levels")
     @classmethod
@@ -173,7 +174,7 @@ class _FactorSpec(BaseModel):
 
 class _NoiseSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    levels: list[float | int | str] = Field(min_length=1)
+    levels: list[LevelValue] = Field(min_length=1)
 
 
 class _DesignOptions(BaseModel):
@@ -190,9 +191,9 @@ class DesignSpec(BaseModel):
     """The design file: ``[factors.NAME] levels = [...]``, ``[noise.NAME]``, ``[design]``."""
 
     model_config = ConfigDict(extra="forbid")
-    name: str = "design"
-    factors: dict[str, _FactorSpec] = Field(min_length=1)
-    noise: dict[str, _NoiseSpec] = Field(default_factory=dict)
+    name: Name = "design"
+    factors: dict[Name, _FactorSpec] = Field(min_length=1)
+    noise: dict[Name, _NoiseSpec] = Field(default_factory=dict)
     design: _DesignOptions = Field(default_factory=_DesignOptions)
 
     @model_validator(mode="after")

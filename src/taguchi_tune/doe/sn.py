@@ -8,7 +8,7 @@ the formulas of Minitab's "Analyze Taguchi Design":
 =============== ===================================================== ==========================
 kind            formula                                               valid data
 =============== ===================================================== ==========================
-``smaller``     ``-10 log10(mean(y^2))``                              not all y = 0
+``smaller``     ``-10 log10(mean(y^2))``                              every y >= 0, not all 0
 ``larger``      ``-10 log10(mean(1 / y^2))``                          every y > 0
 ``nominal``     ``10 log10(ybar^2 / s^2)`` (type II)                  n >= 2, s > 0, ybar != 0
 ``nominal1``    ``-10 log10(s^2)`` (type I, "signed target")          n >= 2, s > 0
@@ -81,6 +81,10 @@ def _one_row(y: npt.NDArray[np.float64], kind: str, row: int | None) -> float:
     if not np.all(np.isfinite(y)):
         raise InputError(f"{where}observations must be finite numbers")
     if kind == "smaller":
+        if np.any(y < 0):
+            raise InputError(f"{where}smaller-the-better S/N needs every observation >= 0 "
+                             f"(got {float(y[np.argmax(y < 0)]):g}); for a signed response use "
+                             "nominal1")
         msq = float(np.mean(y**2))
         if msq == 0.0:
             raise InputError(
@@ -136,9 +140,9 @@ def sn_ratio(y: npt.ArrayLike, kind: str = "smaller") -> float | npt.NDArray[np.
     Raises
     ------
     InputError
-        For an unknown kind or data that would give an infinite or undefined ratio (all zeros
-        for smaller-the-better, ``y <= 0`` for larger-the-better, a single replicate or
-        ``s = 0`` for nominal-the-best); the message names the row.
+        For an unknown kind or data that would give an infinite or undefined ratio (a
+        negative y or all zeros for smaller-the-better, ``y <= 0`` for larger-the-better, a
+        single replicate or ``s = 0`` for nominal-the-best); the message names the row.
     """
     check_kind(kind)
     if kind == "none":

@@ -34,6 +34,8 @@ import numpy as np
 import numpy.typing as npt
 
 from taguchi_tune.errors import InputError, location
+from taguchi_tune.io.names import check_name
+from taguchi_tune.io.values import parse_number
 
 __all__ = ["ExperimentTable", "read_experiment_csv"]
 
@@ -111,6 +113,7 @@ def _read_rows(path: Path) -> tuple[list[str], int, list[tuple[int, list[str]]]]
         if not col:
             raise InputError(f"column {j + 1} of the header has no name",
                              location(file=name, line=header_line))
+        check_name(col, "column name", location(file=name, line=header_line))
         if header.index(col) != j:
             raise InputError("duplicate column name", location(file=name, line=header_line,
                                                                  column=col))
@@ -120,17 +123,15 @@ def _read_rows(path: Path) -> tuple[list[str], int, list[tuple[int, list[str]]]]
 
 
 def _number(text: str, file: str, line: int, column: str, what: str) -> float:
+    where = location(file=file, line=line, column=column)
     if text == "" or text.upper() in ("NA", "NAN"):
-        raise InputError(f"missing value ({what})", location(file=file, line=line, column=column))
+        raise InputError(f"missing value ({what})", where)
     try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"not a number: {text!r} ({what})",
-                         location(file=file, line=line, column=column)) from None
-    if not np.isfinite(value):
-        raise InputError(f"not a finite number: {text!r}",
-                         location(file=file, line=line, column=column))
-    return value
+        return parse_number(text, what, where)
+    except InputError as exc:
+        if "not a number" in exc.detail:  # the historical wording, kept for scripts
+            raise InputError(f"not a number: {text!r} ({what})", where) from None
+        raise
 
 
 def _select(header: list[str], names: Sequence[str] | None, default: list[str], what: str,

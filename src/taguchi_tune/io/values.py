@@ -1,4 +1,4 @@
-"""Numbers from the user's files, checked at the door: finite, not booleans, plain syntax, sane size.
+"""Numbers from the user's files, checked at the door: finite, no booleans, plain syntax, sane size.
 
 TOML has ``nan`` and ``inf`` and ``true`` (which Python treats as the number 1); Python's
 ``float()`` reads ``1_0`` as 10 and ``0x10`` is not a number to an engineer. Every value a command
@@ -23,6 +23,7 @@ __all__ = [
     "LARGEST_VALUE",
     "FiniteNumber",
     "LevelValue",
+    "Name",
     "NonNegativeNumber",
     "PositiveNumber",
     "finite_number",
@@ -125,8 +126,8 @@ def _pydantic(check: Any) -> Any:
     def validate(value: Any) -> Any:
         try:
             return check(value)
-        except InputError as exc:
-            raise ValueError(exc.detail) from None
+        except InputError as exc:  # the value itself is added by validate_model
+            raise ValueError(exc.detail.split(", got ")[0]) from None
 
     return BeforeValidator(validate)
 
@@ -139,3 +140,13 @@ PositiveNumber = Annotated[float, _pydantic(positive_number)]
 NonNegativeNumber = Annotated[float, _pydantic(non_negative_number)]
 #: A pydantic field type for a factor level: a finite number or a label (:func:`level_value`).
 LevelValue = Annotated[float | int | str, _pydantic(level_value)]
+
+
+def _name(value: Any) -> str:
+    from taguchi_tune.io.names import check_name
+
+    return check_name(value)
+
+
+#: A pydantic field (or dict key) type for a name: :func:`taguchi_tune.io.names.check_name`.
+Name = Annotated[str, _pydantic(_name)]
