@@ -74,10 +74,18 @@ def _run(args: argparse.Namespace) -> int:
     pool: str | list[str] = args.pool
     if args.pool not in ("none", "auto"):
         pool = _names(args.pool) or []
+    import numpy as np
+
     try:
-        result = analyze(table.as_columns(), table.factors, table.responses, sn=args.sn,
-                         pool=pool, anova_on=args.anova, level_values=table.level_values,
-                         goal=args.goal)
+        # Values the door let through can still be extreme together (1e-200 for
+        # larger-the-better): an overflow is refused, never printed as nan or inf.
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            result = analyze(table.as_columns(), table.factors, table.responses, sn=args.sn,
+                             pool=pool, anova_on=args.anova, level_values=table.level_values,
+                             goal=args.goal)
+    except FloatingPointError as exc:
+        raise InputError(f"the responses are too extreme to analyse ({exc}); rescale them",
+                         args.file) from None
     except InputError as exc:
         raise InputError(exc.detail, f"{args.file}" + (f", {exc.where}" if exc.where else "")
                          ) from None

@@ -82,7 +82,7 @@ def file_stem(name: str, default: str = "campaign", max_length: int = 64) -> str
     with nothing usable gives ``default``.
     """
     ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode()
-    stem = _UNSAFE_FILE.sub("_", ascii_name.replace("/", "_").replace("\\", "_"))
+    stem = _UNSAFE_FILE.sub("_", ascii_name)
     stem = re.sub(r"\.{2,}", ".", stem).strip("._-")[:max_length].rstrip("._-")
     return stem or default
 
@@ -97,7 +97,7 @@ def resolve_from(base_file: str | os.PathLike[str], value: str | os.PathLike[str
     Parameters
     ----------
     base_file
-        The file the path was read from (a campaign file, a store).
+        The file the path was read from (a campaign file, a store), or a folder.
     value
         The path as written there.
     where
@@ -125,7 +125,8 @@ def resolve_from(base_file: str | os.PathLike[str], value: str | os.PathLike[str
         if not allow_absolute:
             raise InputError(f"absolute path {text!r} not allowed here", where)
         return path
-    folder = Path(base_file).resolve().parent
+    base = Path(base_file)
+    folder = base.resolve() if base.is_dir() else base.resolve().parent
     resolved = (folder / path).resolve()
     if resolved != folder and folder not in resolved.parents:
         raise InputError(f"path {text!r} leaves the folder of {Path(base_file).name} "

@@ -1,0 +1,280 @@
+"""Bad inputs, command by command: exit code, one stderr line saying where, nothing written.
+
+Each case builds its files in a fresh folder, runs the command in-process and checks: the exit
+code (2 for the user's input, 1 for the system), exactly one line on stderr that starts with
+``taguchi-tune COMMAND: error:`` and names the file / line / key / column, no traceback, and a
+folder left byte for byte as it was (docs/errors.md).
+"""
+
+from __future__ import annotations
+
+import errno
+import re
+import shutil
+import sqlite3
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from taguchi_tune.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+DESIGN = (ROOT / "examples" / "design_m5_stage1.toml").read_text()
+TABLE3 = (ROOT / "examples" / "paper_table3.csv").read_text()
+GOOD_CSV = "A,B,y1,y2\n1,1,1,2\n1,2,3,4\n2,1,5,6\n2,2,7,8\n"
+
+
+@pytest.fixture(scope="module")
+def built_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished campaign store (the paper's campaign on the analytic backend)."""
+    from taguchi_tune.campaign.session import start_campaign
+
+    folder = tmp_path_factory.mktemp("store")
+    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
+    campaign = folder / "camp.toml"
+    campaign.write_text(text.replace('kind = "simulator"', 'kind = "analytic"'))
+    start_campaign(campaign, folder / "camp.sqlite")
+    return folder / "camp.sqlite"
+
+
+def _csv(body: str) -> Callable[[Path], None]:
+    return lambda d: (d / "t.csv").write_text(body)
+
+
+def _design(old: str = "", new: str = "") -> Callable[[Path], None]:
+    def make(d: Path) -> None:
+        assert old in DESIGN
+        (d / "d.toml").write_text(DESIGN.replace(old, new, 1) if old else DESIGN)
+    return make
+
+
+def _both(*makers: Callable[[Path], None]) -> Callable[[Path], None]:
+    def make(d: Path) -> None:
+        for m in makers:
+            m(d)
+    return make
+
+
+def _file(name: str, content: bytes | str = "") -> Callable[[Path], None]:
+    def make(d: Path) -> None:
+        data = content.encode() if isinstance(content, str) else content
+        (d / name).write_bytes(data)
+    return make
+
+
+def _dir(name: str) -> Callable[[Path], None]:
+    return lambda d: (d / name).mkdir()
+
+
+def _sqlite(name: str) -> Callable[[Path], None]:
+    def make(d: Path) -> None:
+        conn = sqlite3.connect(d / name)
+        conn.execute("CREATE TABLE t (x)")
+        conn.commit()
+        conn.close()
+    return make
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad input: how to make the files, the arguments, the code and the line expected."""
+
+    id: str
+    make: Callable[[Path], None]
+    argv: tuple[str, ...]
+    where: str  # a regular expression the stderr line must match
+    code: int = 2
+    store: str | None = None  # copy the built store to this name first
+
+
+CASES = [
+    # ------------------------------------------------------------------ design
+    Case("design-output-is-input", _design(), ("design", "d.toml", "-o", "d.toml"),
+         r"d\.toml: is an input"),
+    Case("design-missing-folder", _design(), ("design", "d.toml", "-o", "nope/x.csv"),
+         r"nope/x\.csv: the output folder nope does not exist"),
+    Case("design-over-foreign-file", _both(_design(), _file("other.toml", "a = 1\n")),
+         ("design", "d.toml", "-o", "other.toml"), r"other\.toml: exists .*--force"),
+    Case("design-over-store", _both(_design(), _sqlite("s.sqlite")),
+         ("design", "d.toml", "-o", "s.sqlite", "--force"), r"s\.sqlite: is a SQLite database"),
+    Case("design-output-folder", _both(_design(), _dir("out")),
+         ("design", "d.toml", "-o", "out"), r"out: is a folder"),
+    Case("design-nan-level", _design("[40, 70, 100]", "[40, nan, 100]"), ("design", "d.toml"),
+         r"d\.toml, line \d+, key 'factors\.KP\.levels\.1': level must be a finite number"),
+    Case("design-inf-level", _design("[1, 3, 5]", "[1, inf, 5]"), ("design", "d.toml"),
+         r"key 'factors\.KI\.levels\.1': level must be a finite number"),
+    Case("design-bool-level", _design("[500, 1000, 1500]", "[true, false, 3]"),
+         ("design", "d.toml"), r"key 'factors\.KL\.levels\.0': level must be a number"),
+    Case("design-bool-noise", _design("[1350, 4000, 6800]", "[1350, true]"),
+         ("design", "d.toml"), r"key 'noise\.feedrate\.levels\.1'"),
+    Case("design-control-char-name", _design("[factors.KF]", '[factors."K\\u001bF"]'),
+         ("design", "d.toml"), r"not printable"),
+    Case("design-empty-name", _design('name = "M5 stage 1"', 'name = ""'),
+         ("design", "d.toml"), r"d\.toml, line 3, key 'name': name is empty"),
+    Case("design-missing-file", lambda d: None, ("design", "nope.toml"),
+         r"nope\.toml: file not found"),
+    Case("design-folder-input", _dir("d.toml"), ("design", "d.toml"), r"d\.toml"),
+    # ------------------------------------------------------------------ analyze
+    Case("analyze-python-underscore", _csv(GOOD_CSV.replace("1,1,1,2", "1,1,1_0,2")),
+         ("analyze", "t.csv"), r"t\.csv, line 2, column 'y1': not a number: '1_0'"),
+    Case("analyze-hex", _csv(GOOD_CSV.replace("1,2,3,4", "1,2,0x3,4")),
+         ("analyze", "t.csv"), r"t\.csv, line 3, column 'y1': not a number"),
+    Case("analyze-overflow", _csv(GOOD_CSV.replace("2,1,5,6", "2,1,5,1e308")),
+         ("analyze", "t.csv"), r"t\.csv, line 4, column 'y2': .*too large"),
+    Case("analyze-inf", _csv(GOOD_CSV.replace("2,1,5,6", "2,1,inf,6")),
+         ("analyze", "t.csv"), r"t\.csv, line 4, column 'y1': .*not a finite"),
+    Case("analyze-negative-smaller", _csv(GOOD_CSV.replace("1,2,3,4", "1,2,-3,4")),
+         ("analyze", "t.csv"), r"t\.csv: run 2: smaller-the-better .* >= 0"),
+    Case("analyze-nominal-zero-spread", _csv(GOOD_CSV.replace("2,1,5,6", "2,1,5,5")),
+         ("analyze", "t.csv", "--sn", "nominal"), r"t\.csv: run 3: .*identical"),
+    Case("analyze-nominal-zero-spread-raw", _csv(GOOD_CSV.replace("2,1,5,6", "2,1,5,5")),
+         ("analyze", "t.csv", "--sn", "nominal", "--anova", "raw"), r"t\.csv: run 3"),
+    Case("analyze-extreme-larger", _csv(GOOD_CSV.replace("1,1,1,2", "1,1,1e-200,2")),
+         ("analyze", "t.csv", "--sn", "larger"), r"t\.csv: the responses are too extreme"),
+    Case("analyze-control-char-header", _csv(GOOD_CSV.replace("A,B", "A\x1b[2J,B")),
+         ("analyze", "t.csv"), r"t\.csv, line 1: column name .*not printable"),
+    Case("analyze-plot-missing-folder", _csv(GOOD_CSV),
+         ("analyze", "t.csv", "--plot", "nope/p.png"), r"nope/p\.png: the output folder"),
+    Case("analyze-plot-over-foreign", _both(_csv(GOOD_CSV), _file("p.png", "text")),
+         ("analyze", "t.csv", "--plot", "p.png"), r"p\.png: exists .*--force"),
+    Case("analyze-plot-over-store", _both(_csv(GOOD_CSV), _sqlite("p.svg")),
+         ("analyze", "t.csv", "--plot", "p.svg", "--force"), r"p\.svg: is a SQLite"),
+    Case("analyze-missing-file", lambda d: None, ("analyze", "nope.csv"), r"nope\.csv"),
+    Case("analyze-folder", _dir("t.csv"), ("analyze", "t.csv"), r"t\.csv: is a directory"),
+    # ------------------------------------------------------------------ report
+    Case("report-over-store", lambda d: None, ("report", "s.sqlite", "-o", "s.sqlite"),
+         r"s\.sqlite: is an input", store="s.sqlite"),
+    Case("report-default-name-is-store", lambda d: None, ("report", "camp.html"),
+         r"camp\.html: the default report name is the store", store="camp.html"),
+    Case("report-over-other-store", _sqlite("other.html"),
+         ("report", "s.sqlite", "-o", "other.html", "--force"), r"other\.html: is a SQLite",
+         store="s.sqlite"),
+    Case("report-over-foreign", _file("notes.html", "my notes"),
+         ("report", "s.sqlite", "-o", "notes.html"), r"notes\.html: exists .*--force",
+         store="s.sqlite"),
+    Case("report-missing-folder", lambda d: None, ("report", "s.sqlite", "-o", "no/r.html"),
+         r"no/r\.html: the output folder", store="s.sqlite"),
+    Case("report-not-a-store", _file("s.sqlite", "hello"), ("report", "s.sqlite", "-o", "r.html"),
+         r"s\.sqlite is not a taguchi-tune campaign store"),
+    Case("report-missing-store", lambda d: None, ("report", "s.sqlite", "-o", "r.html"),
+         r"store s\.sqlite does not exist"),
+    Case("report-foreign-sqlite", _sqlite("s.sqlite"), ("report", "s.sqlite", "-o", "r.html"),
+         r"s\.sqlite is a SQLite database but not a taguchi-tune campaign store"),
+    # ------------------------------------------------------------------ export / status
+    Case("export-over-store", lambda d: None, ("export", "s.sqlite", "-o", "s.json"),
+         r"s\.json: is a SQLite", store="s.json"),
+    Case("export-over-foreign", _file("e.json", "not json\n"),
+         ("export", "s.sqlite", "-o", "e.json"), r"e\.json: exists .*--force", store="s.sqlite"),
+    Case("export-missing-folder", lambda d: None, ("export", "s.sqlite", "-o", "no/e.csv"),
+         r"no/e\.csv: the output folder", store="s.sqlite"),
+    Case("export-bad-extension", lambda d: None, ("export", "s.sqlite", "-o", "e.txt"),
+         r"e\.txt: the output must end in \.csv or \.json", store="s.sqlite"),
+    Case("status-missing", lambda d: None, ("status", "s.sqlite"), r"store s\.sqlite does not"),
+    Case("status-folder", _dir("s.sqlite"), ("status", "s.sqlite"), r"s\.sqlite is a directory"),
+    Case("status-text", _file("s.sqlite", "x" * 100), ("status", "s.sqlite"), r"not a SQLite"),
+    Case("resume-missing", lambda d: None, ("resume", "s.sqlite"), r"store s\.sqlite does not"),
+    Case("run-missing", lambda d: None, ("run", "c.toml"), r"c\.toml"),
+    # ------------------------------------------------------------------ simulate
+    Case("simulate-csv-missing-folder", lambda d: None,
+         ("simulate", "--csv", "no/t.csv"), r"no/t\.csv: the output folder"),
+    Case("simulate-csv-over-store", _sqlite("t.csv"),
+         ("simulate", "--csv", "t.csv", "--force"), r"t\.csv: is a SQLite"),
+    Case("simulate-plot-over-foreign", _file("p.pdf", "text"),
+         ("simulate", "--plot", "p.pdf"), r"p\.pdf: exists .*--force"),
+    Case("simulate-plot-bad-format", lambda d: None,
+         ("simulate", "--plot", "p.gif"), r"unsupported plot format"),
+]
+
+
+def _snapshot(folder: Path) -> dict[str, bytes | None]:
+    return {str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else None)
+            for p in sorted(folder.rglob("*"))}
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_bad_input(case: Case, tmp_path: Path, built_store: Path,
+                   monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    if case.store:
+        shutil.copy(built_store, tmp_path / case.store)
+    case.make(tmp_path)
+    before = _snapshot(tmp_path)
+    code = main(list(case.argv))
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert code == case.code, captured.err
+    assert len(lines) == 1, captured.err
+    label = "error" if case.code == 2 else "failed"
+    assert lines[0].startswith(f"taguchi-tune {case.argv[0]}: {label}: "), lines[0]
+    assert re.search(case.where, lines[0]), lines[0]
+    assert "Traceback" not in captured.err and "\x1b" not in captured.err
+    after = _snapshot(tmp_path)
+    if case.argv[0] in ("resume", "run"):  # a writer's lock file may stay (docs/store.md)
+        after = {k: v for k, v in after.items() if not k.endswith(".lock")}
+    assert after == before
+
+
+@pytest.mark.parametrize(("error", "code", "label"), [
+    (PermissionError(errno.EACCES, "Permission denied", "t.csv"), 2, "error"),
+    (IsADirectoryError(errno.EISDIR, "Is a directory", "t.csv"), 2, "error"),
+    (FileNotFoundError(errno.ENOENT, "No such file or directory", "t.csv"), 2, "error"),
+    (OSError(errno.ENOSPC, "No space left on device", "out.csv"), 1, "failed"),
+    (OSError(errno.EIO, "Input/output error"), 1, "failed"),
+])
+def test_os_errors_become_one_line(error: OSError, code: int, label: str, tmp_path: Path,
+                                   monkeypatch: pytest.MonkeyPatch,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    # Unreadable inputs cannot be made with chmod when the tests run as root: the error is
+    # raised where the file is opened, and the command line turns it into one line.
+    import taguchi_tune.io.csvtable as csvtable
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise error
+
+    monkeypatch.setattr(csvtable, "_read_rows", refuse)
+    (tmp_path / "t.csv").write_text(GOOD_CSV)
+    assert main(["analyze", str(tmp_path / "t.csv")]) == code
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"taguchi-tune analyze: {label}: ")
+    assert error.strerror in lines[0]
+    if error.filename:
+        assert error.filename in lines[0]
+
+
+def test_disk_full_while_writing_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    import taguchi_tune.io.output as output
+
+    (tmp_path / "d.toml").write_text(DESIGN)
+    (tmp_path / "runs.csv").write_text("old,sheet\n")
+
+    def full(fd: int) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(output.os, "fsync", full)
+    code = main(["design", str(tmp_path / "d.toml"), "-o", str(tmp_path / "runs.csv")])
+    assert code == 1
+    assert "No space left on device" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.toml", "runs.csv"]
+    assert (tmp_path / "runs.csv").read_text() == "old,sheet\n"
+
+
+def test_force_replaces_a_foreign_file_but_never_an_input(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "d.toml").write_text(DESIGN)
+    (tmp_path / "other.toml").write_text("a = 1\n")
+    assert main(["design", "d.toml", "-o", "other.toml", "--force"]) == 0
+    assert (tmp_path / "other.toml").read_text().startswith("run,")
+    assert main(["design", "d.toml", "-o", "d.toml", "--force"]) == 2
+    assert (tmp_path / "d.toml").read_text() == DESIGN
+    # a CSV written under another extension is still refused without --force ...
+    assert main(["design", "d.toml", "-o", "other.toml", "--layout", "wide"]) == 2
+    # ... and a .csv of its own kind is replaced
+    assert main(["design", "d.toml", "-o", "runs.csv"]) == 0
+    assert main(["design", "d.toml", "-o", "runs.csv", "--layout", "wide"]) == 0
+    assert (tmp_path / "runs.csv").read_text().startswith("run,KP")
