@@ -35,6 +35,16 @@ _DECODE_ERRORS = (json.JSONDecodeError, TypeError, KeyError, ValueError, Attribu
                   IndexError)
 
 
+# The JSON documents of each record that must be objects (``True``: or null), so that a
+# hand-edited ``[1, 2]`` is found here and not as an AttributeError in a reader.
+_DOCUMENTS: dict[str, tuple[tuple[str, bool], ...]] = {
+    "CampaignRecord": (("config", False), ("summary", True)),
+    "StageRecord": (("plan", True), ("analysis", True), ("decision", True),
+                    ("confirmation", True)),
+    "ExperimentRecord": (("metrics", False), ("y_axes", True)),
+}
+
+
 class StoreDamaged(InputError):
     """A store whose content cannot be read back (hand-edited, or written by a broken tool).
 
@@ -104,11 +114,17 @@ class StoreReader:
 
     def _decode(self, build: Callable[[sqlite3.Row], R], row: sqlite3.Row, what: str) -> R:
         try:
-            return build(row)
+            record = build(row)
         except _DECODE_ERRORS as exc:
             column = _bad_column(row)
             raise self._damaged(f"{what}{f', column {column}' if column else ''} cannot be "
                                 "read", exc) from None
+        for field, optional in _DOCUMENTS.get(type(record).__name__, ()):
+            value = getattr(record, field)
+            if not isinstance(value, dict) and not (optional and value is None):
+                raise self._damaged(f"{what}, the {field} document is "
+                                    f"{type(value).__name__}, not a JSON object")
+        return record
 
     def campaign(self) -> CampaignRecord:
         """The campaign row.
