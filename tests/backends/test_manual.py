@@ -173,3 +173,20 @@ def test_spreadsheet_exports_semicolons_decimal_commas_bom_blank_lines(tmp_path)
     sheet.write_bytes("\ufeffkey;axis;y\n\ndoe1/M5/s1/r1/f1;M5;0,052\n;;\n".encode())
     (outcome,) = read_measurements(sheet, table3_requests()).values()
     assert outcome.y == 0.052
+
+
+def test_sheet_output_rules(tmp_path: Path) -> None:
+    # The sheet goes through the safe-output rules: no folder is created, a file that is not
+    # a CSV sheet (the campaign file, a store) is never replaced, and no temporary file stays.
+    with pytest.raises(InputError, match="does not exist"):
+        write_sheet(tmp_path / "missing" / "sheet.csv", table3_requests())
+    assert not (tmp_path / "missing").exists()
+    campaign = tmp_path / "camp.toml"
+    campaign.write_text('name = "x"\n')
+    with pytest.raises(InputError, match="not a CSV file"):
+        write_sheet(campaign, table3_requests())
+    assert campaign.read_text() == 'name = "x"\n'
+    sheet = write_sheet(tmp_path / "sheet.csv", table3_requests())
+    write_sheet(sheet, table3_requests()[:3])  # its own sheet is rewritten
+    assert len(read_rows(sheet)) == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["camp.toml", "sheet.csv"]

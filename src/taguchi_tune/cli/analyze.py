@@ -96,7 +96,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result.to_dict())
     else:
-        print(result.to_text())
+        from taguchi_tune.io.names import terminal_text
+
+        print(terminal_text(result.to_text(), multiline=True))
         if args.plot is not None:
             print(f"\nMain-effects plots written to {args.plot}")
     return 0

@@ -56,11 +56,12 @@ def _common(p: argparse.ArgumentParser) -> None:
 def _finish(args: argparse.Namespace, summary: dict[str, Any]) -> int:
     from taguchi_tune.campaign.text import format_summary
     from taguchi_tune.cli._output import print_json
+    from taguchi_tune.io.names import terminal_text
 
     if args.json:
         print_json(summary)
     else:
-        print(format_summary(summary))
+        print(terminal_text(format_summary(summary), multiline=True))
     return 0
 
 
@@ -93,12 +94,13 @@ def _status(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.session import campaign_status
     from taguchi_tune.campaign.text import format_status
     from taguchi_tune.cli._output import print_json
+    from taguchi_tune.io.names import terminal_text
 
     doc = campaign_status(args.store)
     if args.json:
         print_json(doc)
     else:
-        print(format_status(doc))
+        print(terminal_text(format_status(doc), multiline=True))
     return 0
 
 

@@ -134,11 +134,15 @@ def resolve_from(base_file: str | os.PathLike[str], value: str | os.PathLike[str
     return resolved
 
 
-def terminal_text(text: str) -> str:
-    """``text`` with control characters shown as escapes, so it cannot drive the terminal."""
+def terminal_text(text: str, multiline: bool = False) -> str:
+    """``text`` with control characters shown as escapes, so it cannot drive the terminal.
+
+    With ``multiline`` the line breaks of a report printed on the terminal are kept.
+    """
     if text.isprintable():
         return text
-    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in text)
+    keep = "\n" if multiline else ""
+    return "".join(ch if ch.isprintable() or ch in keep else ascii(ch)[1:-1] for ch in text)
 
 
 def csv_text(text: str) -> str:
