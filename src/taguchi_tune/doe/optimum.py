@@ -165,14 +165,17 @@ def interpolate_peak(x: Sequence[float], m: Sequence[float], goal: Goal) -> Inte
     """
     xa = np.asarray(x, dtype=float)
     ma = np.asarray(m, dtype=float)
-    a, b, c = np.polyfit(xa, ma, 2)
     lo, hi = float(xa.min()), float(xa.max())
+    # Fit on the levels mapped to [-1, 1]: well conditioned whatever the units (gains of 1e9
+    # made the raw Vandermonde fit fail with LinAlgError).
+    centre, half = (lo + hi) / 2.0, max((hi - lo) / 2.0, 1e-300)
+    a, b, c = np.polyfit((xa - centre) / half, ma, 2)
     sign = -1.0 if goal == "max" else 1.0
-    span = max(abs(hi - lo), 1e-300)
     scale = max(float(np.ptp(ma)), float(np.abs(ma).max()), 1e-300)
 
     def at(t: float) -> float:
-        return float(a * t * t + b * t + c)
+        u = (t - centre) / half
+        return float(a * u * u + b * u + c)
 
     def better_edge() -> float:
         vals = (at(lo), at(hi))
@@ -180,10 +183,10 @@ def interpolate_peak(x: Sequence[float], m: Sequence[float], goal: Goal) -> Inte
         return lo if vals[0] == best else hi
 
     # Curvature negligible relative to the data: a straight line has no vertex.
-    if abs(a) * span * span <= 1e-12 * scale:
+    if abs(a) * 4.0 <= 1e-12 * scale:
         edge = better_edge()
         return Interpolation(edge, "no_peak", None, at(edge))
-    vertex = float(-b / (2.0 * a))
+    vertex = float(centre + half * (-b / (2.0 * a)))
     if sign * a < 0:  # opens the wrong way: the vertex is the worst point
         edge = better_edge()
         return Interpolation(edge, "no_peak", vertex, at(edge))
