@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -15,6 +16,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from taguchi_tune.errors import InputError, location
+from taguchi_tune.io.values import LARGEST_VALUE
 
 __all__ = ["TomlDocument", "load_toml", "validate_model"]
 
@@ -47,7 +49,23 @@ class TomlDocument:
             raise InputError(f"not valid TOML: {exc}", where) from None
         doc = cls(path=path, data=data)
         doc._index(text)
+        doc._check_numbers(data, ())
         return doc
+
+    def _check_numbers(self, value: Any, key_path: tuple[str | int, ...]) -> None:
+        # TOML has nan and inf; no setting of this package means them, and a huge value
+        # (timeout_s = 1e308) only overflows later. Refused here, for every file, with the key.
+        if isinstance(value, dict):
+            for k, v in value.items():
+                self._check_numbers(v, (*key_path, k))
+        elif isinstance(value, list):
+            for i, v in enumerate(value):
+                self._check_numbers(v, (*key_path, i))
+        elif isinstance(value, float) and not (math.isfinite(value)
+                                               and abs(value) <= LARGEST_VALUE):
+            what = "not a finite number" if not math.isfinite(value) else (
+                f"too large (magnitude above {LARGEST_VALUE:g})")
+            raise InputError(f"{value!r} is {what}", self.where(key_path))
 
     def _index(self, text: str) -> None:
         table: tuple[str | int, ...] = ()
@@ -106,7 +124,7 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
     for part in section:
         data = data.get(part, {}) if isinstance(data, dict) else {}
     try:
-        return model.model_validate(data)
+        validated = model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function")))
@@ -120,3 +138,33 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
             if "input" in err and not isinstance(err["input"], dict | list):
                 message += f" (got {err['input']!r})"
         raise InputError(message, doc.where(key_path)) from None
+    bad = _coerced_boolean(data, validated.model_dump(by_alias=True), section)
+    if bad is not None:
+        raise InputError(f"a boolean where a number is expected (got {_toml_value(bad[1])})",
+                         doc.where(bad[0]))
+    return validated
+
+
+def _toml_value(value: Any) -> str:
+    return "true" if value is True else "false" if value is False else repr(value)
+
+
+def _coerced_boolean(raw: Any, dumped: Any, key_path: tuple[str | int, ...]
+                     ) -> tuple[tuple[str | int, ...], Any] | None:
+    # pydantic turns true into 1 for a number field; a boolean that did not stay a boolean
+    # after validation was taken for a number, which is never what the user meant.
+    if isinstance(raw, bool):
+        return None if isinstance(dumped, bool) or not isinstance(dumped, (int, float)) else (
+            key_path, raw)
+    if isinstance(raw, dict) and isinstance(dumped, dict):
+        for k, v in raw.items():
+            if k in dumped:
+                found = _coerced_boolean(v, dumped[k], (*key_path, k))
+                if found is not None:
+                    return found
+    elif isinstance(raw, list) and isinstance(dumped, (list, tuple)) and len(raw) == len(dumped):
+        for i, (v, d) in enumerate(zip(raw, dumped, strict=True)):
+            found = _coerced_boolean(v, d, (*key_path, i))
+            if found is not None:
+                return found
+    return None
