@@ -152,3 +152,11 @@ def test_signal_removes_the_temp_file(tmp_path: Path, sig: signal.Signals) -> No
     proc.wait(timeout=20)
     assert proc.returncode != 0
     assert list(tmp_path.iterdir()) == []  # neither the temp file nor a half output
+
+
+def test_replaced_file_keeps_its_permissions(tmp_path: Path) -> None:
+    target = tmp_path / "runs.csv"
+    target.write_text("a,b\n")
+    target.chmod(0o640)
+    write_text(target, "c,d\n", "csv")
+    assert target.stat().st_mode & 0o777 == 0o640

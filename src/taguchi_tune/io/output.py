@@ -25,6 +25,7 @@ import contextlib
 import os
 import re
 import signal
+import stat
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -248,6 +249,8 @@ def _sigterm_cleans() -> Iterator[None]:
         yield
         return
     previous = signal.getsignal(signal.SIGTERM)
+    if previous is None:  # installed outside Python: restore the default instead
+        previous = signal.SIG_DFL
 
     def handler(signum: int, frame: FrameType | None) -> None:
         raise _Terminated
@@ -297,6 +300,8 @@ def atomic_output(path: str | os.PathLike[str], binary: bool = False) -> Iterato
             _live.add(tmp)
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            with contextlib.suppress(OSError):  # a replaced file keeps its permissions
+                os.chmod(fd, stat.S_IMODE(os.stat(out).st_mode))
             handle: IO[Any] = (os.fdopen(fd, "wb") if binary
                                else os.fdopen(fd, "w", encoding="utf-8", newline=""))
             with handle:
