@@ -131,9 +131,11 @@ def svg_text(fig: Figure, ident: str) -> str:
 
 
 def save_png(fig: Figure, path: Path) -> Path:
-    """Write the figure as a PNG file (110 dpi: sharp on screen, quick to write)."""
-    with _style():
-        fig.savefig(path, format="png", dpi=110)
+    """Write the figure as a PNG file (110 dpi: sharp on screen, quick to write), atomically."""
+    from taguchi_tune.io.output import atomic_output
+
+    with _style(), atomic_output(path, binary=True) as handle:
+        fig.savefig(handle, format="png", dpi=110)
     return path
 
 
