@@ -278,3 +278,25 @@ def test_force_replaces_a_foreign_file_but_never_an_input(tmp_path: Path,
     assert main(["design", "d.toml", "-o", "runs.csv"]) == 0
     assert main(["design", "d.toml", "-o", "runs.csv", "--layout", "wide"]) == 0
     assert (tmp_path / "runs.csv").read_text().startswith("run,KP")
+
+
+@pytest.mark.parametrize("command", ["status", "report", "resume", "export"])
+def test_unreadable_store_is_one_line(command: str, tmp_path: Path,
+                                      monkeypatch: pytest.MonkeyPatch,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import taguchi_tune.campaign._schema as schema
+
+    store = tmp_path / "s.sqlite"
+    store.write_bytes(b"")
+
+    def refuse(path: str) -> None:
+        raise PermissionError(errno.EACCES, "Permission denied", path)
+
+    monkeypatch.setattr(schema, "check_header", refuse)
+    argv = {"status": ["status", str(store)], "resume": ["resume", str(store)],
+            "report": ["report", str(store), "-o", str(tmp_path / "r.html")],
+            "export": ["export", str(store), "-o", str(tmp_path / "e.csv")]}[command]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [f"taguchi-tune {command}: error: {store}: Permission denied"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.sqlite"]

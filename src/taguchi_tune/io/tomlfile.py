@@ -118,7 +118,8 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
     """Validate ``doc.data`` (or one section of it) against a pydantic ``model``.
 
     The first validation error becomes one :class:`InputError` line that names the key, its line
-    and what is wrong (unknown key, wrong type, value out of range).
+    and what is wrong (unknown key, wrong type, value out of range). A boolean that pydantic
+    would take for the number 0 or 1 is refused the same way.
     """
     data: Any = doc.data
     for part in section:
@@ -138,7 +139,11 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
             if "input" in err and not isinstance(err["input"], dict | list):
                 message += f" (got {err['input']!r})"
         raise InputError(message, doc.where(key_path)) from None
-    bad = _coerced_boolean(data, validated.model_dump(by_alias=True), section)
+    try:
+        dumped = validated.model_dump(by_alias=True)
+    except Exception:  # a model with fields pydantic cannot dump: nothing to compare
+        return validated
+    bad = _coerced_boolean(data, dumped, section)
     if bad is not None:
         raise InputError(f"a boolean where a number is expected (got {_toml_value(bad[1])})",
                          doc.where(bad[0]))
