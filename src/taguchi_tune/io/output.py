@@ -249,6 +249,9 @@ def _sigterm_cleans() -> Iterator[None]:
         yield
         return
     previous = signal.getsignal(signal.SIGTERM)
+    if previous is signal.SIG_IGN:  # SIGTERM does not stop this process: nothing to clean
+        yield
+        return
     if previous is None:  # installed outside Python: restore the default instead
         previous = signal.SIG_DFL
 
