@@ -31,13 +31,11 @@ def _temps(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if ".tmp-" in p.name)
 
 
-@pytest.fixture
-def reference(plain_store: Path, tmp_path: Path) -> bytes:
-    out = tmp_path / "reference.html"
+@pytest.fixture(scope="module")
+def reference(plain_store: Path, tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    out = tmp_path_factory.mktemp("reference") / "reference.html"
     assert _report(plain_store, out).wait(timeout=120) == 0
-    data = out.read_bytes()
-    out.unlink()
-    return data
+    return out.read_bytes()
 
 
 def test_kill_between_writing_and_renaming(plain_store: Path, tmp_path: Path,
