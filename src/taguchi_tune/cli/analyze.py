@@ -52,6 +52,8 @@ def register(subparsers: Any) -> None:
                    help="with --sn none: minimise or maximise the mean (default: max)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", metavar="F.png|F.svg", help="write the main-effects plots to F")
+    p.add_argument("--force", action="store_true",
+                   help="let --plot replace an existing file that is not a plot of its kind")
     p.set_defaults(handler=_run)
 
 
@@ -61,8 +63,10 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.plot is not None:
         from taguchi_tune.doe.plots import check_plot_path
+        from taguchi_tune.io.output import check_output, kind_of_suffix
 
-        check_plot_path(args.plot)
+        check_output(check_plot_path(args.plot), kind_of_suffix(args.plot, "png"),
+                     inputs=[args.file], force=args.force)
     table = read_experiment_csv(args.file, factors=_names(args.factors),
                                 responses=_names(args.responses), levels=args.levels)
     from taguchi_tune.doe.analysis import analyze  # after reading: file errors come fast
@@ -70,21 +74,31 @@ def _run(args: argparse.Namespace) -> int:
     pool: str | list[str] = args.pool
     if args.pool not in ("none", "auto"):
         pool = _names(args.pool) or []
+    import numpy as np
+
     try:
-        result = analyze(table.as_columns(), table.factors, table.responses, sn=args.sn,
-                         pool=pool, anova_on=args.anova, level_values=table.level_values,
-                         goal=args.goal)
+        # Values the door let through can still be extreme together (1e-200 for
+        # larger-the-better): an overflow is refused, never printed as nan or inf.
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            result = analyze(table.as_columns(), table.factors, table.responses, sn=args.sn,
+                             pool=pool, anova_on=args.anova, level_values=table.level_values,
+                             goal=args.goal)
+    except FloatingPointError as exc:
+        raise InputError(f"the responses are too extreme to analyse ({exc}); rescale them",
+                         args.file) from None
     except InputError as exc:
         raise InputError(exc.detail, f"{args.file}" + (f", {exc.where}" if exc.where else "")
                          ) from None
     if args.plot is not None:
         from taguchi_tune.doe.plots import plot_main_effects
 
-        plot_main_effects(result, args.plot)
+        plot_main_effects(result, args.plot, inputs=[args.file], force=args.force)
     if args.json:
         print_json(result.to_dict())
     else:
-        print(result.to_text())
+        from taguchi_tune.io.names import terminal_text
+
+        print(terminal_text(result.to_text(), multiline=True))
         if args.plot is not None:
             print(f"\nMain-effects plots written to {args.plot}")
     return 0
