@@ -1,29 +1,16 @@
 """Campaign files for the engine tests, made from the packaged paper campaign."""
 
-from importlib import resources
 from pathlib import Path
 
 import pytest
-
-#: The packaged campaign's backend table (replace it to run the campaign on another backend).
-SIMULATOR_BACKEND = """kind = "simulator"
-machine = "eclipse"
-unit_variation = true          # identical motors differ unit to unit (Table 5)"""
-
-
-def paper_campaign_text(**replace: str) -> str:
-    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
-    for old, new in replace.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    return text
+from paper_campaign import analytic_paper_text, paper_campaign_text
 
 
 @pytest.fixture
 def analytic_campaign(tmp_path: Path) -> Path:
     """The paper's campaign on the closed-form analytic backend (fast, deterministic)."""
     path = tmp_path / "analytic.toml"
-    path.write_text(paper_campaign_text(**{SIMULATOR_BACKEND: 'kind = "analytic"'}))
+    path.write_text(analytic_paper_text())
     return path
 
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import re
 import shutil
 import sqlite3
-from importlib import resources
 from pathlib import Path
 
 import pytest
+from paper_campaign import analytic_paper_text
 
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.cli import main
@@ -21,9 +21,8 @@ def finished_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from taguchi_tune.campaign.session import start_campaign
 
     folder = tmp_path_factory.mktemp("finished")
-    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
     campaign = folder / "camp.toml"
-    campaign.write_text(text.replace('kind = "simulator"', 'kind = "analytic"'))
+    campaign.write_text(analytic_paper_text())
     start_campaign(campaign, folder / "camp.sqlite")
     return folder / "camp.sqlite"
 

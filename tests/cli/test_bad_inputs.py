@@ -14,10 +14,10 @@ import shutil
 import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import pytest
+from paper_campaign import analytic_paper_text
 
 from taguchi_tune.cli import main
 
@@ -33,9 +33,8 @@ def built_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from taguchi_tune.campaign.session import start_campaign
 
     folder = tmp_path_factory.mktemp("store")
-    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
     campaign = folder / "camp.toml"
-    campaign.write_text(text.replace('kind = "simulator"', 'kind = "analytic"'))
+    campaign.write_text(analytic_paper_text())
     start_campaign(campaign, folder / "camp.sqlite")
     return folder / "camp.sqlite"
 

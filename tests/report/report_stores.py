@@ -15,10 +15,10 @@
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from paper_campaign import SIMULATOR_BACKEND, paper_campaign_text
 
 from taguchi_tune.backends.analytic import AnalyticBackend
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
@@ -28,18 +28,9 @@ from taguchi_tune.campaign.store import CampaignStore
 
 EVIL = "<script>alert('x')</script>"
 
-#: The packaged campaign's backend table (replaced to run it on another backend).
-SIMULATOR_BACKEND = """kind = "simulator"
-machine = "eclipse"
-unit_variation = true          # identical motors differ unit to unit (Table 5)"""
 
 
-def campaign_text(**replace: str) -> str:
-    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
-    for old, new in replace.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    return text
+campaign_text = paper_campaign_text
 
 
 #: The paper campaign made quick: analytic plant, fewer stages, the per-axis DOE-II only.

@@ -1,0 +1,22 @@
+"""The packaged paper campaign as text, with replacements, for tests on other backends."""
+
+from importlib import resources
+
+#: The packaged campaign's backend table (replace it to run the campaign on another backend).
+SIMULATOR_BACKEND = """kind = "simulator"
+machine = "eclipse"
+unit_variation = true          # identical motors differ unit to unit (Table 5)"""
+
+
+def paper_campaign_text(**replace: str) -> str:
+    """The packaged campaign with ``{old: new}`` replacements (each must occur)."""
+    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
+
+
+def analytic_paper_text(**replace: str) -> str:
+    """The packaged campaign on the closed-form analytic backend."""
+    return paper_campaign_text(**{SIMULATOR_BACKEND: 'kind = "analytic"'}, **replace)
