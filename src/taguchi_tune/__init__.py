@@ -2,8 +2,110 @@
 
 The method is that of Lee & Kim, "Controller gain tuning of a simultaneous multi-axis PID control
 system using the Taguchi method", Control Engineering Practice 8 (2000) 949-958.
+
+The front door (docs/api.md)::
+
+    import taguchi_tune as tt
+    result = tt.tune("campaign.toml", store="x.sqlite")   # or a dict, or a CampaignConfig
+    result.final_gains, result.to_pandas(), result.plot(), result.report("x.html")
+    result = tt.resume("x.sqlite")
 """
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+if TYPE_CHECKING:
+    from taguchi_tune.backends.base import ExperimentBackend
+    from taguchi_tune.campaign.config import CampaignConfig
+    from taguchi_tune.campaign.progress import Progress
+    from taguchi_tune.campaign.results import CampaignResult
+
+__all__ = ["__version__", "tune", "resume", "load_campaign", "CampaignResult"]
+
+
+def load_campaign(campaign: str | os.PathLike[str] | Mapping[str, Any]) -> CampaignConfig:
+    """Validate a campaign file (or a mapping of the same content) into a :class:`CampaignConfig`.
+
+    Raises
+    ------
+    InputError
+        Naming the key (and line) of the first problem.
+    """
+    from taguchi_tune.campaign.config import campaign_from_dict
+    from taguchi_tune.campaign.config import load_campaign as _load
+
+    if isinstance(campaign, Mapping):
+        return campaign_from_dict(campaign)
+    return _load(os.fspath(campaign))[0]
+
+
+def tune(campaign: str | os.PathLike[str] | Mapping[str, Any] | CampaignConfig, *,
+         store: str | os.PathLike[str] | None = None, backend: ExperimentBackend | None = None,
+         progress: Progress | None = None) -> CampaignResult:
+    """Run a campaign to its end in a new store and return its result.
+
+    Parameters
+    ----------
+    campaign
+        A campaign file, a mapping of the same content, or a :class:`CampaignConfig`.
+    store
+        The new store (default for a file: beside it with ``.sqlite``; required otherwise).
+    backend
+        An experiment backend object to use instead of the one the campaign names.
+    progress
+        Progress reporter (default: silent).
+
+    Raises
+    ------
+    InputError
+        A bad campaign, one the backend cannot run, or an existing store.
+    CampaignFailed
+        When a measurement gave no result (the store records why).
+    """
+    from taguchi_tune.campaign.results import CampaignResult
+    from taguchi_tune.campaign.session import default_store_path, start_campaign
+
+    if isinstance(campaign, os.PathLike):
+        campaign = os.fspath(campaign)
+    path = None if store is None else os.fspath(store)
+    if path is None and isinstance(campaign, str):
+        path = str(default_store_path(campaign))
+    start_campaign(campaign, path, progress, backend)
+    assert path is not None
+    return CampaignResult.from_store(path)
+
+
+def resume(store: str | os.PathLike[str], *, backend: ExperimentBackend | None = None,
+           retry_failed: bool = False, progress: Progress | None = None) -> CampaignResult:
+    """Continue a campaign from its store (a complete one is just read) and return its result.
+
+    Parameters
+    ----------
+    store
+        The campaign's store.
+    backend
+        An experiment backend object to use instead of the one the campaign names.
+    retry_failed
+        Run failed experiments again first (after the rig was fixed).
+    progress
+        Progress reporter (default: silent).
+    """
+    from taguchi_tune.campaign.results import CampaignResult
+    from taguchi_tune.campaign.session import resume_campaign
+
+    resume_campaign(os.fspath(store), progress, backend, retry_failed=retry_failed)
+    return CampaignResult.from_store(store)
+
+
+def __getattr__(name: str) -> Any:
+    # ``tt.CampaignResult`` without importing the store at ``import taguchi_tune``.
+    if name == "CampaignResult":
+        from taguchi_tune.campaign.results import CampaignResult
+
+        return CampaignResult
+    raise AttributeError(name)

@@ -18,6 +18,7 @@ import json
 import math
 import os
 import shlex
+import shutil
 import signal
 import subprocess
 from collections.abc import Mapping, Sequence
@@ -29,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend
 from taguchi_tune.backends.registry import BackendContext, register
+from taguchi_tune.errors import InputError
 
 __all__ = ["ExternalProgramBackend", "parse_reply"]
 
@@ -172,7 +174,31 @@ class ExternalProgramBackend(SingleRunBackend):
 
     def describe(self) -> dict[str, Any]:
         """Command, timeout and workers."""
-        return {**super().describe(), "command": self.command, "timeout_s": self.timeout_s}
+        return {**super().describe(), "plant": f"the program {self.command[0]}",
+                "command": self.command, "timeout_s": self.timeout_s,
+                "details": [["program", shlex.join(self.command)],
+                            ["working directory", self.cwd or os.getcwd()],
+                            ["timeout", f"{self.timeout_s:g} s"]]}
+
+    def check(self, requests: Sequence[ExperimentRequest]) -> None:
+        """Refuse a program that cannot be started (missing, not executable) before any run.
+
+        Factors, axes, noise and safety limits are the program's to interpret: it receives
+        them all in every request (docs/backends.md) and must refuse what it cannot do.
+        """
+        program = self.command[0]
+        if self.cwd is not None and not os.path.isdir(self.cwd):
+            raise InputError(f"the external program's working directory {self.cwd} does not "
+                             "exist")
+        if os.sep in program:
+            path = program if os.path.isabs(program) else os.path.join(self.cwd or ".", program)
+            if not os.path.isfile(path):
+                raise InputError(f"the external program {program} does not exist")
+            if not os.access(path, os.X_OK):
+                raise InputError(f"the external program {program} is not executable "
+                                 f"(chmod +x {program}, or run it through its interpreter)")
+        elif shutil.which(program, path=(self.env or os.environ).get("PATH")) is None:
+            raise InputError(f"the external program {program!r} is not on the PATH")
 
     def run_one(self, request: ExperimentRequest) -> ExperimentOutcome:
         """Start the program, send the request, wait for and parse its reply."""

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sqlite3
 import sys
+import threading
 from collections.abc import Sequence
 
 from taguchi_tune import __version__
@@ -49,6 +51,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived: unwind (backends stop motion, restore gains, unload) and exit 143."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
     parser = build_parser()
@@ -57,6 +67,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help()
         return 2
+    if threading.current_thread() is threading.main_thread():
+        # Like Ctrl-C, a SIGTERM unwinds through every ``finally``: a backend driving a machine
+        # stops it and puts its parameters back before the process ends.
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(handler(args) or 0)
     except InputError as exc:
@@ -75,6 +89,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"taguchi-tune {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"taguchi-tune {args.command}: terminated", file=sys.stderr)
+        return 143
 
 
 def _fail(command: str, label: str, message: str, code: int) -> int:

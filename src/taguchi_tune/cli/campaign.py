@@ -56,8 +56,8 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _finish(args: argparse.Namespace, summary: dict[str, Any]) -> int:
-    from taguchi_tune.campaign.text import format_summary
     from taguchi_tune.cli._output import print_json
+    from taguchi_tune.cli._text import format_summary
     from taguchi_tune.io.names import terminal_text
 
     if args.json:
@@ -69,7 +69,7 @@ def _finish(args: argparse.Namespace, summary: dict[str, Any]) -> int:
 
 def _guarded(args: argparse.Namespace, action: Callable[[Progress], dict[str, Any]]) -> int:
     from taguchi_tune.backends.manual import MeasurementsNeeded
-    from taguchi_tune.campaign.progress import make_progress
+    from taguchi_tune.cli.progress import make_progress
 
     progress = make_progress(quiet=args.quiet or args.json)
     try:
@@ -95,8 +95,8 @@ def _resume(args: argparse.Namespace) -> int:
 
 def _status(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.session import campaign_status
-    from taguchi_tune.campaign.text import format_status
     from taguchi_tune.cli._output import print_json
+    from taguchi_tune.cli._text import format_status
     from taguchi_tune.io.names import terminal_text
 
     doc = campaign_status(args.store)

@@ -44,10 +44,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.print_campaign:
         sys.stdout.write(campaign_text())
         return 0
-    from taguchi_tune.campaign.progress import make_progress
     from taguchi_tune.campaign.session import start_campaign
-    from taguchi_tune.campaign.text import format_summary
     from taguchi_tune.cli._output import print_json, to_jsonable
+    from taguchi_tune.cli._text import format_summary
+    from taguchi_tune.cli.progress import make_progress
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

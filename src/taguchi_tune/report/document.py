@@ -41,7 +41,8 @@ __all__ = ["build_document"]
 
 
 def _overview(m: ReportModel) -> list[Block]:
-    noise = "; ".join(f"{k}: {', '.join(f'{v:g}' for v in levels)}"
+    noise = "; ".join(f"{k}{f' ({m.units[k]})' if m.units.get(k) else ''}: "
+                      f"{', '.join(f'{v:g}' for v in levels)}"
                       for k, levels in m.noise.items()) or "\u2014"
     counts = ", ".join(f"{n} {s}" for s, n in m.counts.items() if n) or "none"
     status = "complete" if m.complete else f"unfinished (store status {m.status})"
@@ -117,7 +118,7 @@ def _final(m: ReportModel) -> list[Block]:
                                    m.paper_axes),
                            "summary"))
     if len(m.doe2_modes) > 1:
-        out.append(Table("Design of Experiment II: the paper's per-axis arrays against one "
+        out.append(Table("Design of Experiment II: per-axis arrays against one "
                          "joint array", ("mode", "average S/N increase (dB)",
                                          "average mean y reduction (%)", "stages", "runs"),
                          tuple((cell(k), cell(num(v.get("average_sn_increase_db"))),
@@ -168,8 +169,7 @@ def _windows(m: ReportModel) -> list[Block]:
         return []
     out: list[Block] = [Heading(2, "Level windows per stage", "windows"),
                         Paragraph("The levels of every gain at each stage (column sN LM: stage "
-                                  "N, level M), the preferred level (highest mean S/N) in bold, "
-                                  "as in the paper's Tables 4 and 5.")]
+                                  "N, level M), the preferred level (highest mean S/N) in bold.")]
     for study, stages in studies.items():
         slots = list(dict.fromkeys((a, f) for s in stages for a in s.axes
                                    for f in s.windows.get(a, {})))

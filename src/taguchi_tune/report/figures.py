@@ -166,8 +166,9 @@ def summary_figure(results: Sequence[AxisResult], averages: Mapping[str, float],
             if key in paper:
                 ax.axhline(paper[key], color="k", linestyle="--", linewidth=0.8)
             ax.set_xticks(x, [text(n) for n in names])
-            # The paper's averages in the titles, not a legend that would hide a bar.
-            ax.set_title(f"{title}; dashed: the paper's average {paper.get(key, np.nan):g}")
+            # Published averages in the titles, not a legend that would hide a bar.
+            ax.set_title(f"{title}; dashed: published average {paper[key]:g}" if key in paper
+                         else title)
     return fig
 
 

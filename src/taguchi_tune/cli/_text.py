@@ -21,16 +21,20 @@ def format_summary(doc: Mapping[str, Any]) -> str:
              ""]
     paper = doc.get("reference") or {}
     fig14 = paper.get("axes", {})
-    head = (f"{'axis':<5} {'initial gains':<32} {'final gains':<32} {'S/N init':>9} "
+    rows = doc["axes"]
+    wa = max([4, *(len(a) for a in rows)])
+    wg = max([13, *(len(_gains(r[k])) for r in rows.values()
+                    for k in ("initial_gains", "final_gains"))])
+    head = (f"{'axis':<{wa}} {'initial gains':<{wg}} {'final gains':<{wg}} {'S/N init':>9} "
             f"{'S/N final':>9} {'dS/N dB':>8} {'mean -%':>9}"
             + (f" {'paper dB':>8} {'paper %':>8}" if paper else ""))
     lines += [head, "-" * len(head)]
-    for axis, r in doc["axes"].items():
+    for axis, r in rows.items():
         ref = fig14.get(axis)
         ref_text = (f" {ref['sn_increase_db']:8.1f} {ref['mean_reduction_pct']:8.1f}"
                     if ref else "")
         lines.append(
-            f"{axis:<5} {_gains(r['initial_gains']):<32} {_gains(r['final_gains']):<32} "
+            f"{axis:<{wa}} {_gains(r['initial_gains']):<{wg}} {_gains(r['final_gains']):<{wg}} "
             f"{r['sn_initial']:9.2f} {r['sn_final']:9.2f} {r['sn_increase_db']:8.2f} "
             f"{r['mean_reduction_pct']:9.1f}{ref_text}")
     average = (f"average S/N increase {doc['average_sn_increase_db']:.2f} dB"

@@ -1,0 +1,199 @@
+"""A campaign's result as typed, frozen objects read from its store (docs/api.md).
+
+:class:`CampaignResult` is what :func:`taguchi_tune.tune` and :func:`taguchi_tune.resume`
+return, in the spirit of python-control's ``TimeResponseData``: per-axis initial and final gains
+with their S/N and mean response (the paper's Fig. 14), the stages with their roles and
+decisions, every experiment, and ``.to_pandas()``, ``.plot()`` and ``.report(path)``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from taguchi_tune.campaign.store import CampaignStore
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+__all__ = ["AxisOutcome", "StageOutcome", "ExperimentRow", "CampaignResult"]
+
+
+@dataclass(frozen=True)
+class AxisOutcome:
+    """One axis: initial against final gains (the paper's Fig. 14)."""
+
+    axis: str
+    initial_gains: Mapping[str, float]
+    final_gains: Mapping[str, float]
+    sn_initial: float
+    sn_final: float
+    sn_increase_db: float
+    mean_initial: float
+    mean_final: float
+    mean_reduction_pct: float
+
+
+@dataclass(frozen=True)
+class StageOutcome:
+    """One stored stage: its role, study, parent and the strategy's decision."""
+
+    index: int
+    name: str
+    role: str
+    study: str
+    parent: int | None
+    status: str
+    windows: Mapping[str, list[float]] | None
+    decision: Mapping[str, Any] | None
+
+    @property
+    def gain_db(self) -> float | None:
+        """The S/N the stage gained, when its strategy recorded one."""
+        value = (self.decision or {}).get("gain_db")
+        return None if value is None else float(value)
+
+
+@dataclass(frozen=True)
+class ExperimentRow:
+    """One stored experiment (a run of one axis or the machine at one noise level)."""
+
+    key: str
+    stage: int
+    axes: tuple[str, ...]
+    gains: Mapping[str, Mapping[str, float]]
+    noise: Mapping[str, float]
+    mode: str
+    status: str
+    y: float | None
+    y_axes: Mapping[str, float] | None
+    message: str
+    attempts: int
+    started_at: str | None
+    finished_at: str | None
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """Where a campaign stands, read from its store.
+
+    Attributes
+    ----------
+    name, store
+        The campaign's name and its store file.
+    status, complete, failure
+        ``"running"``, ``"complete"`` or ``"failed"``; whether it finished; why it failed.
+    axes
+        Per-axis outcome (empty until the campaign completes).
+    average_sn_increase_db, average_mean_reduction_pct
+        Their averages (``None`` until complete).
+    stages, experiments
+        Every stage and every experiment, in order.
+    factors, units
+        The campaign's factor definitions and display units.
+    elapsed_s
+        Working time over every process that worked on the campaign.
+    summary
+        The raw summary document (the ``status --json`` contract), ``None`` until complete.
+    """
+
+    name: str
+    store: str
+    status: str
+    complete: bool
+    failure: str | None
+    axes: Mapping[str, AxisOutcome]
+    average_sn_increase_db: float | None
+    average_mean_reduction_pct: float | None
+    stages: tuple[StageOutcome, ...]
+    experiments: tuple[ExperimentRow, ...]
+    factors: tuple[Mapping[str, Any], ...]
+    units: Mapping[str, str]
+    elapsed_s: float
+    summary: Mapping[str, Any] | None
+
+    @classmethod
+    def from_store(cls, path: str | os.PathLike[str]) -> CampaignResult:
+        """Read a store (read-only) into a result."""
+        with CampaignStore.open(path, readonly=True) as store:
+            record = store.campaign()
+            stages = store.stages()
+            records = store.experiments()
+        index = {s.id: s.index for s in stages}
+        summary = record.summary if isinstance(record.summary, Mapping) else None
+        complete = record.status == "complete" and summary is not None
+        axes = {a: AxisOutcome(a, r["initial_gains"], r["final_gains"], float(r["sn_initial"]),
+                               float(r["sn_final"]), float(r["sn_increase_db"]),
+                               float(r["mean_initial"]), float(r["mean_final"]),
+                               float(r["mean_reduction_pct"]))
+                for a, r in ((summary or {}).get("axes") or {}).items()} if complete else {}
+        config = record.config if isinstance(record.config, Mapping) else {}
+        described = record.backend if isinstance(record.backend, Mapping) else {}
+        return cls(
+            name=record.name, store=str(path), status=record.status, complete=complete,
+            failure=record.failure, axes=axes,
+            average_sn_increase_db=(float(summary["average_sn_increase_db"])
+                                    if complete and summary else None),
+            average_mean_reduction_pct=(float(summary["average_mean_reduction_pct"])
+                                        if complete and summary else None),
+            stages=tuple(StageOutcome(s.index, s.name, s.kind, s.study, s.parent, s.status,
+                                      (s.plan or {}).get("windows")
+                                      if isinstance(s.plan, Mapping) else None,
+                                      s.decision if isinstance(s.decision, Mapping) else None)
+                         for s in stages),
+            experiments=tuple(ExperimentRow(r.key, index[r.stage_id], r.request.axes,
+                                            r.request.gains, r.request.noise, r.request.mode,
+                                            r.status, r.y, r.y_axes, r.message, r.attempts,
+                                            r.started_at, r.finished_at) for r in records),
+            factors=tuple({"name": n, **dict(f)} for n, f in (config.get("factors") or {}).items()
+                          if isinstance(f, Mapping)),
+            units={**dict(described.get("units") or {}), **dict(config.get("units") or {})},
+            elapsed_s=record.elapsed_s, summary=summary,
+        )
+
+    @property
+    def final_gains(self) -> dict[str, dict[str, float]]:
+        """``{axis: {factor: value}}`` of the final gains."""
+        return {a: dict(o.final_gains) for a, o in self.axes.items()}
+
+    def to_pandas(self) -> pd.DataFrame:
+        """One row per experiment and axis: key, stage, axis, gains, noise, status, y."""
+        import pandas as pd
+
+        rows = []
+        for e in self.experiments:
+            for axis in e.axes:
+                y = e.y_axes.get(axis) if e.y_axes else e.y
+                rows.append({"key": e.key, "stage": e.stage, "axis": axis, "mode": e.mode,
+                             **{f"gain.{k}": v for k, v in e.gains.get(axis, {}).items()},
+                             **{f"noise.{k}": v for k, v in e.noise.items()},
+                             "status": e.status, "y": y if e.status == "done" else None,
+                             "attempts": e.attempts, "message": e.message})
+        return pd.DataFrame(rows)
+
+    def plot(self) -> Figure:
+        """S/N at the initial and at the final gains per axis (bars), the paper's Fig. 14a."""
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6.0, 3.0), layout="constrained")
+        ax = fig.subplots()
+        names = list(self.axes)
+        x = range(len(names))
+        ax.bar([i - 0.2 for i in x], [self.axes[a].sn_initial for a in names], 0.4,
+               label="initial gains")
+        ax.bar([i + 0.2 for i in x], [self.axes[a].sn_final for a in names], 0.4,
+               label="final gains")
+        ax.set_xticks(list(x), names)
+        ax.set_ylabel("S/N (dB)")
+        ax.set_title(self.name)
+        ax.legend()
+        return fig
+
+    def report(self, path: str | os.PathLike[str]) -> str:
+        """Write the campaign report (HTML, or Markdown for ``.md``); returns its path."""
+        from taguchi_tune.report import write_report
+
+        return str(write_report(self.store, path, "md" if str(path).endswith(".md") else "html"))
