@@ -32,8 +32,12 @@ def _ys(gain_sets, motor="CSMG-04"):
 def test_table1_gains_stable_with_feedrate_dependent_errors(motor: str) -> None:
     ys, res = _ys([Gains(*TABLE1_GAINS[motor])], motor)
     assert np.all((ys > 0.01) & (ys < 0.1))
-    assert ys[0, 2] > 2.0 * ys[0, 0]  # Fig. 6: the errors vary greatly with feedrate
+    # Fig. 6: the errors vary greatly with feedrate (the lag grows with it) ...
     assert res[2].max_following_error > 3.0 * res[0].max_following_error
+    assert ys[0, 2] > 1.2 * ys[0, 1]
+    # ... while the index at 1350 sits on the low-speed floor (Table 3's f_L column: 0.037-0.057
+    # in every run): it is no longer the feedrate-proportional third of the 6800 value.
+    assert ys[0, 0] > 0.4 * ys[0, 2]
 
 
 def test_final_gains_clearly_better_than_table1() -> None:
@@ -45,10 +49,12 @@ def test_final_gains_clearly_better_than_table1() -> None:
 
 
 def test_tuning_has_an_interior_optimum() -> None:
-    ys, _ = _ys([Gains(200, 1, 500, 1300), Gains(700, 1, 500, 1300), Gains(200, 1, 500, 2500)])
+    ys, _ = _ys([Gains(200, 1, 500, 1300), Gains(350, 1, 500, 1300), Gains(200, 1, 500, 2500)])
     sn = [sn_smaller(row) for row in ys]
-    assert sn[1] < sn[0] - 3.0  # very high KP: the resonance and noise bite
-    assert sn[2] < sn[0] - 3.0  # KF far above full feed-forward (~1536) overshoots
+    assert sn[1] < sn[0] - 3.0  # high KP: the drive train's resonance bites
+    # KF far above full feed-forward (~1536) overshoots; less than it did before the
+    # low-speed floor (docs/plant-model.md §5), which no KF removes, held the 1350 value.
+    assert sn[2] < sn[0] - 1.5
 
 
 def test_stage1_window_orders_and_strong_factors() -> None:

@@ -19,7 +19,8 @@ def test_absurd_gains_trip_with_partial_data(gains: Gains) -> None:
     results = simulate([AxisRequest(gains=gains, feedrate=f) for f in (1350, 6800)])
     for r in results:
         assert r.status == "tripped"
-        assert r.trip_reason in ("following_error", "overspeed", "overload", "non_finite")
+        assert r.trip_reason in ("following_error", "overspeed", "overload", "non_finite",
+                                 "vibration")
         assert math.isfinite(r.y) and r.y >= 1.0
         assert math.isfinite(r.max_following_error)
         assert 0 < r.position.size < 5000

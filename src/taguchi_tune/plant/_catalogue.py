@@ -41,6 +41,11 @@ TABLE1_GAINS: dict[str, tuple[float, float, float, float]] = {
 }
 
 _G = 9.81
+
+#: Vibration alarm level: RMS second difference of the speed reference, DAC words (about 0.2 %
+#: of full scale per sample squared). Healthy loops stay below a third of it
+#: (tests/plant/test_physics.py); a chattering one exceeds it within tens of milliseconds.
+VIB_LEVEL_WORDS = 150.0
 _RPM = 2.0 * math.pi / 60.0
 
 
@@ -94,6 +99,13 @@ class AxisModel:
     overspeed_w: float = 6000.0 * _RPM
     overload_s: float = 2.0
     delay_sub: float = 8.0
+    ball_amp: float = 0.0
+    ball_per_rev: float = 4.0
+    ball_phase: float = 0.0
+    fric_step: float = 0.0
+    fric_step_period: float = 4.0 * math.pi
+    vib_level: float = 0.0
+    vib_tau: float = 0.05
     gravity_torque: float = 0.0
     stroke_counts: float = 81920.0
 
@@ -115,13 +127,14 @@ class AxisModel:
         """Raise InputError for a physically impossible parameter (negative inertia ...)."""
         for name in ("j_motor", "j_load", "k_shaft", "torque_peak", "torque_rated", "w_full",
                      "counts_per_rev", "dac_max", "fric_period", "fe_limit", "overspeed_w",
-                     "overload_s", "stroke_counts"):
+                     "overload_s", "stroke_counts", "fric_step_period", "vib_tau"):
             if not getattr(self, name) > 0.0:
                 raise InputError(f"axis parameter {name!r} must be positive, got "
                                  f"{getattr(self, name)!r}")
         for name in ("c_shaft", "b_motor", "b_load", "tau_current", "kp_speed", "ki_speed",
                      "fc_pos", "fc_neg", "w_stribeck", "w_eps", "cog_amp", "ripple_amp",
-                     "vnoise_w", "enc_noise", "shift", "delay_sub"):
+                     "vnoise_w", "enc_noise", "shift", "delay_sub", "ball_amp", "ball_per_rev",
+                     "fric_step", "vib_level"):
             if getattr(self, name) < 0.0:
                 raise InputError(f"axis parameter {name!r} must be >= 0, got "
                                  f"{getattr(self, name)!r}")
@@ -171,32 +184,49 @@ def _speed_pi(j_total: float, f_hz: float) -> tuple[float, float]:
     return kp, kp * 2 * math.pi * f_hz / 4.0
 
 
+#: Per-class drive-train and friction figures (docs/plant-model.md §3 gives the sources):
+#: first resonance of the drive train (Hz), Coulomb friction on the load (N·m, motor-referred)
+#: and the rolling-element friction fluctuation (fraction of the Coulomb level; FITTED to the
+#: paper's Table 3 by bench/fit_plant.py, inside the 0.2-1.5 range docs/plant-model.md gives).
+CLASS_FIGURES: dict[str, dict[str, float]] = {
+    "CSMG-06": {"f_res": 95.0, "fc": 0.20, "ball_amp": 1.0, "ball_per_rev": 4.0},
+    "CSMG-04": {"f_res": 90.0, "fc": 0.12, "ball_amp": 1.0, "ball_per_rev": 4.0},
+    "CSMG-02": {"f_res": 100.0, "fc": 0.05, "ball_amp": 1.0, "ball_per_rev": 4.0},
+}
+
+#: Speed-loop crossover of the velocity-mode drive on the total inertia, Hz.
+SPEED_LOOP_HZ = 60.0
+
+
 def axis_model(motor: str = "CSMG-04") -> AxisModel:
     """The default axis of a motor class (CSMG-06: group I, CSMG-04: II, CSMG-02: III)."""
     lead = 0.010 / (2 * math.pi)  # m of travel per rad of motor
     if motor == "CSMG-06":
         jm, tr, tp = 0.40e-4, 1.91, 5.73
         jl = 80.0 * lead**2 + 0.30e-4
-        f_res, grav, fc = 60.0, 0.0, 0.20
+        grav = 0.0
     elif motor == "CSMG-04":
         jm, tr, tp = 0.173e-4, 1.27, 3.82
         jl = 25.0 * lead**2 + 0.30e-4
-        f_res, grav, fc = 90.0, -25.0 * _G * lead / 0.9, 0.12
+        grav = -25.0 * _G * lead / 0.9
     elif motor == "CSMG-02":
         jm, tr, tp = 0.106e-4, 0.637, 1.91
         jl = 0.5 / 100.0**2
-        f_res, grav, fc = 55.0, 0.0, 0.05
+        grav = 0.0
     else:
         raise InputError(f"unknown motor {motor!r} (known: {', '.join(MOTOR_NAMES)})")
-    k, c = _two_mass(jm, jl, f_res, 0.05)
-    kpv, kiv = _speed_pi(jm + jl, 60.0)
+    fig = CLASS_FIGURES[motor]
+    fc = fig["fc"]
+    k, c = _two_mass(jm, jl, fig["f_res"], 0.05)
+    kpv, kiv = _speed_pi(jm + jl, SPEED_LOOP_HZ)
     model = AxisModel(
         motor=motor, group={"CSMG-06": "I", "CSMG-04": "II", "CSMG-02": "III"}[motor],
         j_motor=jm, j_load=jl, k_shaft=k, c_shaft=c, b_motor=1e-5, b_load=2e-4,
-        tau_current=0.3e-3, kp_speed=kpv, ki_speed=kiv, torque_peak=tp, torque_rated=tr,
+        tau_current=1.0e-3, kp_speed=kpv, ki_speed=kiv, torque_peak=tp, torque_rated=tr,
         w_full=5000.0 * _RPM, fc_pos=fc, fc_neg=0.8 * fc if grav else fc, fric_var=0.2,
         cog_amp=0.015 * tr, ripple_amp=0.02, screw_amp=0.03 * tr, offset_w=0.002 * 5000 * _RPM,
         vnoise_w=0.0005 * 5000 * _RPM, enc_noise=0.3, gravity_torque=grav,
+        ball_amp=fig["ball_amp"], ball_per_rev=fig["ball_per_rev"], vib_level=VIB_LEVEL_WORDS,
     )
     model.validate()
     return model

@@ -44,7 +44,8 @@ tracks its command exactly. The structural modes it drives are 10-60 Hz (at most
 sample), so the held mid-sample value is second-order accurate (docs/plant-model.md §7).
 
 Safety as on a real drive: a following error beyond ``FE_LIMIT`` (code 1), an overspeed
-(code 2), an I²t overload (code 3) or a non-finite state (code 4) trips the lane (all its axes);
+(code 2), an I²t overload (code 3), a non-finite state (code 4) or a sustained oscillation of
+the speed reference beyond ``VIB_LEVEL`` (code 5, vibration alarm) trips the lane (all its axes);
 data up to and including the trip sample are kept.
 
 Noise comes from a per-lane xorshift64* generator seeded from ``seeds[lane]`` (splitmix64), so
@@ -63,7 +64,7 @@ from taguchi_tune.plant._numerics import discretize, fast_sin, gauss, splitmix
 
 __all__ = ["run_kernel", "STATUS_NAMES", "discretize"]
 
-STATUS_NAMES = ("ok", "following_error", "overspeed", "overload", "non_finite")
+STATUS_NAMES = ("ok", "following_error", "overspeed", "overload", "non_finite", "vibration")
 
 _TWO_PI = 2.0 * math.pi
 
@@ -235,6 +236,10 @@ def run_kernel(
         w_scale = np.zeros(n_axes)
         rpc = np.zeros(n_axes)
         fric_k = np.zeros(n_axes)
+        step_k = np.zeros(n_axes)
+        fb_prev = np.zeros(n_axes)  # feedback part of the DAC word, last two samples
+        fb_pp = np.zeros(n_axes)
+        vib = np.zeros(n_axes)
         fmul = np.ones(n_axes)
         screw = np.zeros(n_axes)
         w_last = np.zeros(n_axes)
@@ -250,6 +255,8 @@ def run_kernel(
         for a in range(n_axes):
             rpc[a] = _TWO_PI / pp[a, P.COUNTS_PER_REV]
             fric_k[a] = _TWO_PI / pp[a, P.FRIC_PERIOD]
+            if pp[a, P.FRIC_STEP_PERIOD] > 0.0:
+                step_k[a] = 1.0 / pp[a, P.FRIC_STEP_PERIOD]
             w_scale[a] = pp[a, P.W_FULL] / pp[a, P.DAC_MAX]
             hold = -ext_torque[tab, a, 0]
             # Servo-on at rest: the encoder reads the first command, the drive's integrator
@@ -291,6 +298,16 @@ def run_kernel(
                 if pp[a, P.FRIC_VAR] != 0.0:
                     fmul[a] += pp[a, P.FRIC_VAR] * fast_sin(x[a, 2] * fric_k[a]
                                                         + pp[a, P.FRIC_PHASE])
+                if pp[a, P.BALL_AMP] != 0.0:
+                    # Rolling elements entering and leaving the loaded zone of the nut and
+                    # the guide blocks: a friction fluctuation at the ball-passing period,
+                    # a fraction of a revolution (docs/plant-model.md §2).
+                    fmul[a] += pp[a, P.BALL_AMP] * fast_sin(x[a, 2] * pp[a, P.BALL_PER_REV]
+                                                        + pp[a, P.BALL_PHASE])
+                if pp[a, P.FRIC_STEP] != 0.0:
+                    # Tight spots (preload, wipers) at fixed places of the stroke: steps.
+                    ph = x[a, 2] * step_k[a]
+                    fmul[a] += pp[a, P.FRIC_STEP] if ph - math.floor(ph) < 0.5 else 0.0
                 screw[a] = 0.0
                 if pp[a, P.SCREW_AMP] != 0.0:
                     screw[a] = pp[a, P.SCREW_AMP] * fast_sin(x[a, 2] + pp[a, P.SCREW_PHASE])
@@ -310,12 +327,22 @@ def run_kernel(
                     log_load[lane, a, k // log_every] = x[a, 2] / rpc[a]
                 kl = gg[a, 2]
                 s_sum[a] = min(max(s_sum[a] + e, -kl), kl)
-                u = (gg[a, 0] * e + gg[a, 1] * s_sum[a] + gg[a, 4] * (e - e_prev[a])
-                     + gg[a, 3] * (cmd - c_prev[a])) / 2.0 ** pp[a, P.SHIFT]
+                fb = (gg[a, 0] * e + gg[a, 1] * s_sum[a] + gg[a, 4] * (e - e_prev[a])
+                      ) / 2.0 ** pp[a, P.SHIFT]
+                u = fb + gg[a, 3] * (cmd - c_prev[a]) / 2.0 ** pp[a, P.SHIFT]
                 if pp[a, P.DAC_ROUND] > 0.0:
                     dm = pp[a, P.DAC_MAX]
                     u = min(max(math.floor(u + 0.5), -dm), dm)
                 dac[a] = u
+                if pp[a, P.VIB_LEVEL] > 0.0 and k >= 2:
+                    # Vibration detection (docs/plant-model.md §2): the mean square second
+                    # difference of the feedback part of the speed reference, averaged over
+                    # vib_tau. Ramps and the command's own feed-forward do not count; a loop
+                    # that chatters does.
+                    d2 = fb - 2.0 * fb_prev[a] + fb_pp[a]
+                    vib[a] += (d2 * d2 - vib[a]) * min(ts / pp[a, P.VIB_TAU], 1.0)
+                fb_pp[a] = fb_prev[a]
+                fb_prev[a] = fb
                 e_prev[a] = e
                 c_prev[a] = cmd
                 if trace_every > 0 and k % trace_every == 0:
@@ -335,6 +362,9 @@ def run_kernel(
                         (pp[a, P.TORQUE_PEAK] / pp[a, P.TORQUE_RATED]) ** 2 - 1.0
                     ):
                         code = 3
+                        bad_axis = a
+                    elif vib[a] > pp[a, P.VIB_LEVEL] ** 2 and pp[a, P.VIB_LEVEL] > 0.0:
+                        code = 5
                         bad_axis = a
             last = k
             if code != 0:

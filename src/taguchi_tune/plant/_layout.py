@@ -15,7 +15,8 @@ __all__ = [
     "FC_POS", "FC_NEG", "STICTION_RATIO", "W_STRIBECK", "W_EPS", "FRIC_VAR", "FRIC_PERIOD",
     "FRIC_PHASE", "COG_AMP", "COG_PER_REV", "RIPPLE_AMP", "RIPPLE_PER_REV", "SCREW_AMP",
     "SCREW_PHASE", "OFFSET_W", "VNOISE_W", "ENC_NOISE", "QUANTIZE", "DAC_ROUND", "FE_LIMIT",
-    "OVERSPEED_W", "OVERLOAD_S", "DELAY_SUB", "N_PARAMS", "NAMES",
+    "OVERSPEED_W", "OVERLOAD_S", "DELAY_SUB", "BALL_AMP", "BALL_PER_REV", "BALL_PHASE",
+    "FRIC_STEP", "FRIC_STEP_PERIOD", "VIB_LEVEL", "VIB_TAU", "N_PARAMS", "NAMES",
 ]
 
 J_MOTOR = 0  # rotor + coupling hub inertia, kg·m²
@@ -56,7 +57,14 @@ FE_LIMIT = 34  # following-error trip limit, counts
 OVERSPEED_W = 35  # overspeed trip, rad/s
 OVERLOAD_S = 36  # I²t capacity: seconds at peak torque (from cold) before the overload trip
 DELAY_SUB = 37  # computation delay in plant sub-steps (n_sub = one full sample)
-N_PARAMS = 38
+BALL_AMP = 38  # rolling-element friction fluctuation, fraction of the Coulomb level
+BALL_PER_REV = 39  # its periods per motor revolution (ball passing in the nut and guides)
+BALL_PHASE = 40  # its phase, rad
+FRIC_STEP = 41  # friction steps along the stroke (tight spots, wipers), fraction of Coulomb
+FRIC_STEP_PERIOD = 42  # spatial period of those steps (half high, half low), motor rad
+VIB_LEVEL = 43  # vibration alarm: RMS second difference of the DAC word, words (0: off)
+VIB_TAU = 44  # averaging time of the vibration detector, s
+N_PARAMS = 45
 
 NAMES: tuple[str, ...] = (
     "j_motor", "j_load", "k_shaft", "c_shaft", "b_motor", "b_load", "tau_current", "kp_speed",
@@ -64,6 +72,7 @@ NAMES: tuple[str, ...] = (
     "fc_pos", "fc_neg", "stiction_ratio", "w_stribeck", "w_eps", "fric_var", "fric_period",
     "fric_phase", "cog_amp", "cog_per_rev", "ripple_amp", "ripple_per_rev", "screw_amp",
     "screw_phase", "offset_w", "vnoise_w", "enc_noise", "quantize", "dac_round", "fe_limit",
-    "overspeed_w", "overload_s", "delay_sub",
+    "overspeed_w", "overload_s", "delay_sub", "ball_amp", "ball_per_rev", "ball_phase",
+    "fric_step", "fric_step_period", "vib_level", "vib_tau",
 )
 assert len(NAMES) == N_PARAMS

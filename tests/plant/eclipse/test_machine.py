@@ -28,10 +28,11 @@ def _request(**changes):
     return dataclasses.replace(base, **changes)
 
 
-# Gains that track tightly, as Design of Experiment I finds them (the demo's DOE-I result).
-TIGHT = {a: Gains(kp=230, ki=1, kl=1000, kf=1500) for a in ACTUATED_AXES[:3]}
-TIGHT |= {a: Gains(kp=220, ki=5, kl=1500, kf=1500) for a in ACTUATED_AXES[3:6]}
-TIGHT |= {a: Gains(kp=270, ki=5, kl=1500, kf=1400) for a in ACTUATED_AXES[6:]}
+# Gains that track tightly, of the size Design of Experiment I finds (the paper's Table 4 for
+# group II), below the KP limit the drive train's resonance sets (docs/plant-model.md §5).
+TIGHT = {a: Gains(kp=150, ki=1, kl=500, kf=1300) for a in ACTUATED_AXES[:3]}
+TIGHT |= {a: Gains(kp=190, ki=3, kl=1000, kf=1200) for a in ACTUATED_AXES[3:6]}
+TIGHT |= {a: Gains(kp=100, ki=1, kl=500, kf=1200) for a in ACTUATED_AXES[6:]}
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +51,11 @@ def test_connected_axes_load_each_other(connected_and_not):
     # ... hardly with the lag-dominated Table 1 gains, noticeably once the gains track tightly
     # (the reason the paper fine-tunes on the assembled machine), the carriages' most.
     assert max(abs(on.y[a] / off.y[a] - 1) for a in ACTUATED_AXES) < 0.1
+    # With tight gains the carriages sit on their rolling-element friction floor, which the
+    # platform's added inertia filters (and its weight and internal forces add to): the change
+    # goes both ways, and is large.
     ratio = [tight_on.y[a] / tight_off.y[a] for a in ("M4", "M5", "M6")]
-    assert max(ratio) > 1.2 and min(ratio) > 1.0
+    assert max(abs(np.log(r)) for r in ratio) > 0.15
 
 
 @pytest.mark.parametrize("feed", [0.6, 1.2, 2.4])
@@ -62,7 +66,7 @@ def test_design_of_experiment_one_gains_run_on_the_assembled_machine(feed):
                                 MachineRequest(TIGHT, feed, seed=1, connected=False)])
     assert on.ok and off.ok
     ratio = np.array([on.y[a] / off.y[a] for a in ACTUATED_AXES])
-    assert np.all(ratio < 4.0) and np.max(ratio[3:6]) > 1.3
+    assert np.all(ratio < 4.0) and np.max(np.abs(np.log(ratio[3:6]))) > 0.15
     assert on.max_contour_error_mm < 3.0 * off.max_contour_error_mm
 
 
@@ -94,7 +98,8 @@ def test_one_tripped_axis_trips_the_machine():
     result = simulate_machine([_request(gains=wild)])[0]
     assert not result.ok
     assert set(result.status.values()) == {"tripped"}
-    assert result.trip_reason in ("following_error", "overspeed", "overload", "non_finite")
+    assert result.trip_reason in ("following_error", "overspeed", "overload", "non_finite",
+                                  "vibration")
     assert result.trip_axis is not None
     assert result.time_s.size < SHORT.time_s.size // 50 + 1
     assert all(np.isfinite(v) and v >= 1.0 for v in result.y.values())
