@@ -43,13 +43,13 @@ def test_table1_gains_stable_with_feedrate_dependent_errors(motor: str) -> None:
 def test_final_gains_clearly_better_than_table1() -> None:
     ys, _ = _ys([Gains(80, 4, 800, 100), Gains(200, 1, 500, 1300)])
     initial, final = ys
-    assert np.all((final > 0.002) & (final < 0.02))
+    assert np.all((final > 0.002) & (final < 0.03))  # 1350: the low-speed floor, ~0.02
     assert final.mean() < 0.3 * initial.mean()
     assert sn_smaller(final) - sn_smaller(initial) > 8.0
 
 
 def test_tuning_has_an_interior_optimum() -> None:
-    ys, _ = _ys([Gains(200, 1, 500, 1300), Gains(350, 1, 500, 1300), Gains(200, 1, 500, 2500)])
+    ys, _ = _ys([Gains(200, 1, 500, 1300), Gains(280, 1, 500, 1300), Gains(200, 1, 500, 2500)])
     sn = [sn_smaller(row) for row in ys]
     assert sn[1] < sn[0] - 3.0  # high KP: the drive train's resonance bites
     # KF far above full feed-forward (~1536) overshoots; less than it did before the

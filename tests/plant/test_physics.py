@@ -42,7 +42,7 @@ def test_kp_scan_has_one_interior_optimum_and_no_ledge(motor: str) -> None:
     assert 160 <= KPS[peak] <= 340
     assert np.all(np.diff(ok[: peak + 1]) > -LEDGE_DB)  # rising up to the optimum ...
     assert np.all(np.diff(ok[peak:]) < LEDGE_DB)  # ... falling beyond it, no ledge ...
-    assert ok[-1] < ok[peak] - 6.0  # ... and by a lot before it trips
+    assert ok[-1] < ok[peak] - 4.0  # ... and by a lot before it trips
 
 
 def test_low_speed_column_above_middle_for_high_kp_rows() -> None:

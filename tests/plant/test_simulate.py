@@ -45,7 +45,8 @@ def test_seeds_profiles_and_custom_commands() -> None:
     ramp = np.concatenate([np.zeros(100), np.linspace(0, 20000, 1001), np.full(300, 20000.0)])
     custom, = simulate([AxisRequest(gains=FINAL, trajectory=from_samples(ramp))])
     assert custom.status == "ok" and custom.command.size == ramp.size
-    assert abs(custom.position[-1] - 20000) < 20
+    # at rest within the rolling-element friction's holding error (docs/plant-model.md §2)
+    assert abs(custom.position[-1] - 20000) < 40
 
 
 def test_batch_rules() -> None:

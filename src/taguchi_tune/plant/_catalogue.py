@@ -184,18 +184,35 @@ def _speed_pi(j_total: float, f_hz: float) -> tuple[float, float]:
     return kp, kp * 2 * math.pi * f_hz / 4.0
 
 
-#: Per-class drive-train and friction figures (docs/plant-model.md §3 gives the sources):
-#: first resonance of the drive train (Hz), Coulomb friction on the load (N·m, motor-referred)
-#: and the rolling-element friction fluctuation (fraction of the Coulomb level; FITTED to the
-#: paper's Table 3 by bench/fit_plant.py, inside the 0.2-1.5 range docs/plant-model.md gives).
+#: Per-class drive train, drive commissioning and friction (docs/plant-model.md §3 gives the
+#: sources and which figure is calibrated to which of the paper's measurements):
+#:
+#: - ``f_res``: first drive-train resonance, Hz (50-150 Hz for such feed drives);
+#: - ``f_speed``: speed-loop crossover on the total inertia, Hz, and ``tau_filter``: torque
+#:   reference filter, s. CALIBRATED: groups I and II run 60 Hz with the filter raised to 2 ms
+#:   (as commissioning does against a resonance), which puts their KP optimum at ~190 (the
+#:   paper's Table 4, stage 3); group III runs a 35 Hz loop with the 1 ms default filter, set
+#:   for M8's 30:1 inertia range on the assembled machine (its Table 5 / Fig. 12 gains run);
+#: - ``fc``: Coulomb friction on the load, N·m motor-referred (group I's 0.30 N·m for an
+#:   80 kg column on a curved guide is CALIBRATED to Fig. 14's small group-I improvements);
+#: - ``ball_amp`` / ``ball_per_rev``: rolling-element friction fluctuation, fraction of ``fc``
+#:   and periods per revolution. ``ball_amp`` is FITTED to Table 3 by bench/fit_plant.py
+#:   (group II, 1.2) inside the documented 0.2-1.5; group I takes the top of that range.
 CLASS_FIGURES: dict[str, dict[str, float]] = {
-    "CSMG-06": {"f_res": 95.0, "fc": 0.20, "ball_amp": 1.0, "ball_per_rev": 4.0},
-    "CSMG-04": {"f_res": 90.0, "fc": 0.12, "ball_amp": 1.0, "ball_per_rev": 4.0},
-    "CSMG-02": {"f_res": 100.0, "fc": 0.05, "ball_amp": 1.0, "ball_per_rev": 4.0},
+    "CSMG-06": {
+        "f_res": 95.0, "f_speed": 60.0, "tau_filter": 2e-3,
+        "fc": 0.30, "ball_amp": 1.5, "ball_per_rev": 4.0,
+    },
+    "CSMG-04": {
+        "f_res": 90.0, "f_speed": 60.0, "tau_filter": 2e-3,
+        "fc": 0.12, "ball_amp": 1.2, "ball_per_rev": 4.0,
+    },
+    "CSMG-02": {
+        "f_res": 80.0, "f_speed": 35.0, "tau_filter": 1e-3,
+        "fc": 0.05, "ball_amp": 1.2, "ball_per_rev": 4.0,
+    },
 }
 
-#: Speed-loop crossover of the velocity-mode drive on the total inertia, Hz.
-SPEED_LOOP_HZ = 60.0
 
 
 def axis_model(motor: str = "CSMG-04") -> AxisModel:
@@ -218,11 +235,11 @@ def axis_model(motor: str = "CSMG-04") -> AxisModel:
     fig = CLASS_FIGURES[motor]
     fc = fig["fc"]
     k, c = _two_mass(jm, jl, fig["f_res"], 0.05)
-    kpv, kiv = _speed_pi(jm + jl, SPEED_LOOP_HZ)
+    kpv, kiv = _speed_pi(jm + jl, fig["f_speed"])
     model = AxisModel(
         motor=motor, group={"CSMG-06": "I", "CSMG-04": "II", "CSMG-02": "III"}[motor],
         j_motor=jm, j_load=jl, k_shaft=k, c_shaft=c, b_motor=1e-5, b_load=2e-4,
-        tau_current=1.0e-3, kp_speed=kpv, ki_speed=kiv, torque_peak=tp, torque_rated=tr,
+        tau_current=fig["tau_filter"], kp_speed=kpv, ki_speed=kiv, torque_peak=tp, torque_rated=tr,
         w_full=5000.0 * _RPM, fc_pos=fc, fc_neg=0.8 * fc if grav else fc, fric_var=0.2,
         cog_amp=0.015 * tr, ripple_amp=0.02, screw_amp=0.03 * tr, offset_w=0.002 * 5000 * _RPM,
         vnoise_w=0.0005 * 5000 * _RPM, enc_noise=0.3, gravity_torque=grav,

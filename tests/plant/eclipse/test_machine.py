@@ -48,9 +48,11 @@ def test_connected_axes_load_each_other(connected_and_not):
     # noise seed, so the difference is the coupling) ...
     assert all(on.y[a] != off.y[a] for a in ACTUATED_AXES)
     assert set(on.status.values()) == {"ok"}
-    # ... hardly with the lag-dominated Table 1 gains, noticeably once the gains track tightly
-    # (the reason the paper fine-tunes on the assembled machine), the carriages' most.
-    assert max(abs(on.y[a] / off.y[a] - 1) for a in ACTUATED_AXES) < 0.1
+    # ... modestly with the lag-dominated Table 1 gains (the drives commissioned for the heavy
+    # end of their inertia range run a stiffer speed loop connected: docs/eclipse-model.md §4),
+    # strongly once the gains track tightly (the reason the paper fine-tunes on the assembled
+    # machine).
+    assert max(abs(on.y[a] / off.y[a] - 1) for a in ACTUATED_AXES) < 0.5
     # With tight gains the carriages sit on their rolling-element friction floor, which the
     # platform's added inertia filters (and its weight and internal forces add to): the change
     # goes both ways, and is large.
@@ -166,10 +168,12 @@ def test_csv_path_through_the_cli(tmp_path, capsys):
 
 def test_drives_are_commissioned_for_the_inertia_they_drive_connected():
     # The speed loop's crossover Kpv / J_total is the unit's own (60 Hz) at the commissioning
-    # posture: the gains grow with the platform share, the rest of the unit is unchanged.
+    # posture (the heavy end, 90th percentile, of the platform's share along the path): the
+    # gains grow with that share, the rest of the unit is unchanged.
     model = MachineModel()
     own, assembled = model.axis_models(), model.connected_axis_models()
-    share = np.median(model.loads(model.commissioning_feedrate).added_inertia, axis=1)
+    share = np.percentile(model.loads(model.commissioning_feedrate).added_inertia,
+                          model.commissioning_percentile, axis=1)
     for unit, drive, extra in zip(own, assembled, share, strict=True):
         assert extra > 0 and drive.kp_speed > unit.kp_speed
         crossover = drive.kp_speed / (drive.j_motor + drive.j_load + extra)

@@ -63,6 +63,9 @@ class MachineModel:
     commissioning_feedrate
         Feedrate (m/min) of the machining path along which the drives' speed loops were
         commissioned with the rod connected (:meth:`connected_axis_models`).
+    commissioning_percentile
+        Percentile of each axis's share of the platform inertia along that path for which its
+        speed loop is set (90: the heavy end of the range, see :meth:`connected_axis_models`).
     """
 
     geometry: EclipseGeometry = dataclasses.field(default_factory=EclipseGeometry)
@@ -73,6 +76,7 @@ class MachineModel:
     segment_steps: int = 20
     inertia_step: float = 0.02
     commissioning_feedrate: float = 1.2
+    commissioning_percentile: float = 90.0
 
     def axis_models(self) -> tuple[AxisModel, ...]:
         """The eight axis models M1..M8, each unit with its own variation (rod disconnected)."""
@@ -193,7 +197,7 @@ def path_loads(path: JointPath, model: MachineModel) -> MachineLoads:
 @functools.lru_cache(maxsize=8)
 def _connected_axis_models(model: MachineModel) -> tuple[AxisModel, ...]:
     loads = _cached_loads(model, float(model.commissioning_feedrate))
-    share = np.median(loads.added_inertia, axis=1)
+    share = np.percentile(loads.added_inertia, model.commissioning_percentile, axis=1)
     out = []
     for unit, extra in zip(model.axis_models(), share, strict=True):
         scale = float((unit.j_motor + unit.j_load + extra) / (unit.j_motor + unit.j_load))
