@@ -1,0 +1,169 @@
+"""The numba kernel against a C port of its single-axis path: same outputs, and the speed.
+
+``bench/c_axis/axis_kernel.c`` is the single-axis path of
+:func:`taguchi_tune.plant._kernel.run_kernel` written in C (same model, same noise generator,
+same arithmetic order). This script compiles it with ``cc -O2`` into a temporary folder, runs
+both on the same inputs (the paper's M5 stroke at the three feedrates, Table 1 and final
+gains, several seeds: lanes of the full CSMG-04 model with gravity, friction, ripple, noise and
+quantization), checks that every output (the 50 ms logs, the per-sample trace, the error
+statistics, status and trip sample) agrees to 1e-9, and times both on one core.
+
+Prints one JSON document: ``{"max_abs_diff": ..., "identical": ..., "numba_axis_steps_per_s":
+..., "c_axis_steps_per_s": ..., "numba_over_c": ..., "lanes": ..., "steps": ...}``.
+
+Usage: ``python bench/kernel_c_vs_numba.py --json [--lanes L] [--repeat R] [--cc CC]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from taguchi_tune.control import stroke_up_down
+from taguchi_tune.plant import _layout as P
+from taguchi_tune.plant import axis_model, pack_axis, run_lanes
+from taguchi_tune.plant._numerics import discretize
+
+HERE = pathlib.Path(__file__).resolve().parent
+SOURCE = HERE / "c_axis" / "axis_kernel.c"
+N_SUB = 8
+TS = 1e-3
+LOG_EVERY = 50
+GAIN_SETS = ((80.0, 4.0, 800.0, 100.0, 0.0), (200.0, 1.0, 500.0, 1300.0, 0.0),
+             (190.0, 3.0, 1000.0, 1200.0, 0.0), (600.0, 1.0, 500.0, 1300.0, 0.0))
+FEEDS = (1350.0, 4000.0, 6800.0)
+
+
+def build(cc: str, folder: pathlib.Path) -> ctypes.CDLL:
+    """Compile the C port with ``cc -O2`` and load it."""
+    lib = folder / "libaxis.so"
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(SOURCE), "-lm"],
+                   check=True)
+    so = ctypes.CDLL(str(lib))
+    if so.axis_n_params() != P.N_PARAMS:
+        raise SystemExit(f"C port has {so.axis_n_params()} parameters, the kernel {P.N_PARAMS}")
+    return so
+
+
+def inputs(n_lanes: int) -> dict[str, np.ndarray]:
+    """Lanes of the full CSMG-04 model: gains x feedrates x seeds, padded to one length."""
+    model = axis_model("CSMG-04")
+    par = pack_axis(model, N_SUB)
+    combos = [(g, f) for g in GAIN_SETS for f in FEEDS]
+    trajs = [stroke_up_down(f, model.stroke_counts, ts_s=TS) for _, f in combos]
+    n_max = max(t.n_steps for t in trajs)
+    cmd = np.empty((n_lanes, n_max))
+    steps = np.empty(n_lanes, dtype=np.int64)
+    gains = np.empty((n_lanes, 5))
+    for lane in range(n_lanes):
+        (g, _), t = combos[lane % len(combos)], trajs[lane % len(combos)]
+        cmd[lane, : t.n_steps] = t.command
+        cmd[lane, t.n_steps:] = t.command[-1]
+        steps[lane] = t.n_steps
+        gains[lane] = g
+    phi = np.zeros((5, 5))
+    gam = np.zeros((5, 3))
+    discretize(par, 1.0, TS / N_SUB, phi, gam)
+    return {"cmd": cmd, "steps": steps, "par": np.tile(par, (n_lanes, 1)), "gains": gains,
+            "ext": np.full(n_lanes, model.gravity_torque), "seeds": np.arange(n_lanes),
+            "phi": np.tile(phi.ravel(), (n_lanes, 1)), "gam": np.tile(gam.ravel(), (n_lanes, 1))}
+
+
+def run_numba(d: dict[str, np.ndarray], trace_every: int = 1):
+    """The numba kernel, one thread (every sample traced unless ``trace_every`` is 0)."""
+    n_lanes = d["cmd"].shape[0]
+    return run_lanes(d["cmd"][:, None, :], d["steps"], d["par"][:, None, :],
+                     d["gains"][:, None, :], ext_torque=d["ext"].reshape(n_lanes, 1, 1),
+                     seeds=d["seeds"], ts_s=TS, n_sub=N_SUB, log_every=LOG_EVERY,
+                     trace_every=trace_every, threads=1)
+
+
+def run_c(so: ctypes.CDLL, d: dict[str, np.ndarray], trace_every: int = 1
+          ) -> dict[str, np.ndarray]:
+    """The C port on the same inputs; outputs shaped as :class:`LaneTraces`' for one axis."""
+    n_lanes, n_max = d["cmd"].shape
+    n_log = (n_max - 1) // LOG_EVERY + 1
+    out = {"log_pos": np.full((n_lanes, n_log), np.nan),
+           "log_load": np.full((n_lanes, n_log), np.nan),
+           "trace": np.full((n_lanes, n_max, 4), np.nan), "stats": np.zeros((n_lanes, 3)),
+           "status": np.zeros(n_lanes, dtype=np.int64),
+           "trip_step": np.zeros(n_lanes, dtype=np.int64)}
+
+    def ptr(a: np.ndarray) -> ctypes.c_void_p:
+        return ctypes.c_void_p(a.ctypes.data)
+
+    arrays = {k: np.ascontiguousarray(v) for k, v in d.items()}
+    so.axis_run_lanes(
+        ctypes.c_int64(n_lanes), ctypes.c_int64(n_max), ptr(arrays["cmd"]), ptr(arrays["steps"]),
+        ptr(arrays["par"]), ptr(arrays["gains"]), ptr(arrays["ext"]), ptr(arrays["phi"]),
+        ptr(arrays["gam"]), ptr(arrays["seeds"]), ctypes.c_double(TS), ctypes.c_int64(N_SUB),
+        ctypes.c_int64(LOG_EVERY), ctypes.c_int64(trace_every), ctypes.c_int64(n_log),
+        ctypes.c_int64(n_max), ptr(out["log_pos"]), ptr(out["log_load"]), ptr(out["trace"]),
+        ptr(out["stats"]), ptr(out["status"]), ptr(out["trip_step"]))
+    return out
+
+
+def compare(raw, c: dict[str, np.ndarray]) -> tuple[float, bool]:
+    """Largest absolute difference over all outputs (NaN where both are NaN counts as 0)."""
+    pairs = [(raw.log_pos[:, 0], c["log_pos"]), (raw.log_load[:, 0], c["log_load"]),
+             (raw.trace[:, 0], c["trace"]),
+             (np.stack([raw.max_abs_error[:, 0], raw.sum_sq_error[:, 0], raw.n_samples[:, 0]],
+                       axis=1), c["stats"]),
+             (raw.status.astype(float), c["status"].astype(float)),
+             (raw.trip_step.astype(float), c["trip_step"].astype(float))]
+    worst, identical = 0.0, True
+    for a, b in pairs:
+        if not np.array_equal(np.isnan(a), np.isnan(b)):
+            return float("inf"), False
+        m = ~np.isnan(a)
+        if m.any():
+            diff = np.abs(a[m] - b[m])
+            # relative to the magnitude for large values (sums of squares), absolute otherwise
+            rel = diff / np.maximum(1.0, np.abs(a[m]))
+            worst = max(worst, float(rel.max()))
+            identical &= bool(np.array_equal(a[m], b[m]))
+    return worst, identical
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print JSON (the default output)")
+    ap.add_argument("--lanes", type=int, default=48)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--cc", default="cc")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        so = build(args.cc, pathlib.Path(tmp))
+        d = inputs(args.lanes)
+        raw = run_numba(d)  # compile / load the cache outside the timing
+        c = run_c(so, d)
+        diff, identical = compare(raw, c)
+        steps = int(np.sum(np.where(raw.status != 0, raw.trip_step + 1, d["steps"])))
+        # Timed without the per-sample trace (as campaigns run), alternating, best of repeats.
+        t_numba = t_c = float("inf")
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            run_numba(d, trace_every=0)
+            t_numba = min(t_numba, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            run_c(so, d, trace_every=0)
+            t_c = min(t_c, time.perf_counter() - t0)
+    out = {"max_abs_diff": diff, "identical": identical, "within_1e-9": diff <= 1e-9,
+           "numba_axis_steps_per_s": steps / t_numba, "c_axis_steps_per_s": steps / t_c,
+           "numba_over_c": t_c / t_numba, "lanes": args.lanes, "steps": steps,
+           "tripped_lanes": int(np.sum(raw.status != 0)), "cc": args.cc + " -O2"}
+    json.dump(out, sys.stdout, indent=1)
+    print()
+    return 0 if diff <= 1e-9 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
