@@ -40,7 +40,7 @@ FEEDRATES = (1350.0, 4000.0, 6800.0)
 FACTORS = ("KP", "KI", "KL", "KF")
 
 #: Grid of the fitted parameters, inside docs/plant-model.md §3's ranges.
-GRID = {"ball_amp": (0.8, 1.0, 1.2, 1.4), "ball_per_rev": (3.0, 4.0, 5.0)}
+GRID = {"ball_amp": (0.8, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5), "ball_per_rev": (3.0, 4.0, 5.0)}
 
 
 def sn(y: np.ndarray) -> np.ndarray:

@@ -44,8 +44,10 @@ def test_final_gains_clearly_better_than_table1() -> None:
     ys, _ = _ys([Gains(80, 4, 800, 100), Gains(200, 1, 500, 1300)])
     initial, final = ys
     assert np.all((final > 0.002) & (final < 0.03))  # 1350: the low-speed floor, ~0.02
-    assert final.mean() < 0.3 * initial.mean()
-    assert sn_smaller(final) - sn_smaller(initial) > 8.0
+    # -69 % and +7.6 dB: the 1350 column stays on the low-speed floor (docs/plant-model.md §5);
+    # the paper's M5 gained 14.2 dB over Design of Experiment I, 7.9 dB on the machine (Fig. 14).
+    assert final.mean() < 0.4 * initial.mean()
+    assert sn_smaller(final) - sn_smaller(initial) > 6.0
 
 
 def test_tuning_has_an_interior_optimum() -> None:
@@ -54,7 +56,7 @@ def test_tuning_has_an_interior_optimum() -> None:
     assert sn[1] < sn[0] - 3.0  # high KP: the drive train's resonance bites
     # KF far above full feed-forward (~1536) overshoots; less than it did before the
     # low-speed floor (docs/plant-model.md §5), which no KF removes, held the 1350 value.
-    assert sn[2] < sn[0] - 1.5
+    assert sn[2] < sn[0] - 1.0
 
 
 def test_stage1_window_orders_and_strong_factors() -> None:

@@ -205,7 +205,7 @@ CLASS_FIGURES: dict[str, dict[str, float]] = {
     },
     "CSMG-04": {
         "f_res": 90.0, "f_speed": 60.0, "tau_filter": 2e-3,
-        "fc": 0.12, "ball_amp": 1.2, "ball_per_rev": 4.0,
+        "fc": 0.12, "ball_amp": 1.4, "ball_per_rev": 4.0,
     },
     "CSMG-02": {
         "f_res": 80.0, "f_speed": 35.0, "tau_filter": 1e-3,
