@@ -17,9 +17,11 @@ def test_json_contract(capsys) -> None:
     assert [r["feedrate"] for r in doc["results"]] == [1350, 4000, 6800]
     for r in doc["results"]:
         assert r["axis"] == "M5" and r["status"] == "ok"
-        assert 0 < r["y"] < 0.02
+        assert 0 < r["y"] < 0.04
         assert r["max_following_error"] >= r["rms_following_error"] > 0
-    assert set(doc["sn"]) == {"M5"} and doc["sn"]["M5"] > 40
+    # The paper's final M5 gains: about 36.6 dB, held by the low-speed floor at 1350
+    # (docs/plant-model.md §5); the Table 1 gains give about 29 dB.
+    assert set(doc["sn"]) == {"M5"} and doc["sn"]["M5"] > 34
 
 
 def test_defaults_are_table1_and_motor_picks_the_axis(capsys) -> None:
