@@ -11,7 +11,7 @@ on one path share one copy.
 Timeline of one control sample ``k`` (period ``ts``), for every axis of the lane:
 
 1. the encoder is read: ``theta_a = floor(theta_motor * cpr / 2 pi + noise)`` (counts);
-2. the position loop of DESIGN.md §3.1 / the paper's Fig. 5 computes the DAC word::
+2. the position loop of the paper's Fig. 5 (docs/plant-model.md §1) computes the DAC word::
 
        e = theta_c[k] - theta_a;  S = clamp(S + e, -KL, KL)
        u = (KP e + KI S + KD (e - e_prev) + KF (theta_c[k] - theta_c[k-1])) / 2**shift
@@ -287,7 +287,7 @@ def run_kernel(
                         # A regularised sign(w) is a steep damper near w = 0; keep that damper
                         # stable under the explicit sub-step (slope * dt / J below 1).
                         w_eps[a] = max(pp[a, P.W_EPS], 1.5 * fs * dt / (pp[a, P.J_LOAD] * js))
-            # --- position loop (DESIGN.md §3.1), one sample per axis ---
+            # --- position loop (docs/plant-model.md §1), one sample per axis ---
             for a in range(n_axes):
                 g1 = gauss(rng) if pp[a, P.ENC_NOISE] > 0.0 else 0.0
                 g2 = gauss(rng) if pp[a, P.VNOISE_W] > 0.0 else 0.0

@@ -153,7 +153,7 @@ def run_lanes(
         ``[L, A, N_PARAMS]`` packed axis parameters (:mod:`taguchi_tune.plant._layout`;
         build them with :func:`taguchi_tune.plant.pack_axis`).
     gains
-        ``[L, A, 5]`` position-loop gains KP, KI, KL, KF, KD (DESIGN.md §3.1).
+        ``[L, A, 5]`` position-loop gains KP, KI, KL, KF, KD (docs/plant-model.md §1).
     inertia_scale
         ``[L, A, S]`` load-inertia multiplier per segment (default 1).
     ext_torque

@@ -3,7 +3,7 @@
 :func:`simulate_cli` is called by ``cli/simulate.py`` with its parsed arguments. It reads the
 per-axis gains (a TOML file of ``[M1] KP=.. KI=.. KL=.. KF=..`` tables; axes not in the file, or
 no file, run their group's Table 1 gains), runs the machining path at each feedrate in one
-kernel call, and prints a table or the JSON document of DESIGN.md section 5 with the per-axis
+kernel call, and prints a table or the JSON document of docs/eclipse-model.md with the per-axis
 S/N over the feedrates (smaller-the-better, the paper's eq. 2) and the contour errors.
 """
 

@@ -3,7 +3,7 @@
 The actual nose is the forward kinematics (least squares over the eight actuated joints, the
 over-actuated axes' disagreements averaged out) of the measured joint positions; its contour
 error is the distance to the nearest point of the commanded nose path (the polyline of the
-commanded samples), i.e. the error normal to the path, not the lag along it (DESIGN.md 3.3).
+commanded samples), i.e. the error normal to the path, not the lag along it (docs/eclipse-model.md).
 """
 
 from __future__ import annotations

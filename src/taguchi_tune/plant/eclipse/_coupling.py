@@ -1,7 +1,7 @@
 """How the connected platform loads the eight axes: inertia, gravity, internal forces.
 
 With the fixed rod connected the axes are coupled through the spindle platform (the paper's
-section 5, DESIGN.md section 3.4). Everything is referred to the motor shafts so that it can be
+section 5). Everything is referred to the motor shafts so that it can be
 added to the axis models of :mod:`taguchi_tune.plant`:
 
 - ``Jm = diag(g) J`` (8 x 6) maps the nose twist ``(v [m/s], omega [rad/s])`` to motor speeds,

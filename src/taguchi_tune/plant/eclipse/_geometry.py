@@ -44,7 +44,7 @@ AXIS_GROUPS: dict[str, str] = {
     "M8": "CSMG-02",
 }
 
-ENCODER_COUNTS_PER_REV = 8192  # 2048-line encoder in x4 quadrature (DESIGN.md section 3.2)
+ENCODER_COUNTS_PER_REV = 8192  # 2048-line encoder in x4 quadrature (docs/plant-model.md §1)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Simulate the assembled Eclipse: eight coupled servo axes along a tool path in one kernel call.
 
 Each request is one lane of :func:`taguchi_tune.plant._lanes.run_lanes` holding the eight axes
-M1..M8 (DESIGN.md section 3.4). Connected (the paper's Design of Experiment II), the lane
+M1..M8 (docs/eclipse-model.md). Connected (the paper's Design of Experiment II), the lane
 carries the platform's reflected inertia, gravity, inertia coupling and internal-force
 stiffness (:mod:`._model`); disconnected (fixed rod off, Design of Experiment I), each axis
 moves its own load only. One tripped axis trips its lane, as a real controller stops the
@@ -140,7 +140,7 @@ class MachineResult:
         return float(np.sqrt(np.mean(e * e))) if e.size else 0.0
 
     def summary(self) -> list[dict[str, Any]]:
-        """One row per axis in the ``simulate --json`` layout (DESIGN.md section 5)."""
+        """One row per axis in the ``simulate --json`` layout (docs/eclipse-model.md)."""
         return [
             {
                 "axis": axis,

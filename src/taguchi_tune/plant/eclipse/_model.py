@@ -1,5 +1,5 @@
 """The assembled machine's parameters: the eight axes with unit-to-unit variation, and the loads
-the platform puts on them along a path (DESIGN.md section 3.4).
+the platform puts on them along a path (docs/eclipse-model.md).
 
 The three motor classes come from :mod:`taguchi_tune.plant._catalogue`. Identical motors are not
 identical machines: each unit's inertia, friction and drive parameters are drawn once from the
