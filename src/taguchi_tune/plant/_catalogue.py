@@ -14,7 +14,8 @@ Loads (motor-shaft referred, docs/plant-model.md gives the arithmetic): group I 
 on the circular guide (80 kg, 10 mm of travel per motor revolution, horizontal); group II a
 carriage up a column (25 kg on a 10 mm-lead ball screw, vertical: gravity); group III a revolute
 joint through a 1:100 gearbox. Each drive train's effective stiffness is set from its first
-resonance (group I 60 Hz, II 90 Hz, III 55 Hz, inside the 50-150 Hz of such machines).
+resonance (group I 95 Hz, II 90 Hz, III 80 Hz, inside the 50-150 Hz of such machines); the
+drives' speed loops, torque filters and the friction figures are in :data:`CLASS_FIGURES`.
 """
 
 from __future__ import annotations
@@ -197,11 +198,14 @@ def _speed_pi(j_total: float, f_hz: float) -> tuple[float, float]:
 #:   80 kg column on a curved guide is CALIBRATED to Fig. 14's small group-I improvements);
 #: - ``ball_amp`` / ``ball_per_rev``: rolling-element friction fluctuation, fraction of ``fc``
 #:   and periods per revolution. ``ball_amp`` is FITTED to Table 3 by bench/fit_plant.py
-#:   (group II, 1.2) inside the documented 0.2-1.5; group I takes the top of that range.
+#:   (group II, 1.4) inside the documented 0.2-1.5; group I takes the top of that range and
+#:   group III 1.2 (no data of its own);
+#: - ``runout``: once-per-revolution load torque, fraction of rated torque (3 % default; group
+#:   I's 15 %, the column's drive on its curved guide, is CALIBRATED to Fig. 14).
 CLASS_FIGURES: dict[str, dict[str, float]] = {
     "CSMG-06": {
         "f_res": 95.0, "f_speed": 60.0, "tau_filter": 2e-3,
-        "fc": 0.30, "ball_amp": 1.5, "ball_per_rev": 4.0,
+        "fc": 0.30, "ball_amp": 1.5, "ball_per_rev": 4.0, "runout": 0.15,
     },
     "CSMG-04": {
         "f_res": 90.0, "f_speed": 60.0, "tau_filter": 2e-3,
@@ -239,9 +243,10 @@ def axis_model(motor: str = "CSMG-04") -> AxisModel:
     model = AxisModel(
         motor=motor, group={"CSMG-06": "I", "CSMG-04": "II", "CSMG-02": "III"}[motor],
         j_motor=jm, j_load=jl, k_shaft=k, c_shaft=c, b_motor=1e-5, b_load=2e-4,
-        tau_current=fig["tau_filter"], kp_speed=kpv, ki_speed=kiv, torque_peak=tp, torque_rated=tr,
-        w_full=5000.0 * _RPM, fc_pos=fc, fc_neg=0.8 * fc if grav else fc, fric_var=0.2,
-        cog_amp=0.015 * tr, ripple_amp=0.02, screw_amp=0.03 * tr, offset_w=0.002 * 5000 * _RPM,
+        tau_current=fig["tau_filter"], kp_speed=kpv, ki_speed=kiv, torque_peak=tp,
+        torque_rated=tr, w_full=5000.0 * _RPM, fc_pos=fc, fc_neg=0.8 * fc if grav else fc,
+        fric_var=0.2, cog_amp=0.015 * tr, ripple_amp=0.02,
+        screw_amp=fig.get("runout", 0.03) * tr, offset_w=0.002 * 5000 * _RPM,
         vnoise_w=0.0005 * 5000 * _RPM, enc_noise=0.3, gravity_torque=grav,
         ball_amp=fig["ball_amp"], ball_per_rev=fig["ball_per_rev"], vib_level=VIB_LEVEL_WORDS,
     )
