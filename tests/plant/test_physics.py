@@ -71,3 +71,20 @@ def test_vibration_alarm_trips_a_chattering_loop_not_a_healthy_one() -> None:
                                 overrides={"vib_level": 0.0}) for r in res])
     # without the alarm the chattering axis runs on for longer
     assert all(o.t_s.size > r.t_s.size for o, r in zip(off, res, strict=True))
+
+
+def test_stage3_windows_of_table4_peak_inside() -> None:
+    # The paper's stage 3 on M5 (Table 4: KP 160/190/220, KF 900/1200/1500): the response
+    # graphs peak at the middle levels (Fig. 9), KI and KL matter as much as KF there. The
+    # 2 ms torque filter and the 90 Hz resonance put the KP limit there (docs/plant-model.md §2).
+    windows = ((160, 190, 220), (1, 3, 5), (500, 1000, 1500), (900, 1200, 1500))
+    l9 = ((1, 1, 1, 1), (1, 2, 2, 2), (1, 3, 3, 3), (2, 1, 2, 3), (2, 2, 3, 1), (2, 3, 1, 2),
+          (3, 1, 3, 2), (3, 2, 1, 3), (3, 3, 2, 1))
+    gains = [Gains(*(float(windows[f][lv - 1]) for f, lv in enumerate(row))) for row in l9]
+    sn, tripped, _ = _sn("CSMG-04", gains)
+    assert not tripped.any()
+    means = [[sn[[i for i, row in enumerate(l9) if row[f] == lv]].mean() for lv in (1, 2, 3)]
+             for f in range(4)]
+    assert int(np.argmax(means[0])) == 1 and int(np.argmax(means[3])) == 1  # KP 190, KF 1200
+    delta = [max(m) - min(m) for m in means]
+    assert min(delta[1], delta[2]) > 0.5 * delta[3]  # KI, KL as strong as KF (about)

@@ -21,8 +21,9 @@ Timeline of one control sample ``k`` (period ``ts``), for every axis of the lane
    sub-steps still apply the previous DAC word (computation delay: ``delay_sub = n_sub`` is the
    one-sample delay of a DSP controller that writes the DAC at the next interrupt);
 4. each sub-step runs the drive's speed PI loop (at ``1/dt``, e.g. 8 kHz) with its torque
-   limit, evaluates the nonlinear torques (friction, cogging, ripple, run-out, gravity) at the
-   start of the sub-step and holds them, then advances the linear two-mass
+   limit, evaluates the nonlinear torques (friction with its slow variation, rolling-element
+   fluctuation and steps along the stroke, cogging, ripple, run-out, gravity) at the start of
+   the sub-step and holds them, then advances the linear two-mass
    plant (motor inertia - spring/damper - load inertia, viscous friction, current-loop lag) by
    its *exact* zero-order-hold discretisation ``x <- Phi x + Gamma u``. ``Phi`` and ``Gamma``
    are computed (``expm`` of the augmented matrix by scaling and squaring) whenever a segment
