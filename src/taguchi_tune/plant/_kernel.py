@@ -141,6 +141,52 @@ def _substeps(
     return tc, integ, heat
 
 
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _substeps_interleaved(
+    pp: np.ndarray, n_axes: int, x: np.ndarray, phi: np.ndarray, gam: np.ndarray,
+    w_old: np.ndarray, w_new: np.ndarray, integ: np.ndarray, heat: np.ndarray,
+    w_eps: np.ndarray, ext: np.ndarray, dt: float, n_sub: int, fmul: np.ndarray,
+    s_rip: np.ndarray, cog: np.ndarray, tau_cmd: np.ndarray,
+) -> None:
+    """:func:`_substeps` of every axis of a lane, the axes interleaved sub-step by sub-step.
+
+    The same arithmetic, in the same order, per axis as :func:`_substeps` (bit-identical
+    results): the axes are independent within a sample (the coupling torque is held over it),
+    so running sub-step ``j`` of all axes before sub-step ``j + 1`` lets one axis's arithmetic
+    fill the latency of another's serial recursion. ``integ``, ``heat`` and ``tau_cmd`` are
+    updated in place.
+    """
+    for j in range(n_sub):
+        for a in range(n_axes):
+            tpk = pp[a, P.TORQUE_PEAK]
+            x0 = x[a, 0]
+            x1 = x[a, 1]
+            x2 = x[a, 2]
+            x3 = x[a, 3]
+            x4 = x[a, 4]
+            w_in = w_old[a] if j < pp[a, P.DELAY_SUB] else w_new[a]
+            err = w_in - x1
+            ig = min(max(integ[a] + pp[a, P.KI_SPEED] * dt * err, -tpk), tpk)
+            integ[a] = ig
+            tc = min(max(pp[a, P.KP_SPEED] * err + ig, -tpk), tpk)
+            tm = x4 if pp[a, P.TAU_CURRENT] > 0.0 else tc
+            ratio = tm / pp[a, P.TORQUE_RATED]
+            heat[a] = max(heat[a] + dt * (ratio * ratio - 1.0), 0.0)
+            u1 = pp[a, P.RIPPLE_AMP] * tm * s_rip[a, j] + cog[a, j]
+            u2 = ext[a]
+            fc = pp[a, P.FC_POS] if x3 > 0.0 else pp[a, P.FC_NEG]
+            if fc != 0.0:
+                ws = pp[a, P.W_STRIBECK]
+                if ws > 0.0 and abs(x3) < 5.0 * ws:
+                    fc *= 1.0 + (pp[a, P.STICTION_RATIO] - 1.0) * math.exp(-(x3 / ws) ** 2)
+                u2 -= fc * fmul[a] * min(max(x3 / w_eps[a], -1.0), 1.0)
+            for i in range(5):
+                x[a, i] = (phi[a, i, 0] * x0 + phi[a, i, 1] * x1 + phi[a, i, 2] * x2
+                           + phi[a, i, 3] * x3 + phi[a, i, 4] * x4 + gam[a, i, 0] * tc
+                           + gam[a, i, 1] * u1 + gam[a, i, 2] * u2)
+            tau_cmd[a] = tc
+
+
 @numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 def _harmonics(
     pp: np.ndarray, a: int, th0: float, w0: float, acc: float, dt: float, n_sub: int,
@@ -246,6 +292,9 @@ def run_kernel(
         w_last = np.zeros(n_axes)
         acc = np.zeros(n_axes)
         s_rip = np.zeros((n_axes, n_sub))
+        ext_a = np.zeros(n_axes)
+        w_new_a = np.zeros(n_axes)
+        w_old_a = np.zeros(n_axes)
         cogt = np.zeros((n_axes, n_sub))
         rng = np.empty(1, dtype=np.uint64)
         rng[0] = splitmix(np.uint64(seeds[lane]))
@@ -392,14 +441,23 @@ def run_kernel(
                         tq -= (coupling_k[tab, seg, a, b] * th_cmd[b]
                                + coupling_c[tab, seg, a, b] * w_cmd[b])
                     tau_dl[a] = tq
-            # Each axis's sub-steps back to back (cache friendly).
-            for a in range(n_axes):
-                ext = ext_torque[tab, a, seg] + screw[a] + (tau_dl[a] if has_coupling else 0.0)
-                w_new = dac[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
-                w_old = dac_prev[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
-                tau_cmd[a], integ[a], heat[a] = _substeps(
-                    pp, a, x, phi, gam, w_old, w_new, integ[a], heat[a], w_eps[a], ext, dt,
-                    n_sub, fmul[a], s_rip[a], cogt[a])
+            if n_axes == 1:
+                # One axis: its sub-steps with the state in registers.
+                ext0 = ext_torque[tab, 0, seg] + screw[0] + (tau_dl[0] if has_coupling else 0.0)
+                w_new = dac[0] * w_scale[0] + pp[0, P.OFFSET_W] + vnoise[0]
+                w_old = dac_prev[0] * w_scale[0] + pp[0, P.OFFSET_W] + vnoise[0]
+                tau_cmd[0], integ[0], heat[0] = _substeps(
+                    pp, 0, x, phi, gam, w_old, w_new, integ[0], heat[0], w_eps[0], ext0, dt,
+                    n_sub, fmul[0], s_rip[0], cogt[0])
+            else:
+                # Several axes: interleaved, so their serial recursions overlap.
+                for a in range(n_axes):
+                    ext_a[a] = (ext_torque[tab, a, seg] + screw[a]
+                                + (tau_dl[a] if has_coupling else 0.0))
+                    w_new_a[a] = dac[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
+                    w_old_a[a] = dac_prev[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
+                _substeps_interleaved(pp, n_axes, x, phi, gam, w_old_a, w_new_a, integ, heat,
+                                      w_eps, ext_a, dt, n_sub, fmul, s_rip, cogt, tau_cmd)
             for a in range(n_axes):
                 dac_prev[a] = dac[a]
                 if not (math.isfinite(x[a, 0]) and math.isfinite(x[a, 1])):
