@@ -207,7 +207,11 @@ def test_a_one_axis_simulator_campaign_cannot_ask_for_machine_runs(tmp_path):
         bounds = [0, 4000]
         [axes.M5]
         initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
-        windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
+        [axes.M5.windows]
+        KP = [40, 70, 100]
+        KI = [1, 3, 5]
+        KL = [500, 1000, 1500]
+        KF = [100, 200, 300]
         [doe1]
         max_stages = 1
         [doe2]
@@ -219,7 +223,7 @@ def test_a_one_axis_simulator_campaign_cannot_ask_for_machine_runs(tmp_path):
     assert proc.returncode == 2 and "move all of M1" in one_line(proc.stderr)
     # Without DOE II, the same axis runs alone; a wrong motor class is refused.
     toml.write_text(text.replace("enabled = true", "enabled = false")
-                    .replace("[axes.M5]", '[axes.M5]\nmotor = "CSMG-02"'))
+                    .replace("[axes.M5]\n", '[axes.M5]\nmotor = "CSMG-02"\n'))
     proc = cli("run", str(toml), "--store", str(tmp_path / "s.sqlite"))
     assert proc.returncode == 2 and "is a CSMG-04, not a CSMG-02" in one_line(proc.stderr)
 
