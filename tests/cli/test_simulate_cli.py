@@ -58,10 +58,10 @@ def test_bad_input_is_one_line_exit_2(argv, message, capsys) -> None:
 
 
 def test_eclipse_machine_is_delegated(capsys, monkeypatch) -> None:
-    import taguchi_tune.plant.eclipse as eclipse
+    import taguchi_tune.cli._simulate_machine as machine
 
     seen = {}
-    monkeypatch.setattr(eclipse, "simulate_cli", lambda args: seen.setdefault("m", args) and 0)
+    monkeypatch.setattr(machine, "simulate_cli", lambda args: seen.setdefault("m", args) and 0)
     assert main(["simulate", "--machine", "eclipse", "--feedrate", "0.6"]) == 0
     assert seen["m"].feedrate == [0.6] and seen["m"].machine == "eclipse"
 

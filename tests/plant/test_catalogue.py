@@ -25,7 +25,7 @@ def test_datasheet_figures_of_the_comparable_motors() -> None:
 def test_gain_scaling_makes_the_papers_gains_physical(motor: str) -> None:
     m = axis_model(motor)
     # 10 V <-> 5000 rpm at 8192 counts/rev is 682.7 counts/ms; with shift 5, full velocity
-    # feed-forward is KF = 32 * 32767 / 682.7 = 1536 (DESIGN.md §3.1), so the paper's final
+    # feed-forward is KF = 32 * 32767 / 682.7 = 1536 (docs/design.md §3.1), so the paper's final
     # KF = 1300 is 85 % feed-forward.
     assert m.counts_per_ms_full_scale == pytest.approx(5000 / 60 * 8192 / 1000)
     assert m.full_feedforward_kf == pytest.approx(1536, abs=1)

@@ -1,4 +1,4 @@
-"""Experiment backends: one small interface, several ways to run an experiment (DESIGN.md 4).
+"""Experiment backends: one small interface, several ways to run an experiment (docs/design.md 4).
 
 See ``docs/backends.md`` for the contract, the external-program protocol and the run-sheet flow.
 The simulator backend lives in :mod:`taguchi_tune.backends.simulator` (imported on demand: it

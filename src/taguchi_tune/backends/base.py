@@ -1,4 +1,4 @@
-"""The experiment-backend interface: requests in, outcomes out (DESIGN.md section 4).
+"""The experiment-backend interface: requests in, outcomes out (docs/design.md section 4).
 
 A backend runs the experiments of the Taguchi method, one row of the inner array at one level of
 the noise factor each (Lee & Kim 2000, section 3, Table 3: 9 rows x 3 feedrates = 27
@@ -159,7 +159,7 @@ class ExperimentOutcome:
     ----------
     status
         ``"done"`` (measured), ``"failed"`` (no usable measurement: crash, timeout, bad output) or
-        ``"tripped"`` (the drive's following-error limit stopped the run, DESIGN.md 3.2; the
+        ``"tripped"`` (the drive's following-error limit stopped the run, docs/design.md 3.2; the
         partial data may be kept in ``metrics``/``traces``).
     y
         The quality characteristic, e.g. the paper's index of aggregate position and velocity

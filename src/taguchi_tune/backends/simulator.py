@@ -1,4 +1,4 @@
-"""The built-in backend: the simulated Eclipse (DESIGN.md §3) as an experiment backend.
+"""The built-in backend: the simulated Eclipse (docs/design.md §3) as an experiment backend.
 
 * ``mode="axis"`` requests (Design of Experiment I, fixed rod disconnected) run each axis alone,
   a full stroke up and down at ``noise["feedrate"]`` pulse/50 ms, with that axis's own unit

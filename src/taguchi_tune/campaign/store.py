@@ -1,4 +1,4 @@
-"""The crash-proof campaign store: one SQLite file per campaign (DESIGN.md section 4).
+"""The crash-proof campaign store: one SQLite file per campaign (docs/design.md section 4).
 
 It holds the campaign (its configuration and original TOML text), its stages and every
 experiment's request and result. Each result is committed in its own transaction as it arrives,

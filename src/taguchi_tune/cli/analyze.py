@@ -2,7 +2,7 @@
 
 Prints the run table with S/N, the response tables of S/N and means (Minitab's layout), the
 ANOVA, the optimum with its prediction and confidence interval, and notes; ``--json`` prints
-the document of DESIGN.md Sec. 5 instead, ``--plot F`` writes the main-effects plots.
+the document of docs/design.md Sec. 5 instead, ``--plot F`` writes the main-effects plots.
 """
 
 from __future__ import annotations

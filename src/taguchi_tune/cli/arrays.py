@@ -1,5 +1,5 @@
 """``taguchi-tune arrays`` lists the orthogonal-array catalogue; ``taguchi-tune array NAME``
-prints one array (level codes 1..k), DESIGN.md Section 5."""
+prints one array (level codes 1..k), docs/design.md Section 5."""
 
 from __future__ import annotations
 

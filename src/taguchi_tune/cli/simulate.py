@@ -1,15 +1,14 @@
-"""``taguchi-tune simulate``: run the built-in simulator at one set of gains (DESIGN.md §5).
+"""``taguchi-tune simulate``: run the built-in simulator at one set of gains (docs/design.md §5).
 
 ``--machine axis`` (default) runs one axis of a motor class a full stroke up and down at each
 feedrate (the paper's Design of Experiment I path) and reports y per feedrate and the
-smaller-the-better S/N over them; ``--machine eclipse`` hands over to
-``taguchi_tune.plant.eclipse.simulate_cli`` when that module is installed.
+smaller-the-better S/N over them; ``--machine eclipse`` runs the connected machine on its
+machining path (:mod:`taguchi_tune.cli._simulate_machine`).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 from typing import Any
 
 from taguchi_tune.errors import InputError
@@ -69,15 +68,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def _run(args: argparse.Namespace) -> int:
     _check_outputs(args)
     if args.machine == "eclipse":
-        try:
-            module = importlib.import_module("taguchi_tune.plant.eclipse")
-        except ModuleNotFoundError as exc:
-            if exc.name and exc.name.startswith("taguchi_tune.plant.eclipse"):
-                raise InputError("--machine eclipse is not available in this build") from None
-            raise
-        simulate_cli = getattr(module, "simulate_cli", None)
-        if simulate_cli is None:
-            raise InputError("--machine eclipse is not available in this build")
+        from taguchi_tune.cli._simulate_machine import simulate_cli
+
         return int(simulate_cli(args))
     return _run_axis(args)
 

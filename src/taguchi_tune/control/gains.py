@@ -1,4 +1,4 @@
-"""Gains of the paper's position loop (Fig. 5; DESIGN.md §3.1)."""
+"""Gains of the paper's position loop (Fig. 5; docs/design.md §3.1)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Tracking metrics: the paper's index y (Lee & Kim 2000, §4, eq. 1), following error, reversal.
 
-The index y, as DESIGN.md §3.3 fixes it::
+The index y, as docs/design.md §3.3 fixes it::
 
     y = (1/n) · ( Σ|θa,i − θc,i| / L  +  Σ|θ̇a,i − θ̇c,i| / |θ̇max| )
 

@@ -1,6 +1,6 @@
 """Constructions of the catalogue's orthogonal arrays (level codes ``1 .. k``).
 
-Two constructions cover the whole catalogue of DESIGN.md Section 2:
+Two constructions cover the whole catalogue of docs/design.md Section 2:
 
 * **Rao-Hamming** (Rao 1947; Hedayat, Sloane & Stufken, *Orthogonal Arrays*, 1999, Sec. 3.4):
   the runs are the ``q^m`` points ``x`` of GF(q)^m, the columns the linear forms ``c . x`` for the

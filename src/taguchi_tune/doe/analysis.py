@@ -101,7 +101,7 @@ class TaguchiAnalysis:
         return self.anova.pooling_rule
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``analyze --json`` document of DESIGN.md Sec. 5 (plus notes, pooling_rule)."""
+        """The ``analyze --json`` document of docs/design.md Sec. 5 (plus notes, pooling_rule)."""
         runs = []
         for r in self.runs:
             item: dict[str, Any] = {"run": r.run, "levels": dict(r.levels), "mean": r.mean,

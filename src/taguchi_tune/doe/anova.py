@@ -56,7 +56,7 @@ class AnovaRow:
     pooled: bool = False
 
     def to_dict(self) -> dict[str, object]:
-        """JSON form of the row (DESIGN.md Sec. 5)."""
+        """JSON form of the row (docs/design.md Sec. 5)."""
         return {
             "df": self.df,
             "ss": self.ss,

@@ -1,4 +1,4 @@
-"""The catalogue of Taguchi's standard orthogonal arrays (DESIGN.md Section 2).
+"""The catalogue of Taguchi's standard orthogonal arrays (docs/design.md Section 2).
 
 The paper (Lee & Kim 2000, Section 4, Table 3) runs its experiments on L9(3^4); the catalogue
 holds the arrays that Taguchi (*System of Experimental Design*, 1987), Phadke (*Quality
@@ -154,7 +154,7 @@ _WANG_WU = (
     "scheme {scheme}"
 )
 
-# (name, levels per column, builder, source), in the order of DESIGN.md Section 2.
+# (name, levels per column, builder, source), in the order of docs/design.md Section 2.
 _SPECS: list[tuple[str, tuple[int, ...], Callable[[], np.ndarray], str]] = [
     ("L4(2^3)", (2,) * 3, _rao(2, 2), _RAO.format(q=2)),
     ("L8(2^7)", (2,) * 7, _rao(2, 3), _RAO.format(q=2)),
@@ -204,7 +204,7 @@ def _catalogue() -> tuple[OrthogonalArray, ...]:
 
 
 def catalogue() -> list[OrthogonalArray]:
-    """All standard arrays, smallest first (the order of DESIGN.md Section 2).
+    """All standard arrays, smallest first (the order of docs/design.md Section 2).
 
     Returns
     -------

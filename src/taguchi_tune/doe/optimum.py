@@ -108,7 +108,7 @@ class Optimum:
     interpolated: Mapping[str, Interpolation]
 
     def to_dict(self) -> dict[str, object]:
-        """JSON form (DESIGN.md Sec. 5 ``"optimum"``)."""
+        """JSON form (docs/design.md Sec. 5 ``"optimum"``)."""
         return {
             "levels": dict(self.levels),
             "predicted_sn": self.predicted_sn,

@@ -1,4 +1,4 @@
-"""Reading the experiment table that ``taguchi-tune analyze`` takes (DESIGN.md Sec. 5).
+"""Reading the experiment table that ``taguchi-tune analyze`` takes (docs/design.md Sec. 5).
 
 The CSV has a header row, then one row per run:
 

@@ -31,7 +31,7 @@ class TraceRun:
     status
         The experiment's status (a tripped run keeps its partial traces).
     arrays
-        Signal name -> 1-D array, e.g. ``"t"``, ``"M5.position_error"`` (DESIGN.md 3.3).
+        Signal name -> 1-D array, e.g. ``"t"``, ``"M5.position_error"`` (docs/design.md 3.3).
     """
 
     noise: Mapping[str, float]

@@ -155,7 +155,7 @@ def test_csv_path_through_the_cli(tmp_path, capsys):
     import argparse
     import json
 
-    from taguchi_tune.plant.eclipse import simulate_cli
+    from taguchi_tune.cli._simulate_machine import simulate_cli
 
     f = tmp_path / "p.csv"
     f.write_text("x,y,z,tilt\n-50,0,400,0\n-45,4,405,20\n")

@@ -6,7 +6,6 @@ joints (chain 3's is passive), a spindle platform on spherical joints with a 90-
 The assumed geometry and the coupling model are documented in ``docs/eclipse-model.md``.
 """
 
-from taguchi_tune.plant.eclipse._cli import simulate_cli
 from taguchi_tune.plant.eclipse._coupling import (
     CouplingModel,
     gravity_torques,
@@ -64,7 +63,6 @@ __all__ = [
     "platform_inertia",
     "read_pose_csv",
     "reflected_inertia",
-    "simulate_cli",
     "simulate_machine",
     "table1_gains",
 ]

@@ -5,9 +5,8 @@ import json
 
 import pytest
 
+from taguchi_tune.cli._simulate_machine import load_machine_gains, simulate_cli
 from taguchi_tune.errors import InputError
-from taguchi_tune.plant.eclipse import simulate_cli
-from taguchi_tune.plant.eclipse._cli import load_machine_gains
 
 
 def _args(**kw):
