@@ -239,7 +239,9 @@ class TaguchiStrategy(Strategy):
                 for slot, w in state.windows.items():
                     state.finest[slot] = min(w.step, state.finest.get(slot, math.inf))
                 stage_y = {axis: penalised(measured.y[axis], spec.sn)[0] for axis in spec.axes}
-                stage_missing = measured.missing
+                # Experiments without a measurement (any axis missing: a trip stops them all).
+                stage_missing = int(np.any([~np.isfinite(measured.y[a]) for a in spec.axes],
+                                           axis=0).sum())
                 pending = self.analyse(spec, state.windows, stage_y)
             elif measured.batch.role == "confirmation" and pending is not None:
                 self._conclude(state, spec, pending, stage_y, stage_missing, measured)

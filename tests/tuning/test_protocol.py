@@ -1,0 +1,170 @@
+"""The Taguchi strategy on its own, through the strategy protocol, without an engine or store.
+
+A tiny runner measures each proposed batch on a known characteristic; the checks are the
+strategy's contract (pure, inside the bounds and on the grid, a confirmation after every stage)
+and its stage logic: which gains are confirmed, when the best row wins, when a stage is adopted
+and when the study stops. Expected values are computed here from the array and the responses
+with plain numpy, not with the code under test.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from taguchi_tune.control.factors import Factor
+from taguchi_tune.doe.arrays import get_array
+from taguchi_tune.tuning.base import Batch, History, Measured, Stop, StudySpec
+from taguchi_tune.tuning.taguchi import TaguchiStrategy
+from taguchi_tune.tuning.windows import Window
+
+FACTORS = (Factor("Pgain", False, 1, 300, 0.5), Factor("FF1", False, 0, 1.5, 0.01),
+           Factor("Igain", False, 0, 100, 1.0), Factor("FF2", False, 0, 0.05, 0.0005))
+FIRST = {("X", "Pgain"): [20, 40, 60], ("X", "FF1"): [0.0, 0.5, 1.0],
+         ("X", "Igain"): [0, 10, 20], ("X", "FF2"): [0.0, 0.002, 0.004]}
+SPEC = StudySpec("S", "s", ("X",), FACTORS, "feedrate", (1000.0, 2000.0, 4000.0), "axis")
+START = {"X": {"Pgain": 30.0, "FF1": 0.0, "Igain": 0.0, "FF2": 0.0}}
+
+
+def plant(g, feed):
+    """A smooth bowl: best near Pgain 45, FF1 0.8; Igain and FF2 matter a little."""
+    return (0.01 * (1 + feed / 4000) + ((g["Pgain"] - 45) / 100) ** 2 + (g["FF1"] - 0.8) ** 2 / 4
+            + 1e-5 * g["Igain"] + g["FF2"])
+
+
+def windows():
+    return {slot: Window.of(next(f for f in FACTORS if f.name == slot[1]), levels)
+            for slot, levels in FIRST.items()}
+
+
+def strategy(**kw):
+    return TaguchiStrategy(windows(), **kw)
+
+
+def measure(batch: Batch, y_of=plant) -> Measured:
+    y = np.array([[y_of(c.gains["X"], f) for f in SPEC.noise_levels] for c in batch.candidates])
+    return Measured(batch, {"X": y})
+
+
+def start(y_of=plant):
+    return History(SPEC, SPEC.measurement(START, {"X": [y_of(START["X"], f)
+                                                        for f in SPEC.noise_levels]}))
+
+
+def run(s: TaguchiStrategy, y_of=plant, limit=40):
+    history = start(y_of)
+    decisions = []
+    for _ in range(limit):
+        p = s.propose(history)
+        decisions += p.decisions
+        if isinstance(p.next, Stop):
+            return history, p.next, decisions
+        history = history.then(measure(p.next, y_of))
+    raise AssertionError("the strategy never stopped")
+
+
+def test_first_stage_is_the_l9_on_the_first_windows():
+    s = strategy()
+    p = s.propose(start())
+    assert p.decisions == () and p.next.role == "stage"
+    l9 = get_array("L9").matrix
+    assert len(p.next.candidates) == 9 and [c.label for c in p.next.candidates][:2] == ["r1", "r2"]
+    for row, c in zip(l9, p.next.candidates, strict=True):
+        for col, (slot, levels) in enumerate(FIRST.items()):
+            assert c.gains["X"][slot[1]] == levels[row[col] - 1]
+
+
+def test_the_confirmation_measures_the_additive_optimum():
+    s = strategy()
+    h = start()
+    stage = s.propose(h).next
+    h = h.then(measure(stage))
+    p = s.propose(h)
+    assert p.next.role == "confirmation" and p.next.parent == 0
+    (candidate,) = p.next.candidates
+    # The additive optimum: for each factor the level whose rows have the highest mean S/N.
+    y = measure(stage).y["X"]
+    sn = -10 * np.log10(np.mean(y ** 2, axis=1))
+    l9 = get_array("L9").matrix
+    for col, (slot, levels) in enumerate(FIRST.items()):
+        means = [sn[l9[:, col] == lv].mean() for lv in (1, 2, 3)]
+        assert candidate.gains["X"][slot[1]] == levels[int(np.argmax(means))]
+
+
+def test_the_strategy_is_pure_and_stays_on_the_grid():
+    s = strategy(max_stages=3, min_gain_db=0.0)
+    history, stop, _ = run(s)
+    for i in range(len(history.batches) + 1):
+        part = History(SPEC, history.start, history.batches[:i])
+        assert s.propose(part) == strategy(max_stages=3, min_gain_db=0.0).propose(part)
+    for measured in history.batches:
+        for c in measured.batch.candidates:
+            for f in FACTORS:
+                v = c.gains["X"][f.name]
+                assert f.lower <= v <= f.upper and f.round(v) == v, (f.name, v)
+    assert "max_stages 3" in stop.reason
+
+
+def test_adopt_choose_and_stop_on_a_bowl():
+    s = strategy(max_stages=4, min_gain_db=0.5)
+    history, stop, decisions = run(s)
+    records = [d.record for d in decisions]
+    assert [r["stage"] for r in records] == list(range(1, len(records) + 1))
+    first = records[0]
+    assert first["adopted"] and first["gain_db"] > 0
+    assert first["sn_before"] == pytest.approx(history.start.sn["X"])
+    # Each decision concludes its stage batch (the one before the confirmation).
+    assert [d.batch for d in decisions] == [2 * i for i in range(len(decisions))]
+    # The result is a measured gain set: the confirmation or the best row of some stage.
+    result = s.result(history)
+    measured = [c.gains for m in history.batches for c in m.batch.candidates]
+    assert result.gains in measured and result.sn["X"] > history.start.sn["X"] + 3
+    assert result.sn["X"] == pytest.approx(max(r["sn_after"] for r in records if r["adopted"]))
+    assert records[-1]["stop"] == stop.reason
+
+
+def test_the_best_row_wins_when_the_additive_optimum_measures_worse():
+    # Better with more Pgain and FF1 and with less Igain: the additive optimum is the corner
+    # (Pgain 60, FF1 1.0, Igain 0), a level combination the L9 never runs (rows with Pgain and
+    # FF1 at level 3 have Igain at level 2), and there a three-factor interaction is bad.
+    def y_of(g, feed):
+        if (g["Pgain"], g["FF1"], g["Igain"]) == (60, 1.0, 0):
+            return 0.5
+        return 0.02 + (60 - g["Pgain"]) / 1000 + (1.0 - g["FF1"]) / 50 + g["Igain"] / 1000
+
+    s = strategy(max_stages=1)
+    history, _, decisions = run(s, y_of)
+    (d,) = decisions
+    confirmation = history.batches[1].batch.candidates[0].gains["X"]
+    assert (confirmation["Pgain"], confirmation["FF1"], confirmation["Igain"]) == (60, 1.0, 0)
+    assert d.record["choice"] == "best-run" and d.record["chosen"].startswith("best run")
+    row_y = history.batches[0].y["X"]
+    best = int(np.argmin(np.mean(row_y ** 2, axis=1)))  # the highest smaller-the-better S/N
+    assert d.record["best_run"] == best + 1
+    assert s.result(history).gains == history.batches[0].batch.candidates[best].gains
+
+
+def test_a_stage_that_loses_is_not_adopted():
+    # The start is already far better than anything in the first windows.
+    def y_of(g, feed):
+        return 1e-4 if g == START["X"] else plant(g, feed) + 0.2
+
+    s = strategy(max_stages=3, min_gain_db=0.5)
+    history, stop, decisions = run(s, y_of)
+    (d,) = decisions
+    assert d.record["adopted"] is False and d.record["gain_db"] < 0
+    assert s.result(history) == history.start
+    assert "less than min_gain_db" in stop.reason
+
+
+def test_a_tripped_row_is_penalised_not_invented():
+    def y_of(g, feed):
+        return math.nan if g["Pgain"] == 60 and feed == 4000 else plant(g, feed)
+
+    s = strategy(max_stages=1)
+    history, _, decisions = run(s, y_of)
+    record = decisions[0].record
+    assert record["penalised"] == 3  # three rows ran Pgain 60 at the highest feedrate
+    assert record["best_run_sn"]["X"] > 0
