@@ -154,9 +154,12 @@ def _axes_of(config: Mapping[str, Any], records: list[ExperimentRecord]) -> tupl
 
 
 def _elapsed(summary: Mapping[str, Any] | None, records: list[ExperimentRecord],
-             created: str) -> float | None:
+             created: str, worked_s: float = 0.0) -> float | None:
+    # The engine's own account (every process that worked on the campaign), else timestamps.
     if summary and summary.get("elapsed_s") is not None:
         return float(summary["elapsed_s"])
+    if worked_s > 0:
+        return worked_s
     ends = [r.finished_at for r in records if r.finished_at]
     if not ends:
         return None
@@ -233,7 +236,7 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         config=config, axes=_axes_of(config, experiments), noise=noise, arrays=arrays,
         experiments=sum(len(e.request.axes) for e in experiments),
         machine_runs=len(experiments), counts=counts,
-        elapsed_s=_elapsed(summary, experiments, record.created_at),
+        elapsed_s=_elapsed(summary, experiments, record.created_at, record.elapsed_s),
         created_at=record.created_at, updated_at=record.updated_at,
         last_result_at=max((e.finished_at for e in experiments if e.finished_at), default=None),
         axis_results=axis_results, averages=averages,
