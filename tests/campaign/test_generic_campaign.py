@@ -16,6 +16,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 CLI = [sys.executable, "-m", "taguchi_tune"]
@@ -253,3 +254,36 @@ def test_a_non_executable_program_path_is_refused(tmp_path):
     toml = campaign(tmp_path, "./rig")
     proc = cli("run", str(toml), "--store", str(tmp_path / "s.sqlite"))
     assert proc.returncode == 2 and "not executable" in one_line(proc.stderr)
+
+
+def test_the_response_may_be_a_metric_and_larger_the_better(tmp_path):
+    # The program reports the index y (to be ignored here) and a bandwidth that peaks at
+    # Pgain 40 and rises with FF1: larger-the-better on that metric must climb toward it.
+    write_program(tmp_path, """
+        g = request["gains"]["X"]
+        bandwidth = 50 - abs(g["Pgain"] - 40) / 2 + 10 * g["FF1"]
+        print(json.dumps({"y": 1.0, "metrics": {"bandwidth_hz": bandwidth}}))
+    """)
+    toml = campaign(tmp_path, "python3 prog.py",
+                    '[quality]\nresponse = "bandwidth_hz"\nsn = "larger"\n')
+    proc = cli("run", str(toml), "--store", str(tmp_path / "s.sqlite"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    x = json.loads(proc.stdout)["axes"]["X"]
+    assert x["final_gains"] == {"Pgain": 40.0, "FF1": 1.0}
+    assert x["sn_final"] > x["sn_initial"]  # 20 log10(60) against 20 log10(45)
+    assert x["sn_final"] == pytest.approx(20 * np.log10(60.0))
+
+
+def test_a_response_the_backend_does_not_return_stops_with_that_reason(tmp_path):
+    write_program(tmp_path, "print(json.dumps({'y': 0.1}))\n")
+    toml = campaign(tmp_path, "python3 prog.py", '[quality]\nresponse = "overshoot"\n')
+    proc = cli("run", str(toml), "--store", str(tmp_path / "s.sqlite"))
+    assert proc.returncode == 1
+    assert "no 'overshoot' in the results" in proc.stderr.splitlines()[-1]
+
+
+def test_paths_from_the_campaign_file_stay_in_its_folder(tmp_path):
+    toml = campaign(tmp_path, "../elsewhere/rig")
+    proc = cli("run", str(toml), "--store", str(tmp_path / "s.sqlite"))
+    assert proc.returncode == 2 and "backend" in one_line(proc.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.toml"]

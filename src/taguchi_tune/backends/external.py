@@ -22,7 +22,6 @@ import shutil
 import signal
 import subprocess
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -31,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.errors import InputError
+from taguchi_tune.io.names import resolve_from
 
 __all__ = ["ExternalProgramBackend", "parse_reply"]
 
@@ -306,18 +306,15 @@ class ExternalOptions(BaseModel):
         return value
 
 
-def _resolve(base: Path, text: str) -> str:
-    # A relative path names a file beside the campaign file (recorded absolute).
-    path = Path(text)
-    return str(path if path.is_absolute() else (base / path).resolve())
-
-
 def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgramBackend:
+    # A relative program path or working directory names a place inside the campaign file's
+    # folder (recorded absolute); an absolute one is taken as written.
     parts = shlex.split(options.command) if isinstance(options.command, str) \
         else list(options.command)
     if "/" in parts[0]:
-        parts[0] = _resolve(context.base_dir, parts[0])
-    cwd = _resolve(context.base_dir, options.cwd) if options.cwd else str(context.base_dir)
+        parts[0] = str(resolve_from(context.base_dir, parts[0], "[backend] command"))
+    cwd = (str(resolve_from(context.base_dir, options.cwd, "[backend] cwd")) if options.cwd
+           else str(context.base_dir))
     return ExternalProgramBackend(parts, timeout_s=options.timeout_s, workers=options.workers,
                                   cwd=cwd, env=options.env, grace_s=options.grace_s)
 

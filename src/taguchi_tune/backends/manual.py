@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import math
-import re
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -33,6 +32,7 @@ from taguchi_tune.backends.base import (
 )
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.errors import InputError, RuntimeFailure, location
+from taguchi_tune.io.names import file_stem, resolve_from
 
 __all__ = ["ManualBackend", "MeasurementsNeeded", "read_measurements", "sheet_keys", "write_sheet"]
 
@@ -352,15 +352,11 @@ class ManualOptions(BaseModel):
     sheet: str | None = None
 
 
-def _sheet_name(campaign: str) -> str:
-    # The campaign's name becomes a file name: keep it inside the campaign's folder.
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", campaign).strip("._") or "campaign"
-    return f"{safe}-runsheet.csv"
-
-
 def _build(options: ManualOptions, context: BackendContext) -> ManualBackend:
-    sheet = Path(options.sheet or _sheet_name(context.campaign))
-    return ManualBackend(sheet if sheet.is_absolute() else context.base_dir / sheet)
+    # The campaign's name becomes a file name (sanitised); a sheet path from the campaign file
+    # stays inside the campaign's folder unless it is absolute.
+    sheet = options.sheet or f"{file_stem(context.campaign)}-runsheet.csv"
+    return ManualBackend(resolve_from(context.base_dir, sheet, "[backend] sheet"))
 
 
 register("manual", ManualOptions, _build, "a person runs each experiment from a CSV run sheet")

@@ -149,7 +149,7 @@ class StoreReader:
         row = self._conn.execute("SELECT * FROM stage WHERE idx = ?", (index,)).fetchone()
         if row is None:
             raise KeyError(f"no stage with index {index} in {self.path}")
-        return StageRecord.from_row(row)
+        return self._decode(StageRecord.from_row, row, _stage_label(row))
 
     def stage(self, stage_id: int) -> StageRecord:
         """One stage by id (``KeyError`` if there is none)."""
