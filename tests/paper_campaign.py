@@ -1,6 +1,7 @@
 """The packaged paper campaign as text, with replacements, for tests on other backends."""
 
 from importlib import resources
+from pathlib import Path
 
 #: The packaged campaign's backend table (replace it to run the campaign on another backend).
 SIMULATOR_BACKEND = """kind = "simulator"
@@ -20,3 +21,13 @@ def paper_campaign_text(**replace: str) -> str:
 def analytic_paper_text(**replace: str) -> str:
     """The packaged campaign on the closed-form analytic backend."""
     return paper_campaign_text(**{SIMULATOR_BACKEND: 'kind = "analytic"'}, **replace)
+
+
+def finished_analytic_store(folder: Path) -> Path:
+    """Run the paper's campaign on the analytic backend in ``folder``; return its store."""
+    from taguchi_tune.campaign.session import start_campaign
+
+    campaign = folder / "camp.toml"
+    campaign.write_text(analytic_paper_text())
+    start_campaign(campaign, folder / "camp.sqlite")
+    return folder / "camp.sqlite"

@@ -9,7 +9,7 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-from paper_campaign import analytic_paper_text
+from paper_campaign import finished_analytic_store
 
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.cli import main
@@ -18,13 +18,7 @@ from taguchi_tune.cli import main
 @pytest.fixture(scope="module")
 def finished_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished store of the paper's campaign on the analytic backend."""
-    from taguchi_tune.campaign.session import start_campaign
-
-    folder = tmp_path_factory.mktemp("finished")
-    campaign = folder / "camp.toml"
-    campaign.write_text(analytic_paper_text())
-    start_campaign(campaign, folder / "camp.sqlite")
-    return folder / "camp.sqlite"
+    return finished_analytic_store(tmp_path_factory.mktemp("finished"))
 
 
 # Hand edits that damage a store, and what the message must name.

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from paper_campaign import analytic_paper_text
+from paper_campaign import finished_analytic_store
 
 from taguchi_tune.cli import main
 
@@ -30,13 +30,7 @@ GOOD_CSV = "A,B,y1,y2\n1,1,1,2\n1,2,3,4\n2,1,5,6\n2,2,7,8\n"
 @pytest.fixture(scope="module")
 def built_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished campaign store (the paper's campaign on the analytic backend)."""
-    from taguchi_tune.campaign.session import start_campaign
-
-    folder = tmp_path_factory.mktemp("store")
-    campaign = folder / "camp.toml"
-    campaign.write_text(analytic_paper_text())
-    start_campaign(campaign, folder / "camp.sqlite")
-    return folder / "camp.sqlite"
+    return finished_analytic_store(tmp_path_factory.mktemp("store"))
 
 
 def _csv(body: str) -> Callable[[Path], None]:
