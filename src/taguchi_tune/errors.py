@@ -13,7 +13,13 @@ __all__ = ["InputError", "RuntimeFailure", "TaguchiTuneError", "describe_os_erro
 
 
 class TaguchiTuneError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose.
+
+    ``hint`` says what the command line can do about it (``taguchi-tune resume STORE``); the
+    library's own message never names a command, the command line appends the hint.
+    """
+
+    hint: str | None = None
 
 
 class InputError(TaguchiTuneError, ValueError):
@@ -25,11 +31,15 @@ class InputError(TaguchiTuneError, ValueError):
         What is wrong, in one line.
     where
         Where it is wrong, e.g. ``"runs.csv, line 4, column 'KP'"``; prefixed to the message.
+    hint
+        What to run about it on the command line (shown there after the message).
     """
 
-    def __init__(self, message: str, where: str | None = None) -> None:
+    def __init__(self, message: str, where: str | None = None, *,
+                 hint: str | None = None) -> None:
         self.where = where
         self.detail = message
+        self.hint = hint
         super().__init__(f"{where}: {message}" if where else message)
 
 

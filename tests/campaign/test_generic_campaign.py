@@ -120,7 +120,10 @@ def test_every_experiment_failing_stops_the_campaign_with_their_message(tmp_path
     assert "no experiment gave a measurement" in line and "drive not enabled" in line
     status = json.loads(cli("status", str(store), "--json").stdout)
     assert status["status"] == "failed" and status["complete"] is False
-    assert "drive not enabled" in status["failure"] and "--retry-failed" in status["next"]
+    assert "drive not enabled" in status["failure"] and "retry_failed" in status["next"]
+    text = cli("status", str(store)).stdout
+    assert "failed: DOE-I X initial gains" in text
+    assert f"taguchi-tune resume {store} --retry-failed" in text
     # Retried once (retries = 1 by default): two attempts each, every start recorded.
     from taguchi_tune.campaign.store import CampaignStore
 

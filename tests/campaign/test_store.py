@@ -70,8 +70,12 @@ def test_create_refuses_an_existing_file(store, tmp_path):
     with pytest.raises(RuntimeFailure):  # the lock is checked first: the store is open
         CampaignStore.create(store.path, "x", {}, "")
     store.close()
-    with pytest.raises(InputError, match="already exists; continue it with `taguchi-tune resume"):
+    with pytest.raises(InputError, match="already exists") as info:
         CampaignStore.create(store.path, "x", {}, "")
+    # The library names no command; the command line shows the hint after the message.
+    assert "taguchi-tune" not in str(info.value)
+    assert info.value.hint == f"continue it with `taguchi-tune resume {store.path}` or choose " \
+        "another --store"
 
 
 def test_create_leaves_no_temporary_files(store, tmp_path):
@@ -309,7 +313,7 @@ def test_old_schema_fixture_gets_a_clear_message(tmp_path):
         message = str(info.value)
         assert f"store {old} was written by schema version 0; this taguchi-tune reads version 2" \
             in message
-        assert "taguchi-tune run CAMPAIGN.toml --store NEW.sqlite" in message
+        assert "taguchi-tune run CAMPAIGN.toml --store NEW.sqlite" in (info.value.hint or "")
 
 
 def test_newer_schema_says_upgrade(store):

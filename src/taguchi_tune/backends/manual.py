@@ -69,8 +69,9 @@ class MeasurementsNeeded(RuntimeFailure):
         )
         super().__init__(
             f"{len(self.keys)} experiment(s) need measurements: fill in the y column of "
-            f"{sheet_path}, then resume the campaign (taguchi-tune resume STORE){note}"
+            f"{sheet_path}, then resume the campaign{note}"
         )
+        self.hint = "taguchi-tune resume STORE"
 
 
 def _sheet_columns(requests: Sequence[ExperimentRequest]) -> list[str]:

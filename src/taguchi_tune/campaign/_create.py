@@ -20,11 +20,10 @@ from taguchi_tune.errors import InputError
 __all__ = ["write_new_store"]
 
 
-def _exists_message(target: str) -> str:
-    return (
-        f"store {target} already exists; continue it with `taguchi-tune resume {target}` or "
-        "choose another --store"
-    )
+def _exists(target: str) -> InputError:
+    return InputError(f"store {target} already exists",
+                      hint=f"continue it with `taguchi-tune resume {target}` or choose another "
+                           "--store")
 
 
 def write_new_store(
@@ -38,7 +37,7 @@ def write_new_store(
         When ``target`` exists.
     """
     if os.path.exists(target):
-        raise InputError(_exists_message(target))
+        raise _exists(target)
     tmp = os.path.join(
         os.path.dirname(target) or ".", f".{os.path.basename(target)}.creating-{os.getpid()}"
     )
@@ -64,10 +63,10 @@ def write_new_store(
             # link() fails if the target appeared meanwhile, unlike rename(): never clobber.
             os.link(tmp, target)
         except FileExistsError:
-            raise InputError(_exists_message(target)) from None
+            raise _exists(target) from None
         except OSError:  # a file system without hard links; the lock keeps other writers out
             if os.path.exists(target):
-                raise InputError(_exists_message(target)) from None
+                raise _exists(target) from None
             os.replace(tmp, target)
         _fsync(os.path.dirname(os.path.abspath(target)))
     finally:

@@ -157,16 +157,15 @@ def check_store(conn: sqlite3.Connection, path: str) -> None:
         )
     if version != SCHEMA_VERSION:
         if version < SCHEMA_VERSION:
-            advice = (
-                "start the campaign again in a new store with `taguchi-tune run CAMPAIGN.toml "
-                "--store NEW.sqlite`, or read this one with the taguchi-tune release that wrote it"
-            )
+            advice = ("start the campaign again in a new store, or read this one with the "
+                      "taguchi-tune release that wrote it")
+            hint = "`taguchi-tune run CAMPAIGN.toml --store NEW.sqlite`"
         else:
-            advice = "upgrade taguchi-tune (pip install -U taguchi-tune) to read it"
+            advice = "upgrade taguchi-tune to read it"
+            hint = "pip install -U taguchi-tune"
         raise InputError(
             f"store {path} was written by schema version {version}; this taguchi-tune reads "
-            f"version {SCHEMA_VERSION}; {advice}"
-        )
+            f"version {SCHEMA_VERSION}; {advice}", hint=hint)
     if not _TABLES <= tables:
         raise InputError(
             f"store {path} is damaged: missing table(s) {', '.join(sorted(_TABLES - tables))}"

@@ -124,8 +124,9 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
         store_path = default_store_path(campaign)
     path = Path(store_path)
     if path.exists():
-        raise InputError(f"store {path} exists already: continue it with "
-                         f"`taguchi-tune resume {path}`, or choose another --store")
+        raise InputError(f"store {path} exists already",
+                         hint=f"continue it with `taguchi-tune resume {path}`, or choose "
+                              "another --store")
     backend = prepare(config, path, backend)
     try:
         store = CampaignStore.create(path, config.name, config.to_document(), text)
@@ -198,11 +199,11 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
         records = store.experiments()
         failed = record.status == "failed"
         if failed:
-            advice = (f"fix the cause, then `taguchi-tune resume {store_path} --retry-failed` "
-                      "runs the failed experiments again and continues")
+            advice = ("fix the cause, then resume with retry_failed: the failed experiments "
+                      "run again and the campaign continues")
         else:
-            advice = (f"taguchi-tune resume {store_path} runs the {counts.get('pending', 0)} "
-                      "pending experiments and continues from there")
+            advice = (f"resume runs the {counts.get('pending', 0)} pending experiments and "
+                      "continues from there")
         return {
             "campaign": record.name,
             "complete": False,

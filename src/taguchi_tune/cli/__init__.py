@@ -74,9 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(handler(args) or 0)
     except InputError as exc:
-        return _fail(args.command, "error", str(exc), 2)
+        return _fail(args.command, "error", _with_hint(exc), 2)
     except TaguchiTuneError as exc:
-        return _fail(args.command, "failed", str(exc), 1)
+        return _fail(args.command, "failed", _with_hint(exc), 1)
     except OSError as exc:  # the one place where file-system errors become a line and a code
         if isinstance(exc, BrokenPipeError):
             return 0
@@ -92,6 +92,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         print(f"taguchi-tune {args.command}: terminated", file=sys.stderr)
         return 143
+
+
+def _with_hint(exc: TaguchiTuneError) -> str:
+    # The library says what is wrong; the command line adds what to type about it.
+    return f"{exc}; {exc.hint}" if exc.hint else str(exc)
 
 
 def _fail(command: str, label: str, message: str, code: int) -> int:

@@ -57,7 +57,7 @@ def format_summary(doc: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def format_status(doc: Mapping[str, Any]) -> str:
+def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
     """Stages with their windows and gains, the counts, and what ``resume`` would do."""
     state = doc.get("status") or ("complete" if doc.get("complete") else "unfinished")
     lines = [f"Campaign: {doc.get('campaign', '')}   {state}"]
@@ -80,6 +80,8 @@ def format_status(doc: Mapping[str, Any]) -> str:
     if doc.get("complete"):
         lines += ["", format_summary(doc)]
     else:
+        retry = " --retry-failed" if doc.get("status") == "failed" else ""
         lines += ["", f"stopped in: {doc.get('stopped_in')}",
-                  f"best gains so far: {doc.get('best_gains_so_far')}", doc.get("next", "")]
+                  f"best gains so far: {doc.get('best_gains_so_far')}",
+                  f"next: {doc.get('next', '')}", f"  taguchi-tune resume {store}{retry}"]
     return "\n".join(lines)

@@ -75,7 +75,9 @@ def _guarded(args: argparse.Namespace, action: Callable[[Progress], dict[str, An
     try:
         summary = action(progress)
     except MeasurementsNeeded as exc:
-        print(f"taguchi-tune {args.command}: {exc}", file=sys.stderr)
+        store = getattr(args, "store", None) or "STORE"
+        print(f"taguchi-tune {args.command}: {exc} (taguchi-tune resume {store})",
+              file=sys.stderr)
         return EXIT_WAITING
     return _finish(args, summary)
 
@@ -103,7 +105,7 @@ def _status(args: argparse.Namespace) -> int:
     if args.json:
         print_json(doc)
     else:
-        print(terminal_text(format_status(doc), multiline=True))
+        print(terminal_text(format_status(doc, str(args.store)), multiline=True))
     return 0
 
 

@@ -63,12 +63,14 @@ def _overview(m: ReportModel) -> list[Block]:
                         Table("Campaign", ("item", "value"),
                               tuple((Cell(k), Cell(v)) for k, v in rows), "overview")]
     if m.failure:
-        out.append(Notice("warning", f"This campaign failed: {m.failure}. {m.next_step or ''}"
-                          .strip()))
+        out.append(Notice("warning", f"This campaign failed: {m.failure}. Once the cause is "
+                          f"fixed, `taguchi-tune resume {m.store_path} --retry-failed` runs the "
+                          "failed experiments again and continues."))
     elif not m.complete:
         where = f"it stopped in {m.stopped_in}" if m.stopped_in else "no stage has started yet"
-        out.append(Notice("warning", f"This campaign is unfinished: {where}. "
-                                     f"{m.next_step or ''}".strip()))
+        out.append(Notice("warning", f"This campaign is unfinished: {where}; "
+                                     f"{m.next_step or 'resume continues it'} "
+                                     f"(`taguchi-tune resume {m.store_path}`)."))
     return out
 
 
