@@ -66,6 +66,7 @@ _BUILTIN_MODULES = {
     "external": "taguchi_tune.backends.external",
     "manual": "taguchi_tune.backends.manual",
     "analytic": "taguchi_tune.backends.analytic",
+    "linuxcnc": "taguchi_tune.backends.linuxcnc",
 }
 
 
