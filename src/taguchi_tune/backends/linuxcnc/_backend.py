@@ -219,11 +219,13 @@ class LinuxCNCBackend(ExperimentBackend):
             ax = o.axes[axis]
             for factor, value in request.gains[axis].items():
                 values[f"{ax.pid}.{ax.parameter(factor)}"] = float(value)
-        start = self._arm(axes, limit)
+        self._arm(limit)
         try:
             self.session.set(values)
         except AgentError as exc:
             return ExperimentOutcome.failed(f"setting the pid parameters failed: {exc}")
+        settle_s = self._settle()
+        start = np.array([self._hold[a] for a in axes])
         base = float(secrets.randbelow(2**28) * 2**24)
         n = motion.commands.shape[0]
         rows = np.column_stack([base + np.arange(1, n + 1, dtype=np.float64),
@@ -239,10 +241,35 @@ class LinuxCNCBackend(ExperimentBackend):
         started = time.monotonic()
         reply, logged = self.session.run(full, timeout, self._trips(axes, limit))
         wall = time.monotonic() - started
-        return self._outcome(reply, logged, base, n, motion, axes, wall, limit)
+        return self._outcome(reply, logged, base, n, motion, axes, wall, limit, settle_s)
 
-    def _arm(self, axes: list[str], limit: float | None) -> NDArray[np.float64]:
-        """Re-arm after a trip, set the trip limit; return each moving axis's start command."""
+    def _settle(self) -> float:
+        """Wait until every axis is at rest on its command (the previous move may still be
+        settling with weak gains), at most ``settle_s``; return the time waited.
+
+        Every experiment must start from rest: the index y measures from the first logged
+        point, so motion left over from the previous experiment would count against this one.
+        """
+        o = self.options
+        pins = [o.axes[a].pin(r) for a in self.session.layout.axes for r in ("command",
+                                                                               "feedback")]
+        started = time.monotonic()
+        calm = 0
+        last: dict[str, float] = {}
+        while time.monotonic() - started < o.settle_s:
+            now = self.session.get(pins)
+            still = all(abs(now[c] - now[f]) <= o.settle_tolerance
+                        and abs(now[f] - last.get(f, math.inf)) <= o.settle_tolerance / 10
+                        for c, f in zip(pins[::2], pins[1::2], strict=True))
+            calm = calm + 1 if still else 0
+            if calm >= 2:
+                break
+            last = now
+            time.sleep(0.01)
+        return time.monotonic() - started
+
+    def _arm(self, limit: float | None) -> None:
+        """Re-arm after a trip, set the trip limit, note where each axis is commanded."""
         layout = self.session.layout
         names = [self.options.axes[a].pin(r) for a in layout.axes for r in ("command",
                                                                               "feedback")]
@@ -274,7 +301,6 @@ class LinuxCNCBackend(ExperimentBackend):
             if cols.latch_prefix:
                 lim = limit if limit is not None else _NO_LIMIT
                 self.session.set({f"tt-fe-{axis}.min": -lim, f"tt-fe-{axis}.max": lim})
-        return np.array([self._hold[a] for a in axes])
 
     def _trips(self, axes: list[str], limit: float | None) -> list[list[Any]]:
         trips: list[list[Any]] = []
@@ -288,13 +314,13 @@ class LinuxCNCBackend(ExperimentBackend):
 
     def _outcome(self, reply: dict[str, Any], logged: NDArray[np.float64], base: float, n: int,
                  motion: Motion, axes: list[str], wall_s: float,
-                 limit: float | None) -> ExperimentOutcome:
+                 limit: float | None, settle_s: float) -> ExperimentOutcome:
         layout = self.session.layout
         idx = logged[:, layout.index] if logged.size else np.empty(0)
         in_run = (idx >= base + 1) & (idx <= base + n)
         run_rows = logged[in_run]
-        last = np.flatnonzero(run_rows[:, layout.index] == base + n) if run_rows.size else []
-        if len(last):  # the streamer holds its last sample: what follows is no underrun
+        last = np.flatnonzero(run_rows[:, layout.index] == base + n)
+        if last.size:  # the streamer holds its last sample: what follows is no underrun
             run_rows = run_rows[:last[0] + 1]
         keep = np.concatenate([[True], np.diff(run_rows[:, layout.index]) != 0]) \
             if run_rows.shape[0] else np.empty(0, dtype=bool)
@@ -307,6 +333,7 @@ class LinuxCNCBackend(ExperimentBackend):
             "motion_s": motion.duration_s,
             "wall_s": wall_s,
             "overhead_s": wall_s - motion.duration_s,
+            "settle_s": settle_s,
         }
         if layout.period_col is not None and logged.size:
             periods = run_rows[:, layout.period_col]

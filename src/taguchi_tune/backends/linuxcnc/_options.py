@@ -138,6 +138,9 @@ class LinuxCNCOptions(BaseModel):
         One campaign per HAL: HAL's shared memory is one per machine, so is this lock.
     max_lost_samples
         Sampler overruns (lost log rows) tolerated before an experiment is failed.
+    settle_tolerance, settle_s
+        Before each move the backend waits, at most ``settle_s``, until every axis's following
+        error is within ``settle_tolerance`` (position units) and it has stopped moving.
     """
 
     model_config = _FROZEN
@@ -163,6 +166,8 @@ class LinuxCNCOptions(BaseModel):
     python: str = "/usr/bin/python3"
     lock_file: str = "/tmp/taguchi-tune-hal.lock"
     max_lost_samples: int = Field(default=0, ge=0)
+    settle_tolerance: float = Field(default=0.01, gt=0)
+    settle_s: float = Field(default=1.0, ge=0)
 
     @model_validator(mode="after")
     def _consistent(self) -> LinuxCNCOptions:

@@ -318,7 +318,7 @@ class HalSession:
             except (TimeoutError, AgentError):
                 pass
             raise
-        ncols = int(reply["ncols"]) or 1
+        ncols = int(reply["ncols"]) or len(self.layout.sampler_cfg)
         logged = np.frombuffer(base64.b64decode(reply.pop("rows")), dtype="<f8")
         return reply, logged.reshape(-1, ncols)
 

@@ -1,0 +1,86 @@
+"""Own mode on the simulated velocity-mode axis (examples/linuxcnc/axis.hal), real HAL."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hal_helpers import backend, request
+
+from taguchi_tune.backends.linuxcnc._motion import plan_motion
+from taguchi_tune.backends.linuxcnc._rtapi import rtapi_running
+
+
+def test_own_mode_runs_experiments_and_unloads(tmp_path: Path) -> None:
+    b = backend(tmp_path)
+    try:
+        assert rtapi_running(), "own mode keeps HAL loaded for the campaign"
+        slow, fast = request("slow", 1500.0), request("fast", 6000.0)
+        b.check([slow, fast])
+        outcomes = b.run_batch([slow, fast])
+        for o in outcomes:
+            assert o.status == "done", o.message
+            assert o.y is not None and 0 < o.y < 1
+            assert o.metrics["sampler_overruns"] == 0
+            assert o.metrics["servo_periods_logged"] == len(o.traces["X.command"])
+            assert 0 < o.metrics["rms_following_error"] <= o.metrics["max_following_error"]
+        # Faster feed, larger following error: the pid lags a ramp by about v(1 - FF1 g)/Kp.
+        assert outcomes[1].metrics["max_following_error"] > outcomes[0].metrics[
+            "max_following_error"]
+        # The commanded stroke is there, logged every servo period.
+        cmd = outcomes[0].traces["X.command"]
+        assert cmd.max() - cmd.min() == pytest.approx(5.0)
+        description = b.describe()
+        assert description["units"]["feedrate"] == "mm/min"
+        assert ["pid instances", "X: pid.x"] in description["details"]
+    finally:
+        b.close()
+    assert not rtapi_running(), "closing an own-mode backend unloads HAL"
+    assert not (tmp_path / "state" / "linuxcnc-journal.json").exists()
+
+
+def test_parameters_are_set_and_read_back_at_full_precision(tmp_path: Path) -> None:
+    awkward = 0.1 + 0.2 + 33.0  # 33.300000000000004: 17 significant digits
+    b = backend(tmp_path)
+    try:
+        o = b.run_batch([request(Pgain=awkward, FF1=1 / 3)])[0]
+        assert o.status == "done", o.message
+        values = b.session.get(["pid.x.Pgain", "pid.x.FF1"])
+        assert values["pid.x.Pgain"] == awkward  # exact, not 33.3 (halcmd getp's 7 digits)
+        assert values["pid.x.FF1"] == 1 / 3
+        # The stream and the log are binary doubles: the logged command is the planned one bit
+        # for bit, and the feedback carries digits that halsampler's 6 decimals would drop.
+        planned = plan_motion(6000.0, [[0.0], [5.0]], b.ts_s, 2000.0, 50000.0, "trapezoid",
+                              0.05).commands[:, 0]
+        cmd = o.traces["X.command"]
+        assert np.array_equal(cmd - cmd[0], planned)
+        fb = o.traces["X.feedback"]
+        assert np.any(np.abs(fb * 1e6 - np.round(fb * 1e6)) > 1e-3)
+    finally:
+        b.close()
+
+
+def test_better_gains_give_a_smaller_index(tmp_path: Path) -> None:
+    b = backend(tmp_path)
+    try:
+        weak, good = b.run_batch([request("weak", Pgain=5.0, FF1=0.0),
+                                  request("good", Pgain=60.0, FF1=1.0)])
+        assert weak.status == good.status == "done"
+        assert weak.y is not None and good.y is not None
+        assert good.y < weak.y / 3
+        assert math.isfinite(weak.metrics["overhead_s"])
+    finally:
+        b.close()
+
+
+def test_integral_limit_and_gain_reach_the_pid(tmp_path: Path) -> None:
+    b = backend(tmp_path)
+    try:
+        o = b.run_batch([request(Pgain=30.0, Igain=120.5, maxerrorI=0.0)])[0]
+        assert o.status == "done", o.message
+        values = b.session.get(["pid.x.Igain", "pid.x.maxerrorI"])
+        assert values == {"pid.x.Igain": 120.5, "pid.x.maxerrorI": 0.0}
+    finally:
+        b.close()
