@@ -99,6 +99,15 @@ class Agent:
         # ["soft", command column, feedback column, limit, enable pin, axis]: checked here.
         trips: list[list[Any]] = msg.get("trip", [])
         w, r = self.writer, self.reader
+        # Commands an aborted or timed-out run left queued play out first: start on an empty
+        # queue, so this run's first command is the next one the pid sees.
+        waited = time.monotonic()
+        while w.depth > 0:
+            if time.monotonic() - waited > timeout:
+                return {"status": "timeout", "why": f"the streamer queue did not drain in "
+                        f"{timeout:g} s (is the servo thread running?)", "rows": "",
+                        "ncols": 0, "samplenos": [], "missing": 0, "fed": 0, "elapsed_s": 0.0}
+            time.sleep(0.002)
         while r.read() is not None:  # drop what was logged between experiments
             pass
         _try_set(self.sampler_enable, 1)
