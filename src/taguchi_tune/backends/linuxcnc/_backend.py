@@ -244,28 +244,27 @@ class LinuxCNCBackend(ExperimentBackend):
         return self._outcome(reply, logged, base, n, motion, axes, wall, limit, settle_s)
 
     def _settle(self) -> float:
-        """Wait until every axis is at rest on its command (the previous move may still be
-        settling with weak gains), at most ``settle_s``; return the time waited.
+        """Wait, at most ``settle_s``, until every axis has stopped (the previous move may still
+        be settling with weak gains); return the time waited.
 
         Every experiment must start from rest: the index y measures from the first logged
         point, so motion left over from the previous experiment would count against this one.
+        A steady following error (friction against a loop without integral action) is rest:
+        y takes positions relative to the first point.
         """
         o = self.options
-        pins = [o.axes[a].pin(r) for a in self.session.layout.axes for r in ("command",
-                                                                               "feedback")]
+        pins = [o.axes[a].pin("feedback") for a in self.session.layout.axes]
         started = time.monotonic()
         calm = 0
-        last: dict[str, float] = {}
+        last = self.session.get(pins)
         while time.monotonic() - started < o.settle_s:
+            time.sleep(0.005)
             now = self.session.get(pins)
-            still = all(abs(now[c] - now[f]) <= o.settle_tolerance
-                        and abs(now[f] - last.get(f, math.inf)) <= o.settle_tolerance / 10
-                        for c, f in zip(pins[::2], pins[1::2], strict=True))
+            still = all(abs(now[p] - last[p]) <= o.settle_tolerance for p in pins)
             calm = calm + 1 if still else 0
             if calm >= 2:
                 break
             last = now
-            time.sleep(0.01)
         return time.monotonic() - started
 
     def _arm(self, limit: float | None) -> None:

@@ -139,8 +139,9 @@ class LinuxCNCOptions(BaseModel):
     max_lost_samples
         Sampler overruns (lost log rows) tolerated before an experiment is failed.
     settle_tolerance, settle_s
-        Before each move the backend waits, at most ``settle_s``, until every axis's following
-        error is within ``settle_tolerance`` (position units) and it has stopped moving.
+        Before each move the backend waits, at most ``settle_s``, until no axis's feedback has
+        moved more than ``settle_tolerance`` (position units) in 5 ms, twice in a row (0.0005
+        mm in 5 ms: 0.1 mm/s).
     """
 
     model_config = _FROZEN
@@ -166,7 +167,7 @@ class LinuxCNCOptions(BaseModel):
     python: str = "/usr/bin/python3"
     lock_file: str = "/tmp/taguchi-tune-hal.lock"
     max_lost_samples: int = Field(default=0, ge=0)
-    settle_tolerance: float = Field(default=0.01, gt=0)
+    settle_tolerance: float = Field(default=0.0005, gt=0)
     settle_s: float = Field(default=1.0, ge=0)
 
     @model_validator(mode="after")
