@@ -415,7 +415,16 @@ def _sigterm(signum: int, frame: FrameType | None) -> None:
 
 
 def build_linuxcnc(options: LinuxCNCOptions, context: BackendContext) -> LinuxCNCBackend:
-    """Registry factory: the backend for a validated ``[backend] kind = "linuxcnc"`` table."""
+    """Registry factory: the backend for a validated ``[backend] kind = "linuxcnc"`` table.
+
+    Parameters
+    ----------
+    options
+        The validated table.
+    context
+        The campaign's folders (HAL files relative to ``base_dir``; journal in ``state_dir``)
+        and factors (their bounds are enforced).
+    """
     if not isinstance(options, LinuxCNCOptions):
         raise RuntimeFailure("build_linuxcnc needs LinuxCNCOptions")
     return LinuxCNCBackend(options, context)

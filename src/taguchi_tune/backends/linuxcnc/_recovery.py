@@ -90,7 +90,13 @@ def _read(fd: int) -> dict[str, Any]:
 
 
 class Journal:
-    """The recovery journal of one campaign (see the module docstring)."""
+    """The recovery journal of one campaign (see the module docstring).
+
+    Parameters
+    ----------
+    state_dir
+        The campaign's state folder; the journal is ``linuxcnc-journal.json`` in it.
+    """
 
     def __init__(self, state_dir: Path) -> None:
         self.path = Path(state_dir) / JOURNAL_NAME

@@ -302,6 +302,15 @@ class HalSession:
             trips: list[list[Any]]) -> tuple[dict[str, Any], NDArray[np.float64]]:
         """Stream ``rows`` (index, commands) and return the agent's reply and the logged rows.
 
+        Parameters
+        ----------
+        rows
+            One row per servo period: the sample index, then every streamer column.
+        timeout_s
+            The agent gives up (status ``"timeout"``) after this long.
+        trips
+            Trip checks for the agent (see ``_agent.py``).
+
         A ``KeyboardInterrupt`` (SIGINT, or SIGTERM turned into one by the backend) during the
         run aborts the motion before it propagates.
         """

@@ -70,6 +70,13 @@ def _latch(axis: str) -> tuple[str, str, str]:
 def own_additions(net: Netlist, options: LinuxCNCOptions) -> str:
     """The HAL commands own mode runs after the user's files (refusing a HAL it cannot wire).
 
+    Parameters
+    ----------
+    net
+        The netlist after the user's files.
+    options
+        The axes, their pins and the thread.
+
     Raises
     ------
     InputError
@@ -147,6 +154,15 @@ def own_additions(net: Netlist, options: LinuxCNCOptions) -> str:
 
 def discover(net: Netlist, options: LinuxCNCOptions, streamer: int, sampler: int) -> Layout:
     """Find each stream column's role from what it is connected to.
+
+    Parameters
+    ----------
+    net
+        The running HAL's netlist.
+    options
+        The axes and their pins.
+    streamer, sampler
+        The instance numbers to use.
 
     Raises
     ------

@@ -1,0 +1,41 @@
+"""Every public callable of the LinuxCNC backend is documented, with its parameters."""
+
+from __future__ import annotations
+
+import inspect
+
+import pytest
+
+import taguchi_tune.backends.linuxcnc as linuxcnc
+from taguchi_tune.backends.linuxcnc import _motion, _recovery, _session, _wiring
+
+
+def _cases() -> list[tuple[str, object, str]]:
+    objects = [getattr(linuxcnc, n) for n in linuxcnc.__all__ if not n.isupper()]
+    objects += [_session.HalSession, _session.AgentProcess, _recovery.HalLock,
+                _recovery.Journal, _motion.plan_motion, _motion.axis_metrics,
+                _wiring.own_additions, _wiring.discover]
+    out = []
+    for obj in objects:
+        if inspect.isclass(obj):
+            if "__init__" in vars(obj):
+                out.append((f"{obj.__name__}.__init__", obj.__init__, obj.__doc__ or ""))
+            for name, member in vars(obj).items():
+                if not name.startswith("_") and inspect.isfunction(member):
+                    out.append((f"{obj.__name__}.{name}", member, member.__doc__ or ""))
+        else:
+            out.append((obj.__name__, obj, obj.__doc__ or ""))  # type: ignore[attr-defined]
+    return out
+
+
+CASES = _cases()
+
+
+@pytest.mark.parametrize(("name", "func", "doc"), CASES, ids=[c[0] for c in CASES])
+def test_documented(name: str, func: object, doc: str) -> None:
+    assert doc.strip(), f"{name} has no docstring"
+    params = [p for p in inspect.signature(func).parameters  # type: ignore[arg-type]
+              if p not in ("self", "cls")]
+    if len(params) > 1 or name.endswith("__init__"):
+        missing = [p for p in params if p not in doc]
+        assert not missing, f"{name}: parameters not documented: {missing}"
