@@ -1,0 +1,105 @@
+"""The LinuxCNC campaign end to end through the command line: run, kill -9, resume."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from hal_helpers import EXAMPLES
+
+from taguchi_tune.backends.linuxcnc._rtapi import rtapi_running
+
+CAMPAIGN = """
+name = "LinuxCNC pid, end to end"
+[backend]
+kind = "linuxcnc"
+hal_files = ["{hal}"]
+lock_file = "{lock}"
+dwell_s = 0.05
+acceleration = 2000.0
+[backend.axes.X]
+pid = "pid.x"
+stroke = 5.0
+[factors.Pgain]
+integer = false
+bounds = [1.0, 80.0]
+resolution = 0.5
+unit = "1/s"
+[factors.{ff}]
+integer = false
+bounds = [0.0, 1.2]
+resolution = 0.01
+[axes.X]
+initial = {{Pgain = 20.0, {ff} = 0.9}}
+windows = {{Pgain = [20.0, 30.0, 40.0], {ff} = [0.9, 0.95, 1.0]}}
+[doe1]
+noise = {{feedrate = [3000.0, 6000.0]}}
+max_stages = 1
+[safety]
+following_error_limit = 2.0
+"""
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "taguchi_tune", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def _campaign(tmp_path: Path, ff: str = "FF1") -> Path:
+    path = tmp_path / "campaign.toml"
+    path.write_text(CAMPAIGN.format(hal=EXAMPLES / "axis.hal", lock=tmp_path / "hal.lock",
+                                    ff=ff))
+    return path
+
+
+def _done(store: Path) -> int:
+    if not store.exists():  # connecting would create it, and `run` refuses an existing store
+        return 0
+    try:
+        with sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1) as db:
+            return int(db.execute("select count(*) from experiment where status = 'done'")
+                       .fetchone()[0])
+    except sqlite3.Error:
+        return 0
+
+
+def test_run_kill_9_resume(tmp_path: Path) -> None:
+    campaign, store = _campaign(tmp_path), tmp_path / "campaign.sqlite"
+    run = subprocess.Popen([sys.executable, "-m", "taguchi_tune", "run", str(campaign),
+                            "--store", str(store)], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while _done(store) < 6 and time.monotonic() < deadline and run.poll() is None:
+        time.sleep(0.1)
+    assert run.poll() is None, ("the campaign ended before it could be killed",
+                                run.communicate()[1])
+    run.kill()
+    run.wait()
+    before = _done(store)
+    deadline = time.monotonic() + 10
+    while rtapi_running() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not rtapi_running(), "kill -9 of taguchi-tune left HAL loaded"
+    resumed = _cli("resume", str(store), "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    status = json.loads(_cli("status", str(store), "--json").stdout)
+    assert status["complete"] is True
+    final = status["doe1"]["X"]["final_gains"]
+    assert set(final) == {"Pgain", "FF1"} and 1.0 <= final["Pgain"] <= 80.0
+    assert _done(store) > before
+    assert not rtapi_running()
+
+
+def test_a_campaign_the_backend_cannot_run_is_one_line_and_writes_nothing(
+        tmp_path: Path) -> None:
+    campaign, store = _campaign(tmp_path, ff="Kv"), tmp_path / "bad.sqlite"
+    result = _cli("run", str(campaign), "--store", str(store))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "factor Kv maps to no pid parameter of pid.x" in lines[0]
+    assert not store.exists()
+    assert not rtapi_running()
