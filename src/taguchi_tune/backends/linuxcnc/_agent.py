@@ -110,6 +110,8 @@ class Agent:
             time.sleep(0.002)
         while r.read() is not None:  # drop what was logged between experiments
             pass
+        # The sampler counts the rows it could not queue (FIFO full) in the stream itself.
+        overruns0 = r.num_overruns
         _try_set(self.sampler_enable, 1)
         logged: list[tuple[float, ...]] = []
         samplenos: list[int] = []
@@ -119,7 +121,8 @@ class Agent:
         stop_at = None
         try:
             while True:
-                while fed < len(rows) and w.depth < LEAD and stop_at is None:
+                while (fed < len(rows) and stop_at is None and w.writable
+                       and w.depth < LEAD):
                     w.write(tuple(rows[fed]))
                     fed += 1
                 while True:
@@ -154,7 +157,7 @@ class Agent:
         data = [x for row in logged for x in row]
         return {"status": status, "why": why, "rows": _pack(data), "ncols": len(logged[0])
                 if logged else 0, "samplenos": samplenos[:1] + samplenos[-1:],
-                "missing": _missing(samplenos), "fed": fed,
+                "missing": max(_missing(samplenos), r.num_overruns - overruns0), "fed": fed,
                 "elapsed_s": time.monotonic() - start}
 
     def close(self) -> None:

@@ -325,8 +325,10 @@ class LinuxCNCBackend(ExperimentBackend):
             if run_rows.shape[0] else np.empty(0, dtype=bool)
         rows = run_rows[keep]
         underruns = int(run_rows.shape[0] - rows.shape[0])
+        steps = np.diff(rows[:, layout.index]) if rows.shape[0] else np.empty(0)
+        gaps = int(np.sum(steps[steps > 1] - 1))  # index jumps: the log lost those periods
         metrics: dict[str, Any] = {
-            "sampler_overruns": int(reply.get("missing", 0)),
+            "sampler_overruns": max(int(reply.get("missing", 0)), gaps),
             "stream_underruns": underruns,
             "servo_periods_logged": int(rows.shape[0]),
             "motion_s": motion.duration_s,
@@ -382,13 +384,13 @@ class LinuxCNCBackend(ExperimentBackend):
             return ExperimentOutcome(status="failed", metrics=metrics, traces=traces,
                                      message=f"timed out: {reply['why']}"
                                      if status == "timeout" else reply["why"])
-        if rows.shape[0] != n:
-            return ExperimentOutcome.failed(
-                f"logged {rows.shape[0]} of {n} servo periods", **metrics)
         if metrics["sampler_overruns"] > self.options.max_lost_samples:
             return ExperimentOutcome(status="failed", metrics=metrics, traces=traces,
                                      message=f"sampler lost {metrics['sampler_overruns']} log "
                                      "rows (overruns)")
+        if rows.shape[0] != n:
+            return ExperimentOutcome.failed(
+                f"logged {rows.shape[0]} of {n} servo periods", **metrics)
         message = ""
         if underruns:
             message = f"{underruns} servo periods without a new command (streamer underruns)"

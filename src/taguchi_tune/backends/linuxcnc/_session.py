@@ -320,6 +320,11 @@ class HalSession:
                     "timeout_s": timeout_s, "trip": trips, "index_col": self.layout.index})
         try:
             reply = agent.request(None, timeout_s=timeout_s + 30.0)
+        except TimeoutError:
+            # The agent itself is wedged: undo without it (journal), the session is over.
+            self._abandon()
+            raise RuntimeFailure(f"the HAL agent did not answer within {timeout_s + 30:g} s; "
+                                 "the HAL session was stopped and its changes undone") from None
         except KeyboardInterrupt:
             agent.send({"op": "abort"})
             try:
