@@ -69,3 +69,17 @@ def test_following_error_trip_disables_the_output_then_rearms(tmp_path: Path) ->
         assert b.session.get(["pid.x.enable"])["pid.x.enable"] == 1
     finally:
         b.close()
+
+
+def test_machine_path_follows_the_axes_table_whatever_the_request_order(
+        tmp_path: Path) -> None:
+    path = [[0.0, 0.0, 0.0], [4.0, 2.0, 0.0], [4.0, 2.0, -1.0]]
+    b = backend(tmp_path, hal_files=["machine.hal"], axes=MACHINE_AXES, path=path)
+    try:
+        o = b.run_batch([request("p", 3000.0, axes=("Z", "X", "Y"), mode="machine")])[0]
+        assert o.status == "done", o.message
+        peaks = {a: (o.traces[f"{a}.command"].min(), o.traces[f"{a}.command"].max())
+                 for a in "XYZ"}
+        assert peaks == {"X": (0.0, 4.0), "Y": (0.0, 2.0), "Z": (-1.0, 0.0)}
+    finally:
+        b.close()

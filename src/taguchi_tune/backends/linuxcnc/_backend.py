@@ -205,7 +205,9 @@ class LinuxCNCBackend(ExperimentBackend):
 
     def _path(self, request: ExperimentRequest) -> list[list[float]]:
         if self.options.path is not None:
-            return self.options.path
+            # The path's columns follow [backend.axes]; the run's axes may come in another order.
+            order = [list(self.options.axes).index(a) for a in request.axes]
+            return [[point[j] for j in order] for point in self.options.path]
         return [[0.0] * len(request.axes),
                 [self.options.axes[a].stroke for a in request.axes]]
 
