@@ -90,3 +90,10 @@ def test_attach_soft_trip_clears_enable_and_rearms(tmp_path: Path, user_hal: Use
     finally:
         b.close()
     assert user_hal.getp("pid.x.enable") == "TRUE"
+
+
+def test_attach_refuses_a_tuned_gain_the_hal_drives(tmp_path: Path, user_hal: UserHal) -> None:
+    user_hal.halcmd("net", "gain-from-elsewhere", "pid.x.Pgain")
+    with pytest.raises(InputError, match="pid.x.Pgain is connected to signal gain-from-"):
+        backend(tmp_path, "attach")
+    assert user_hal.getp("pid.x.Pgain") == "20"

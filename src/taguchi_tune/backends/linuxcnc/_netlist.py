@@ -30,11 +30,17 @@ class Netlist:
     signal_pins: dict[str, list[str]] = field(default_factory=dict)
     functions: list[str] = field(default_factory=list)
     threads: dict[str, tuple[int, list[str]]] = field(default_factory=dict)
+    params: set[str] = field(default_factory=set)
     components: list[str] = field(default_factory=list)
 
     def has_pin(self, name: str) -> bool:
         """Whether the pin exists."""
         return name in self.pin_type
+
+    def settable(self, name: str) -> bool:
+        """Whether ``name`` is a parameter, or a pin no signal drives (``hal.set_p`` can set
+        both; the pid's gains are pins in LinuxCNC 2.9 and parameters before)."""
+        return name in self.params or (name in self.pin_type and name not in self.pin_signal)
 
     def peers(self, pin: str) -> list[str]:
         """The other pins on ``pin``'s signal (empty when it is not connected)."""
@@ -64,9 +70,9 @@ class Netlist:
 
 
 def parse(pins_text: str, signals_text: str, functs_text: str = "",
-          comps_text: str = "", threads_text: str = "") -> Netlist:
+          comps_text: str = "", threads_text: str = "", params_text: str = "") -> Netlist:
     """A :class:`Netlist` from ``halcmd -s show pin`` / ``sig`` / ``funct`` / ``comp`` /
-    ``thread`` text."""
+    ``thread`` / ``param`` text."""
     net = Netlist()
     for line in pins_text.splitlines():
         parts = line.split()
@@ -99,6 +105,11 @@ def parse(pins_text: str, signals_text: str, functs_text: str = "",
         # "<period ns> <FP> <name> <time> <tmax> <funct>*"
         if len(parts) >= 5 and parts[0].isdigit():
             net.threads[parts[2]] = (int(parts[0]), parts[5:])
+    for line in params_text.splitlines():
+        parts = line.split()
+        # "<owner> <type> <RO|RW> <value> <name>"
+        if len(parts) == 5 and parts[2] in ("RO", "RW"):
+            net.params.add(parts[4])
     return net
 
 
@@ -106,4 +117,4 @@ def read_netlist(env: Mapping[str, str]) -> Netlist:
     """The netlist of the running HAL."""
     return parse(halcmd(["-s", "show", "pin"], env), halcmd(["-s", "show", "sig"], env),
                  halcmd(["-s", "show", "funct"], env), halcmd(["-s", "show", "comp"], env),
-                 halcmd(["-s", "show", "thread"], env))
+                 halcmd(["-s", "show", "thread"], env), halcmd(["-s", "show", "param"], env))

@@ -243,16 +243,20 @@ class HalSession:
         names = []
         for axis, params in parameters.items():
             ax = self.options.axes[axis]
-            for param in [*params, "enable"]:
-                pin = f"{ax.pid}.{param}" if param != "enable" else ax.pin("enable")
-                if not net.has_pin(pin):
-                    raise InputError(f"axis {axis}: {pin} not found in the HAL")
-                if param != "enable" and net.pin_signal.get(pin):
-                    raise InputError(f"axis {axis}: {pin} is connected to signal "
-                                     f"{net.pin_signal[pin]}; the backend can only set it "
+            for param in params:
+                name = f"{ax.pid}.{param}"
+                if not net.has_pin(name) and name not in net.params:
+                    raise InputError(f"axis {axis}: {name} not found in the HAL")
+                if not net.settable(name):
+                    raise InputError(f"axis {axis}: {name} is connected to signal "
+                                     f"{net.pin_signal[name]}; the backend can only set it "
                                      "when it is not")
-                if param != "enable" or not net.pin_signal.get(pin):
-                    names.append(pin)
+                names.append(name)
+            enable = ax.pin("enable")
+            if not net.has_pin(enable):
+                raise InputError(f"axis {axis}: {enable} not found in the HAL")
+            if net.settable(enable):  # else the HAL drives it: no soft trip can clear it
+                names.append(enable)
         return names
 
     def _spawn(self) -> AgentProcess:
