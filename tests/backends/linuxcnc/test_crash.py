@@ -80,7 +80,8 @@ def test_attach_kill_9_of_both_restores_on_the_next_backend(tmp_path: Path,
     proc = spawn_runner(tmp_path, "attach")
     agent = int(_read(proc)["agent"])  # type: ignore[call-overload]
     assert _read(proc) == {"i": 0, "status": "done"}
-    assert user_hal.getp("pid.x.Pgain") == "34"  # the runner's second move is running
+    # The runner's second move starts: its gains are set (halcmd prints 7 digits).
+    assert _wait(lambda: user_hal.getp("pid.x.Pgain") == "34")
     os.kill(agent, signal.SIGKILL)
     proc.kill()
     proc.wait()
@@ -100,8 +101,7 @@ def test_attach_kill_9_of_taguchi_tune_restores_at_once(tmp_path: Path,
                                                        user_hal: UserHal) -> None:
     proc = spawn_runner(tmp_path, "attach")
     _read(proc)
-    time.sleep(0.5)
-    assert user_hal.getp("pid.x.Pgain") == "33"
+    assert _wait(lambda: user_hal.getp("pid.x.Pgain") == "33")  # the first move runs
     proc.kill()
     proc.wait()
     assert _wait(lambda: user_hal.getp("pid.x.Pgain") == "20")
