@@ -56,7 +56,14 @@ class HalLock:
         RuntimeFailure
             When another live campaign (or its agent, still cleaning up) holds the HAL.
         """
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            # World-writable: HAL is one per machine, whichever user runs the next campaign.
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise RuntimeFailure(f"cannot open the HAL lock {self.path}: {exc.strerror} (set "
+                                 "[backend] lock_file)") from None
+        if os.fstat(fd).st_uid == os.geteuid():
+            os.fchmod(fd, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
