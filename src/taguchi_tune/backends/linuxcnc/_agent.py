@@ -189,7 +189,9 @@ class Agent:
 
 
 def _value(v: Any) -> Any:
-    return float(v) if isinstance(v, float) else int(v) if not isinstance(v, bool) else int(v)
+    # Floats stay floats; bits (bool) and integers become int, so JSON keeps them apart and a
+    # restore writes "1", not "1.0", into a bit pin.
+    return float(v) if isinstance(v, float) else int(v)
 
 
 def _set(name: str, value: Any) -> None:
