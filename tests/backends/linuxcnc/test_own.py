@@ -84,3 +84,17 @@ def test_integral_limit_and_gain_reach_the_pid(tmp_path: Path) -> None:
         assert values == {"pid.x.Igain": 120.5, "pid.x.maxerrorI": 0.0}
     finally:
         b.close()
+
+
+def test_a_velocity_pin_is_logged_every_servo_period(tmp_path: Path) -> None:
+    b = backend(tmp_path, axes={"X": {"pid": "pid.x", "stroke": 5.0,
+                                      "velocity_pin": "axis.x.in"}})
+    try:
+        o = b.run_batch([request()])[0]
+        assert o.status == "done", o.message
+        v, fb = o.traces["X.velocity"], o.traces["X.feedback"]
+        # axis.hal's integrator: position[k] = position[k-1] + velocity[k] * period.
+        assert np.allclose(np.diff(fb), v[1:] * b.ts_s, rtol=0, atol=1e-12)
+        assert np.abs(v).max() > 90.0  # 6000 mm/min = 100 mm/s
+    finally:
+        b.close()
