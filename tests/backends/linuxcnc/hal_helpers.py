@@ -19,7 +19,7 @@ import pytest
 
 from taguchi_tune.backends.base import ExperimentRequest
 from taguchi_tune.backends.linuxcnc import LinuxCNCBackend, LinuxCNCOptions
-from taguchi_tune.backends.linuxcnc._rtapi import rtapi_env, rtapi_running
+from taguchi_tune.backends.linuxcnc._rtapi import drop_fifo_folder, rtapi_env, rtapi_running
 from taguchi_tune.backends.registry import BackendContext
 from taguchi_tune.control.factors import Factor
 
@@ -116,6 +116,7 @@ class UserHal:
         """The user stops their HAL."""
         subprocess.run(["halrun", "-U"], env=self.env, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, check=False)
+        drop_fifo_folder(self.env)
 
 
 @pytest.fixture

@@ -178,6 +178,13 @@ class Agent:
         if self.unload:
             subprocess.run(self.unload, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL, timeout=60, check=False)
+            # The socket folder taguchi-tune made for this HAL (see _rtapi.rtapi_env), if empty.
+            folder = os.path.dirname(os.environ.get("RTAPI_FIFO_PATH", ""))
+            if os.path.basename(folder).startswith("taguchi-tune-rtapi-"):
+                try:
+                    os.rmdir(folder)
+                except OSError:
+                    pass
         if self.journal and not problems:
             try:
                 os.unlink(self.journal)

@@ -21,7 +21,10 @@ from pathlib import Path
 
 from taguchi_tune.errors import InputError, RuntimeFailure
 
-__all__ = ["rtapi_env", "halcmd", "unload_command", "rtapi_running", "find_tool"]
+__all__ = ["rtapi_env", "halcmd", "unload_command", "rtapi_running", "find_tool",
+           "drop_fifo_folder"]
+
+_FOLDER_PREFIX = "taguchi-tune-rtapi-"
 
 
 def find_tool(name: str) -> str:
@@ -63,12 +66,22 @@ def rtapi_env(state_dir: Path, uid: int | None = None, fifo_path: str | None = N
         # Under the temporary folder, not state_dir: the socket must sit in a folder that the
         # unprivileged uid can reach and write, and a campaign folder under /root is neither.
         tag = hashlib.sha256(str(state_dir.resolve()).encode()).hexdigest()[:12]
-        folder = Path(tempfile.gettempdir()) / f"taguchi-tune-rtapi-{tag}"
+        folder = Path(tempfile.gettempdir()) / f"{_FOLDER_PREFIX}{tag}"
         folder.mkdir(mode=0o700, exist_ok=True)
         os.chown(folder, uid, -1)
         fifo_path = str(folder / "rtapi.fifo")
     env["RTAPI_FIFO_PATH"] = fifo_path
     return env
+
+
+def drop_fifo_folder(env: Mapping[str, str]) -> None:
+    """Remove the default socket folder :func:`rtapi_env` made, once HAL is gone (if empty)."""
+    fifo = env.get("RTAPI_FIFO_PATH")
+    if fifo and Path(fifo).parent.name.startswith(_FOLDER_PREFIX):
+        try:
+            Path(fifo).parent.rmdir()
+        except OSError:  # still in use (a socket in it) or already gone
+            pass
 
 
 def halcmd(args: Sequence[str], env: Mapping[str, str], timeout_s: float = 60.0,

@@ -27,6 +27,7 @@ from taguchi_tune.backends.linuxcnc._netlist import Netlist, read_netlist
 from taguchi_tune.backends.linuxcnc._options import LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._recovery import HalLock, Journal, unload_hal
 from taguchi_tune.backends.linuxcnc._rtapi import (
+    drop_fifo_folder,
     find_tool,
     halcmd,
     rtapi_env,
@@ -358,6 +359,7 @@ class HalSession:
             self._abandon()
         finally:
             self.lock.release()
+            drop_fifo_folder(self.env)  # only if empty: a live HAL's socket keeps it
 
     def _abandon(self) -> None:
         """Undo without the agent (it is gone or never started), then release the lock."""
