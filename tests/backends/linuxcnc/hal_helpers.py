@@ -7,9 +7,13 @@ machine, so every test checks that it found no HAL and left none.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -40,21 +44,45 @@ def _unload_all() -> None:
                    stderr=subprocess.DEVNULL, check=False)
 
 
+#: HAL is one per machine: test sessions running at the same time (two checkouts, parallel CI
+#: jobs) take turns, one test at a time, through this lock.
+TEST_LOCK = Path(tempfile.gettempdir()) / "taguchi-tune-hal-tests.lock"
+
+
+@contextlib.contextmanager
+def _hal_turn(timeout_s: float = 600.0) -> Iterator[None]:
+    fd = os.open(TEST_LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    pytest.fail(f"another test session held {TEST_LOCK} for {timeout_s:g} s")
+                time.sleep(0.1)
+        yield
+    finally:
+        os.close(fd)
+
+
 @pytest.fixture(autouse=True)
 def no_hal_left() -> Iterator[None]:
     """Fail a test that finds a HAL running, or leaves one (then clean up for the next)."""
     if shutil.which("halcmd") is None:
         pytest.fail("LinuxCNC is not installed: apt-get install linuxcnc-uspace "
                     "(listed in .ci/apt-packages)")
-    assert not rtapi_running(), "a HAL (rtapi_app) was already running before the test"
-    yield
-    deadline = time.monotonic() + 5
-    while rtapi_running() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    left = rtapi_running()
-    if left:
-        _unload_all()
-        pytest.fail(f"the test left rtapi_app running (pid {left})")
+    with _hal_turn():
+        assert not rtapi_running(), "a HAL (rtapi_app) was already running before the test"
+        yield
+        deadline = time.monotonic() + 5
+        while rtapi_running() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = rtapi_running()
+        if left:
+            _unload_all()
+            pytest.fail(f"the test left rtapi_app running (pid {left})")
 
 
 def options(tmp_path: Path, mode: str = "own", **kw: Any) -> LinuxCNCOptions:

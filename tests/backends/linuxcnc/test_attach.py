@@ -49,12 +49,12 @@ def test_attach_restores_values_exactly(tmp_path: Path, user_hal: UserHal) -> No
 
 
 def test_a_stopped_servo_thread_times_out(tmp_path: Path, user_hal: UserHal) -> None:
-    b = backend(tmp_path, "attach", timeout_s=0.5, settle_s=0.0)
+    b = backend(tmp_path, "attach", timeout_s=2.0, settle_s=0.0)
     try:
         user_hal.halcmd("stop")  # the user's threads no longer run: nothing moves, nothing logs
         o = b.run_batch([request()])[0]
         assert o.status == "failed"
-        assert o.message.startswith("timed out: no end of motion after 0.5 s")
+        assert o.message.startswith("timed out: no end of motion after 2 s")
         user_hal.halcmd("start")
         assert b.run_batch([request("again")])[0].status == "done"
     finally:
