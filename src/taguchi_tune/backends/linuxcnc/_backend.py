@@ -309,7 +309,10 @@ class LinuxCNCBackend(ExperimentBackend):
             if cols.latch is not None:
                 trips.append(["latch", cols.latch, axis])
             elif limit is not None:
-                pin = self.options.axes[axis].pin("enable")
+                # Clear enable only where the HAL lets us (check() refused the moving axes
+                # that it does not); elsewhere the trip stops the feed of commands.
+                pin = self.options.axes[axis].pin("enable") \
+                    if axis in self.session.restore_enable else ""
                 trips.append(["soft", cols.command, cols.feedback, limit, pin, axis])
         return trips
 
