@@ -36,6 +36,21 @@ def test_the_packaged_campaign_is_valid(tmp_path, campaign_text):
         ('representative = "M5"', 'representative = "M9"', 'representative = "M9"',
          "key 'groups.II.representative'"),
         ('kind = "simulator"', 'kind = "robot"', 'kind = "robot"', "key 'backend.kind'"),
+        ("initial = { KP = 80,", "initial = { KP = 5000,", "KP = 5000",
+         "initial KP = 5000 lies outside its bounds [1, 2000]"),
+        ("bounds = [1, 2000]", "bounds = [1, nan]", "bounds = [1, nan]", "not a finite number"),
+        ('axes = ["M4", "M5", "M6"]', 'axes = ["M4", "", "M6"]', 'axes = ["M4", "", "M6"]',
+         "axis name '' must start with a letter"),
+        ("[factors.KL]", "[factors.\"K L\"]", "K L", "factor name 'K L' must start"),
+        ("seed = 2000", 'seed = 2000\nretries = -1', "retries = -1", "key 'retries'"),
+        ("[doe1]", "[safety]\nfollowing_error_limit = -5\n\n[doe1]",
+         "following_error_limit = -5", "key 'safety.following_error_limit'"),
+        ("unit_variation = true", "unit_variation = true\ntimeout_s = 1e308", "timeout_s",
+         "key 'backend.timeout_s': 1e+308 is too large"),
+        ("unit_variation = true", "unit_variation = true\nworkers = 2", "workers",
+         "key 'backend.workers': unknown key"),
+        ("noise = { feedrate = [1350, 4000, 6800] }", "noise = { feedrate = [] }",
+         "noise = { feedrate = [] }", "needs at least one level"),
     ],
 )
 def test_bad_campaign_files(tmp_path, campaign_text, old, new, needle, message):
@@ -51,3 +66,36 @@ def test_bad_campaign_files(tmp_path, campaign_text, old, new, needle, message):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     assert not (tmp_path / "s.sqlite").exists()  # nothing written for a bad file
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('motor = "CSMG-04"', 'motor = "CSMG-99"', "unknown motor 'CSMG-99'"),
+        ('motor = "CSMG-04"', 'motor = "CSMG-02"', "axis M5 of the Eclipse is a CSMG-04, not a "
+                                                   "CSMG-02"),
+        ("noise = { feedrate = [1350, 4000, 6800] }", "noise = { feedrate = [0, 4000, 6800] }",
+         "noise feedrate must be positive, got 0"),
+        ("noise = { feedrate = [1350, 4000, 6800] }", "noise = { speed = [1350, 4000, 6800] }",
+         "need the noise factor 'feedrate'"),
+        ('axes = ["M7", "M8"]', 'axes = ["M7"]', "machine runs of the simulated Eclipse move all"),
+        ("[factors.KF]", "[factors.FF2]\nbounds = [0, 10]\n[factors.KF]",
+         "does not know factor(s) FF2"),
+    ],
+)
+def test_campaigns_the_simulator_cannot_run_are_refused_before_anything_is_written(
+        tmp_path, campaign_text, old, new, message):
+    text = campaign_text(**{old: new})
+    if "FF2" in new:  # a factor needs its windows and initial values in every group
+        text = text.replace("KF = 100 }", "KF = 100, FF2 = 0 }").replace(
+            "KF = 3 }", "KF = 3, FF2 = 0 }").replace(
+            "KF = [100, 200, 300] }", "KF = [100, 200, 300], FF2 = [0, 1, 2] }").replace(
+            "KF = [0, 100, 200] }", "KF = [0, 100, 200], FF2 = [0, 1, 2] }")
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    proc = subprocess.run([*CLI, "run", str(path), "--store", str(tmp_path / "s.sqlite")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]

@@ -116,6 +116,11 @@ class SimulatorBackend(ExperimentBackend):
                                      f"{', '.join(ACTUATED_AXES)}; this campaign has "
                                      f"{', '.join(r.axes)} (disable [doe2] or name them all)")
                 self._positive(r, "feedrate_m_per_min")
+                for axis in r.axes:
+                    motor = self.motors.get(axis)
+                    if motor is not None and motor != self._axes[axis].motor:
+                        raise InputError(f"axis {axis} of the Eclipse is a "
+                                         f"{self._axes[axis].motor}, not a {motor}")
                 if r.safety:
                     raise InputError("the simulated Eclipse's machine runs use each drive's own "
                                      "following-error trip; [safety] limits apply to axis "

@@ -15,9 +15,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from taguchi_tune.backends.registry import lookup
 from taguchi_tune.control.factors import Factor, check_factor_name
@@ -34,6 +42,21 @@ __all__ = [
     "campaign_from_dict",
     "check_campaign",
 ]
+
+
+def _axis_name(name: str) -> str:
+    return check_factor_name(name, "axis")
+
+
+def _one_line(name: str) -> str:
+    if not name.isprintable():
+        raise ValueError("the campaign name must be one printable line")
+    return name
+
+
+#: A factor or axis name, checked where it stands (so the error names its key and line).
+FactorName = Annotated[str, AfterValidator(check_factor_name)]
+AxisName = Annotated[str, AfterValidator(_axis_name)]
 
 
 class _Strict(BaseModel):
@@ -65,7 +88,7 @@ class GroupConfig(_Strict):
     """Axes with identical motors: one representative is tuned alone (Design of Experiment I)."""
 
     motor: str | None = None
-    axes: list[str] = Field(min_length=1)
+    axes: list[AxisName] = Field(min_length=1)
     representative: str | None = None
     initial: dict[str, float]
     windows: dict[str, list[float]]
@@ -120,10 +143,7 @@ class Doe1Config(_Strict):
     min_gain_db: float = Field(default=0.5, ge=0)
     rule: RuleConfig = Field(default_factory=RuleConfig)
 
-    @model_validator(mode="after")
-    def _noise(self) -> Doe1Config:
-        _one_noise(self.noise)
-        return self
+    _noise = field_validator("noise")(_one_noise)
 
 
 class Doe2Config(_Strict):
@@ -145,10 +165,7 @@ class Doe2Config(_Strict):
     rule: RuleConfig = Field(
         default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0))
 
-    @model_validator(mode="after")
-    def _noise(self) -> Doe2Config:
-        _one_noise(self.noise)
-        return self
+    _noise = field_validator("noise")(_one_noise)
 
 
 class SafetyConfig(_Strict):
@@ -178,15 +195,16 @@ class BackendTable(BaseModel):
 class CampaignConfig(_Strict):
     """The whole campaign file."""
 
-    name: str = Field(default="campaign", min_length=1, max_length=120)
+    name: Annotated[str, AfterValidator(_one_line)] = Field(default="campaign", min_length=1,
+                                                            max_length=120)
     seed: int = 0
     #: Failed (not tripped) experiments are run again up to this many times.
     retries: int = Field(default=1, ge=0, le=10)
     backend: BackendTable = Field(default_factory=BackendTable)
     quality: QualityConfig = Field(default_factory=QualityConfig)
-    factors: dict[str, FactorConfig] = Field(min_length=1)
+    factors: dict[FactorName, FactorConfig] = Field(min_length=1)
     groups: dict[str, GroupConfig] = Field(default_factory=dict)
-    axes: dict[str, AxisConfig] = Field(default_factory=dict)
+    axes: dict[AxisName, AxisConfig] = Field(default_factory=dict)
     doe1: Doe1Config = Field(default_factory=Doe1Config)
     doe2: Doe2Config = Field(default_factory=Doe2Config)
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
@@ -199,21 +217,14 @@ class CampaignConfig(_Strict):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> CampaignConfig:
-        if any(c in self.name for c in "\x00\n\r"):
-            raise ValueError("the campaign name must be one printable line")
-        for name in self.factors:
-            check_factor_name(name)
         if not self.groups and not self.axes:
             raise ValueError("name at least one axis: [axes.NAME] or [groups.NAME]")
         seen: set[str] = set()
         for gname, group in self.groups.items():
             for axis in group.axes:
-                check_factor_name(axis, "axis")
                 if axis in seen:
                     raise ValueError(f"axis {axis} is in more than one group ({gname})")
                 seen.add(axis)
-        for axis in self.axes:
-            check_factor_name(axis, "axis")
         return self
 
     # ------------------------------------------------------------------ derived views

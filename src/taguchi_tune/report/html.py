@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import threading
 from collections.abc import Callable, Sequence
 from html import escape
 
@@ -111,6 +112,7 @@ def _figure(f: FigureBlock, svg: str | None = None) -> str:
 # The figures of the report being rendered, for the forked workers of :func:`_render_svgs`
 # (fork hands them over without pickling the figure builders, which are closures).
 _PENDING: list[FigureBlock] = []
+_WORKER_TIMEOUT_S = 60.0
 
 
 def _render_pending(index: int) -> str:
@@ -121,16 +123,25 @@ def _render_pending(index: int) -> str:
 def _render_svgs(figures: Sequence[FigureBlock]) -> list[str] | None:
     """Render the figures' SVG on all cores (matplotlib is the report's hot path).
 
-    Returns None where that is not worth it or not possible (few figures, one core, no fork);
-    the figures are then rendered in order, in this process.
+    Returns None where that is not worth it or not safe (few figures, one core, no fork, or
+    other threads alive: a fork copies the locks they hold, and a worker that needs one of them
+    waits for ever); the figures are then rendered in order, in this process.
     """
     workers = min(os.cpu_count() or 1, 4)
-    if len(figures) < 8 or workers < 2 or "fork" not in mp.get_all_start_methods():
+    if len(figures) < 8 or workers < 2 or "fork" not in mp.get_all_start_methods() \
+            or threading.active_count() > 1:
         return None
     _PENDING[:] = figures
     try:
         with mp.get_context("fork").Pool(workers) as pool:
-            return pool.map(_render_pending, range(len(figures)), chunksize=1)
+            job = pool.map_async(_render_pending, range(len(figures)), chunksize=1)
+            try:
+                # A figure takes well under a second; a worker that hangs (a lock copied by
+                # the fork) must not hang the report: render in this process instead.
+                return job.get(timeout=_WORKER_TIMEOUT_S + 2.0 * len(figures))
+            except mp.TimeoutError:
+                pool.terminate()
+                return None
     finally:
         _PENDING.clear()
 
