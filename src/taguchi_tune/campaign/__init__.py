@@ -1,25 +1,26 @@
-"""Tuning campaigns: staged Design of Experiment I, Design of Experiment II, the store.
+"""Tuning campaigns: the campaign file, the procedure, the engine, the store and the results.
 
-The campaign file (:mod:`.config`), the stage rule (:mod:`.windows`), one study on an array
-(:mod:`.study`), the engine that runs the paper's procedure (:mod:`.engine`), the SQLite store
-(:mod:`.store`), run/resume/status (:mod:`.session`) and the summary (:mod:`.summary`).
+The campaign file (:mod:`.config`), the studies it describes (:mod:`.procedure`), the engine
+that plans, claims, runs and records them with any strategy (:mod:`.engine`), the SQLite store
+(:mod:`.store`), run/resume/status (:mod:`.session`), the summary (:mod:`.summary`) and the
+typed result (:mod:`.results`). The strategies live in :mod:`taguchi_tune.tuning`.
 """
 
-from taguchi_tune.campaign.config import CampaignConfig, load_campaign
-from taguchi_tune.campaign.engine import CampaignEngine
+from taguchi_tune.campaign.config import CampaignConfig, campaign_from_dict, load_campaign
+from taguchi_tune.campaign.engine import CampaignEngine, CampaignFailed
+from taguchi_tune.campaign.results import CampaignResult
 from taguchi_tune.campaign.session import campaign_status, resume_campaign, start_campaign
 from taguchi_tune.campaign.store import CampaignStore
-from taguchi_tune.tuning.windows import StageRule, Window, next_windows
 
 __all__ = [
     "CampaignConfig",
     "CampaignEngine",
+    "CampaignFailed",
+    "CampaignResult",
     "CampaignStore",
-    "StageRule",
-    "Window",
+    "campaign_from_dict",
     "campaign_status",
     "load_campaign",
-    "next_windows",
     "resume_campaign",
     "start_campaign",
 ]

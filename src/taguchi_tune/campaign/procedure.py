@@ -23,7 +23,15 @@ from typing import TYPE_CHECKING, Any, Literal
 from taguchi_tune.backends.base import ExperimentRequest
 from taguchi_tune.campaign.config import CampaignConfig, Doe1Config, Doe2Config
 from taguchi_tune.control.factors import Factor
-from taguchi_tune.tuning.base import Gains, Strategy, StudySpec
+from taguchi_tune.tuning.base import (
+    Gains,
+    History,
+    Measurement,
+    Proposal,
+    Stop,
+    Strategy,
+    StudySpec,
+)
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window, window_around
 
@@ -141,12 +149,12 @@ class _Measured(Strategy):
 
     name = "measure"
 
-    def propose(self, history: Any) -> Any:
-        from taguchi_tune.tuning.base import Proposal, Stop
-
+    def propose(self, history: History) -> Proposal:
+        """Stop at once: the baseline is all there is to measure."""
         return Proposal(Stop("a measurement only"))
 
-    def result(self, history: Any) -> Any:
+    def result(self, history: History) -> Measurement:
+        """The baseline."""
         return history.start
 
 
