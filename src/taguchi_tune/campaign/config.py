@@ -119,6 +119,9 @@ class Doe1Config(_Strict):
     max_stages: int = Field(default=4, ge=1, le=20)
     min_gain_db: float = Field(default=0.5, ge=0)
     rule: RuleConfig = Field(default_factory=RuleConfig)
+    #: ``[doe1.options]``: the strategy's own settings, validated by the strategy when it is
+    #: built (docs/campaigns.md, "Strategies").
+    options: dict[str, Any] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _noise(self) -> Doe1Config:
@@ -144,6 +147,8 @@ class Doe2Config(_Strict):
     #: paper's Table 5: KP 160/180/200 -> 170/180/190 or 200/210/220).
     rule: RuleConfig = Field(
         default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0))
+    #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
+    options: dict[str, Any] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _noise(self) -> Doe2Config:
