@@ -46,7 +46,9 @@ class StudyContext:
 
 _REGISTRY: dict[str, Callable[[StudyContext], Strategy]] = {}
 
-_BUILTIN_MODULES = {"taguchi": "taguchi_tune.tuning.taguchi"}
+_BUILTIN_MODULES = {"taguchi": "taguchi_tune.tuning.taguchi",
+                    **{name: "taguchi_tune.tuning.peers"
+                       for name in ("random", "nelder-mead", "optuna", "gp")}}
 
 
 def register(name: str, build: Callable[[StudyContext], Strategy]) -> None:

@@ -1,0 +1,1 @@
+"""Comparison studies of tuning strategies on dask.distributed (docs/results.md)."""

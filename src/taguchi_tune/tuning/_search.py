@@ -1,0 +1,211 @@
+"""What every peer strategy shares: the search box, the objective, the budget (docs/campaigns.md).
+
+A peer (:mod:`taguchi_tune.tuning.peers`) searches a box of gains — every slot
+``(axis, factor)`` between its factor's bounds, or narrower ones from ``[doe1.options]`` — in
+coordinates scaled to ``[0, 1]``. Each point it asks for becomes one candidate, rounded onto the
+factor's grid (integer or resolution) and clipped to its bounds before the engine sees it, and
+measured at every noise level like a row of the Taguchi strategy's array.
+
+The objective a peer maximises is the study's S/N (mean over the axes, Section 4's eta); a
+tripped or failed experiment counts as :data:`~taguchi_tune.tuning.taguchi.PENALTY_FACTOR`
+times the worst response measured so far in the study (a drive that trips is the worst
+outcome), so the objective is finite and a pure function of the history, as it is for the
+Taguchi strategy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from taguchi_tune.control.factors import Factor
+from taguchi_tune.errors import InputError
+from taguchi_tune.tuning.base import Candidate, Gains, History, Measured, Measurement, StudySpec
+from taguchi_tune.tuning.windows import Window
+
+__all__ = ["Box", "Evaluated", "PeerOptions", "Slot", "best_measured", "evaluations", "no_unknown",
+           "spent"]
+
+Slot = tuple[str, str]
+
+#: Same penalty as the Taguchi strategy's (one rule for trips across strategies).
+_PENALTY = 10.0
+
+
+@dataclass(frozen=True)
+class PeerOptions:
+    """Options every peer understands (``[doe1.options]``).
+
+    Parameters
+    ----------
+    budget
+        Experiments the strategy may spend after the study's baseline (each candidate costs
+        one experiment per noise level). Default 120: the paper's Design of Experiment I after
+        its baseline, 4 stages x (27 + 3) (Section 4).
+    bounds
+        ``{factor: [low, high]}`` narrower than the factor's bounds, for every axis.
+    """
+
+    budget: int = 120
+    bounds: Mapping[str, tuple[float, float]] | None = None
+
+    @classmethod
+    def pop(cls, options: dict[str, Any]) -> PeerOptions:
+        """Take the shared keys out of ``options`` (the strategy validates the rest)."""
+        budget = options.pop("budget", 120)
+        if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+            raise InputError(f"options.budget must be a positive integer, got {budget!r}")
+        raw = options.pop("bounds", None)
+        bounds = None
+        if raw is not None:
+            if not isinstance(raw, Mapping):
+                raise InputError("options.bounds must be a table {factor = [low, high]}")
+            bounds = {}
+            for name, pair in raw.items():
+                if not (isinstance(pair, Sequence) and len(pair) == 2
+                        and float(pair[0]) < float(pair[1])):
+                    raise InputError(f"options.bounds.{name} must be [low, high] with low < high")
+                bounds[str(name)] = (float(pair[0]), float(pair[1]))
+        return cls(budget=budget, bounds=bounds)
+
+
+def no_unknown(options: Mapping[str, Any], strategy: str) -> None:
+    """Refuse option names a strategy does not know (unknown keys fail, docs/campaigns.md)."""
+    if options:
+        raise InputError(f"strategy {strategy}: unknown option(s) {', '.join(sorted(options))}")
+
+
+class Box:
+    """The search box of a study's slots, and the map between it and gains.
+
+    Parameters
+    ----------
+    windows
+        The first window of every slot (gives the slots, their factor's bounds and grid, and
+        the step that scales initial simplices and step sizes).
+    bounds
+        Narrower ``{factor: (low, high)}`` (clipped to the factor's bounds).
+    """
+
+    def __init__(self, windows: Mapping[Slot, Window],
+                 bounds: Mapping[str, tuple[float, float]] | None = None) -> None:
+        self.slots: tuple[Slot, ...] = tuple(windows)
+        self.factors: dict[Slot, Factor] = {}
+        self.low = np.empty(len(self.slots))
+        self.high = np.empty(len(self.slots))
+        self.step = np.empty(len(self.slots))
+        for i, slot in enumerate(self.slots):
+            w = windows[slot]
+            f = Factor(w.name, integer=w.integer, lower=w.lower,
+                       upper=w.upper if math.isfinite(w.upper) else 1.0e6,
+                       resolution=w.resolution)
+            lo, hi = f.lower, f.upper
+            if bounds and w.name in bounds:
+                lo, hi = max(lo, bounds[w.name][0]), min(hi, bounds[w.name][1])
+                if lo >= hi:
+                    raise InputError(f"options.bounds.{w.name} leaves no room inside "
+                                     f"[{f.lower:g}, {f.upper:g}]")
+            self.factors[slot] = f
+            self.low[i], self.high[i] = lo, hi
+            self.step[i] = (w.levels[-1] - w.levels[0]) / (hi - lo)
+
+    @property
+    def dim(self) -> int:
+        """Number of slots searched."""
+        return len(self.slots)
+
+    def gains(self, u: Sequence[float] | np.ndarray, base: Gains) -> Gains:
+        """Gains at scaled point ``u`` (rounded onto the grid, clipped to the box)."""
+        out = {a: dict(g) for a, g in base.items()}
+        for i, slot in enumerate(self.slots):
+            v = self.low[i] + float(np.clip(u[i], 0.0, 1.0)) * (self.high[i] - self.low[i])
+            f = self.factors[slot]
+            value = min(max(f.clip(v), self.low[i]), self.high[i])
+            if f.round(value) != value:
+                value = f.clip(value)
+            out[slot[0]][slot[1]] = float(value)
+        return out
+
+    def point(self, gains: Gains) -> np.ndarray:
+        """Scaled coordinates of ``gains`` (may lie outside [0, 1] for gains outside the box)."""
+        return np.array([(gains[a][g] - self.low[i]) / (self.high[i] - self.low[i])
+                         for i, (a, g) in enumerate(self.slots)])
+
+    def candidate(self, u: Sequence[float] | np.ndarray, base: Gains, label: str) -> Candidate:
+        """A :class:`Candidate` at scaled point ``u``."""
+        return Candidate(self.gains(u, base), label)
+
+
+@dataclass(frozen=True)
+class Evaluated:
+    """One measured candidate: its gains, objective (penalised mean S/N) and completeness."""
+
+    gains: Gains
+    value: float
+    complete: bool
+    batch: int  # index in the history; -1 for the start
+    row: int
+
+
+def _worst(history: History) -> float:
+    values = [v for v in history.start.y.values() for v in v]
+    for m in history.batches:
+        for arr in m.y.values():
+            values.extend(float(x) for x in np.ravel(arr) if np.isfinite(x))
+    finite = [abs(v) for v in values if math.isfinite(v)]
+    return max(finite) if finite else 1.0
+
+
+def _value(spec: StudySpec, y: Mapping[str, np.ndarray | Sequence[float]], worst: float) -> float:
+    sn = []
+    for axis in spec.axes:
+        arr = np.array(y[axis], dtype=float)
+        bad = ~np.isfinite(arr)
+        if spec.sn == "larger":
+            arr[bad] = worst / _PENALTY
+        else:
+            arr[bad] = _PENALTY * worst
+        sn.append(spec.sn_of(arr))
+    return float(np.mean(sn))
+
+
+def evaluations(history: History) -> list[Evaluated]:
+    """Every candidate measured in the study (the start first), with its penalised objective."""
+    spec = history.spec
+    worst = _worst(history)
+    out = [Evaluated(history.start.gains, _value(spec, history.start.y, worst),
+                     all(np.isfinite(v).all() for v in
+                         (np.asarray(y, dtype=float) for y in history.start.y.values())), -1, 0)]
+    for b, m in enumerate(history.batches):
+        out.extend(_rows(spec, m, b, worst))
+    return out
+
+
+def _rows(spec: StudySpec, m: Measured, b: int, worst: float) -> list[Evaluated]:
+    rows = []
+    for r, c in enumerate(m.batch.candidates):
+        y = {a: m.y[a][r] for a in spec.axes}
+        complete = all(np.isfinite(y[a]).all() for a in spec.axes)
+        rows.append(Evaluated(c.gains, _value(spec, y, worst), complete, b, r))
+    return rows
+
+
+def best_measured(history: History) -> Measurement:
+    """The best fully measured gain set of the study (the start when nothing beat it)."""
+    spec = history.spec
+    complete = [e for e in evaluations(history) if e.complete]
+    best = max(complete, key=lambda e: e.value) if complete else None
+    if best is None or best.batch < 0:
+        return history.start
+    m = history.batches[best.batch]
+    return spec.measurement(best.gains, {a: m.y[a][best.row] for a in spec.axes})
+
+
+def spent(history: History) -> int:
+    """Experiments spent after the baseline."""
+    n = len(history.spec.noise_levels)
+    return sum(len(m.batch.candidates) * n for m in history.batches)

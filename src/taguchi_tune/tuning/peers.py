@@ -1,0 +1,387 @@
+"""Peer strategies: the optimisers a user would pick instead of Taguchi (docs/campaigns.md).
+
+Every peer is a :class:`~taguchi_tune.tuning.base.Strategy` of the same engine, so it runs with
+the same store, resume, report, bounds, safety limits and trip handling as the Taguchi strategy:
+
+``random``
+    Uniform random search in the box (``batch`` candidates per batch).
+``nelder-mead``
+    :func:`scipy.optimize.minimize` (``method="Nelder-Mead"``, bounded) from the study's
+    starting gains, initial simplex one first-window span per factor; restarted from the best
+    point with a halved simplex when it converges before the budget is spent.
+``optuna``
+    Optuna's samplers, ``sampler = "tpe"`` (multivariate TPE) or ``"cmaes"`` (CMA-ES from the
+    starting gains), or ``"gp"``: Gaussian-process regression with expected improvement on
+    scikit-learn (Optuna's own ``GPSampler`` needs PyTorch, which the locked environment does
+    not carry).
+
+Purity (the protocol's contract): a peer derives everything from the history. Optuna's samplers
+are *replayed*: a fresh seeded study asks, and is told the stored result of, every trial in the
+history in order, then asks once more; Nelder-Mead re-runs the deterministic simplex, answering
+from the history, until it asks for a point not measured yet. Random numbers come from
+``numpy.random.default_rng([seed, len(history.batches)])``. A resumed campaign therefore asks
+exactly what an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from taguchi_tune.errors import InputError
+from taguchi_tune.tuning._search import (
+    Box,
+    PeerOptions,
+    best_measured,
+    evaluations,
+    no_unknown,
+    spent,
+)
+from taguchi_tune.tuning.base import Batch, Candidate, Gains, History, Measurement, Proposal, \
+    Stop, Strategy
+from taguchi_tune.tuning.registry import StudyContext, register
+from taguchi_tune.tuning.windows import Window
+
+__all__ = ["PeerStrategy", "RandomStrategy", "NelderMeadStrategy", "OptunaStrategy",
+           "GPStrategy"]
+
+Slot = tuple[str, str]
+
+
+def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
+    return tuple((a, g, float(v)) for a in sorted(gains) for g, v in sorted(gains[a].items()))
+
+
+class PeerStrategy(Strategy):
+    """What the peers share: a box, a budget, one batch of trials at a time, best measured.
+
+    Parameters
+    ----------
+    windows
+        First window of every slot (the slots, their bounds and grid, the scale of steps).
+    options
+        :class:`~taguchi_tune.tuning._search.PeerOptions`.
+    seed
+        Seed of the strategy's random numbers.
+    label
+        Prefix of batch names (``"DOE-I M5"``).
+    """
+
+    name = "peer"
+
+    def __init__(self, windows: Mapping[Slot, Window], options: PeerOptions | None = None,
+                 seed: int = 0, label: str = "") -> None:
+        self.options = options or PeerOptions()
+        self.box = Box(windows, self.options.bounds)
+        self.seed = int(seed)
+        self.label = label
+
+    def _ask(self, history: History, room: int) -> list[Gains] | str:
+        """Up to ``room`` gain sets to measure next, or why the search is over."""
+        raise NotImplementedError
+
+    def propose(self, history: History) -> Proposal:
+        """The next trials (or stop when the budget is spent or the search converged)."""
+        spec = history.spec
+        n = len(spec.noise_levels)
+        room = (self.options.budget - spent(history)) // n
+        if room < 1:
+            return Proposal(Stop(f"budget of {self.options.budget} experiments spent"))
+        asked = self._ask(history, room)
+        if isinstance(asked, str):
+            return Proposal(Stop(asked))
+        t = len(history.batches) + 1
+        key = f"{spec.key}/t{t}"
+        candidates = tuple(Candidate(g, f"c{i + 1}" if len(asked) > 1 else "")
+                           for i, g in enumerate(asked[:room]))
+        return Proposal(Batch("trial", f"{self.label} trial {t}".strip(), key, candidates,
+                              {"strategy": self.name, "trial": t}))
+
+    def result(self, history: History) -> Measurement:
+        """The best fully measured gain set (never an unmeasured prediction)."""
+        return best_measured(history)
+
+    def summary(self, history: History) -> dict[str, Any]:
+        """Trials and experiments spent."""
+        return {"strategy": self.name, "trials": sum(len(m.batch.candidates)
+                                                     for m in history.batches),
+                "experiments": spent(history)}
+
+
+class RandomStrategy(PeerStrategy):
+    """Uniform random search in the box, ``batch`` candidates per batch."""
+
+    name = "random"
+
+    def __init__(self, windows: Mapping[Slot, Window], options: PeerOptions | None = None,
+                 seed: int = 0, label: str = "", batch: int = 10) -> None:
+        super().__init__(windows, options, seed, label)
+        self.batch = batch
+
+    def _ask(self, history: History, room: int) -> list[Gains] | str:
+        rng = np.random.default_rng([self.seed, len(history.batches)])
+        u = rng.random((min(room, self.batch), self.box.dim))
+        return [self.box.gains(p, history.start.gains) for p in u]
+
+
+class _Ask(Exception):
+    def __init__(self, gains: Gains) -> None:
+        self.gains = gains
+
+
+class NelderMeadStrategy(PeerStrategy):
+    """Bounded Nelder-Mead (:func:`scipy.optimize.minimize`) replayed from the history.
+
+    Parameters
+    ----------
+    restarts
+        Restarts from the best point (simplex halved each time) when the simplex converges.
+    """
+
+    name = "nelder-mead"
+
+    def __init__(self, windows: Mapping[Slot, Window], options: PeerOptions | None = None,
+                 seed: int = 0, label: str = "", restarts: int = 8) -> None:
+        super().__init__(windows, options, seed, label)
+        self.restarts = restarts
+
+    def _ask(self, history: History, room: int) -> list[Gains] | str:
+        from scipy.optimize import minimize
+
+        known = {_key(e.gains): e.value for e in evaluations(history)}
+        base = history.start.gains
+        box = self.box
+
+        def f(u: np.ndarray) -> float:
+            gains = box.gains(u, base)
+            k = _key(gains)
+            if k not in known:
+                raise _Ask(gains)
+            return -known[k]
+
+        x0 = np.clip(box.point(base), 0.0, 1.0)
+        scale = 1.0
+        for _ in range(self.restarts + 1):
+            simplex = [x0]
+            for i in range(box.dim):
+                step = min(scale * box.step[i], 0.5)
+                v = x0.copy()
+                v[i] = v[i] + step if v[i] + step <= 1.0 else v[i] - step
+                simplex.append(v)
+            try:
+                res = minimize(f, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * box.dim,
+                               options={"initial_simplex": np.array(simplex), "xatol": 1e-4,
+                                        "fatol": 1e-3, "maxfev": 100_000,
+                                        "adaptive": box.dim > 4})
+            except _Ask as ask:
+                return [ask.gains]
+            x0 = np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0)
+            scale /= 2.0
+        return f"the simplex converged {self.restarts + 1} times on measured points"
+
+
+class GPStrategy(PeerStrategy):
+    """Gaussian-process Bayesian optimisation (expected improvement) on scikit-learn.
+
+    ``n_startup`` points of a scrambled Sobol sequence (the starting gains count as one), then
+    each trial maximises expected improvement over random and local candidates.
+    """
+
+    name = "gp"
+
+    def __init__(self, windows: Mapping[Slot, Window], options: PeerOptions | None = None,
+                 seed: int = 0, label: str = "", n_startup: int = 8) -> None:
+        super().__init__(windows, options, seed, label)
+        self.n_startup = n_startup
+
+    def _ask(self, history: History, room: int) -> list[Gains] | str:
+        from scipy.stats import norm, qmc
+
+        evals = evaluations(history)
+        base = history.start.gains
+        known = {_key(e.gains) for e in evals}
+        n = len(history.batches)
+        if n + 1 < self.n_startup:
+            sobol = qmc.Sobol(self.box.dim, scramble=True, seed=self.seed)
+            points = sobol.random(self.n_startup)
+            return [self.box.gains(points[n], base)]
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+        x = np.clip(np.array([self.box.point(e.gains) for e in evals]), 0.0, 1.0)
+        y = np.array([e.value for e in evals])
+        kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+            length_scale=np.full(self.box.dim, 0.2), length_scale_bounds=(1e-3, 10.0),
+            nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
+        gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=2,
+                                      random_state=self.seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            gp.fit(x, y)
+        rng = np.random.default_rng([self.seed, n])
+        best = x[int(np.argmax(y))]
+        pool = np.vstack([rng.random((2048, self.box.dim)),
+                          np.clip(best + rng.normal(0.0, 0.05, (512, self.box.dim)), 0, 1)])
+        mu, sd = gp.predict(pool, return_std=True)
+        sd = np.maximum(sd, 1e-9)
+        z = (mu - y.max() - 0.01) / sd
+        ei = (mu - y.max() - 0.01) * norm.cdf(z) + sd * norm.pdf(z)
+        for i in np.argsort(-ei, kind="stable"):
+            gains = self.box.gains(pool[i], base)
+            if _key(gains) not in known:
+                return [gains]
+        return "every candidate of the acquisition was measured already"
+
+
+class OptunaStrategy(PeerStrategy):
+    """Optuna's TPE or CMA-ES sampler, replayed from the history (one trial per batch).
+
+    Parameters
+    ----------
+    sampler
+        ``"tpe"`` (multivariate TPE, 10 random startup trials) or ``"cmaes"`` (CMA-ES with
+        its mean at the starting gains).
+    """
+
+    name = "optuna"
+
+    def __init__(self, windows: Mapping[Slot, Window], options: PeerOptions | None = None,
+                 seed: int = 0, label: str = "", sampler: str = "tpe") -> None:
+        super().__init__(windows, options, seed, label)
+        if sampler not in ("tpe", "cmaes"):
+            raise InputError(f"optuna sampler must be tpe, cmaes or gp, got {sampler!r}")
+        self.sampler = sampler
+        self._live: tuple[Any, list[tuple[Any, float]], Any] | None = None
+
+    def _distributions(self) -> dict[str, Any]:
+        from optuna.distributions import FloatDistribution, IntDistribution
+
+        out: dict[str, Any] = {}
+        for i, (a, g) in enumerate(self.box.slots):
+            lo, hi = self.box.low[i], self.box.high[i]
+            out[f"{a}.{g}"] = (IntDistribution(int(np.ceil(lo)), int(np.floor(hi)))
+                               if self.box.factors[(a, g)].integer
+                               else FloatDistribution(float(lo), float(hi)))
+        return out
+
+    def _new_study(self, history: History) -> Any:
+        import optuna
+
+        optuna.logging.set_verbosity(logging.WARNING)
+        base = history.start.gains
+        params = {f"{a}.{g}": base[a][g] for a, g in self.box.slots}
+        inside = all(self.box.low[i] <= base[a][g] <= self.box.high[i]
+                     for i, (a, g) in enumerate(self.box.slots))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if self.sampler == "tpe":
+                sampler: Any = optuna.samplers.TPESampler(seed=self.seed, multivariate=True,
+                                                          n_startup_trials=10)
+            else:
+                sampler = optuna.samplers.CmaEsSampler(
+                    seed=self.seed, x0=params if inside else None, n_startup_trials=1,
+                    warn_independent_sampling=False)
+            study = optuna.create_study(direction="maximize", sampler=sampler)
+        if inside:
+            dists = self._distributions()
+            study.add_trial(optuna.trial.create_trial(
+                params=self._typed(params), distributions=dists,
+                value=evaluations(history)[0].value))
+        return study
+
+    def _typed(self, params: Mapping[str, float]) -> dict[str, Any]:
+        """Optuna's parameter values: ``int`` for integer gains."""
+        return {f"{a}.{g}": (int(params[f"{a}.{g}"]) if self.box.factors[(a, g)].integer
+                             else float(params[f"{a}.{g}"])) for a, g in self.box.slots}
+
+    def _trial_gains(self, trial: Any, base: Gains) -> Gains:
+        gains = {a: dict(g) for a, g in base.items()}
+        for i, (a, g) in enumerate(self.box.slots):
+            v = float(trial.params[f"{a}.{g}"])
+            f = self.box.factors[(a, g)]
+            gains[a][g] = float(min(max(f.clip(v), self.box.low[i]), self.box.high[i]))
+        return gains
+
+    def _ask(self, history: History, room: int) -> list[Gains] | str:
+        base = history.start.gains
+        told = [(_key(e.gains), e.value) for e in evaluations(history)[1:]]
+        dists = self._distributions()
+        live = self._live
+        # The live study is a cache of the replay, used only when it told a prefix of this
+        # history and holds the trial asked next: the same asks and tells as a fresh replay.
+        if live is not None and told[:len(live[1])] == live[1]:
+            study, done, pending = live[0], list(live[1]), live[2]
+            if len(told) == len(done):
+                return [self._trial_gains(pending, base)]
+        else:
+            study, done, pending = self._new_study(history), [], None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for k, value in told[len(done):]:
+                trial = pending if pending is not None else study.ask(dists)
+                pending = None
+                if _key(self._trial_gains(trial, base)) != k:
+                    # A history from other settings: tell what was measured, as a new trial.
+                    import optuna
+
+                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                    params = {f"{a}.{g}": v for a, g, v in k if f"{a}.{g}" in dists}
+                    study.add_trial(optuna.trial.create_trial(params=self._typed(params),
+                                                              distributions=dists, value=value))
+                else:
+                    study.tell(trial, value)
+                done.append((k, value))
+            trial = study.ask(dists)
+        self._live = (study, done, trial)
+        return [self._trial_gains(trial, base)]
+
+
+_PEER_KEYS = {"random": {"batch"}, "nelder-mead": {"restarts"}, "gp": {"n_startup"},
+              "optuna": {"sampler", "n_startup"}}
+
+
+def _options(context: StudyContext, name: str) -> tuple[PeerOptions, dict[str, Any]]:
+    raw = dict(context.options.get("options") or {})
+    shared = PeerOptions.pop(raw)
+    own = {k: raw.pop(k) for k in list(raw) if k in _PEER_KEYS[name]}
+    no_unknown(raw, name)
+    return shared, own
+
+
+def _build_random(context: StudyContext) -> Strategy:
+    shared, own = _options(context, "random")
+    return RandomStrategy(context.windows, shared, context.seed, context.label,
+                          batch=int(own.get("batch", 10)))
+
+
+def _build_nelder_mead(context: StudyContext) -> Strategy:
+    shared, own = _options(context, "nelder-mead")
+    return NelderMeadStrategy(context.windows, shared, context.seed, context.label,
+                              restarts=int(own.get("restarts", 8)))
+
+
+def _build_gp(context: StudyContext) -> Strategy:
+    shared, own = _options(context, "gp")
+    return GPStrategy(context.windows, shared, context.seed, context.label,
+                      n_startup=int(own.get("n_startup", 8)))
+
+
+def _build_optuna(context: StudyContext) -> Strategy:
+    shared, own = _options(context, "optuna")
+    sampler = str(own.get("sampler", "tpe"))
+    if sampler == "gp":
+        return GPStrategy(context.windows, shared, context.seed, context.label,
+                          n_startup=int(own.get("n_startup", 8)))
+    if "n_startup" in own:
+        raise InputError("strategy optuna: n_startup applies to sampler gp only")
+    return OptunaStrategy(context.windows, shared, context.seed, context.label, sampler=sampler)
+
+
+register("random", _build_random)
+register("nelder-mead", _build_nelder_mead)
+register("gp", _build_gp)
+register("optuna", _build_optuna)
