@@ -96,6 +96,7 @@ class RuleConfig(_Strict):
     min_step_effect_db: float = Field(default=1.0, ge=0)
     step_growth: float = Field(default=3.0, ge=1)
     narrow_factor: float = Field(default=3.0, ge=1)
+    accelerate: float = Field(default=3.0, ge=1)
 
 
 def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
@@ -146,7 +147,7 @@ class Doe2Config(_Strict):
     #: Fine-tuning: windows move by their own step and narrow by half, never grow (the
     #: paper's Table 5: KP 160/180/200 -> 170/180/190 or 200/210/220).
     rule: RuleConfig = Field(
-        default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0))
+        default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0, accelerate=1.0))
     #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 

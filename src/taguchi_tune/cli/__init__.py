@@ -27,6 +27,7 @@ _COMMAND_MODULES = [
     "campaign",
     "report",
     "demo",
+    "compare",
 ]
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from taguchi_tune.doe.analysis import TaguchiAnalysis, analyze
 from taguchi_tune.doe.arrays import OrthogonalArray
 from taguchi_tune.doe.selection import select_array
+from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import (
     Batch,
     Candidate,
@@ -46,7 +47,13 @@ from taguchi_tune.tuning.base import (
     StudySpec,
 )
 from taguchi_tune.tuning.registry import StudyContext, register
-from taguchi_tune.tuning.windows import StageRule, Window, WindowDecision, next_windows
+from taguchi_tune.tuning.windows import (
+    StageRule,
+    Window,
+    WindowDecision,
+    next_windows,
+    parabola_vertex,
+)
 
 __all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiStrategy", "penalised"]
 
@@ -87,7 +94,7 @@ class StageDecision:
     confirmed_sn: Mapping[str, float]
     best_run: int
     best_run_sn: Mapping[str, float]
-    chosen: Literal["additive", "best-run"]
+    chosen: Literal["additive", "vertex", "best-run"]
     adopted: bool
     sn_before: float
     sn_after: float
@@ -99,9 +106,13 @@ class StageDecision:
 
     @property
     def chosen_label(self) -> str:
-        """For people: ``"additive optimum (confirmed)"`` or ``"best run 8"``."""
-        return ("additive optimum (confirmed)" if self.chosen == "additive"
-                else f"best run {self.best_run}")
+        """For people: ``"additive optimum (confirmed)"``, ``"parabola vertex (confirmed)"``
+        or ``"best run 8"``."""
+        if self.chosen == "additive":
+            return "additive optimum (confirmed)"
+        if self.chosen == "vertex":
+            return "parabola vertex (confirmed)"
+        return f"best run {self.best_run}"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form (``chosen`` is the label; ``choice`` the typed value)."""
@@ -148,6 +159,13 @@ class TaguchiStrategy(Strategy):
         catalogue name.
     label
         Prefix of the stage names (``"DOE-I M5"``).
+    vertex
+        The refinement at confirmation (docs/campaigns.md): ``"replace"`` confirms the additive
+        optimum with each strong factor whose three level means bend down moved to the vertex
+        of their parabola (inside the window); ``"both"`` confirms that candidate *and* the
+        additive optimum (one more confirmation run per noise level); ``"off"`` the paper's
+        additive optimum alone. The confirmation then decides among the confirmed candidates
+        and the best row.
     """
 
     name = "taguchi"
@@ -155,8 +173,11 @@ class TaguchiStrategy(Strategy):
     def __init__(self, windows: Mapping[Slot, Window], *, max_stages: int = 4,
                  min_gain_db: float = 0.5, rule: StageRule | None = None,
                  design: Literal["per-axis", "joint"] = "per-axis", array: str = "auto",
-                 label: str = "") -> None:
+                 label: str = "", vertex: Literal["replace", "both", "off"] = "replace") -> None:
         self.first = dict(windows)
+        if vertex not in ("replace", "both", "off"):
+            raise InputError(f"taguchi option vertex must be replace, both or off, got {vertex!r}")
+        self.vertex = vertex
         self.max_stages = max_stages
         self.min_gain_db = min_gain_db
         self.rule = rule or StageRule()
@@ -225,6 +246,32 @@ class TaguchiStrategy(Strategy):
             gains[axis][factor] = windows[(axis, factor)].value(int(level))
         return gains
 
+    def _vertex(self, windows: Mapping[Slot, Window], analyses: Mapping[str, TaguchiAnalysis],
+                optimum: Gains) -> Gains | None:
+        """The additive optimum with strong, bending factors at their parabola's vertex.
+
+        A factor qualifies when its S/N Delta is not weak (the window rule's test) and the
+        parabola through its three level means is concave with its vertex inside the window;
+        ``None`` when no factor moves.
+        """
+        out = {a: dict(g) for a, g in optimum.items()}
+        moved = False
+        for axis in {a for a, _ in self.columns}:
+            table = analyses[axis].response_table["sn"]
+            assert table is not None
+            means = {g: list(table.levels[g]) for (a, g) in self.columns if a == axis}
+            deltas = {g: max(m) - min(m) for g, m in means.items()}
+            strongest = max(deltas.values())
+            for g, m in means.items():
+                if deltas[g] < self.rule.weak_delta_db \
+                        or deltas[g] < self.rule.weak_fraction * strongest:
+                    continue
+                v = parabola_vertex(windows[(axis, g)], m)
+                if v is not None and v != out[axis][g]:
+                    out[axis][g] = v
+                    moved = True
+        return out if moved else None
+
     # --------------------------------------------------------------------- replay + step
     def _replay(self, history: History) -> tuple[_State, dict[str, TaguchiAnalysis] | None]:
         """The state after the history, and the analysis of a stage awaiting confirmation."""
@@ -249,8 +296,10 @@ class TaguchiStrategy(Strategy):
     def _conclude(self, state: _State, spec: StudySpec, analyses: Mapping[str, TaguchiAnalysis],
                   y: Mapping[str, np.ndarray], missing: int, confirmation: Measured) -> None:
         axes = spec.axes
-        (gains,) = [c.gains for c in confirmation.batch.candidates]
-        confirmed = spec.measurement(gains, {a: confirmation.y[a][0] for a in axes})
+        tried = [(c.label or "additive", spec.measurement(
+            c.gains, {a: confirmation.y[a][i] for a in axes}))
+            for i, c in enumerate(confirmation.batch.candidates)]
+        label, confirmed = max(tried, key=lambda t: t[1].mean_sn())
         row_sn = np.mean([[float(r.sn if r.sn is not None else -math.inf)
                            for r in analyses[a].runs] for a in axes], axis=0)
         best_row = int(np.argmax(row_sn))
@@ -260,9 +309,9 @@ class TaguchiStrategy(Strategy):
                            y={a: tuple(float(v) for v in y[a][best_row]) for a in axes},
                            sn={a: float(analyses[a].runs[best_row].sn or -math.inf)
                                for a in axes})
-        choice: Literal["additive", "best-run"]
+        choice: Literal["additive", "vertex", "best-run"]
         if confirmed.mean_sn() >= float(row_sn[best_row]):
-            chosen, choice = confirmed, "additive"
+            chosen, choice = confirmed, "vertex" if label == "vertex" else "additive"
         else:
             chosen, choice = best, "best-run"
         before = state.current.mean_sn()
@@ -272,19 +321,24 @@ class TaguchiStrategy(Strategy):
         if adopted:
             state.current = chosen
         decisions: list[tuple[Slot, WindowDecision]] = []
+        last = {(a, d.name): d for a, d in state.decisions[-1].window_decisions} \
+            if state.decisions else {}
         for axis in axes:
             slots = [s for s in self.columns if s[0] == axis]
             table = analyses[axis].response_table["sn"]
             assert table is not None
             response = {g: list(table.levels[g]) for _, g in slots}
-            for slot, d in zip(slots, next_windows([state.windows[s] for s in slots], response,
-                                                   self.rule), strict=True):
+            moved = next_windows([state.windows[s] for s in slots], response, self.rule,
+                                 previous=[last.get(s) for s in slots], gained=gain > 0)
+            for slot, d in zip(slots, moved, strict=True):
                 decisions.append((slot, d))
         stop = None
         if gain < self.min_gain_db:
             stop = f"the stage gained {gain:+.2f} dB, less than min_gain_db {self.min_gain_db:g}"
         elif state.stage >= self.max_stages:
             stop = f"max_stages {self.max_stages} reached"
+        elif all(d.new.levels == d.old.levels for _, d in decisions):
+            stop = "no window moves: every factor is weak or narrowed to its grain"
         state.decisions.append(StageDecision(
             stage=state.stage, name=self._stage_name(state.stage),
             windows={f"{a}.{g}": list(w.levels) for (a, g), w in state.windows.items()},
@@ -313,10 +367,17 @@ class TaguchiStrategy(Strategy):
         if pending is not None:
             base = state.current.gains
             optimum = self._optimum(state.windows, pending, base)
+            refined = self._vertex(state.windows, pending, optimum)
             name = self._stage_name(state.stage)
+            if refined is None or self.vertex == "off":
+                candidates: tuple[Candidate, ...] = (Candidate(optimum, ""),)
+            elif self.vertex == "replace":
+                candidates = (Candidate(refined, "vertex"),)
+            else:
+                candidates = (Candidate(optimum, "additive"), Candidate(refined, "vertex"))
             batch = Batch("confirmation", f"{name} confirmation",
-                          f"{spec.key}/s{state.stage}/confirm",
-                          (Candidate(optimum, ""),), {"gains": optimum},
+                          f"{spec.key}/s{state.stage}/confirm", candidates,
+                          {"gains": optimum} | ({"vertex": refined} if refined else {}),
                           parent=len(history.batches) - 1)
             return Proposal(batch, decisions)
         if state.stop is not None:
@@ -363,7 +424,18 @@ def _build(context: StudyContext) -> TaguchiStrategy:
     return TaguchiStrategy(context.windows, max_stages=int(o.get("max_stages", o.get("stages", 4))),
                            min_gain_db=float(o.get("min_gain_db", 0.5)),
                            rule=StageRule(**rule), design=context.design,
-                           array=str(o.get("array", "auto")), label=context.label)
+                           array=str(o.get("array", "auto")), label=context.label,
+                           vertex=_vertex_option(o.get("options") or {}))
+
+
+def _vertex_option(options: Mapping[str, Any]) -> Literal["replace", "both", "off"]:
+    unknown = set(options) - {"vertex"}
+    if unknown:
+        raise InputError(f"strategy taguchi: unknown option(s) {', '.join(sorted(unknown))}")
+    value = options.get("vertex", "replace")
+    if value not in ("replace", "both", "off"):
+        raise InputError(f"taguchi option vertex must be replace, both or off, got {value!r}")
+    return value  # type: ignore[no-any-return]
 
 
 register("taguchi", _build)

@@ -13,6 +13,12 @@ stage, the S/N response of every factor decides its next window:
   raised the S/N by less than ``min_step_effect_db`` the step is too small to show the response
   and is *enlarged* by ``step_growth`` (KF 100/200/300 -> 300/600/900). A window that a bound
   stops from shifting is narrowed toward that bound instead.
+* **memory** (from the second stage on, ``previous`` decisions): while a factor's preferred
+  level stays at the same edge and the stage gained, its step grows geometrically by
+  ``accelerate`` (the optimum is far: KP of M7 needs ~1000 from 60); when the preferred edge
+  reverses, the optimum lies between the last two windows and the step is narrowed by
+  ``narrow_factor`` around the preferred value; right after a narrowing the step is never
+  enlarged (a shift keeps it). docs/campaigns.md gives the reasons for every constant.
 * **interior** (preferred level 2): the optimum lies inside; the step is *narrowed* by
   ``narrow_factor`` around the preferred value (KP 160/190/220 -> 180/190/200,
   KF 900/1200/1500 -> 1100/1200/1300, stage 3 -> 4 of Table 4).
@@ -29,7 +35,8 @@ from dataclasses import dataclass, replace
 from taguchi_tune.control.factors import Factor, quantize
 from taguchi_tune.errors import InputError
 
-__all__ = ["Window", "StageRule", "WindowDecision", "next_windows", "window_around"]
+__all__ = ["Window", "StageRule", "WindowDecision", "next_windows", "parabola_vertex",
+           "window_around"]
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,7 @@ class StageRule:
     min_step_effect_db: float = 1.0
     step_growth: float = 3.0
     narrow_factor: float = 3.0
+    accelerate: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -155,7 +163,8 @@ def _centered(window: Window, center: float, step: float) -> tuple[float, ...]:
 
 
 def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: float,
-            rule: StageRule) -> WindowDecision:
+            rule: StageRule, previous: WindowDecision | None = None,
+            gained: bool = False) -> WindowDecision:
     n = len(window.levels)
     pref = int(max(range(n), key=lambda i: sn_means[i])) + 1
     value = window.value(pref)
@@ -177,8 +186,23 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
     # Preferred level at an edge: shift beyond it, enlarging the step if the response is flat.
     toward = 1 if pref == n else -1
     last_gain = sn_means[pref - 1] - sn_means[pref - 1 - toward]
-    grow = last_gain < rule.min_step_effect_db
-    new_step = step * rule.step_growth if grow else step
+    before = previous.action if previous is not None else "keep"
+    if before == ("shift-down" if toward > 0 else "shift-up"):
+        # The preferred edge reversed: the optimum lies between the last two windows.
+        levels = _centered(window, value, step / rule.narrow_factor)
+        return decision("narrow", levels,
+                        f"preferred edge reversed ({before} last stage): step {step:g} -> "
+                        f"{levels[1] - levels[0]:g} around {value:g}")
+    if before == "narrow":
+        grow, factor, why = False, 1.0, "kept (never enlarged right after a narrowing)"
+    elif before == ("shift-up" if toward > 0 else "shift-down") and gained:
+        grow, factor = rule.accelerate > 1, rule.accelerate
+        why = "same edge again and the stage gained"
+    else:
+        grow = last_gain < rule.min_step_effect_db
+        factor, why = rule.step_growth, "flat response"
+    grow = grow and factor > 1
+    new_step = step * factor if grow else step
     start = value if toward > 0 else value - new_step * (n - 1)
     levels = _make_levels(window, start, new_step, n)
     if not _fit(window, levels) and grow:
@@ -187,7 +211,8 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
         levels = _make_levels(window, start, new_step, n)
     action = "shift-up" if toward > 0 else "shift-down"
     if _fit(window, levels):
-        how = f"step enlarged {step:g} -> {new_step:g}" if grow else f"step {step:g} kept"
+        how = (f"step enlarged {step:g} -> {new_step:g} ({why})" if grow
+               else f"step {step:g} kept")
         return decision(action, levels,
                         f"S/N still rising at level {pref} (+{last_gain:.2f} dB over the last "
                         f"step): window shifted {'up' if toward > 0 else 'down'}, {how}")
@@ -201,6 +226,8 @@ def next_windows(
     windows: Sequence[Window],
     sn_response: Mapping[str, Sequence[float]],
     rule: StageRule | None = None,
+    previous: Sequence[WindowDecision | None] | None = None,
+    gained: bool = False,
 ) -> list[WindowDecision]:
     """Apply the stage rule to every window.
 
@@ -213,6 +240,11 @@ def next_windows(
         (the paper's Fig. 7 and 9).
     rule
         Thresholds and step factors; the defaults reproduce the moves of the paper's Table 4.
+    previous
+        The last stage's decision of each window (``None``: a first stage, or none kept):
+        the rule's memory (edge kept, edge reversed, narrowed).
+    gained
+        Whether the stage just concluded raised the study's S/N.
 
     Returns
     -------
@@ -222,7 +254,32 @@ def next_windows(
     rule = rule or StageRule()
     deltas = {w.name: max(sn_response[w.name]) - min(sn_response[w.name]) for w in windows}
     strongest = max(deltas.values()) if deltas else 0.0
-    return [_decide(w, sn_response[w.name], deltas[w.name], strongest, rule) for w in windows]
+    before = list(previous) if previous is not None else [None] * len(windows)
+    return [_decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained)
+            for w, p in zip(windows, before, strict=True)]
+
+
+def parabola_vertex(window: Window, sn_means: Sequence[float]) -> float | None:
+    """The vertex of the parabola through a 3-level window's S/N means, on the gain's grid.
+
+    ``None`` unless the window has three levels, the parabola bends down (a maximum) and its
+    vertex lies strictly inside the window (docs/campaigns.md, "the vertex refinement").
+    """
+    if len(window.levels) != 3 or len(sn_means) != 3:
+        return None
+    (x0, x1, x2), (m0, m1, m2) = window.levels, (float(v) for v in sn_means)
+    # Divided differences of the interpolating parabola m(x) = a x^2 + b x + c.
+    d01 = (m1 - m0) / (x1 - x0)
+    d12 = (m2 - m1) / (x2 - x1)
+    a = (d12 - d01) / (x2 - x0)
+    if not a < 0:
+        return None
+    b = d01 - a * (x0 + x1)
+    x = -b / (2 * a)
+    if not x0 < x < x2:
+        return None
+    value = quantize(x, window.resolution, window.integer) if _grain(window) else x
+    return float(min(max(value, window.lower), window.upper))
 
 
 def window_around(

@@ -1,0 +1,238 @@
+"""Compare tuning strategies: methods x plants x repetitions at equal budgets, on Dask.
+
+The study file (TOML, docs/results.md "Strategies compared")::
+
+    plants = ["M2", "M5", "M7"]      # axes tuned alone (Design of Experiment I, Section 4)
+    budgets = [123]                  # experiments per axis, baseline included
+    repetitions = 10
+    heldout = 5                      # held-out noise seeds of the re-evaluation
+
+    [methods.taguchi]
+    strategy = "taguchi"
+    [methods.optuna-tpe]
+    strategy = "optuna"
+    options = { sampler = "tpe" }
+
+    [best_known]                     # long runs of the strongest methods
+    methods = ["nelder-mead", "gp"]
+    budget = 1203
+    repetitions = 2
+
+Every task (:class:`~taguchi_tune.study.runner.Task`) goes to a ``dask.distributed`` client; the
+results are gathered by task, never in completion order, so they are identical for any number
+of workers. Per method and plant the summary gives the median, the spread (min, quartiles, max)
+of the held-out S/N, the gap of the median to the best-known S/N (the best held-out S/N any run
+of the study reached, long runs included) and the tripped experiments.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from taguchi_tune.errors import InputError
+from taguchi_tune.study.runner import Task, TaskResult, checkpoints, run_task
+
+__all__ = ["Method", "StudyFile", "load_study", "study_tasks", "run_study", "summarise",
+           "markdown_table"]
+
+
+@dataclass(frozen=True)
+class Method:
+    """A method of the study: a registered strategy with its options."""
+
+    name: str
+    strategy: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StudyFile:
+    """A validated study file."""
+
+    plants: tuple[str, ...]
+    budgets: tuple[int, ...]
+    repetitions: int
+    heldout: int
+    methods: tuple[Method, ...]
+    best_methods: tuple[str, ...] = ()
+    best_budget: int = 0
+    best_repetitions: int = 0
+
+
+_KEYS = {"plants", "budgets", "repetitions", "heldout", "methods", "best_known"}
+
+
+def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
+    """Validate a study given as a mapping.
+
+    Raises
+    ------
+    InputError
+        Naming the first bad key.
+    """
+    unknown = set(data) - _KEYS
+    if unknown:
+        raise InputError(f"study: unknown key(s) {', '.join(sorted(unknown))}")
+    from taguchi_tune.study.runner import paper_campaign
+    from taguchi_tune.tuning.registry import strategies
+
+    axes = set(paper_campaign().axis_names)
+    plants = tuple(str(p) for p in data.get("plants", ["M2", "M5", "M7"]))
+    for p in plants:
+        if p not in axes:
+            raise InputError(f"study: plant {p!r} is not an axis of the Eclipse "
+                             f"({', '.join(sorted(axes))})")
+    budgets = tuple(int(b) for b in data.get("budgets", [123]))
+    if not budgets or min(budgets) < 33:
+        raise InputError("study: budgets must be at least 33 experiments (baseline + a stage)")
+    reps = int(data.get("repetitions", 10))
+    heldout = int(data.get("heldout", 5))
+    if reps < 1 or heldout < 1:
+        raise InputError("study: repetitions and heldout must be positive")
+    known = set(strategies())
+    methods = []
+    for name, table in dict(data.get("methods", {})).items():
+        extra = set(table) - {"strategy", "options", "rule", "min_gain_db", "array"}
+        if extra:
+            raise InputError(f"study: methods.{name}: unknown key(s) {', '.join(sorted(extra))}")
+        strategy = str(table.get("strategy", name))
+        if strategy not in known:
+            raise InputError(f"study: methods.{name}: unknown strategy {strategy!r} "
+                             f"(known: {', '.join(sorted(known))})")
+        methods.append(Method(str(name), strategy, {k: v for k, v in table.items()
+                                                    if k != "strategy"}))
+    if not methods:
+        raise InputError("study: give at least one [methods.NAME] table")
+    best = dict(data.get("best_known", {}))
+    names = {m.name for m in methods}
+    best_methods = tuple(str(m) for m in best.get("methods", []))
+    for m in best_methods:
+        if m not in names:
+            raise InputError(f"study: best_known.methods: {m!r} is not a method of the study")
+    return StudyFile(plants, budgets, reps, heldout, tuple(methods), best_methods,
+                     int(best.get("budget", 10 * max(budgets))),
+                     int(best.get("repetitions", 2)))
+
+
+def load_study(path: str | Path) -> StudyFile:
+    """Read and validate a study file."""
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(f"study file {path}: {exc}") from exc
+    return study_from_dict(data)
+
+
+def study_tasks(study: StudyFile) -> list[Task]:
+    """Every task of the study, in a fixed order (the order results are reported in)."""
+    tasks = []
+    for budget in study.budgets:
+        for plant in study.plants:
+            for m in study.methods:
+                for rep in range(study.repetitions):
+                    tasks.append(Task(m.name, m.strategy, m.options, plant, budget, rep,
+                                      study.heldout, checkpoints(budget)))
+    by_name = {m.name: m for m in study.methods}
+    for plant in study.plants:
+        for name in study.best_methods:
+            m = by_name[name]
+            for rep in range(study.best_repetitions):
+                tasks.append(Task(m.name, m.strategy, m.options, plant, study.best_budget,
+                                  1000 + rep, study.heldout, ()))
+    return tasks
+
+
+def run_study(tasks: Sequence[Task], client: Any = None,
+              progress: Callable[[int, int, TaskResult], None] | None = None) -> list[TaskResult]:
+    """Run ``tasks`` on a ``dask.distributed`` client (or in this process when ``None``).
+
+    Results come back in the order of ``tasks`` whatever the order they finish in; each task is
+    a pure function of itself, so the results do not depend on the number of workers.
+    ``progress(done, total, result)`` is called as each task finishes.
+    """
+    results: list[TaskResult | None] = [None] * len(tasks)
+    if client is None:
+        for i, t in enumerate(tasks):
+            results[i] = run_task(t)
+            if progress:
+                progress(i + 1, len(tasks), results[i])  # type: ignore[arg-type]
+    else:
+        from distributed import as_completed
+
+        futures = client.map(run_task, list(tasks), pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        for done, future in enumerate(as_completed(futures), start=1):
+            result = future.result()
+            results[index[future.key]] = result
+            if progress:
+                progress(done, len(tasks), result)
+    return [r for r in results if r is not None]
+
+
+def summarise(study: StudyFile, results: Sequence[TaskResult]) -> dict[str, Any]:
+    """Per budget, plant and method: median, spread, gap to best-known, trips; the curves."""
+    best: dict[str, float] = {}
+    for r in results:
+        p = r.task.plant
+        best[p] = max(best.get(p, -math.inf), r.heldout_sn)
+    rows = []
+    for budget in study.budgets:
+        for plant in study.plants:
+            for m in study.methods:
+                runs = [r for r in results if r.task.budget == budget and r.task.plant == plant
+                        and r.task.method == m.name and r.task.rep < 1000]
+                sn = np.array([r.heldout_sn for r in runs])
+                q = np.percentile(sn, [0, 25, 50, 75, 100])
+                curve = np.array([[v for _, v in r.curve] for r in runs])
+                points = [n for n, _ in runs[0].curve] if runs else []
+                rows.append({
+                    "budget": budget, "plant": plant, "method": m.name,
+                    "strategy": m.strategy, "runs": len(runs),
+                    "median_sn": float(q[2]), "min_sn": float(q[0]), "q1_sn": float(q[1]),
+                    "q3_sn": float(q[3]), "max_sn": float(q[4]),
+                    "gap_db": float(best[plant] - q[2]),
+                    "tripped": int(sum(r.tripped for r in runs)),
+                    "runs_with_trips": int(sum(r.tripped > 0 for r in runs)),
+                    "experiments": float(np.mean([r.experiments for r in runs])),
+                    "curve": {"experiments": points,
+                              "median": np.median(curve, axis=0).tolist() if len(runs) else [],
+                              "q1": np.percentile(curve, 25, axis=0).tolist() if len(runs)
+                              else [],
+                              "q3": np.percentile(curve, 75, axis=0).tolist() if len(runs)
+                              else []},
+                })
+    long_runs = [{"plant": r.task.plant, "method": r.task.method, "budget": r.task.budget,
+                  "heldout_sn": r.heldout_sn, "tripped": r.tripped, "gains": r.gains}
+                 for r in results if r.task.rep >= 1000]
+    return {"best_known_sn": best, "rows": rows, "long_runs": long_runs}
+
+
+def markdown_table(summary: Mapping[str, Any]) -> str:
+    """The summary as a Markdown table (one row per budget, plant and method)."""
+    lines = ["| budget | plant | method | median S/N (dB) | IQR (dB) | min..max (dB) | "
+             "gap to best-known (dB) | tripped (runs with trips) |",
+             "|---:|---|---|---:|---:|---:|---:|---:|"]
+    for r in summary["rows"]:
+        lines.append(f"| {r['budget']} | {r['plant']} | {r['method']} | {r['median_sn']:.2f} | "
+                     f"{r['q1_sn']:.2f}..{r['q3_sn']:.2f} | {r['min_sn']:.2f}..{r['max_sn']:.2f}"
+                     f" | {r['gap_db']:.2f} | {r['tripped']} ({r['runs_with_trips']}/"
+                     f"{r['runs']}) |")
+    best = ", ".join(f"{p} {v:.2f} dB" for p, v in summary["best_known_sn"].items())
+    lines.append("")
+    lines.append(f"Best-known S/N (held-out): {best}.")
+    return "\n".join(lines)
+
+
+def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
+    """``fn()`` and its wall time in seconds."""
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t
