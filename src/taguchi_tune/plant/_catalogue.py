@@ -14,7 +14,8 @@ Loads (motor-shaft referred, docs/plant-model.md gives the arithmetic): group I 
 on the circular guide (80 kg, 10 mm of travel per motor revolution, horizontal); group II a
 carriage up a column (25 kg on a 10 mm-lead ball screw, vertical: gravity); group III a revolute
 joint through a 1:100 gearbox. Each drive train's effective stiffness is set from its first
-resonance (group I 60 Hz, II 90 Hz, III 55 Hz, inside the 50-150 Hz of such machines).
+resonance (group I 95 Hz, II 90 Hz, III 80 Hz, inside the 50-150 Hz of such machines); the
+drives' speed loops, torque filters and the friction figures are in :data:`CLASS_FIGURES`.
 """
 
 from __future__ import annotations
@@ -41,6 +42,11 @@ TABLE1_GAINS: dict[str, tuple[float, float, float, float]] = {
 }
 
 _G = 9.81
+
+#: Vibration alarm level: RMS second difference of the speed reference, DAC words (about 0.2 %
+#: of full scale per sample squared). Healthy loops stay below a third of it
+#: (tests/plant/test_physics.py); a chattering one exceeds it within tens of milliseconds.
+VIB_LEVEL_WORDS = 150.0
 _RPM = 2.0 * math.pi / 60.0
 
 
@@ -94,6 +100,13 @@ class AxisModel:
     overspeed_w: float = 6000.0 * _RPM
     overload_s: float = 2.0
     delay_sub: float = 8.0
+    ball_amp: float = 0.0
+    ball_per_rev: float = 4.0
+    ball_phase: float = 0.0
+    fric_step: float = 0.0
+    fric_step_period: float = 4.0 * math.pi
+    vib_level: float = 0.0
+    vib_tau: float = 0.05
     gravity_torque: float = 0.0
     stroke_counts: float = 81920.0
 
@@ -115,13 +128,14 @@ class AxisModel:
         """Raise InputError for a physically impossible parameter (negative inertia ...)."""
         for name in ("j_motor", "j_load", "k_shaft", "torque_peak", "torque_rated", "w_full",
                      "counts_per_rev", "dac_max", "fric_period", "fe_limit", "overspeed_w",
-                     "overload_s", "stroke_counts"):
+                     "overload_s", "stroke_counts", "fric_step_period", "vib_tau"):
             if not getattr(self, name) > 0.0:
                 raise InputError(f"axis parameter {name!r} must be positive, got "
                                  f"{getattr(self, name)!r}")
         for name in ("c_shaft", "b_motor", "b_load", "tau_current", "kp_speed", "ki_speed",
                      "fc_pos", "fc_neg", "w_stribeck", "w_eps", "cog_amp", "ripple_amp",
-                     "vnoise_w", "enc_noise", "shift", "delay_sub"):
+                     "vnoise_w", "enc_noise", "shift", "delay_sub", "ball_amp", "ball_per_rev",
+                     "fric_step", "vib_level"):
             if getattr(self, name) < 0.0:
                 raise InputError(f"axis parameter {name!r} must be >= 0, got "
                                  f"{getattr(self, name)!r}")
@@ -171,32 +185,70 @@ def _speed_pi(j_total: float, f_hz: float) -> tuple[float, float]:
     return kp, kp * 2 * math.pi * f_hz / 4.0
 
 
+#: Per-class drive train, drive commissioning and friction (docs/plant-model.md §3 gives the
+#: sources and which figure is calibrated to which of the paper's measurements):
+#:
+#: - ``f_res``: first drive-train resonance, Hz (50-150 Hz for such feed drives);
+#: - ``f_speed``: speed-loop crossover on the total inertia, Hz, and ``tau_filter``: torque
+#:   reference filter, s. CALIBRATED: groups I and II run 60 Hz with the filter raised to 2 ms
+#:   (as commissioning does against a resonance), which puts their KP optimum at ~190 (the
+#:   paper's Table 4, stage 3); group III runs a 35 Hz loop with the 1 ms default filter, set
+#:   for M8's 30:1 inertia range on the assembled machine (its Table 5 / Fig. 12 gains run);
+#: - ``fc``: Coulomb friction on the load, N·m motor-referred (group I's 0.30 N·m for an
+#:   80 kg column on a curved guide is CALIBRATED to Fig. 14's small group-I improvements);
+#: - ``ball_amp`` / ``ball_per_rev``: rolling-element friction fluctuation, fraction of ``fc``
+#:   and periods per revolution. ``ball_amp`` is FITTED to Table 3 by bench/fit_plant.py
+#:   (group II, 1.4) inside the documented 0.2-1.5; group I takes the top of that range and
+#:   group III 1.2 (no data of its own);
+#: - ``runout``: once-per-revolution load torque, fraction of rated torque (3 % default; group
+#:   I's 15 %, the column's drive on its curved guide, is CALIBRATED to Fig. 14).
+CLASS_FIGURES: dict[str, dict[str, float]] = {
+    "CSMG-06": {
+        "f_res": 95.0, "f_speed": 60.0, "tau_filter": 2e-3,
+        "fc": 0.30, "ball_amp": 1.5, "ball_per_rev": 4.0, "runout": 0.15,
+    },
+    "CSMG-04": {
+        "f_res": 90.0, "f_speed": 60.0, "tau_filter": 2e-3,
+        "fc": 0.12, "ball_amp": 1.4, "ball_per_rev": 4.0,
+    },
+    "CSMG-02": {
+        "f_res": 80.0, "f_speed": 35.0, "tau_filter": 1e-3,
+        "fc": 0.05, "ball_amp": 1.2, "ball_per_rev": 4.0,
+    },
+}
+
+
+
 def axis_model(motor: str = "CSMG-04") -> AxisModel:
     """The default axis of a motor class (CSMG-06: group I, CSMG-04: II, CSMG-02: III)."""
     lead = 0.010 / (2 * math.pi)  # m of travel per rad of motor
     if motor == "CSMG-06":
         jm, tr, tp = 0.40e-4, 1.91, 5.73
         jl = 80.0 * lead**2 + 0.30e-4
-        f_res, grav, fc = 60.0, 0.0, 0.20
+        grav = 0.0
     elif motor == "CSMG-04":
         jm, tr, tp = 0.173e-4, 1.27, 3.82
         jl = 25.0 * lead**2 + 0.30e-4
-        f_res, grav, fc = 90.0, -25.0 * _G * lead / 0.9, 0.12
+        grav = -25.0 * _G * lead / 0.9
     elif motor == "CSMG-02":
         jm, tr, tp = 0.106e-4, 0.637, 1.91
         jl = 0.5 / 100.0**2
-        f_res, grav, fc = 55.0, 0.0, 0.05
+        grav = 0.0
     else:
         raise InputError(f"unknown motor {motor!r} (known: {', '.join(MOTOR_NAMES)})")
-    k, c = _two_mass(jm, jl, f_res, 0.05)
-    kpv, kiv = _speed_pi(jm + jl, 60.0)
+    fig = CLASS_FIGURES[motor]
+    fc = fig["fc"]
+    k, c = _two_mass(jm, jl, fig["f_res"], 0.05)
+    kpv, kiv = _speed_pi(jm + jl, fig["f_speed"])
     model = AxisModel(
         motor=motor, group={"CSMG-06": "I", "CSMG-04": "II", "CSMG-02": "III"}[motor],
         j_motor=jm, j_load=jl, k_shaft=k, c_shaft=c, b_motor=1e-5, b_load=2e-4,
-        tau_current=0.3e-3, kp_speed=kpv, ki_speed=kiv, torque_peak=tp, torque_rated=tr,
-        w_full=5000.0 * _RPM, fc_pos=fc, fc_neg=0.8 * fc if grav else fc, fric_var=0.2,
-        cog_amp=0.015 * tr, ripple_amp=0.02, screw_amp=0.03 * tr, offset_w=0.002 * 5000 * _RPM,
+        tau_current=fig["tau_filter"], kp_speed=kpv, ki_speed=kiv, torque_peak=tp,
+        torque_rated=tr, w_full=5000.0 * _RPM, fc_pos=fc, fc_neg=0.8 * fc if grav else fc,
+        fric_var=0.2, cog_amp=0.015 * tr, ripple_amp=0.02,
+        screw_amp=fig.get("runout", 0.03) * tr, offset_w=0.002 * 5000 * _RPM,
         vnoise_w=0.0005 * 5000 * _RPM, enc_noise=0.3, gravity_torque=grav,
+        ball_amp=fig["ball_amp"], ball_per_rev=fig["ball_per_rev"], vib_level=VIB_LEVEL_WORDS,
     )
     model.validate()
     return model

@@ -11,7 +11,7 @@ on one path share one copy.
 Timeline of one control sample ``k`` (period ``ts``), for every axis of the lane:
 
 1. the encoder is read: ``theta_a = floor(theta_motor * cpr / 2 pi + noise)`` (counts);
-2. the position loop of DESIGN.md §3.1 / the paper's Fig. 5 computes the DAC word::
+2. the position loop of the paper's Fig. 5 (docs/plant-model.md §1) computes the DAC word::
 
        e = theta_c[k] - theta_a;  S = clamp(S + e, -KL, KL)
        u = (KP e + KI S + KD (e - e_prev) + KF (theta_c[k] - theta_c[k-1])) / 2**shift
@@ -21,8 +21,9 @@ Timeline of one control sample ``k`` (period ``ts``), for every axis of the lane
    sub-steps still apply the previous DAC word (computation delay: ``delay_sub = n_sub`` is the
    one-sample delay of a DSP controller that writes the DAC at the next interrupt);
 4. each sub-step runs the drive's speed PI loop (at ``1/dt``, e.g. 8 kHz) with its torque
-   limit, evaluates the nonlinear torques (friction, cogging, ripple, run-out, gravity) at the
-   start of the sub-step and holds them, then advances the linear two-mass
+   limit, evaluates the nonlinear torques (friction with its slow variation, rolling-element
+   fluctuation and steps along the stroke, cogging, ripple, run-out, gravity) at the start of
+   the sub-step and holds them, then advances the linear two-mass
    plant (motor inertia - spring/damper - load inertia, viscous friction, current-loop lag) by
    its *exact* zero-order-hold discretisation ``x <- Phi x + Gamma u``. ``Phi`` and ``Gamma``
    are computed (``expm`` of the augmented matrix by scaling and squaring) whenever a segment
@@ -44,7 +45,8 @@ tracks its command exactly. The structural modes it drives are 10-60 Hz (at most
 sample), so the held mid-sample value is second-order accurate (docs/plant-model.md §7).
 
 Safety as on a real drive: a following error beyond ``FE_LIMIT`` (code 1), an overspeed
-(code 2), an I²t overload (code 3) or a non-finite state (code 4) trips the lane (all its axes);
+(code 2), an I²t overload (code 3), a non-finite state (code 4) or a sustained oscillation of
+the speed reference beyond ``VIB_LEVEL`` (code 5, vibration alarm) trips the lane (all its axes);
 data up to and including the trip sample are kept.
 
 Noise comes from a per-lane xorshift64* generator seeded from ``seeds[lane]`` (splitmix64), so
@@ -63,7 +65,7 @@ from taguchi_tune.plant._numerics import discretize, fast_sin, gauss, splitmix
 
 __all__ = ["run_kernel", "STATUS_NAMES", "discretize"]
 
-STATUS_NAMES = ("ok", "following_error", "overspeed", "overload", "non_finite")
+STATUS_NAMES = ("ok", "following_error", "overspeed", "overload", "non_finite", "vibration")
 
 _TWO_PI = 2.0 * math.pi
 
@@ -137,6 +139,52 @@ def _substeps(
     x[a, 3] = x3
     x[a, 4] = x4
     return tc, integ, heat
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _substeps_interleaved(
+    pp: np.ndarray, n_axes: int, x: np.ndarray, phi: np.ndarray, gam: np.ndarray,
+    w_old: np.ndarray, w_new: np.ndarray, integ: np.ndarray, heat: np.ndarray,
+    w_eps: np.ndarray, ext: np.ndarray, dt: float, n_sub: int, fmul: np.ndarray,
+    s_rip: np.ndarray, cog: np.ndarray, tau_cmd: np.ndarray,
+) -> None:
+    """:func:`_substeps` of every axis of a lane, the axes interleaved sub-step by sub-step.
+
+    The same arithmetic, in the same order, per axis as :func:`_substeps` (bit-identical
+    results): the axes are independent within a sample (the coupling torque is held over it),
+    so running sub-step ``j`` of all axes before sub-step ``j + 1`` lets one axis's arithmetic
+    fill the latency of another's serial recursion. ``integ``, ``heat`` and ``tau_cmd`` are
+    updated in place.
+    """
+    for j in range(n_sub):
+        for a in range(n_axes):
+            tpk = pp[a, P.TORQUE_PEAK]
+            x0 = x[a, 0]
+            x1 = x[a, 1]
+            x2 = x[a, 2]
+            x3 = x[a, 3]
+            x4 = x[a, 4]
+            w_in = w_old[a] if j < pp[a, P.DELAY_SUB] else w_new[a]
+            err = w_in - x1
+            ig = min(max(integ[a] + pp[a, P.KI_SPEED] * dt * err, -tpk), tpk)
+            integ[a] = ig
+            tc = min(max(pp[a, P.KP_SPEED] * err + ig, -tpk), tpk)
+            tm = x4 if pp[a, P.TAU_CURRENT] > 0.0 else tc
+            ratio = tm / pp[a, P.TORQUE_RATED]
+            heat[a] = max(heat[a] + dt * (ratio * ratio - 1.0), 0.0)
+            u1 = pp[a, P.RIPPLE_AMP] * tm * s_rip[a, j] + cog[a, j]
+            u2 = ext[a]
+            fc = pp[a, P.FC_POS] if x3 > 0.0 else pp[a, P.FC_NEG]
+            if fc != 0.0:
+                ws = pp[a, P.W_STRIBECK]
+                if ws > 0.0 and abs(x3) < 5.0 * ws:
+                    fc *= 1.0 + (pp[a, P.STICTION_RATIO] - 1.0) * math.exp(-(x3 / ws) ** 2)
+                u2 -= fc * fmul[a] * min(max(x3 / w_eps[a], -1.0), 1.0)
+            for i in range(5):
+                x[a, i] = (phi[a, i, 0] * x0 + phi[a, i, 1] * x1 + phi[a, i, 2] * x2
+                           + phi[a, i, 3] * x3 + phi[a, i, 4] * x4 + gam[a, i, 0] * tc
+                           + gam[a, i, 1] * u1 + gam[a, i, 2] * u2)
+            tau_cmd[a] = tc
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
@@ -235,11 +283,18 @@ def run_kernel(
         w_scale = np.zeros(n_axes)
         rpc = np.zeros(n_axes)
         fric_k = np.zeros(n_axes)
+        step_k = np.zeros(n_axes)
+        fb_prev = np.zeros(n_axes)  # feedback part of the DAC word, last two samples
+        fb_pp = np.zeros(n_axes)
+        vib = np.zeros(n_axes)
         fmul = np.ones(n_axes)
         screw = np.zeros(n_axes)
         w_last = np.zeros(n_axes)
         acc = np.zeros(n_axes)
         s_rip = np.zeros((n_axes, n_sub))
+        ext_a = np.zeros(n_axes)
+        w_new_a = np.zeros(n_axes)
+        w_old_a = np.zeros(n_axes)
         cogt = np.zeros((n_axes, n_sub))
         rng = np.empty(1, dtype=np.uint64)
         rng[0] = splitmix(np.uint64(seeds[lane]))
@@ -250,6 +305,8 @@ def run_kernel(
         for a in range(n_axes):
             rpc[a] = _TWO_PI / pp[a, P.COUNTS_PER_REV]
             fric_k[a] = _TWO_PI / pp[a, P.FRIC_PERIOD]
+            if pp[a, P.FRIC_STEP_PERIOD] > 0.0:
+                step_k[a] = 1.0 / pp[a, P.FRIC_STEP_PERIOD]
             w_scale[a] = pp[a, P.W_FULL] / pp[a, P.DAC_MAX]
             hold = -ext_torque[tab, a, 0]
             # Servo-on at rest: the encoder reads the first command, the drive's integrator
@@ -280,7 +337,7 @@ def run_kernel(
                         # A regularised sign(w) is a steep damper near w = 0; keep that damper
                         # stable under the explicit sub-step (slope * dt / J below 1).
                         w_eps[a] = max(pp[a, P.W_EPS], 1.5 * fs * dt / (pp[a, P.J_LOAD] * js))
-            # --- position loop (DESIGN.md §3.1), one sample per axis ---
+            # --- position loop (docs/plant-model.md §1), one sample per axis ---
             for a in range(n_axes):
                 g1 = gauss(rng) if pp[a, P.ENC_NOISE] > 0.0 else 0.0
                 g2 = gauss(rng) if pp[a, P.VNOISE_W] > 0.0 else 0.0
@@ -291,6 +348,16 @@ def run_kernel(
                 if pp[a, P.FRIC_VAR] != 0.0:
                     fmul[a] += pp[a, P.FRIC_VAR] * fast_sin(x[a, 2] * fric_k[a]
                                                         + pp[a, P.FRIC_PHASE])
+                if pp[a, P.BALL_AMP] != 0.0:
+                    # Rolling elements entering and leaving the loaded zone of the nut and
+                    # the guide blocks: a friction fluctuation at the ball-passing period,
+                    # a fraction of a revolution (docs/plant-model.md §2).
+                    fmul[a] += pp[a, P.BALL_AMP] * fast_sin(x[a, 2] * pp[a, P.BALL_PER_REV]
+                                                        + pp[a, P.BALL_PHASE])
+                if pp[a, P.FRIC_STEP] != 0.0:
+                    # Tight spots (preload, wipers) at fixed places of the stroke: steps.
+                    ph = x[a, 2] * step_k[a]
+                    fmul[a] += pp[a, P.FRIC_STEP] if ph - math.floor(ph) < 0.5 else 0.0
                 screw[a] = 0.0
                 if pp[a, P.SCREW_AMP] != 0.0:
                     screw[a] = pp[a, P.SCREW_AMP] * fast_sin(x[a, 2] + pp[a, P.SCREW_PHASE])
@@ -310,12 +377,22 @@ def run_kernel(
                     log_load[lane, a, k // log_every] = x[a, 2] / rpc[a]
                 kl = gg[a, 2]
                 s_sum[a] = min(max(s_sum[a] + e, -kl), kl)
-                u = (gg[a, 0] * e + gg[a, 1] * s_sum[a] + gg[a, 4] * (e - e_prev[a])
-                     + gg[a, 3] * (cmd - c_prev[a])) / 2.0 ** pp[a, P.SHIFT]
+                fb = (gg[a, 0] * e + gg[a, 1] * s_sum[a] + gg[a, 4] * (e - e_prev[a])
+                      ) / 2.0 ** pp[a, P.SHIFT]
+                u = fb + gg[a, 3] * (cmd - c_prev[a]) / 2.0 ** pp[a, P.SHIFT]
                 if pp[a, P.DAC_ROUND] > 0.0:
                     dm = pp[a, P.DAC_MAX]
                     u = min(max(math.floor(u + 0.5), -dm), dm)
                 dac[a] = u
+                if pp[a, P.VIB_LEVEL] > 0.0 and k >= 2:
+                    # Vibration detection (docs/plant-model.md §2): the mean square second
+                    # difference of the feedback part of the speed reference, averaged over
+                    # vib_tau. Ramps and the command's own feed-forward do not count; a loop
+                    # that chatters does.
+                    d2 = fb - 2.0 * fb_prev[a] + fb_pp[a]
+                    vib[a] += (d2 * d2 - vib[a]) * min(ts / pp[a, P.VIB_TAU], 1.0)
+                fb_pp[a] = fb_prev[a]
+                fb_prev[a] = fb
                 e_prev[a] = e
                 c_prev[a] = cmd
                 if trace_every > 0 and k % trace_every == 0:
@@ -335,6 +412,9 @@ def run_kernel(
                         (pp[a, P.TORQUE_PEAK] / pp[a, P.TORQUE_RATED]) ** 2 - 1.0
                     ):
                         code = 3
+                        bad_axis = a
+                    elif vib[a] > pp[a, P.VIB_LEVEL] ** 2 and pp[a, P.VIB_LEVEL] > 0.0:
+                        code = 5
                         bad_axis = a
             last = k
             if code != 0:
@@ -361,14 +441,23 @@ def run_kernel(
                         tq -= (coupling_k[tab, seg, a, b] * th_cmd[b]
                                + coupling_c[tab, seg, a, b] * w_cmd[b])
                     tau_dl[a] = tq
-            # Each axis's sub-steps back to back (cache friendly).
-            for a in range(n_axes):
-                ext = ext_torque[tab, a, seg] + screw[a] + (tau_dl[a] if has_coupling else 0.0)
-                w_new = dac[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
-                w_old = dac_prev[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
-                tau_cmd[a], integ[a], heat[a] = _substeps(
-                    pp, a, x, phi, gam, w_old, w_new, integ[a], heat[a], w_eps[a], ext, dt,
-                    n_sub, fmul[a], s_rip[a], cogt[a])
+            if n_axes == 1:
+                # One axis: its sub-steps with the state in registers.
+                ext0 = ext_torque[tab, 0, seg] + screw[0] + (tau_dl[0] if has_coupling else 0.0)
+                w_new = dac[0] * w_scale[0] + pp[0, P.OFFSET_W] + vnoise[0]
+                w_old = dac_prev[0] * w_scale[0] + pp[0, P.OFFSET_W] + vnoise[0]
+                tau_cmd[0], integ[0], heat[0] = _substeps(
+                    pp, 0, x, phi, gam, w_old, w_new, integ[0], heat[0], w_eps[0], ext0, dt,
+                    n_sub, fmul[0], s_rip[0], cogt[0])
+            else:
+                # Several axes: interleaved, so their serial recursions overlap.
+                for a in range(n_axes):
+                    ext_a[a] = (ext_torque[tab, a, seg] + screw[a]
+                                + (tau_dl[a] if has_coupling else 0.0))
+                    w_new_a[a] = dac[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
+                    w_old_a[a] = dac_prev[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
+                _substeps_interleaved(pp, n_axes, x, phi, gam, w_old_a, w_new_a, integ, heat,
+                                      w_eps, ext_a, dt, n_sub, fmul, s_rip, cogt, tau_cmd)
             for a in range(n_axes):
                 dac_prev[a] = dac[a]
                 if not (math.isfinite(x[a, 0]) and math.isfinite(x[a, 1])):
