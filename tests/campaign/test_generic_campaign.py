@@ -207,7 +207,11 @@ def test_a_one_axis_simulator_campaign_cannot_ask_for_machine_runs(tmp_path):
         bounds = [0, 4000]
         [axes.M5]
         initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
-        windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
+        [axes.M5.windows]
+        KP = [40, 70, 100]
+        KI = [1, 3, 5]
+        KL = [500, 1000, 1500]
+        KF = [100, 200, 300]
         [doe1]
         max_stages = 1
         [doe2]

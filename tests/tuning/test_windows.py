@@ -75,3 +75,53 @@ def test_bad_windows_are_input_errors():
         Window("KP", (70, 40, 100))
     with pytest.raises(InputError, match="bounds"):
         Window("KP", (40, 70, 100), lower=50)
+
+
+# ---------------------------------------------------------------- the rule's memory (issue 11)
+def _shift_up(old, new):
+    return next_windows([old], {old.name: [20.0, 25.0, 30.0]})[0].__class__(
+        old.name, "shift-up", 3, old.levels[-1], old, new, "")
+
+
+def test_same_edge_after_a_gaining_stage_grows_the_step_geometrically():
+    # Stage 2 of KP: 100/130/160 after the shift 40/70/100 -> 100/130/160; level 3 wins again.
+    old, now = Window("KP", (40, 70, 100), lower=1), Window("KP", (100, 130, 160), lower=1)
+    prev = _shift_up(old, now)
+    d = next_windows([now], {"KP": [30.0, 32.0, 34.0]}, previous=[prev], gained=True)[0]
+    assert d.action == "shift-up" and d.new.levels == (160, 250, 340)  # step 30 x 3
+
+
+def test_same_edge_without_a_gain_keeps_the_paper_rule():
+    old, now = Window("KP", (40, 70, 100), lower=1), Window("KP", (100, 130, 160), lower=1)
+    prev = _shift_up(old, now)
+    d = next_windows([now], {"KP": [30.0, 32.0, 34.0]}, previous=[prev], gained=False)[0]
+    assert d.new.levels == (160, 190, 220)  # +2 dB over the last step: step kept
+
+
+def test_reversed_edge_narrows_between_the_last_two_windows():
+    old, now = Window("KP", (100, 190, 280), lower=1), Window("KP", (280, 370, 460), lower=1)
+    prev = _shift_up(old, now)
+    d = next_windows([now], {"KP": [34.0, 32.0, 30.0]}, previous=[prev], gained=True)[0]
+    assert d.action == "narrow" and d.new.levels == (250, 280, 310)  # step 90 / 3 around 280
+
+
+def test_no_enlargement_right_after_a_narrowing():
+    old, now = Window("KF", (900, 1200, 1500)), Window("KF", (1100, 1200, 1300))
+    prev = next_windows([old], {"KF": [29.0, 32.5, 31.5]})[0]
+    assert prev.action == "narrow" and prev.new == now
+    # Flat at the edge (+0.2 dB): the paper's rule alone would triple the step.
+    d = next_windows([now], {"KF": [32.0, 32.3, 32.5]}, previous=[prev], gained=True)[0]
+    assert d.action == "shift-up" and d.new.levels == (1300, 1400, 1500)
+
+
+def test_parabola_vertex_inside_the_window_on_the_grid():
+    from taguchi_tune.tuning.windows import parabola_vertex
+
+    # Means 30, 33, 31 at 160/190/220: vertex 190 + 30 * (30 - 31) / (2 (30 - 66 + 31)) = 193.
+    assert parabola_vertex(Window("KP", (160, 190, 220)), [30.0, 33.0, 31.0]) == 193.0
+    assert parabola_vertex(Window("KP", (160, 190, 220)), [30.0, 31.0, 32.0]) is None  # line
+    assert parabola_vertex(Window("KP", (160, 190, 220)), [33.0, 30.0, 31.0]) is None  # convex
+    # Concave but peaking beyond the window (1, 3, 4 -> vertex at 1.5 steps past level 2).
+    assert parabola_vertex(Window("KP", (160, 190, 220)), [1.0, 3.0, 4.0]) is None
+    real = Window("KF", (0.1, 0.2, 0.3), integer=False, resolution=0.01)
+    assert parabola_vertex(real, [30.0, 33.0, 31.0]) == pytest.approx(0.21)

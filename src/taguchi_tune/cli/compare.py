@@ -47,7 +47,7 @@ def _client(args: argparse.Namespace) -> tuple[Any, Any]:
         return Client(args.scheduler), None
     n = args.workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=":0")
     return Client(cluster), cluster
 
 

@@ -15,7 +15,7 @@ A task is a pure function of its :class:`Task`: same task, same result, on any w
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from functools import cache
 from importlib import resources

@@ -152,7 +152,7 @@ class Evaluated:
 
 
 def _worst(history: History) -> float:
-    values = [v for v in history.start.y.values() for v in v]
+    values: list[float] = [float(v) for ys in history.start.y.values() for v in ys]
     for m in history.batches:
         for arr in m.y.values():
             values.extend(float(x) for x in np.ravel(arr) if np.isfinite(x))

@@ -41,8 +41,16 @@ from taguchi_tune.tuning._search import (
     no_unknown,
     spent,
 )
-from taguchi_tune.tuning.base import Batch, Candidate, Gains, History, Measurement, Proposal, \
-    Stop, Strategy
+from taguchi_tune.tuning.base import (
+    Batch,
+    Candidate,
+    Gains,
+    History,
+    Measurement,
+    Proposal,
+    Stop,
+    Strategy,
+)
 from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.windows import Window
 

@@ -435,7 +435,7 @@ def _vertex_option(options: Mapping[str, Any]) -> Literal["replace", "both", "of
     value = options.get("vertex", "replace")
     if value not in ("replace", "both", "off"):
         raise InputError(f"taguchi option vertex must be replace, both or off, got {value!r}")
-    return value  # type: ignore[no-any-return]
+    return value
 
 
 register("taguchi", _build)

@@ -1,0 +1,84 @@
+"""The comparison study on Dask: same results in-process and on a LocalCluster of 2 workers,
+held-out keys disjoint from tuning keys, equal budgets, summary statistics (docs/results.md)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from taguchi_tune.errors import InputError
+from taguchi_tune.study.compare import (
+    markdown_table,
+    run_study,
+    study_from_dict,
+    study_tasks,
+    summarise,
+)
+from taguchi_tune.study.runner import Task, run_task
+
+STUDY = {"plants": ["M5"], "budgets": [33], "repetitions": 2, "heldout": 1,
+         "methods": {"taguchi": {"strategy": "taguchi"},
+                     "random": {"strategy": "random", "options": {"batch": 5}}},
+         "best_known": {"methods": ["random"], "budget": 48, "repetitions": 1}}
+
+
+@pytest.fixture(scope="module")
+def study():
+    return study_from_dict(STUDY)
+
+
+@pytest.fixture(scope="module")
+def local(study):
+    return run_study(study_tasks(study))
+
+
+def test_two_dask_workers_give_the_in_process_results(study, local):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, \
+            distributed.Client(cluster) as client:
+        seen = []
+        results = run_study(study_tasks(study), client,
+                            lambda done, total, r: seen.append((done, total)))
+        assert len(client.scheduler_info()["workers"]) == 2
+    assert [r.to_dict() for r in results] == [r.to_dict() for r in local]
+    assert seen[-1] == (len(local), len(local))
+
+
+def test_equal_budgets_and_trips_counted(local):
+    for r in local:
+        if r.task.rep < 1000:
+            assert r.experiments <= 33
+    # Taguchi's one stage: 3 baseline + 9 rows x 3 + confirmation x 3 = 33.
+    assert {r.experiments for r in local if r.task.method == "taguchi"} == {33}
+    assert all(r.tripped >= 0 and r.heldout_tripped >= 0 for r in local)
+
+
+def test_repetitions_see_other_noise_but_the_same_plant():
+    a = run_task(Task("t", "taguchi", {}, "M5", 33, 0, 1))
+    b = run_task(Task("t", "taguchi", {}, "M5", 33, 1, 1))
+    again = run_task(Task("t", "taguchi", {}, "M5", 33, 0, 1))
+    assert a.to_dict() == again.to_dict()
+    assert a.tuning_sn != b.tuning_sn
+
+
+def test_summary_median_spread_gap(study, local):
+    summary = summarise(study, local)
+    rows = {r["method"]: r for r in summary["rows"]}
+    sn = sorted(r.heldout_sn for r in local if r.task.method == "random" and r.task.rep < 1000)
+    assert rows["random"]["median_sn"] == pytest.approx(np.median(sn))
+    assert rows["random"]["min_sn"] == sn[0] and rows["random"]["max_sn"] == sn[-1]
+    best = max(r.heldout_sn for r in local)
+    assert summary["best_known_sn"]["M5"] == best
+    assert rows["taguchi"]["gap_db"] == pytest.approx(best - rows["taguchi"]["median_sn"])
+    assert "| 33 | M5 | taguchi |" in markdown_table(summary)
+    json.dumps(summary)
+
+
+def test_bad_study_files_are_input_errors():
+    with pytest.raises(InputError, match="plant"):
+        study_from_dict(STUDY | {"plants": ["M9"]})
+    with pytest.raises(InputError, match="unknown strategy"):
+        study_from_dict(STUDY | {"methods": {"x": {"strategy": "annealing"}}})
+    with pytest.raises(InputError, match="unknown key"):
+        study_from_dict(STUDY | {"repetition": 3})
