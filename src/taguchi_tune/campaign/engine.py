@@ -212,7 +212,10 @@ class CampaignEngine:
         failed = sum(r.status == "failed" for r in records)
         messages = tuple(dict.fromkeys(f"{r.key}: {r.message}" for r in records
                                        if r.status != "done" and r.message))
-        if all(not np.isfinite(v).any() for v in y.values()):
+        # An optimiser's trial that only tripped is an outcome (the worst one, penalised by
+        # the strategy); a stage, baseline or confirmation without a measurement is not.
+        only_trips = batch.role == "trial" and failed == 0
+        if all(not np.isfinite(v).any() for v in y.values()) and not only_trips:
             what = (f"no {self.config.quality.response!r} in the results"
                     if not (tripped or failed) else f"{failed} failed, {tripped} tripped")
             detail = "; ".join(list(messages)[:3])
