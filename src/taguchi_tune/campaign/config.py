@@ -92,11 +92,12 @@ class RuleConfig(_Strict):
     """Thresholds of the window rule (:class:`taguchi_tune.tuning.windows.StageRule`)."""
 
     weak_delta_db: float = Field(default=0.5, ge=0)
-    weak_fraction: float = Field(default=0.15, ge=0, le=1)
+    weak_fraction: float = Field(default=0.05, ge=0, le=1)
     min_step_effect_db: float = Field(default=1.0, ge=0)
     step_growth: float = Field(default=3.0, ge=1)
     narrow_factor: float = Field(default=3.0, ge=1)
     accelerate: float = Field(default=3.0, ge=1)
+    bend_narrows: bool = True
 
 
 def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
@@ -147,7 +148,8 @@ class Doe2Config(_Strict):
     #: Fine-tuning: windows move by their own step and narrow by half, never grow (the
     #: paper's Table 5: KP 160/180/200 -> 170/180/190 or 200/210/220).
     rule: RuleConfig = Field(
-        default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0, accelerate=1.0))
+        default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0, accelerate=1.0,
+                                           weak_fraction=0.15, bend_narrows=False))
     #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 

@@ -96,11 +96,12 @@ class StageRule:
     """Parameters of the window rule (documented in the module docstring)."""
 
     weak_delta_db: float = 0.5
-    weak_fraction: float = 0.15
+    weak_fraction: float = 0.05
     min_step_effect_db: float = 1.0
     step_growth: float = 3.0
     narrow_factor: float = 3.0
     accelerate: float = 3.0
+    bend_narrows: bool = True
 
 
 @dataclass(frozen=True)
@@ -183,6 +184,15 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
         return decision("narrow", levels,
                         f"interior optimum at level {pref}: step {step:g} -> "
                         f"{levels[1] - levels[0]:g} around {value:g}")
+    # Preferred level at an edge, but the level means bend down with their parabola's vertex
+    # inside the window: the optimum is inside, between the edge and the middle level.
+    vertex = parabola_vertex(window, sn_means) if rule.bend_narrows else None
+    if vertex is not None:
+        levels = _centered(window, vertex, step / rule.narrow_factor)
+        return decision("narrow", levels,
+                        f"preferred level {pref} at the edge, but the response bends: vertex "
+                        f"{vertex:g} inside the window, step {step:g} -> "
+                        f"{levels[1] - levels[0]:g} around it")
     # Preferred level at an edge: shift beyond it, enlarging the step if the response is flat.
     toward = 1 if pref == n else -1
     last_gain = sn_means[pref - 1] - sn_means[pref - 1 - toward]
