@@ -21,7 +21,8 @@ BOX = "{ KP = [20, 400], KI = [0, 10], KL = [100, 3000], KF = [0, 1500] }"
 
 def campaign(tmp_path, strategy, options):
     text = analytic_paper_text(**{
-        'strategy = "taguchi"': f'strategy = "{strategy}"\noptions = {options}',
+        'strategy = "taguchi"': f'strategy = "{strategy}"',
+        '[doe1.options]\nvertex = "off"': f"[doe1.options]\n{options}",
         "enabled = true": "enabled = false",
     })
     path = tmp_path / f"{strategy}.toml"
@@ -44,8 +45,8 @@ def done_count(store):
 
 
 @pytest.mark.parametrize(("strategy", "options"), [
-    ("optuna", '{ sampler = "tpe", budget = 60, bounds = BOX }'),
-    ("nelder-mead", "{ budget = 60, bounds = BOX }"),
+    ("optuna", 'sampler = "tpe"\nbudget = 60\nbounds = BOX'),
+    ("nelder-mead", "budget = 60\nbounds = BOX"),
 ])
 def test_peer_campaign_kill_nine_then_resume(tmp_path, strategy, options):
     path = campaign(tmp_path, strategy, options.replace("BOX", BOX))
@@ -72,7 +73,7 @@ def test_peer_campaign_kill_nine_then_resume(tmp_path, strategy, options):
 
 
 def test_unknown_peer_option_is_refused_before_anything_runs(tmp_path):
-    path = campaign(tmp_path, "random", "{ batches = 3 }")
+    path = campaign(tmp_path, "random", "batches = 3")
     proc = subprocess.run([*CLI, "run", str(path), "--store", str(tmp_path / "s.sqlite")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2

@@ -98,6 +98,7 @@ class RuleConfig(_Strict):
     narrow_factor: float = Field(default=3.0, ge=1)
     accelerate: float = Field(default=3.0, ge=1)
     bend_narrows: bool = True
+    memory: bool = True
 
 
 def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:

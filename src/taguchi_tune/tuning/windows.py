@@ -102,6 +102,7 @@ class StageRule:
     narrow_factor: float = 3.0
     accelerate: float = 3.0
     bend_narrows: bool = True
+    memory: bool = True
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,7 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
     # Preferred level at an edge: shift beyond it, enlarging the step if the response is flat.
     toward = 1 if pref == n else -1
     last_gain = sn_means[pref - 1] - sn_means[pref - 1 - toward]
-    before = previous.action if previous is not None else "keep"
+    before = previous.action if previous is not None and rule.memory else "keep"
     if before == ("shift-down" if toward > 0 else "shift-up"):
         # The preferred edge reversed: the optimum lies between the last two windows.
         levels = _centered(window, value, step / rule.narrow_factor)
