@@ -23,6 +23,8 @@ def campaign(tmp_path, strategy, options):
     text = analytic_paper_text(**{
         'strategy = "taguchi"': f'strategy = "{strategy}"',
         '[doe1.options]\nvertex = "off"': f"[doe1.options]\n{options}",
+        # The default (strong) window rule, not the paper-faithful one the file pins.
+        "[doe1.rule]\nweak_fraction = 0.15\nbend_narrows = false\nmemory = false\n": "",
         "enabled = true": "enabled = false",
     })
     path = tmp_path / f"{strategy}.toml"
@@ -47,6 +49,7 @@ def done_count(store):
 @pytest.mark.parametrize(("strategy", "options"), [
     ("optuna", 'sampler = "tpe"\nbudget = 60\nbounds = BOX'),
     ("nelder-mead", "budget = 60\nbounds = BOX"),
+    ("taguchi", 'vertex = "both"'),
 ])
 def test_peer_campaign_kill_nine_then_resume(tmp_path, strategy, options):
     path = campaign(tmp_path, strategy, options.replace("BOX", BOX))
@@ -68,8 +71,14 @@ def test_peer_campaign_kill_nine_then_resume(tmp_path, strategy, options):
         per_study = dict(conn.execute(
             "SELECT substr(key, 1, instr(substr(key, 6), '/') + 4), count(*) FROM experiment "
             "GROUP BY 1").fetchall())
-    # Every study: 3 baseline experiments + the budget of 60, no more.
-    assert set(per_study.values()) == {63}, per_study
+    if strategy == "taguchi":
+        with sqlite3.connect(store) as conn:
+            keys = [k for (k,) in conn.execute("SELECT key FROM experiment")]
+        assert any("/confirm/vertex/" in k for k in keys)
+        assert any("/confirm/additive/" in k for k in keys)
+    else:
+        # Every study: 3 baseline experiments + the budget of 60, no more.
+        assert set(per_study.values()) == {63}, per_study
 
 
 def test_unknown_peer_option_is_refused_before_anything_runs(tmp_path):
