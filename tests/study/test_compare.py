@@ -82,3 +82,16 @@ def test_bad_study_files_are_input_errors():
         study_from_dict(STUDY | {"methods": {"x": {"strategy": "annealing"}}})
     with pytest.raises(InputError, match="unknown key"):
         study_from_dict(STUDY | {"repetition": 3})
+
+
+def test_design_of_experiment_two_task_on_the_connected_machine():
+    # One Taguchi stage of the paper's layout (3 + 9 x 3 + 3 = 33 machine runs) and a
+    # Nelder-Mead run at the same number, both from the same Design of Experiment I gains.
+    taguchi = run_task(Task("t", "taguchi", {}, "machine (paper)", 33, 0, 1, design="paper"))
+    peer = run_task(Task("n", "nelder-mead", {}, "machine (paper)", 33, 0, 1, design="paper"))
+    assert set(taguchi.gains) == set(peer.gains) == {f"M{i}" for i in range(1, 9)}
+    assert taguchi.experiments == 33 and peer.experiments <= 33
+    assert np.isfinite(taguchi.heldout_sn) and np.isfinite(peer.heldout_sn)
+    study = study_from_dict(STUDY | {"doe2": {"designs": ["paper", "joint"], "repetitions": 1}})
+    machine = [t for t in study_tasks(study) if t.design != "axis"]
+    assert {(t.design, t.budget) for t in machine} == {("paper", 63), ("joint", 495)}

@@ -65,9 +65,16 @@ class StudyFile:
     best_methods: tuple[str, ...] = ()
     best_budget: int = 0
     best_repetitions: int = 0
+    doe2_designs: tuple[str, ...] = ()
+    doe2_budgets: Mapping[str, int] = field(default_factory=dict)
+    doe2_repetitions: int = 0
 
 
-_KEYS = {"plants", "budgets", "repetitions", "heldout", "methods", "best_known"}
+_KEYS = {"plants", "budgets", "repetitions", "heldout", "methods", "best_known", "doe2"}
+
+#: Design of Experiment II's machine runs at the paper's budget, the start's 3 included:
+#: 2 stages x (9 + 1) x 3 (paper layout) and 2 stages x (81 + 1) x 3 (joint L81).
+DOE2_BUDGETS = {"paper": 63, "joint": 495}
 
 
 def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
@@ -117,9 +124,19 @@ def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
     for m in best_methods:
         if m not in names:
             raise InputError(f"study: best_known.methods: {m!r} is not a method of the study")
+    doe2 = dict(data.get("doe2", {}))
+    extra = set(doe2) - {"designs", "repetitions", "budgets"}
+    if extra:
+        raise InputError(f"study: doe2: unknown key(s) {', '.join(sorted(extra))}")
+    designs = tuple(str(d) for d in doe2.get("designs", []))
+    for d in designs:
+        if d not in DOE2_BUDGETS:
+            raise InputError(f"study: doe2.designs: {d!r} is not paper or joint")
+    budgets2 = DOE2_BUDGETS | {str(k): int(v) for k, v in dict(doe2.get("budgets", {})).items()}
     return StudyFile(plants, budgets, reps, heldout, tuple(methods), best_methods,
                      int(best.get("budget", 10 * max(budgets))),
-                     int(best.get("repetitions", 2)))
+                     int(best.get("repetitions", 2)), designs,
+                     {d: budgets2[d] for d in designs}, int(doe2.get("repetitions", reps)))
 
 
 def load_study(path: str | Path) -> StudyFile:
@@ -140,6 +157,12 @@ def study_tasks(study: StudyFile) -> list[Task]:
                 for rep in range(study.repetitions):
                     tasks.append(Task(m.name, m.strategy, m.options, plant, budget, rep,
                                       study.heldout, checkpoints(budget)))
+    for design in study.doe2_designs:
+        budget = study.doe2_budgets[design]
+        for m in study.methods:
+            for rep in range(study.doe2_repetitions):
+                tasks.append(Task(m.name, m.strategy, m.options, f"machine ({design})", budget,
+                                  rep, study.heldout, checkpoints(budget), design=design))
     by_name = {m.name: m for m in study.methods}
     for plant in study.plants:
         for name in study.best_methods:
@@ -184,31 +207,32 @@ def summarise(study: StudyFile, results: Sequence[TaskResult]) -> dict[str, Any]
         p = r.task.plant
         best[p] = max(best.get(p, -math.inf), r.heldout_sn)
     rows = []
-    for budget in study.budgets:
-        for plant in study.plants:
-            for m in study.methods:
-                runs = [r for r in results if r.task.budget == budget and r.task.plant == plant
-                        and r.task.method == m.name and r.task.rep < 1000]
-                sn = np.array([r.heldout_sn for r in runs])
-                q = np.percentile(sn, [0, 25, 50, 75, 100])
-                curve = np.array([[v for _, v in r.curve] for r in runs])
-                points = [n for n, _ in runs[0].curve] if runs else []
-                rows.append({
-                    "budget": budget, "plant": plant, "method": m.name,
-                    "strategy": m.strategy, "runs": len(runs),
-                    "median_sn": float(q[2]), "min_sn": float(q[0]), "q1_sn": float(q[1]),
-                    "q3_sn": float(q[3]), "max_sn": float(q[4]),
-                    "gap_db": float(best[plant] - q[2]),
-                    "tripped": int(sum(r.tripped for r in runs)),
-                    "runs_with_trips": int(sum(r.tripped > 0 for r in runs)),
-                    "experiments": float(np.mean([r.experiments for r in runs])),
-                    "curve": {"experiments": points,
-                              "median": np.median(curve, axis=0).tolist() if len(runs) else [],
-                              "q1": np.percentile(curve, 25, axis=0).tolist() if len(runs)
-                              else [],
-                              "q3": np.percentile(curve, 75, axis=0).tolist() if len(runs)
-                              else []},
-                })
+    panels = list(dict.fromkeys((r.task.budget, r.task.plant) for r in results
+                                if r.task.rep < 1000))
+    for budget, plant in panels:
+        for m in study.methods:
+            runs = [r for r in results if r.task.budget == budget and r.task.plant == plant
+                    and r.task.method == m.name and r.task.rep < 1000]
+            sn = np.array([r.heldout_sn for r in runs])
+            q = np.percentile(sn, [0, 25, 50, 75, 100])
+            curve = np.array([[v for _, v in r.curve] for r in runs])
+            points = [n for n, _ in runs[0].curve] if runs else []
+            rows.append({
+                "budget": budget, "plant": plant, "method": m.name,
+                "strategy": m.strategy, "runs": len(runs),
+                "median_sn": float(q[2]), "min_sn": float(q[0]), "q1_sn": float(q[1]),
+                "q3_sn": float(q[3]), "max_sn": float(q[4]),
+                "gap_db": float(best[plant] - q[2]),
+                "tripped": int(sum(r.tripped for r in runs)),
+                "runs_with_trips": int(sum(r.tripped > 0 for r in runs)),
+                "experiments": float(np.mean([r.experiments for r in runs])),
+                "curve": {"experiments": points,
+                          "median": np.median(curve, axis=0).tolist() if len(runs) else [],
+                          "q1": np.percentile(curve, 25, axis=0).tolist() if len(runs)
+                          else [],
+                          "q3": np.percentile(curve, 75, axis=0).tolist() if len(runs)
+                          else []},
+            })
     long_runs = [{"plant": r.task.plant, "method": r.task.method, "budget": r.task.budget,
                   "heldout_sn": r.heldout_sn, "tripped": r.tripped, "gains": r.gains}
                  for r in results if r.task.rep >= 1000]

@@ -60,6 +60,10 @@ class Task:
         Number of held-out noise seeds for the re-evaluation.
     checkpoints
         Experiment counts at which the strategy's current choice is re-evaluated (the curve).
+    design
+        ``"axis"``: ``plant`` alone (Design of Experiment I); ``"paper"`` or ``"joint"``:
+        Design of Experiment II on the connected machine (``plant = "machine"``), all eight
+        axes from the Design of Experiment I gains, in the paper's layout or the joint L81.
     """
 
     method: str
@@ -70,6 +74,7 @@ class Task:
     rep: int
     heldout: int = 5
     checkpoints: tuple[int, ...] = ()
+    design: str = "axis"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
@@ -123,8 +128,7 @@ def _y(outcome: ExperimentOutcome, axis: str, partial: bool = False) -> float:
         return math.nan if outcome.y is None else float(outcome.y)
     if partial:
         value = outcome.metrics.get("y_partial")
-        if isinstance(value, int | float):
-            return max(float(value), 1.0)
+        return max(float(value), 1.0) if isinstance(value, int | float) else 1.0
     return math.nan
 
 
@@ -169,32 +173,75 @@ def _study(config: CampaignConfig, plant: str) -> tuple[StudySpec, Gains, dict[A
     return spec, {plant: dict(group.initial)}, windows
 
 
-def strategy_options(strategy: str, options: Mapping[str, Any], budget: int) -> dict[str, Any]:
+def strategy_options(strategy: str, options: Mapping[str, Any], budget: int,
+                     stage_runs: int = TAGUCHI_STAGE_RUNS) -> dict[str, Any]:
     """The study section for a strategy at ``budget`` experiments (baseline included).
 
-    Taguchi stages cost :data:`TAGUCHI_STAGE_RUNS` each, so ``max_stages`` is what the budget
-    allows; the peers get the budget after the baseline.
+    Taguchi stages cost ``stage_runs`` each (:data:`TAGUCHI_STAGE_RUNS` on an L9), so
+    ``max_stages`` is what the budget allows; the peers get the budget after the baseline.
     """
     out = {k: v for k, v in options.items() if k != "options"}
     own = dict(options.get("options") or {})
     room = budget - BASELINE_RUNS
     if strategy == "taguchi":
-        out["max_stages"] = max(1, room // TAGUCHI_STAGE_RUNS)
+        out["max_stages"] = max(1, room // stage_runs)
     else:
         own["budget"] = room
     out["options"] = own
     return out
 
 
-def run_task(task: Task) -> TaskResult:
-    """Tune ``task.plant`` with ``task.strategy`` once and re-evaluate its choice."""
+@cache
+def _doe1_start(axis: str) -> tuple[Gains, dict[Any, float]]:
+    """The Design of Experiment I result that opens Design of Experiment II for ``axis``'s group:
+    the default Taguchi strategy at the paper's 123 experiments, repetition 0 (the same start
+    for every method), with the finest step each gain ran with."""
     config = paper_campaign()
-    spec, start_gains, windows = _study(config, task.plant)
-    options = strategy_options(task.strategy, task.options, task.budget)
-    seed = int(config.seed) * 1009 + 7919 * task.rep + 1
-    strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
-                                                          "per-axis", seed))
-    prefix = f"rep{task.rep}/"
+    rep_axis = config.group_of(axis).representative
+    spec, start, windows = _study(config, rep_axis)
+    strategy = build_strategy("taguchi", StudyContext(
+        windows, strategy_options("taguchi", {}, 123), spec.name, "per-axis", 0))
+    from taguchi_tune.tuning.taguchi import TaguchiStrategy
+
+    assert isinstance(strategy, TaguchiStrategy)
+    history, *_ = _tune(spec, start, strategy, 123, "rep0/")
+    steps = strategy.finest_steps(history)
+    return strategy.result(history).gains, {g: v for (_, g), v in steps.items()}
+
+
+def _doe2(config: CampaignConfig, design: str
+          ) -> tuple[StudySpec, Gains, dict[Any, Window], dict[str, Any]]:
+    """Spec, start, first windows and peer box of a Design of Experiment II study (Section 5,
+    windows as :func:`taguchi_tune.campaign.procedure.doe2_studies` opens them)."""
+    from taguchi_tune.tuning.windows import window_around
+
+    name, levels = next(iter(config.doe2.noise.items()))
+    axes = tuple(config.axis_names)
+    spec = StudySpec(f"DOE-II {design}", f"doe2/{design}", axes, config.factor_list, name,
+                     tuple(float(v) for v in levels), "machine", config.quality.sn)
+    start: Gains = {}
+    windows: dict[Any, Window] = {}
+    box: dict[str, list[float]] = {}
+    factors = {f.name: f for f in config.factor_list}
+    for a in axes:
+        group = config.group_of(a)
+        gains, steps = _doe1_start(a)
+        start[a] = dict(gains[group.representative])
+        for g, value in start[a].items():
+            f, lv = factors[g], group.windows[g]
+            step = steps.get(g, (lv[-1] - lv[0]) / (len(lv) - 1))
+            w = window_around(value, config.doe2.step_factor * step, integer=f.integer,
+                              lower=f.lower, upper=f.upper, name=g, n=len(lv),
+                              resolution=f.resolution)
+            windows[(a, g)] = w
+            span = w.levels[-1] - w.levels[0]
+            # Peers fine-tune in a box of two window spans around the start.
+            box[f"{a}.{g}"] = [max(f.lower, value - span), min(f.upper, value + span)]
+    return spec, start, windows, box
+
+
+def _tune(spec: StudySpec, start_gains: Gains, strategy: Any, budget: int, prefix: str
+          ) -> tuple[History, int, int, int, list[tuple[int, Gains]], str]:
     base = _measure(spec, Batch("baseline", "baseline", f"{spec.key}/initial",
                                 (Candidate(start_gains, ""),)), prefix)
     start = spec.measurement(start_gains, {a: base.y[a][0] for a in spec.axes})
@@ -208,7 +255,7 @@ def run_task(task: Task) -> TaskResult:
             stop = step.reason
             break
         cost = len(step.candidates) * len(spec.noise_levels)
-        if runs + cost > task.budget:
+        if runs + cost > budget:
             stop = "study budget reached"
             break
         measured = _measure(spec, step, prefix)
@@ -217,6 +264,32 @@ def run_task(task: Task) -> TaskResult:
         tripped += measured.tripped
         failed += measured.failed
         choices.append((runs, strategy.result(history).gains))
+    return history, runs, tripped, failed, choices, stop
+
+
+def run_task(task: Task) -> TaskResult:
+    """Tune ``task.plant`` with ``task.strategy`` once and re-evaluate its choice."""
+    config = paper_campaign()
+    seed = int(config.seed) * 1009 + 7919 * task.rep + 1
+    if task.design == "axis":
+        spec, start_gains, windows = _study(config, task.plant)
+        options = strategy_options(task.strategy, task.options, task.budget)
+        layout = "per-axis"
+    else:
+        spec, start_gains, windows, box = _doe2(config, task.design)
+        rows = 81 if task.design == "joint" else 9
+        options = strategy_options(task.strategy, task.options, task.budget,
+                                   stage_runs=(rows + 1) * len(spec.noise_levels))
+        if task.strategy == "taguchi":
+            options = {"rule": config.doe2.rule.model_dump(), "min_gain_db": 0.0} | options
+        else:
+            options["options"] = {"bounds": box} | dict(options["options"])
+        layout = "joint" if task.design == "joint" else "per-axis"
+    strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
+                                                          layout, seed))  # type: ignore[arg-type]
+    prefix = f"rep{task.rep}/"
+    history, runs, tripped, failed, choices, stop = _tune(spec, start_gains, strategy,
+                                                          task.budget, prefix)
     final = strategy.result(history)
     evaluated: dict[str, tuple[float, int]] = {}
 

@@ -47,7 +47,8 @@ class PeerOptions:
         one experiment per noise level). Default 120: the paper's Design of Experiment I after
         its baseline, 4 stages x (27 + 3) (Section 4).
     bounds
-        ``{factor: [low, high]}`` narrower than the factor's bounds, for every axis.
+        ``{factor: [low, high]}`` narrower than the factor's bounds, for every axis, or
+        ``{"axis.factor": [low, high]}`` for one axis (taken first).
     """
 
     budget: int = 120
@@ -104,8 +105,10 @@ class Box:
                        upper=w.upper if math.isfinite(w.upper) else 1.0e6,
                        resolution=w.resolution)
             lo, hi = f.lower, f.upper
-            if bounds and w.name in bounds:
-                lo, hi = max(lo, bounds[w.name][0]), min(hi, bounds[w.name][1])
+            key = f"{slot[0]}.{w.name}"
+            if bounds and (key in bounds or w.name in bounds):
+                pair = bounds[key] if key in bounds else bounds[w.name]
+                lo, hi = max(lo, pair[0]), min(hi, pair[1])
                 if lo >= hi:
                     raise InputError(f"options.bounds.{w.name} leaves no room inside "
                                      f"[{f.lower:g}, {f.upper:g}]")
