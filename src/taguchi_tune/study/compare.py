@@ -68,6 +68,7 @@ class StudyFile:
     doe2_designs: tuple[str, ...] = ()
     doe2_budgets: Mapping[str, int] = field(default_factory=dict)
     doe2_repetitions: int = 0
+    doe2_methods: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 _KEYS = {"plants", "budgets", "repetitions", "heldout", "methods", "best_known", "doe2"}
@@ -125,7 +126,7 @@ def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
         if m not in names:
             raise InputError(f"study: best_known.methods: {m!r} is not a method of the study")
     doe2 = dict(data.get("doe2", {}))
-    extra = set(doe2) - {"designs", "repetitions", "budgets"}
+    extra = set(doe2) - {"designs", "repetitions", "budgets", "methods"}
     if extra:
         raise InputError(f"study: doe2: unknown key(s) {', '.join(sorted(extra))}")
     designs = tuple(str(d) for d in doe2.get("designs", []))
@@ -133,10 +134,19 @@ def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
         if d not in DOE2_BUDGETS:
             raise InputError(f"study: doe2.designs: {d!r} is not paper or joint")
     budgets2 = DOE2_BUDGETS | {str(k): int(v) for k, v in dict(doe2.get("budgets", {})).items()}
+    # ``methods``: a list for every design, or {design = [...]}; default every method.
+    raw = doe2.get("methods", sorted(names))
+    per = {d: tuple(raw.get(d, sorted(names)) if isinstance(raw, Mapping) else raw)
+           for d in designs}
+    for d, chosen in per.items():
+        for m in chosen:
+            if m not in names:
+                raise InputError(f"study: doe2.methods: {m!r} is not a method of the study")
     return StudyFile(plants, budgets, reps, heldout, tuple(methods), best_methods,
                      int(best.get("budget", 10 * max(budgets))),
                      int(best.get("repetitions", 2)), designs,
-                     {d: budgets2[d] for d in designs}, int(doe2.get("repetitions", reps)))
+                     {d: budgets2[d] for d in designs}, int(doe2.get("repetitions", reps)),
+                     {d: tuple(str(m) for m in v) for d, v in per.items()})
 
 
 def load_study(path: str | Path) -> StudyFile:
@@ -160,6 +170,8 @@ def study_tasks(study: StudyFile) -> list[Task]:
     for design in study.doe2_designs:
         budget = study.doe2_budgets[design]
         for m in study.methods:
+            if m.name not in study.doe2_methods.get(design, (m.name,)):
+                continue
             for rep in range(study.doe2_repetitions):
                 tasks.append(Task(m.name, m.strategy, m.options, f"machine ({design})", budget,
                                   rep, study.heldout, checkpoints(budget), design=design))
@@ -213,6 +225,8 @@ def summarise(study: StudyFile, results: Sequence[TaskResult]) -> dict[str, Any]
         for m in study.methods:
             runs = [r for r in results if r.task.budget == budget and r.task.plant == plant
                     and r.task.method == m.name and r.task.rep < 1000]
+            if not runs:
+                continue
             sn = np.array([r.heldout_sn for r in runs])
             q = np.percentile(sn, [0, 25, 50, 75, 100])
             curve = np.array([[v for _, v in r.curve] for r in runs])
