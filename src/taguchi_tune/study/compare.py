@@ -138,7 +138,7 @@ def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
     raw = doe2.get("methods", sorted(names))
     per = {d: tuple(raw.get(d, sorted(names)) if isinstance(raw, Mapping) else raw)
            for d in designs}
-    for d, chosen in per.items():
+    for chosen in per.values():
         for m in chosen:
             if m not in names:
                 raise InputError(f"study: doe2.methods: {m!r} is not a method of the study")
