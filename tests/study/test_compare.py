@@ -95,3 +95,14 @@ def test_design_of_experiment_two_task_on_the_connected_machine():
     study = study_from_dict(STUDY | {"doe2": {"designs": ["paper", "joint"], "repetitions": 1}})
     machine = [t for t in study_tasks(study) if t.design != "axis"]
     assert {(t.design, t.budget) for t in machine} == {("paper", 63), ("joint", 495)}
+
+
+def test_design_of_experiment_two_methods_per_design():
+    study = study_from_dict(STUDY | {"doe2": {"designs": ["paper", "joint"], "repetitions": 2,
+                                              "methods": {"joint": ["taguchi"]}}})
+    machine = [(t.design, t.method) for t in study_tasks(study) if t.design != "axis"]
+    assert sorted(set(machine)) == [("joint", "taguchi"), ("paper", "random"),
+                                    ("paper", "taguchi")]
+    assert len(machine) == 6
+    with pytest.raises(InputError, match="doe2.methods"):
+        study_from_dict(STUDY | {"doe2": {"designs": ["paper"], "methods": ["gpx"]}})
