@@ -107,15 +107,19 @@ def plot_curves(summary: Mapping[str, Any], path: str | Path) -> None:
 
     rows = [r for r in summary["rows"] if r["curve"]["experiments"]]
     panels = list(dict.fromkeys((r["budget"], r["plant"]) for r in rows))
+    # One colour per method in every panel, even where a method did not run.
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    colours = {m: f"C{i % 10}" for i, m in enumerate(methods)}
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False)
     for ax, (budget, plant) in zip(axes[0], panels, strict=True):
         for r in rows:
             if (r["budget"], r["plant"]) != (budget, plant):
                 continue
             c = r["curve"]
-            (line,) = ax.plot(c["experiments"], c["median"], marker="o", ms=3, label=r["method"])
-            ax.fill_between(c["experiments"], c["q1"], c["q3"], color=line.get_color(),
-                            alpha=0.15)
+            colour = colours[r["method"]]
+            ax.plot(c["experiments"], c["median"], marker="o", ms=3, label=r["method"],
+                    color=colour)
+            ax.fill_between(c["experiments"], c["q1"], c["q3"], color=colour, alpha=0.15)
         best = summary["best_known_sn"].get(plant)
         if best is not None:
             ax.axhline(best, color="k", lw=0.8, ls="--", label="best known")
