@@ -77,7 +77,9 @@ def test_first_stage_is_the_l9_on_the_first_windows():
 
 
 def test_the_confirmation_measures_the_additive_optimum():
-    s = strategy()
+    # The paper's confirmation (vertex refinement off; tests/tuning/test_taguchi_vertex.py
+    # covers the refined candidate).
+    s = strategy(vertex="off")
     h = start()
     stage = s.propose(h).next
     h = h.then(measure(stage))

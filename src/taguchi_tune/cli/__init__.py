@@ -29,6 +29,7 @@ _COMMAND_MODULES = [
     "campaign",
     "report",
     "demo",
+    "compare",
 ]
 
 
