@@ -214,7 +214,7 @@ class CampaignEngine:
                                        if r.status != "done" and r.message))
         # An optimiser's trial that only tripped is an outcome (the worst one, penalised by
         # the strategy); a stage, baseline or confirmation without a measurement is not.
-        only_trips = batch.role == "trial" and failed == 0
+        only_trips = batch.role == "trial" and failed == 0 and tripped > 0
         if all(not np.isfinite(v).any() for v in y.values()) and not only_trips:
             what = (f"no {self.config.quality.response!r} in the results"
                     if not (tripped or failed) else f"{failed} failed, {tripped} tripped")
