@@ -1,22 +1,21 @@
 """Backend kinds by name: ``[backend] kind = "..."`` -> options model and factory.
 
-Adding a backend is one module that calls :func:`register` and one entry in
-:data:`_BUILTIN_MODULES` (or, for a backend in another package, an entry point in the group
+Adding a backend is one module that calls :func:`register` and one entry in the built-in table
+of :data:`_KINDS` (or, for a backend in another package, an entry point in the group
 ``taguchi_tune.backends``). The campaign file's ``[backend]`` table is validated by the kind's own
 pydantic model, so each backend names and checks its own keys (docs/backends.md).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel
 
+from taguchi_tune._registry import Registry
 from taguchi_tune.backends.base import ExperimentBackend
 from taguchi_tune.control.factors import Factor
 
@@ -61,16 +60,14 @@ class BackendKind:
     summary: str = ""
 
 
-_REGISTRY: dict[str, BackendKind] = {}
-
 #: Built-in kinds, imported on first use (the simulator pulls in the compiled plant).
-_BUILTIN_MODULES = {
+_KINDS: Registry[BackendKind] = Registry("backend kind", "taguchi_tune.backends", {
     "simulator": "taguchi_tune.backends.simulator",
     "external": "taguchi_tune.backends.external",
     "manual": "taguchi_tune.backends.manual",
     "analytic": "taguchi_tune.backends.analytic",
     "linuxcnc": "taguchi_tune.backends.linuxcnc",
-}
+})
 
 
 def register(kind: str, options: type[BaseModel],
@@ -88,19 +85,12 @@ def register(kind: str, options: type[BaseModel],
     summary
         One line for ``--help`` and docs.
     """
-    _REGISTRY[kind] = BackendKind(kind, options, build, summary)
-
-
-def _load_plugins() -> None:
-    for ep in entry_points(group="taguchi_tune.backends"):
-        if ep.name not in _REGISTRY:
-            ep.load()
+    _KINDS.register(kind, BackendKind(kind, options, build, summary))
 
 
 def kinds() -> list[str]:
     """Every known backend kind."""
-    _load_plugins()
-    return sorted(set(_REGISTRY) | set(_BUILTIN_MODULES))
+    return _KINDS.names()
 
 
 def lookup(kind: str) -> BackendKind:
@@ -111,13 +101,7 @@ def lookup(kind: str) -> BackendKind:
     KeyError
         For an unknown kind (the message lists the known ones).
     """
-    if kind not in _REGISTRY and kind in _BUILTIN_MODULES:
-        importlib.import_module(_BUILTIN_MODULES[kind])
-    if kind not in _REGISTRY:
-        _load_plugins()
-    if kind not in _REGISTRY:
-        raise KeyError(f"unknown backend kind {kind!r} (known: {', '.join(kinds())})")
-    return _REGISTRY[kind]
+    return _KINDS.get(kind)
 
 
 def build_backend(options: BaseModel, context: BackendContext) -> ExperimentBackend:

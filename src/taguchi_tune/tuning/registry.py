@@ -1,17 +1,17 @@
 """Tuning strategies by name: ``[doe1] strategy = "..."`` -> a :class:`Strategy` for a study.
 
 Adding a strategy is one module with a ``build(context) -> Strategy`` function and one entry in
-:data:`_BUILTIN_MODULES` (or an entry point in the group ``taguchi_tune.strategies``).
+the built-in table of :data:`_STRATEGIES` (or an entry point in the group
+``taguchi_tune.strategies``).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from typing import Any, Literal
 
+from taguchi_tune._registry import Registry
 from taguchi_tune.tuning.base import Strategy
 from taguchi_tune.tuning.windows import Window
 
@@ -44,24 +44,20 @@ class StudyContext:
     seed: int = 0
 
 
-_REGISTRY: dict[str, Callable[[StudyContext], Strategy]] = {}
-
-_BUILTIN_MODULES = {"taguchi": "taguchi_tune.tuning.taguchi",
-                    **{name: "taguchi_tune.tuning.peers"
-                       for name in ("random", "nelder-mead", "optuna", "gp")}}
+_STRATEGIES: Registry[Callable[[StudyContext], Strategy]] = Registry(
+    "strategy", "taguchi_tune.strategies",
+    {"taguchi": "taguchi_tune.tuning.taguchi",
+     **{name: "taguchi_tune.tuning.peers" for name in ("random", "nelder-mead", "optuna", "gp")}})
 
 
 def register(name: str, build: Callable[[StudyContext], Strategy]) -> None:
     """Register ``build(context) -> Strategy`` under ``name``."""
-    _REGISTRY[name] = build
+    _STRATEGIES.register(name, build)
 
 
 def strategies() -> list[str]:
     """Every known strategy name."""
-    for ep in entry_points(group="taguchi_tune.strategies"):
-        if ep.name not in _REGISTRY:
-            ep.load()
-    return sorted(set(_REGISTRY) | set(_BUILTIN_MODULES))
+    return _STRATEGIES.names()
 
 
 def build_strategy(name: str, context: StudyContext) -> Strategy:
@@ -72,10 +68,4 @@ def build_strategy(name: str, context: StudyContext) -> Strategy:
     KeyError
         For an unknown name (the message lists the known ones).
     """
-    if name not in _REGISTRY and name in _BUILTIN_MODULES:
-        importlib.import_module(_BUILTIN_MODULES[name])
-    if name not in _REGISTRY:
-        strategies()
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown strategy {name!r} (known: {', '.join(strategies())})")
-    return _REGISTRY[name](context)
+    return _STRATEGIES.get(name)(context)
