@@ -8,6 +8,7 @@ decisions, every experiment, and ``.to_pandas()``, ``.plot()`` and ``.report(pat
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -19,7 +20,7 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
 
-__all__ = ["AxisOutcome", "StageOutcome", "ExperimentRow", "CampaignResult"]
+__all__ = ["AxisOutcome", "StageOutcome", "ExperimentRow", "CampaignResult", "axis_outcomes"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,16 @@ class AxisOutcome:
     mean_initial: float
     mean_final: float
     mean_reduction_pct: float
+
+
+def axis_outcomes(summary: Mapping[str, Any] | None) -> dict[str, AxisOutcome]:
+    """The per-axis rows of a summary document (``{}`` without one)."""
+    rows = (summary or {}).get("axes") or {}
+    return {a: AxisOutcome(a, r["initial_gains"], r["final_gains"], float(r["sn_initial"]),
+                           float(r["sn_final"]), float(r["sn_increase_db"]),
+                           float(r.get("mean_initial", math.nan)),
+                           float(r.get("mean_final", math.nan)), float(r["mean_reduction_pct"]))
+            for a, r in rows.items()}
 
 
 @dataclass(frozen=True)
@@ -125,11 +136,7 @@ class CampaignResult:
         index = {s.id: s.index for s in stages}
         summary = record.summary if isinstance(record.summary, Mapping) else None
         complete = record.status == "complete" and summary is not None
-        axes = {a: AxisOutcome(a, r["initial_gains"], r["final_gains"], float(r["sn_initial"]),
-                               float(r["sn_final"]), float(r["sn_increase_db"]),
-                               float(r["mean_initial"]), float(r["mean_final"]),
-                               float(r["mean_reduction_pct"]))
-                for a, r in ((summary or {}).get("axes") or {}).items()} if complete else {}
+        axes = axis_outcomes(summary) if complete else {}
         config = record.config if isinstance(record.config, Mapping) else {}
         described = record.backend if isinstance(record.backend, Mapping) else {}
         return cls(

@@ -17,6 +17,7 @@ from datetime import datetime
 from typing import Any
 
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
+from taguchi_tune.campaign.results import axis_outcomes
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.report._format import ordered
@@ -166,13 +167,6 @@ def _elapsed(summary: Mapping[str, Any] | None, records: list[ExperimentRecord],
     return (datetime.fromisoformat(max(ends)) - datetime.fromisoformat(created)).total_seconds()
 
 
-def _axis_results(summary: Mapping[str, Any] | None) -> tuple[AxisResult, ...]:
-    rows = (summary or {}).get("axes") or {}
-    return tuple(AxisResult(axis, r["initial_gains"], r["final_gains"], float(r["sn_initial"]),
-                            float(r["sn_final"]), float(r["sn_increase_db"]),
-                            float(r["mean_reduction_pct"])) for axis, r in rows.items())
-
-
 def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
     """Read a campaign store (read-only) into a :class:`ReportModel`.
 
@@ -218,7 +212,7 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
     problems = tuple(Problem(e.key, next(s.name for s in stage_records if s.id == e.stage_id),
                              e.status, e.message, e.attempts, e.request.axes, e.request.noise)
                      for e in experiments if e.status in ("failed", "tripped"))
-    axis_results = _axis_results(summary)
+    axis_results = tuple(axis_outcomes(summary).values())
     averages = ({"sn_increase_db": float(summary["average_sn_increase_db"]),
                  "mean_reduction_pct": float(summary["average_mean_reduction_pct"])}
                 if summary and "average_sn_increase_db" in summary else {})

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from taguchi_tune.campaign.results import AxisOutcome
+
 __all__ = [
     "AxisResult",
     "MeasurementView",
@@ -146,17 +148,8 @@ class Problem:
     noise: Mapping[str, float]
 
 
-@dataclass(frozen=True)
-class AxisResult:
-    """One row of the final table (the paper's Fig. 14): initial against final gains."""
-
-    axis: str
-    initial_gains: Mapping[str, float]
-    final_gains: Mapping[str, float]
-    sn_initial: float
-    sn_final: float
-    sn_increase_db: float
-    mean_reduction_pct: float
+#: One row of the final table (the paper's Fig. 14): initial against final gains.
+AxisResult = AxisOutcome
 
 
 @dataclass(frozen=True)
