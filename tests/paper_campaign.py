@@ -9,6 +9,18 @@ machine = "eclipse"
 unit_variation = true          # identical motors differ unit to unit (Table 5)"""
 
 
+#: The paper's four gains (Fig. 5) as campaign factors, with the packaged campaign's bounds.
+PAPER_FACTORS = """[factors.KP]
+bounds = [1, 2000]
+[factors.KI]
+bounds = [0, 100]
+[factors.KL]
+bounds = [0, 32767]
+[factors.KF]
+bounds = [0, 4000]
+"""
+
+
 def paper_campaign_text(**replace: str) -> str:
     """The packaged campaign with ``{old: new}`` replacements (each must occur)."""
     text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper_campaign import PAPER_FACTORS
 
 CLI = [sys.executable, "-m", "taguchi_tune"]
 EXAMPLE = Path(__file__).parents[2] / "examples" / "pid_rig"
@@ -201,14 +202,7 @@ def test_a_one_axis_simulator_campaign_cannot_ask_for_machine_runs(tmp_path):
         name = "M5 alone"
         [backend]
         kind = "simulator"
-        [factors.KP]
-        bounds = [1, 2000]
-        [factors.KI]
-        bounds = [0, 100]
-        [factors.KL]
-        bounds = [0, 32767]
-        [factors.KF]
-        bounds = [0, 4000]
+    """) + PAPER_FACTORS + textwrap.dedent("""
         [axes.M5]
         initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
         [axes.M5.windows]

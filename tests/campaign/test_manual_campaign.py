@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from paper_campaign import PAPER_FACTORS
+
 from taguchi_tune.backends.analytic import AnalyticModel
 from taguchi_tune.campaign.session import campaign_status
 
@@ -15,15 +17,7 @@ name = "M5 by hand"
 [backend]
 kind = "manual"
 sheet = "m5-runsheet.csv"
-[factors.KP]
-bounds = [1, 2000]
-[factors.KI]
-bounds = [0, 100]
-[factors.KL]
-bounds = [0, 32767]
-[factors.KF]
-bounds = [0, 4000]
-[groups.II]
+""" + PAPER_FACTORS + """[groups.II]
 motor = "CSMG-04"
 axes = ["M5"]
 representative = "M5"
