@@ -100,13 +100,9 @@ def _plot(results: list[Any], filename: str) -> None:
     ax_c.set_ylabel("contour error mm")
     ax_c.legend()
     fig.tight_layout()
-    from taguchi_tune.io.output import atomic_output, kind_of_suffix
+    from taguchi_tune.io.output import save_figure
 
-    try:
-        with atomic_output(filename, binary=True) as handle:
-            fig.savefig(handle, format=kind_of_suffix(filename, "png"))
-    finally:
-        plt.close(fig)
+    save_figure(fig, filename)
 
 
 def simulate_cli(args: argparse.Namespace) -> int:

@@ -129,5 +129,6 @@ def plot_curves(summary: Mapping[str, Any], path: str | Path) -> None:
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from taguchi_tune.io.output import save_figure
+
+    save_figure(fig, path, dpi=110)

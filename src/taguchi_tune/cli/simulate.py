@@ -157,10 +157,6 @@ def _plot(results: list[Any], path: str) -> None:
     ax_p.set_title(f"{results[0].request.axis}: position and velocity errors (cf. paper Fig. 6)")
     ax_p.legend()
     fig.tight_layout()
-    from taguchi_tune.io.output import atomic_output, kind_of_suffix
+    from taguchi_tune.io.output import save_figure
 
-    try:
-        with atomic_output(path, binary=True) as handle:
-            fig.savefig(handle, format=kind_of_suffix(path, "png"))
-    finally:
-        plt.close(fig)
+    save_figure(fig, path)

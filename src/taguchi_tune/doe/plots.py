@@ -58,7 +58,7 @@ def plot_main_effects(result: TaguchiAnalysis, path: str | Path, *,
         The file written.
     """
     from taguchi_tune.io.names import plot_text
-    from taguchi_tune.io.output import atomic_output, check_output, kind_of_suffix
+    from taguchi_tune.io.output import check_output, kind_of_suffix, save_figure
 
     p = check_plot_path(path)
     fmt = kind_of_suffix(p, "png")
@@ -91,9 +91,5 @@ def plot_main_effects(result: TaguchiAnalysis, path: str | Path, *,
                 ax.set_ylabel("mean of S/N (dB)" if key == "sn" else "mean of means")
     fig.suptitle("Main effects plots")
     fig.tight_layout()
-    try:
-        with atomic_output(p, binary=True) as handle:
-            fig.savefig(handle, format=fmt)
-    finally:
-        plt.close(fig)
+    save_figure(fig, p)
     return p

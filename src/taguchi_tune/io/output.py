@@ -39,6 +39,7 @@ __all__ = [
     "atomic_output",
     "check_output",
     "kind_of_suffix",
+    "save_figure",
     "sweep_stale_temps",
     "write_bytes",
     "write_text",
@@ -338,6 +339,20 @@ def write_text(
     with atomic_output(out) as handle:
         handle.write(text)
     return out
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str], dpi: float | None = None) -> None:
+    """Write a matplotlib figure atomically, in the format its suffix names, then close it.
+
+    The path is the caller's to check (:func:`check_output`) before the figure is drawn.
+    """
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_output(path, binary=True) as handle:
+            fig.savefig(handle, format=kind_of_suffix(path, "png"), dpi=dpi)
+    finally:
+        plt.close(fig)
 
 
 def write_bytes(
