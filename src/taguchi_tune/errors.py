@@ -8,8 +8,10 @@ store held by another process) are :class:`RuntimeFailure`: exit code 1.
 from __future__ import annotations
 
 import errno
+import warnings
 
-__all__ = ["InputError", "RuntimeFailure", "TaguchiTuneError", "describe_os_error", "location"]
+__all__ = ["ExtremeValueWarning", "InputError", "RuntimeFailure", "TaguchiTuneError",
+           "describe_os_error", "location", "warn_extreme"]
 
 
 class TaguchiTuneError(Exception):
@@ -45,6 +47,34 @@ class InputError(TaguchiTuneError, ValueError):
 
 class RuntimeFailure(TaguchiTuneError, RuntimeError):
     """A failure while running (not the user's input): exit code 1."""
+
+
+class ExtremeValueWarning(UserWarning):
+    """A value that is legal but extreme: the work goes on, and the user is told.
+
+    A gain bound of 1e20, a measured index of 1e-18 or an S/N of 300 dB can be computed with,
+    but it is far more often a wrong unit or a typo than the user's intent. The command line
+    prints each as one ``taguchi-tune CMD: warning: ...`` line on stderr (exit code unchanged);
+    a Python caller sees an ordinary :mod:`warnings` warning it can filter or turn into an
+    error (``warnings.simplefilter("error", ExtremeValueWarning)``). docs/errors.md lists them.
+
+    Parameters
+    ----------
+    message
+        What is extreme and why it matters, in one line.
+    where
+        Where the value was read (``"camp.toml, line 12, key 'factors.KP.upper'"``).
+    """
+
+    def __init__(self, message: str, where: str | None = None) -> None:
+        self.where = where
+        self.detail = message
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+def warn_extreme(message: str, where: str | None = None) -> None:
+    """Issue an :class:`ExtremeValueWarning` (attributed to the caller's caller)."""
+    warnings.warn(ExtremeValueWarning(message, where), stacklevel=3)
 
 
 def location(

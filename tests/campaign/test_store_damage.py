@@ -88,9 +88,7 @@ def test_damaged_store_is_one_line(command: str, damage: str, finished_store: Pa
     assert lines[0].startswith(f"taguchi-tune {command}: error: store {store}")
     assert "damaged" in lines[0] and re.search(named, lines[0]), lines[0]
     after = sorted(p.name for p in tmp_path.iterdir())
-    if command == "resume":
-        after = [n for n in after if not n.endswith(".lock")]
-    assert after == before  # no report, no export, no -wal / -shm
+    assert after == before  # no report, no export, no -wal / -shm / .lock
 
 
 def test_damage_message_says_what_can_still_be_read(finished_store: Path,

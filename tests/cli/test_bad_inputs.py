@@ -81,6 +81,7 @@ class Case:
     where: str  # a regular expression the stderr line must match
     code: int = 2
     store: str | None = None  # copy the built store to this name first
+    warns: str | None = None  # a legal-but-extreme warning line expected before the error
 
 
 CASES = [
@@ -126,7 +127,8 @@ CASES = [
     Case("analyze-nominal-zero-spread-raw", _csv(GOOD_CSV.replace("2,1,5,6", "2,1,5,5")),
          ("analyze", "t.csv", "--sn", "nominal", "--anova", "raw"), r"t\.csv: run 3"),
     Case("analyze-extreme-larger", _csv(GOOD_CSV.replace("1,1,1,2", "1,1,1e-200,2")),
-         ("analyze", "t.csv", "--sn", "larger"), r"t\.csv: the responses are too extreme"),
+         ("analyze", "t.csv", "--sn", "larger"), r"t\.csv: the responses are too extreme",
+         warns=r"t\.csv, line 2, column 'y1': response 1e-200 is extreme"),
     Case("analyze-control-char-header", _csv(GOOD_CSV.replace("A,B", "A\x1b[2J,B")),
          ("analyze", "t.csv"), r"t\.csv, line 1: column name .*not printable"),
     Case("analyze-plot-missing-folder", _csv(GOOD_CSV),
@@ -199,15 +201,14 @@ def test_bad_input(case: Case, tmp_path: Path, built_store: Path,
     captured = capsys.readouterr()
     lines = captured.err.splitlines()
     assert code == case.code, captured.err
+    if case.warns is not None:  # told first, as it was read; then the one error line
+        assert re.search(case.warns, lines.pop(0)), captured.err
     assert len(lines) == 1, captured.err
     label = "error" if case.code == 2 else "failed"
     assert lines[0].startswith(f"taguchi-tune {case.argv[0]}: {label}: "), lines[0]
     assert re.search(case.where, lines[0]), lines[0]
     assert "Traceback" not in captured.err and "\x1b" not in captured.err
-    after = _snapshot(tmp_path)
-    if case.argv[0] in ("resume", "run"):  # a writer's lock file may stay (docs/store.md)
-        after = {k: v for k, v in after.items() if not k.endswith(".lock")}
-    assert after == before
+    assert _snapshot(tmp_path) == before  # nothing written, not even a writer's lock file
 
 
 @pytest.mark.parametrize(("error", "code", "label"), [

@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.control.factors import PAPER_LOOP
-from taguchi_tune.errors import InputError
+from taguchi_tune.errors import InputError, warn_extreme
 
 __all__ = ["SimulatorBackend", "experiment_seed"]
 
@@ -79,6 +79,7 @@ class SimulatorBackend(ExperimentBackend):
         self.model = MachineModel(unit_seed=self.seed, unit_variation=variation)
         self._axes = dict(zip(ACTUATED_AXES, self.model.axis_models(), strict=True))
         self.motors = dict(motors or {})
+        self._warned: set[tuple[str, float]] = set()
 
     def describe(self) -> dict[str, Any]:
         """The plant and its settings, for reports."""
@@ -139,6 +140,24 @@ class SimulatorBackend(ExperimentBackend):
                 elif motor is None:
                     raise InputError(f"axis {axis} is not an Eclipse axis "
                                      f"({', '.join(ACTUATED_AXES)}): name its motor class")
+                self._warn_beyond_full_speed(axis, r.noise["feedrate"])
+
+    def _warn_beyond_full_speed(self, axis: str, feedrate: float) -> None:
+        # Legal (a study of saturation may want it) but extreme: the drive's full-scale speed
+        # command is the motor's maximum speed, so such a stroke cannot be followed.
+        from taguchi_tune.control.units import counts_to_rad, pulse50_to_counts_per_s
+        from taguchi_tune.plant import axis_model
+
+        motor = self._axes[axis].motor if axis in self._axes else self.motors.get(axis)
+        if motor is None or (axis, feedrate) in self._warned:
+            return
+        model = axis_model(motor)
+        speed = counts_to_rad(pulse50_to_counts_per_s(feedrate), model.counts_per_rev)
+        if speed > model.w_full:
+            self._warned.add((axis, feedrate))
+            warn_extreme(f"axis {axis}: feedrate {feedrate:g} pulse/50 ms is "
+                         f"{speed / model.w_full:.0%} of the {motor}'s full speed: the drive's "
+                         "command saturates, y measures the saturation and runs may trip")
 
     @staticmethod
     def _positive(r: ExperimentRequest, name: str) -> None:

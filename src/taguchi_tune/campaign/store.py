@@ -11,7 +11,8 @@ Guarantees (tested in ``tests/campaign/test_store*.py``):
 
 * WAL journal with ``synchronous=FULL``; one writer, refused to a second process with a message
   naming the file and the pid (``fcntl.flock`` on ``F.sqlite.lock``, dropped by the kernel when
-  the holder dies); any number of read-only opens, without the lock, while a writer runs.
+  the holder dies, removed by its last holder); any number of read-only opens while a writer
+  runs, and no writer starting under a read-only open that found none (it waits for it).
 * The experiment state machine ``pending -> running -> done | failed | tripped`` is enforced,
   and finished experiments are immutable (Optuna's ``TrialState`` / ``FrozenTrial``).
 * Planning is idempotent, so ``resume`` can replay the engine's planning: existing experiments
@@ -22,7 +23,6 @@ Guarantees (tested in ``tests/campaign/test_store*.py``):
 
 from __future__ import annotations
 
-import fcntl
 import os
 import sqlite3
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -35,7 +35,7 @@ from urllib.parse import quote
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign import _schema
 from taguchi_tune.campaign._create import write_new_store
-from taguchi_tune.campaign._lock import StoreLock, lock_path
+from taguchi_tune.campaign._lock import StoreLock
 from taguchi_tune.campaign._reader import StoreReader
 from taguchi_tune.campaign._records import (
     CampaignRecord,
@@ -64,28 +64,14 @@ def _utc_now() -> datetime:
     return datetime.now(UTC)
 
 
-def _quiescent(path: str) -> bool:
-    """Whether no process writes ``path`` and its WAL holds nothing (all of it is in the file)."""
+def _wal_empty(path: str) -> bool:
+    """Whether the store's WAL holds nothing (every committed page is in the file itself)."""
     try:
-        if os.path.getsize(f"{path}-wal") > 0:
-            return False
+        return os.path.getsize(f"{path}-wal") == 0
     except FileNotFoundError:
-        pass
+        return True
     except OSError:
         return False
-    try:
-        fd = os.open(lock_path(path), os.O_RDONLY)
-    except FileNotFoundError:
-        return True  # never opened for writing since it was created elsewhere
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except OSError:
-        return False  # a writer holds it
-    finally:
-        os.close(fd)  # closing drops the shared lock at once: a writer may start any time
-    return True
 
 
 class CampaignStore(StoreReader):
@@ -101,7 +87,8 @@ class CampaignStore(StoreReader):
     path
         The store file.
     lock
-        The writer lock, or ``None`` for a read-only store.
+        The writer lock; for a read-only store the readers' shared lock, or ``None`` when it
+        reads while a writer runs.
     clock
         Returns the current time (UTC) for the timestamps.
 
@@ -126,7 +113,7 @@ class CampaignStore(StoreReader):
         super().__init__(conn, path)
         self._lock = lock
         self._clock = clock
-        self.readonly = lock is None
+        self.readonly = lock is None or not lock.exclusive
         self.recovered: tuple[str, ...] = ()
 
     # ----------------------------------------------------------------------------- opening
@@ -163,7 +150,7 @@ class CampaignStore(StoreReader):
         folder = os.path.dirname(os.path.abspath(target))
         if not os.path.isdir(folder):
             raise InputError(f"cannot create store {target}: folder {folder} does not exist")
-        lock = StoreLock(target)
+        lock = StoreLock.writer(target)
         try:
             write_new_store(target, name, config, source_text, (clock or _utc_now)().isoformat())
         except BaseException:
@@ -185,16 +172,17 @@ class CampaignStore(StoreReader):
     ) -> CampaignStore:
         """Open an existing store.
 
-        A writable open takes the lock and returns interrupted (*running*) experiments to
-        *pending* (listed in :attr:`recovered`). A read-only open takes no lock and works while
-        a writer runs.
+        A writable open takes the writer lock (waiting for open readers) and returns
+        interrupted (*running*) experiments to *pending* (listed in :attr:`recovered`). A
+        read-only open works while a writer runs; with no writer it holds the readers' shared
+        lock until closed, so no writer starts under it (docs/store.md).
 
         Parameters
         ----------
         path
             The store file.
         readonly
-            Open for reading only (no lock; writes raise :class:`StoreStateError`).
+            Open for reading only (writes raise :class:`StoreStateError`).
         clock
             Returns the current time (UTC); injected by tests.
 
@@ -204,13 +192,14 @@ class CampaignStore(StoreReader):
             When the file does not exist, is not a taguchi-tune store, or has another schema
             version (the message says what to run).
         RuntimeFailure
-            When ``readonly`` is false and another process holds the store.
+            When ``readonly`` is false and another process writes the store (or reads it for
+            longer than the writer waits).
         """
         target = str(path)
         _schema.check_header(target)
         if readonly:
             return cls._connect(target, None, clock)
-        lock = StoreLock(target)
+        lock = StoreLock.writer(target)
         try:
             store = cls._connect(target, lock, clock)
             store._recover()
@@ -223,12 +212,31 @@ class CampaignStore(StoreReader):
     def _connect(
         cls, path: str, lock: StoreLock | None, clock: Callable[[], datetime] | None
     ) -> CampaignStore:
-        try:
-            if lock is None:
-                # No writer and nothing in the WAL: read the file as it is, creating no -wal and
-                # -shm files beside it (a plain read-only open of a WAL database leaves them).
-                params = "mode=ro&immutable=1" if _quiescent(path) else "mode=ro"
+        if lock is None:
+            # A read-only open. With no writer, hold the readers' lock (no writer can start
+            # while this store is open) and, when the WAL is empty, read the file as immutable,
+            # creating no -wal and -shm files beside it (a plain read-only open of a WAL
+            # database leaves them). With a writer running, read through its WAL.
+            lock, writer = StoreLock.reader(path)
+            try:
+                immutable = not writer and _wal_empty(path)
+                params = "mode=ro&immutable=1" if immutable else "mode=ro"
                 uri = f"file:{quote(os.path.abspath(path))}?{params}"
+                return cls._connected(path, uri, lock, clock)
+            except BaseException:
+                if lock is not None:
+                    lock.release()
+                raise
+        return cls._connected(path, None, lock, clock)
+
+    @classmethod
+    def _connected(
+        cls, path: str, uri: str | None, lock: StoreLock | None,
+        clock: Callable[[], datetime] | None,
+    ) -> CampaignStore:
+        writable = lock is not None and lock.exclusive
+        try:
+            if uri is not None:
                 conn = sqlite3.connect(uri, uri=True, isolation_level=None)
             else:
                 conn = sqlite3.connect(path, isolation_level=None)
@@ -238,7 +246,7 @@ class CampaignStore(StoreReader):
         try:
             conn.execute("PRAGMA busy_timeout = 10000")
             _schema.check_store(conn, path)
-            if lock is not None:
+            if writable:
                 conn.execute("PRAGMA journal_mode = WAL")
                 conn.execute("PRAGMA synchronous = FULL")
                 conn.execute("PRAGMA foreign_keys = ON")

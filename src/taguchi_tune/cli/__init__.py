@@ -2,21 +2,31 @@
 
 Each command lives in its own module of this package and provides ``register(subparsers)``,
 which adds its parser and sets ``handler`` to a function ``(args) -> int``. Exit codes: 0 success,
-2 bad usage or input (:class:`~taguchi_tune.errors.InputError`), 1 failure while running.
+2 bad usage or input (:class:`~taguchi_tune.errors.InputError`), 1 failure while running. A legal
+but extreme value (:class:`~taguchi_tune.errors.ExtremeValueWarning`) is one ``warning:`` line
+on stderr and changes no exit code.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import signal
 import sqlite3
 import sys
 import threading
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from typing import TextIO
 
 from taguchi_tune import __version__
-from taguchi_tune.errors import InputError, TaguchiTuneError, describe_os_error
+from taguchi_tune.errors import (
+    ExtremeValueWarning,
+    InputError,
+    TaguchiTuneError,
+    describe_os_error,
+)
 
 __all__ = ["main", "build_parser"]
 
@@ -73,7 +83,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # stops it and puts its parameters back before the process ends.
         signal.signal(signal.SIGTERM, _terminate)
     try:
-        return int(handler(args) or 0)
+        with _warning_lines(args.command):
+            return int(handler(args) or 0)
     except InputError as exc:
         return _fail(args.command, "error", _with_hint(exc), 2)
     except TaguchiTuneError as exc:
@@ -93,6 +104,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Terminated:
         print(f"taguchi-tune {args.command}: terminated", file=sys.stderr)
         return 143
+
+
+@contextlib.contextmanager
+def _warning_lines(command: str) -> Iterator[None]:
+    """Print each legal-but-extreme value's warning once, as one line on stderr."""
+    from taguchi_tune.io.names import terminal_text
+
+    seen: set[str] = set()
+    default = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: TextIO | None = None, line: str | None = None) -> None:
+        if not issubclass(category, ExtremeValueWarning):
+            default(message, category, filename, lineno, file, line)
+            return
+        text = terminal_text(" ".join(str(message).split()))
+        if text not in seen:
+            seen.add(text)
+            print(f"taguchi-tune {command}: warning: {text}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ExtremeValueWarning)
+        warnings.showwarning = show
+        yield
 
 
 def _with_hint(exc: TaguchiTuneError) -> str:

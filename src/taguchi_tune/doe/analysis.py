@@ -264,13 +264,8 @@ def analyze(
 
     sn_vals: npt.NDArray[np.float64] | None = None
     if sn != "none":
-        row_sn = []
-        for i in range(n):
-            try:
-                row_sn.append(float(sn_ratio(y[i], sn)))
-            except InputError as exc:
-                raise InputError(f"run {labels[i]}: {exc.detail}") from None
-        sn_vals = np.asarray(row_sn, dtype=float)
+        sn_vals = np.asarray([float(sn_ratio(y[i], sn, label=f"run {labels[i]}"))
+                              for i in range(n)], dtype=float)
     means = y.mean(axis=1)
     t_mean = response_table(codes, means)
     t_sn = response_table(codes, sn_vals) if sn_vals is not None else None

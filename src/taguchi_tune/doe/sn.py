@@ -27,7 +27,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from taguchi_tune.errors import InputError
+from taguchi_tune.errors import InputError, warn_extreme
 
 __all__ = ["SN_KINDS", "SNKind", "check_kind", "mean_goal", "sn_label", "sn_ratio"]
 
@@ -73,8 +73,21 @@ def mean_goal(kind: str) -> Literal["min", "max"] | None:
     return None
 
 
-def _one_row(y: npt.NDArray[np.float64], kind: str, row: int | None) -> float:
-    where = f"row {row + 1}: " if row is not None else ""
+#: An S/N beyond this many dB (a ratio of 1e10 between the signal and the noise) is legal but
+#: extreme: with measured data it means a spread at the limit of double precision or a wrong
+#: unit, and its level means would swamp every other run's.
+EXTREME_SN_DB = 200.0
+
+
+def _one_row(y: npt.NDArray[np.float64], kind: str, where: str) -> float:
+    sn = _row_ratio(y, kind, where)
+    if abs(sn) > EXTREME_SN_DB:
+        warn_extreme(f"{where}S/N {sn:.1f} dB is extreme (beyond +-{EXTREME_SN_DB:g} dB: a "
+                     "spread at the limit of the numbers' precision, or a wrong unit)")
+    return sn
+
+
+def _row_ratio(y: npt.NDArray[np.float64], kind: str, where: str) -> float:
     n = y.size
     if n == 0:
         raise InputError(f"{where}no observations to compute an S/N ratio from")
@@ -119,7 +132,8 @@ def _one_row(y: npt.NDArray[np.float64], kind: str, row: int | None) -> float:
     return 10.0 * float(np.log10(num / s2))
 
 
-def sn_ratio(y: npt.ArrayLike, kind: str = "smaller") -> float | npt.NDArray[np.float64]:
+def sn_ratio(y: npt.ArrayLike, kind: str = "smaller", *,
+             label: str | None = None) -> float | npt.NDArray[np.float64]:
     """Signal-to-noise ratio(s) in dB.
 
     Parameters
@@ -131,6 +145,8 @@ def sn_ratio(y: npt.ArrayLike, kind: str = "smaller") -> float | npt.NDArray[np.
         One of ``"smaller"`` (the paper's Sec. 4 equation), ``"larger"``, ``"nominal"``
         (type II), ``"nominal1"`` (type I), ``"nominal_adj"`` (Phadke's adjusted form).
         ``"none"`` has no ratio and is refused here; the analysis then uses the means.
+    label
+        What 1-D input is, for messages (``"run 3"``); 2-D input names its rows.
 
     Returns
     -------
@@ -143,13 +159,20 @@ def sn_ratio(y: npt.ArrayLike, kind: str = "smaller") -> float | npt.NDArray[np.
         For an unknown kind or data that would give an infinite or undefined ratio (a
         negative y or all zeros for smaller-the-better, ``y <= 0`` for larger-the-better, a
         single replicate or ``s = 0`` for nominal-the-best); the message names the row.
+
+    Warns
+    -----
+    ExtremeValueWarning
+        For a ratio beyond :data:`EXTREME_SN_DB` (legal, but a wrong unit or a spread at the
+        limit of precision far more often than a real result).
     """
     check_kind(kind)
     if kind == "none":
         raise InputError("S/N kind 'none' has no ratio: the analysis uses the run means")
     arr = np.asarray(y, dtype=float)
     if arr.ndim == 1:
-        return _one_row(arr, kind, None)
+        return _one_row(arr, kind, f"{label}: " if label else "")
     if arr.ndim != 2:
         raise InputError(f"observations must be 1-D or 2-D, got {arr.ndim}-D")
-    return np.array([_one_row(arr[i], kind, i) for i in range(arr.shape[0])], dtype=float)
+    return np.array([_one_row(arr[i], kind, f"row {i + 1}: ") for i in range(arr.shape[0])],
+                    dtype=float)

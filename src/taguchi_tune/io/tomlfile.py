@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from taguchi_tune.errors import InputError, location
-from taguchi_tune.io.values import LARGEST_VALUE
+from taguchi_tune.io.values import LARGEST_VALUE, warn_if_extreme
 
 __all__ = ["TomlDocument", "load_toml", "validate_model"]
 
@@ -54,7 +54,8 @@ class TomlDocument:
 
     def _check_numbers(self, value: Any, key_path: tuple[str | int, ...]) -> None:
         # TOML has nan and inf; no setting of this package means them, and a huge value
-        # (timeout_s = 1e308) only overflows later. Refused here, for every file, with the key.
+        # (timeout_s = 1e308) only overflows later. Refused here, for every file, with the key;
+        # a legal but extreme one (a bound of 1e20) is used, with a warning naming the key.
         if isinstance(value, dict):
             for k, v in value.items():
                 self._check_numbers(v, (*key_path, k))
@@ -66,6 +67,12 @@ class TomlDocument:
             what = "not a finite number" if not math.isfinite(value) else (
                 f"too large (magnitude above {LARGEST_VALUE:g})")
             raise InputError(f"{value!r} is {what}", self.where(key_path))
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            try:
+                number = float(value)
+            except OverflowError:  # an integer beyond a float: the model's own check refuses it
+                return
+            warn_if_extreme(number, "value", self.where(key_path))
 
     def _index(self, text: str) -> None:
         table: tuple[str | int, ...] = ()

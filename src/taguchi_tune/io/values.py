@@ -17,9 +17,10 @@ from typing import Annotated, Any
 
 from pydantic import BeforeValidator
 
-from taguchi_tune.errors import InputError
+from taguchi_tune.errors import InputError, warn_extreme
 
 __all__ = [
+    "EXTREME_MAGNITUDE",
     "LARGEST_VALUE",
     "FiniteNumber",
     "LevelValue",
@@ -31,11 +32,26 @@ __all__ = [
     "non_negative_number",
     "parse_number",
     "positive_number",
+    "warn_if_extreme",
 ]
 
 #: The largest magnitude accepted for a measured or configured value. Its square and sums of
 #: squares (the S/N ratios, the ANOVA) stay far from float overflow (about 1.8e308).
 LARGEST_VALUE = 1e100
+
+#: Magnitudes outside ``[1/EXTREME_MAGNITUDE, EXTREME_MAGNITUDE]`` (zero aside) are legal but
+#: extreme: no gain, bound, feedrate, timeout or measured index of a servo axis needs fifteen
+#: decades in any unit, so such a value is far more often a wrong unit or a typo. It is used,
+#: and the user is told (:func:`warn_if_extreme`).
+EXTREME_MAGNITUDE = 1e15
+
+
+def warn_if_extreme(number: float, what: str = "value", where: str | None = None) -> None:
+    """Warn (:class:`~taguchi_tune.errors.ExtremeValueWarning`) about a legal but extreme value."""
+    magnitude = abs(number)
+    if magnitude > EXTREME_MAGNITUDE or 0.0 < magnitude < 1.0 / EXTREME_MAGNITUDE:
+        warn_extreme(f"{what} {number:g} is extreme (magnitude outside 1e-15 to 1e15): "
+                     "used as given; check its unit", where)
 
 # Plain decimal numbers as an engineer writes them, and as spreadsheets export them.
 _PLAIN = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
@@ -81,6 +97,11 @@ def finite_number(value: Any, what: str = "value", where: str | None = None) -> 
     ------
     InputError
         A boolean, a non-number, NaN, an infinity, or a magnitude above :data:`LARGEST_VALUE`.
+
+    Warns
+    -----
+    ExtremeValueWarning
+        When ``where`` is given and the magnitude is extreme (:data:`EXTREME_MAGNITUDE`).
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{what} must be a number, got {value!r}", where)
@@ -93,6 +114,8 @@ def finite_number(value: Any, what: str = "value", where: str | None = None) -> 
     if abs(number) > LARGEST_VALUE:
         raise InputError(f"{what} {value!r} is too large (magnitude above {LARGEST_VALUE:g})",
                          where)
+    if where is not None:  # read from a file: say so when it is extreme (the TOML door does too)
+        warn_if_extreme(number, what, where)
     return number
 
 
