@@ -367,3 +367,32 @@ def test_a_damaged_sqlite_file_is_an_input_error(tmp_path):
 def test_create_in_a_missing_folder(tmp_path):
     with pytest.raises(InputError, match="folder .* does not exist"):
         CampaignStore.create(tmp_path / "no" / "c.sqlite", "x", {}, "")
+
+
+def test_traces_keep_names_order_dtypes_and_shapes_and_old_npz_blobs_still_read():
+    import io
+    import zlib
+
+    from taguchi_tune.campaign._records import decode_traces, encode_traces
+
+    traces = {"M2.position": np.arange(6, dtype=np.float32).reshape(2, 3),
+              "M1.velocity": np.array([1.5, -2.0]), "status": np.array([3], dtype=np.int8),
+              "empty": np.zeros((0, 4), dtype=np.float64)}
+    back = decode_traces(encode_traces(traces))
+    assert list(back) == list(traces)
+    for name, values in traces.items():
+        assert back[name].dtype == values.dtype and back[name].shape == values.shape
+        np.testing.assert_array_equal(back[name], values)
+    back["M1.velocity"][0] = 9.0  # writable, like np.load's arrays
+    # Stores written before this format hold zlib-compressed or zip-compressed .npz blobs.
+    for writer in (np.savez, np.savez_compressed):
+        buffer = io.BytesIO()
+        writer(buffer, a=np.arange(3), b=np.ones(2, dtype=np.float32))
+        blob = buffer.getvalue()
+        for stored in (blob, zlib.compress(blob)):
+            old = decode_traces(stored)
+            assert list(old) == ["a", "b"] and old["b"].dtype == np.float32
+            np.testing.assert_array_equal(old["a"], np.arange(3))
+    truncated = zlib.compress(zlib.decompress(encode_traces(traces))[:-4])
+    with pytest.raises(ValueError):
+        decode_traces(truncated)

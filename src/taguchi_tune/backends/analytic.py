@@ -131,6 +131,8 @@ class AnalyticBackend(ExperimentBackend):
     """
 
     name = "analytic"
+    #: Seeded: the same request gives the same outcome (experiment keys seed the noise).
+    deterministic = True
 
     def __init__(self, model: AnalyticModel | None = None) -> None:
         self.model = model or AnalyticModel()

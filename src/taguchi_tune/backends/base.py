@@ -240,6 +240,11 @@ class ExperimentBackend(ABC):
 
     #: Short name used in campaign files and reports.
     name: str = "backend"
+    #: Whether an experiment gives the same outcome every time it is run with the same request
+    #: (a seeded simulation). The store then need not sync each result to disk on its own: a
+    #: result lost to a power cut is recomputed identically on resume (docs/store.md). Real
+    #: machines and programs leave it ``False``: every result is synced as it arrives.
+    deterministic: bool = False
 
     @abstractmethod
     def iter_results(

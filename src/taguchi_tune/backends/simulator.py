@@ -64,6 +64,8 @@ class SimulatorBackend(ExperimentBackend):
     """
 
     name = "simulator"
+    #: Seeded: the same request gives the same outcome (experiment keys seed the noise).
+    deterministic = True
     #: The factors the simulated position loop understands (the paper's Fig. 5).
     FACTORS = tuple(f.name for f in PAPER_LOOP)
     #: The safety limits it enforces (a following-error trip, docs/plant-model.md).

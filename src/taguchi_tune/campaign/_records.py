@@ -57,34 +57,59 @@ def load_json(text: str | None) -> Any:
     return None if text is None else json.loads(text)
 
 
-def encode_traces(traces: Mapping[str, np.ndarray] | None) -> bytes | None:
-    """Traces as one zlib-compressed ``.npz`` document, or ``None``.
+_TRACES_MAGIC = b"TTTR1\n"
+_TRACE_LEVEL = 1
 
-    The archive is written uncompressed (``np.savez``) and compressed once as a whole at a fast
-    level: one deflate stream per experiment instead of one per array is several times cheaper
-    on the campaign's hot path, and the traces (float32 at the 50 ms log) compress as well.
+
+def encode_traces(traces: Mapping[str, np.ndarray] | None) -> bytes | None:
+    """Traces as one zlib-compressed document, or ``None``.
+
+    The document is ``TTTR1\n``, a 4-byte little-endian header length, a JSON header listing
+    ``[name, dtype, shape]`` per array, then the arrays' bytes back to back (C order); it is
+    compressed once as a whole at a fast level. This costs a third of an ``.npz`` archive on
+    the campaign's hot path (one zip member and ``.npy`` header per array there), needs no
+    pickling to read, and the traces (float32 at the 50 ms log) compress as well.
     """
     if not traces:
         return None
-    buffer = io.BytesIO()
-    arrays: dict[str, Any] = {str(k): np.asarray(v) for k, v in traces.items()}
-    np.savez(buffer, **arrays)
-    return zlib.compress(buffer.getvalue(), _TRACE_LEVEL)
-
-
-_TRACE_LEVEL = 1
+    header: list[list[Any]] = []
+    parts: list[bytes] = []
+    for name, values in traces.items():
+        array = np.ascontiguousarray(values)
+        if array.dtype.hasobject:
+            raise TypeError(f"trace {name!r} holds Python objects; traces are numeric arrays")
+        header.append([str(name), array.dtype.str, list(array.shape)])
+        parts.append(array.tobytes())
+    head = json.dumps(header, separators=(",", ":")).encode()
+    document = b"".join([_TRACES_MAGIC, len(head).to_bytes(4, "little"), head, *parts])
+    return zlib.compress(document, _TRACE_LEVEL)
 
 
 def decode_traces(blob: bytes | None) -> dict[str, np.ndarray]:
     """Inverse of :func:`encode_traces` (empty dict when there are none); never unpickles.
 
-    Also reads a plain (zip-compressed) ``.npz`` blob, as written by ``np.savez_compressed``.
+    Also reads the ``.npz`` blobs of earlier stores: zlib-compressed (``np.savez``) or a plain
+    zip-compressed archive (``np.savez_compressed``).
     """
     if blob is None:
         return {}
     raw = blob if blob[:2] == b"PK" else zlib.decompress(blob)
-    with np.load(io.BytesIO(raw), allow_pickle=False) as archive:
-        return {name: archive[name] for name in archive.files}
+    if not raw.startswith(_TRACES_MAGIC):
+        with np.load(io.BytesIO(raw), allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    start = len(_TRACES_MAGIC) + 4
+    end = start + int.from_bytes(raw[len(_TRACES_MAGIC):start], "little")
+    out: dict[str, np.ndarray] = {}
+    offset = end
+    for name, dtype, shape in json.loads(raw[start:end]):
+        kind = np.dtype(dtype)
+        count = int(np.prod(shape, dtype=np.int64))
+        values = np.frombuffer(raw, dtype=kind, count=count, offset=offset)
+        out[name] = values.reshape(shape).copy()  # writable, as np.load's arrays are
+        offset += count * kind.itemsize
+    if offset != len(raw):
+        raise ValueError("traces document is truncated or has trailing bytes")
+    return out
 
 
 @dataclass(frozen=True)

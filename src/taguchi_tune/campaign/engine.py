@@ -95,6 +95,9 @@ class CampaignEngine:
         self.config = config
         self.store = store
         self.backend = backend
+        if backend.deterministic:
+            # A result lost to a power cut is recomputed identically: no disk sync per result.
+            store.set_durability("process")
         self.progress = progress or QuietProgress()
         self._index = 0
         self._tick = time.perf_counter()
@@ -163,11 +166,12 @@ class CampaignEngine:
                         flush()
 
                 def flush() -> None:
-                    for eid, at in list(starts.items()):
-                        if eid not in started:
-                            self.store.started(eid, at)
+                    new = {eid: at for eid, at in list(starts.items()) if eid not in started}
+                    if new:  # one transaction for all that started since the last flush
+                        self.store.started_many(new)
+                        for eid in new:
                             attempts[eid] += 1
-                            started.add(eid)
+                        started.update(new)
 
                 def commit(i: int, outcome: ExperimentOutcome,
                            current: Sequence[ExperimentRecord] = current,

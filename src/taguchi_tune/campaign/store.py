@@ -312,6 +312,20 @@ class CampaignStore(StoreReader):
         return self._clock().isoformat()
 
     # ---------------------------------------------------------------------------- campaign
+    def set_durability(self, level: str) -> None:
+        """How far each commit is made durable: ``"power"`` (the default) syncs every commit to
+        disk (``synchronous = FULL``), so a power cut loses nothing committed; ``"process"``
+        leaves syncing to the WAL's checkpoints (``synchronous = NORMAL``), so a killed process
+        loses nothing committed but a power cut may lose the last commits. The engine chooses
+        ``"process"`` for deterministic backends (docs/store.md).
+        """
+        if level not in ("power", "process"):
+            raise ValueError(f"durability must be 'power' or 'process', got {level!r}")
+        if self.readonly:
+            raise StoreStateError(f"store {self.path} is open read-only")
+        mode = "FULL" if level == "power" else "NORMAL"
+        self._conn.execute(f"PRAGMA synchronous = {mode}")
+
     def set_campaign_status(self, status: str) -> None:
         """Set the campaign status: ``"running"``, ``"complete"`` or ``"failed"``."""
         if status not in _schema.CAMPAIGN_STATUSES:
@@ -525,14 +539,19 @@ class CampaignStore(StoreReader):
         at
             When it started (UTC); default now.
         """
-        when = (at or self._clock()).isoformat()
+        self.started_many({experiment_id: at or self._clock()})
+
+    def started_many(self, starts: Mapping[int, datetime]) -> None:
+        """:meth:`started` for several experiments in one transaction (a batch that started
+        together: one disk sync, not one per experiment)."""
         with self._write() as conn:
-            row = self._row(experiment_id)
-            if row["status"] != "running":
-                raise StoreStateError(f"experiment {row['key']} is {row['status']}; claim it "
-                                      "before it starts")
-            conn.execute("UPDATE experiment SET attempts = attempts + 1, started_at = ? "
-                         "WHERE id = ?", (when, experiment_id))
+            for experiment_id, at in starts.items():
+                row = self._row(experiment_id)
+                if row["status"] != "running":
+                    raise StoreStateError(f"experiment {row['key']} is {row['status']}; claim "
+                                          "it before it starts")
+                conn.execute("UPDATE experiment SET attempts = attempts + 1, started_at = ? "
+                             "WHERE id = ?", (at.isoformat(), experiment_id))
 
     def retry_failed(self) -> list[str]:
         """Put every failed experiment back to *pending* (``resume --retry-failed``).

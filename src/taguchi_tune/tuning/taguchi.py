@@ -184,6 +184,9 @@ class TaguchiStrategy(Strategy):
         self.design = design
         self.label = label
         self.array, self.columns = self._assign(array)
+        # The state is replayed from the history at every proposal (the strategy stays pure);
+        # a stage's analysis depends only on its windows and measurements, so it is kept.
+        self._analyses: dict[tuple[Any, ...], dict[str, TaguchiAnalysis]] = {}
 
     # ----------------------------------------------------------------------- the design
     def _assign(self, array: str) -> tuple[OrthogonalArray, dict[Slot, int]]:
@@ -224,6 +227,11 @@ class TaguchiStrategy(Strategy):
     def analyse(self, spec: StudySpec, windows: Mapping[Slot, Window],
                 y: Mapping[str, np.ndarray]) -> dict[str, TaguchiAnalysis]:
         """Analyse each axis on its own slots; ``y[axis]`` is rows x noise levels (penalised)."""
+        key = (spec.sn, tuple(spec.axes), tuple((s, windows[s].levels) for s in self.columns),
+               tuple((a, y[a].shape, y[a].tobytes()) for a in spec.axes))
+        cached = self._analyses.get(key)
+        if cached is not None:
+            return cached
         result = {}
         matrix = self.array.matrix
         for axis in spec.axes:
@@ -236,6 +244,7 @@ class TaguchiStrategy(Strategy):
                 table[name] = y[axis][:, j]
             result[axis] = analyze(table, [g for _, g in slots], responses, sn=spec.sn,
                                    level_values={g: windows[(a, g)].levels for a, g in slots})
+        self._analyses[key] = result
         return result
 
     def _optimum(self, windows: Mapping[Slot, Window],
