@@ -50,13 +50,23 @@ def test_design_of_experiment_one_follows_table4_for_m5(demo):
         plans = {s.name: s.plan for s in store.stages()}
     for stage, windows in TABLE4.items():
         plan = plans[f"DOE-I M5 stage {stage}"]["windows"]
-        # KP, KI and KL travel as in Table 4. KF does too, one stage later: on the simulated
-        # axis the 1350 pulse/50 ms column sits on the rolling-element friction floor, which
-        # feed-forward does not lower (docs/plant-model.md §5), so KF's stage-1 effect is at
-        # the rule's weak-factor threshold and its window is kept once before it moves.
-        gains = ("KP", "KI", "KL", "KF") if stage == 1 else ("KP", "KI", "KL")
-        assert {g: plan[f"M5.{g}"] for g in gains} == {g: windows[g] for g in gains}, stage
-        assert plan["M5.KF"] in (windows["KF"], TABLE4[stage - 1]["KF"] if stage > 1 else None)
+        # All four gains travel as in Table 4 (the paper-faithful rule the campaign pins,
+        # docs/campaigns.md; tests/tuning/test_paper_doe1_m5.py checks the stage-4 optimum).
+        assert {g: plan[f"M5.{g}"] for g in windows} == windows, stage
+
+
+def test_final_table_against_fig14(demo):
+    _, doc = demo
+    # Within a factor 1.5 of the paper's averages (8.5 dB, 61.4 %; issue 12's band).
+    assert 8.5 / 1.5 <= doc["average_sn_increase_db"] <= 8.5 * 1.5
+    assert 61.4 / 1.5 <= doc["average_mean_reduction_pct"] <= min(61.4 * 1.5, 100.0)
+    # Fig. 14's order of the groups: the column axes M1-M3 gain least (5.8-7.3 dB against
+    # 7.6-12.0 and 10.7-10.9 dB), for the column's friction and factory speed loop
+    # (docs/plant-model.md §3).
+    gain = {a: row["sn_increase_db"] for a, row in doc["axes"].items()}
+    group = {name: sum(gain[a] for a in axes) / len(axes)
+             for name, axes in (("I", AXES[:3]), ("II", AXES[3:6]), ("III", AXES[6:]))}
+    assert group["I"] < group["II"] and group["I"] < group["III"], group
 
 
 def test_status_and_report(demo):

@@ -42,7 +42,9 @@ def test_kp_scan_has_one_interior_optimum_and_no_ledge(motor: str) -> None:
     assert 160 <= KPS[peak] <= 340
     assert np.all(np.diff(ok[: peak + 1]) > -LEDGE_DB)  # rising up to the optimum ...
     assert np.all(np.diff(ok[peak:]) < LEDGE_DB)  # ... falling beyond it, no ledge ...
-    assert ok[-1] < ok[peak] - 4.0  # ... and by a lot before it trips
+    # ... and by a lot before it trips; on the column (CSMG-06) the friction floor flattens the
+    # scan (docs/plant-model.md §3 and §5: 1.6 dB from the optimum to the last KP that runs).
+    assert ok[-1] < ok[peak] - (1.0 if motor == "CSMG-06" else 4.0)
 
 
 def test_low_speed_column_above_middle_for_high_kp_rows() -> None:

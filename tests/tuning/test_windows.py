@@ -125,3 +125,39 @@ def test_parabola_vertex_inside_the_window_on_the_grid():
     assert parabola_vertex(Window("KP", (160, 190, 220)), [1.0, 3.0, 4.0]) is None
     real = Window("KF", (0.1, 0.2, 0.3), integer=False, resolution=0.01)
     assert parabola_vertex(real, [30.0, 33.0, 31.0]) == pytest.approx(0.21)
+
+
+# ------------------------------------------- the paper-faithful rule of the packaged campaign
+#: ``[doe1.rule]`` of src/taguchi_tune/campaign/data/eclipse_paper.toml (docs/campaigns.md).
+PAPER_RULE = StageRule(weak_fraction=0.12, bend_narrows=False, memory=True, accelerate=1.0)
+
+
+def test_paper_rule_gives_table4_stage2_from_table3():
+    response = {name: level_means(j) for j, name in enumerate(["KP", "KI", "KL", "KF"])}
+    deltas = {n: max(m) - min(m) for n, m in response.items()}
+    # Table 3's Deltas relative to KP's: KI 0.075, KL 0.10 (weak), KF 0.41 (strong); 0.12 lies
+    # between the strongest weak and the weakest strong factor of the paper's own stage.
+    assert deltas["KL"] / deltas["KP"] < 0.12 < deltas["KF"] / deltas["KP"]
+    decisions = {d.name: d for d in next_windows(STAGE1, response, PAPER_RULE)}
+    assert [decisions[n].new.levels for n in ("KP", "KI", "KL", "KF")] == [
+        (100, 130, 160), (1, 3, 5), (500, 1000, 1500), (300, 600, 900)]
+
+
+def test_paper_rule_keeps_the_steps_while_the_windows_keep_shifting():
+    # Table 4, stage 2 -> 3: KP 100/130/160 -> 160/190/220, KF 300/600/900 -> 900/1200/1500,
+    # steps 30 and 300 kept although the last step may have gained less than 1 dB (the flat-
+    # response growth is for a factor's first move only; no acceleration).
+    response = {name: level_means(j) for j, name in enumerate(["KP", "KI", "KL", "KF"])}
+    first = next_windows(STAGE1, response, PAPER_RULE)
+    stage2 = [d.new for d in first]
+    flat = {"KP": [33.0, 33.8, 34.4], "KI": [34.0, 34.1, 34.0], "KL": [34.0, 34.05, 34.1],
+            "KF": [33.6, 33.9, 34.3]}
+    decisions = {d.name: d for d in next_windows(stage2, flat, PAPER_RULE, previous=first,
+                                                 gained=True)}
+    assert decisions["KP"].new.levels == (160, 190, 220)
+    assert decisions["KF"].new.levels == (900, 1200, 1500)
+    assert decisions["KI"].action == decisions["KL"].action == "keep"
+    # The same stage under the rule without memory enlarges both steps x3 (KP 160/250/340).
+    plain = StageRule(weak_fraction=0.12, bend_narrows=False, memory=False)
+    kp = next_windows(stage2, flat, plain)[0]
+    assert kp.new.levels == (160, 250, 340)

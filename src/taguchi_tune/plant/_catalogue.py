@@ -190,12 +190,17 @@ def _speed_pi(j_total: float, f_hz: float) -> tuple[float, float]:
 #:
 #: - ``f_res``: first drive-train resonance, Hz (50-150 Hz for such feed drives);
 #: - ``f_speed``: speed-loop crossover on the total inertia, Hz, and ``tau_filter``: torque
-#:   reference filter, s. CALIBRATED: groups I and II run 60 Hz with the filter raised to 2 ms
-#:   (as commissioning does against a resonance), which puts their KP optimum at ~190 (the
-#:   paper's Table 4, stage 3); group III runs a 35 Hz loop with the 1 ms default filter, set
-#:   for M8's 30:1 inertia range on the assembled machine (its Table 5 / Fig. 12 gains run);
-#: - ``fc``: Coulomb friction on the load, N·m motor-referred (group I's 0.30 N·m for an
-#:   80 kg column on a curved guide is CALIBRATED to Fig. 14's small group-I improvements);
+#:   reference filter, s. CALIBRATED: group II runs 60 Hz with the filter raised to 2 ms
+#:   (as commissioning does against a resonance), which puts its KP optimum at ~190 (the
+#:   paper's Table 4, stage 3); group I, of which the paper publishes no Design of Experiment I
+#:   stage, keeps the drive's factory speed-loop gain, 40 Hz (Yaskawa Sigma-II Pn100; the
+#:   manual's reference range for "medium rigidity" machines, long axes and general machine
+#:   tools, is 30-50 Hz, at its low end for large inertia ratios: the column's is the largest
+#:   of groups I-II); group III runs a 35 Hz loop with the 1 ms default filter, set for M8's
+#:   30:1 inertia range on the assembled machine (its Table 5 / Fig. 12 gains run);
+#: - ``fc``: Coulomb friction on the load, N·m motor-referred (group I's 0.45 N·m, 24 % of
+#:   rated torque for an 80 kg column on a curved roller guide, is CALIBRATED to Fig. 14's
+#:   small group-I improvements inside the documented 10-25 % of rated torque);
 #: - ``ball_amp`` / ``ball_per_rev``: rolling-element friction fluctuation, fraction of ``fc``
 #:   and periods per revolution. ``ball_amp`` is FITTED to Table 3 by bench/fit_plant.py
 #:   (group II, 1.4) inside the documented 0.2-1.5; group I takes the top of that range and
@@ -204,8 +209,8 @@ def _speed_pi(j_total: float, f_hz: float) -> tuple[float, float]:
 #:   I's 15 %, the column's drive on its curved guide, is CALIBRATED to Fig. 14).
 CLASS_FIGURES: dict[str, dict[str, float]] = {
     "CSMG-06": {
-        "f_res": 95.0, "f_speed": 60.0, "tau_filter": 2e-3,
-        "fc": 0.30, "ball_amp": 1.5, "ball_per_rev": 4.0, "runout": 0.15,
+        "f_res": 95.0, "f_speed": 40.0, "tau_filter": 2e-3,
+        "fc": 0.45, "ball_amp": 1.5, "ball_per_rev": 4.0, "runout": 0.15,
     },
     "CSMG-04": {
         "f_res": 90.0, "f_speed": 60.0, "tau_filter": 2e-3,

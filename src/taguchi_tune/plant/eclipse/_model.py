@@ -33,6 +33,13 @@ __all__ = ["MachineLoads", "MachineModel", "path_loads"]
 
 _VARIED = ("j_motor", "j_load", "fc_pos", "fc_neg", "b_motor", "b_load", "kp_speed", "ki_speed",
            "w_full", "k_shaft")
+#: Spread of a varied parameter relative to ``unit_variation`` (1 where not named). The drive's
+#: speed per volt (``w_full``) is set by parameter and limited by the analog chain's gain
+#: tolerance (the controller's DAC reference and the drive's input amplifier, of the order of
+#: 1 %), not by manufacturing spread like inertia, friction or stiffness: 1/3 of the 3 %
+#: (docs/eclipse-model.md, section 4). At 3 % the Design of Experiment I unit M5 (w_full
+#: -5 %, 1.7 sigma) had its full feed-forward at KF 1617 instead of 1536.
+_SPREAD = {"w_full": 1.0 / 3.0}
 
 
 @dataclass(frozen=True)
@@ -130,7 +137,10 @@ def _axis_models(unit_seed: int, variation: float) -> tuple[AxisModel, ...]:
     for index, axis in enumerate(ACTUATED_AXES):
         base = axis_model(AXIS_GROUPS[axis])
         rng = np.random.default_rng([unit_seed, index])
-        factors = 1.0 + variation * np.clip(rng.standard_normal(len(_VARIED)), -2.0, 2.0)
+        # The same draws as with one spread for all, scaled per parameter (_SPREAD).
+        spread = np.array([_SPREAD.get(name, 1.0) for name in _VARIED])
+        normal = np.clip(rng.standard_normal(len(_VARIED)), -2.0, 2.0)
+        factors = 1.0 + variation * spread * normal
         changes = {name: getattr(base, name) * f for name, f in zip(_VARIED, factors, strict=True)}
         changes["fric_phase"] = rng.uniform(0.0, 2.0 * math.pi)
         changes["screw_phase"] = rng.uniform(0.0, 2.0 * math.pi)
