@@ -135,7 +135,7 @@ PAPER_RULE = StageRule(weak_fraction=0.12, bend_narrows=False, memory=True, acce
 def test_paper_rule_gives_table4_stage2_from_table3():
     response = {name: level_means(j) for j, name in enumerate(["KP", "KI", "KL", "KF"])}
     deltas = {n: max(m) - min(m) for n, m in response.items()}
-    # Table 3's Deltas relative to KP's: KI 0.075, KL 0.10 (weak), KF 0.41 (strong); 0.12 lies
+    # Table 3's Deltas relative to KP's: KI 0.044, KL 0.067 (weak), KF 0.41 (strong); 0.12 lies
     # between the strongest weak and the weakest strong factor of the paper's own stage.
     assert deltas["KL"] / deltas["KP"] < 0.12 < deltas["KF"] / deltas["KP"]
     decisions = {d.name: d for d in next_windows(STAGE1, response, PAPER_RULE)}
