@@ -76,6 +76,9 @@ def test_python_callers_get_ordinary_warnings_they_can_turn_into_errors(tmp_path
     with pytest.warns(ExtremeValueWarning, match="key 'factors.KP.bounds.1'"):
         TomlDocument.parse("[factors.KP]\nbounds = [1, 2e16]\n", "c.toml")
     with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        TomlDocument.parse("seed = 18446744073709551\n[backend]\nunit_seed = 1e17\n", "c.toml")
+    with warnings.catch_warnings():
         warnings.simplefilter("error", ExtremeValueWarning)
         with pytest.raises(ExtremeValueWarning, match="S/N .* dB is extreme"):
             sn_ratio([1e-12, 2e-12])

@@ -26,6 +26,12 @@ _HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
 _KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'. ]+?)\s*=")
 
 
+def _is_seed(key_path: tuple[str | int, ...]) -> bool:
+    # A random seed is a label, not a quantity: a 64-bit one is as ordinary as 7.
+    return bool(key_path) and isinstance(key_path[-1], str) and (
+        key_path[-1] == "seed" or key_path[-1].endswith("_seed"))
+
+
 def _split_key(text: str) -> tuple[str, ...]:
     return tuple(part.strip().strip("\"'") for part in text.split("."))
 
@@ -67,7 +73,8 @@ class TomlDocument:
             what = "not a finite number" if not math.isfinite(value) else (
                 f"too large (magnitude above {LARGEST_VALUE:g})")
             raise InputError(f"{value!r} is {what}", self.where(key_path))
-        elif isinstance(value, int | float) and not isinstance(value, bool):
+        elif isinstance(value, int | float) and not isinstance(value, bool) \
+                and not _is_seed(key_path):
             try:
                 number = float(value)
             except OverflowError:  # an integer beyond a float: the model's own check refuses it
