@@ -24,7 +24,9 @@ def campaign(tmp_path, strategy, options):
         'strategy = "taguchi"': f'strategy = "{strategy}"',
         '[doe1.options]\nvertex = "off"': f"[doe1.options]\n{options}",
         # The default (strong) window rule, not the paper-faithful one the file pins.
-        "[doe1.rule]\nweak_fraction = 0.15\nbend_narrows = false\nmemory = false\n": "",
+        "[doe1.rule]\nweak_fraction = 0.15\nbend_narrows = false\nmemory = false\n"
+        "max_rise = 0.0\nprecursor = false\ntrip_ceiling = false\nrefine_before_stop = false\n"
+        "miss_margin_db = 0.0\n": "",
         "enabled = true": "enabled = false",
     })
     path = tmp_path / f"{strategy}.toml"

@@ -122,6 +122,16 @@ class RuleConfig(_Strict):
     accelerate: float = Field(default=3.0, ge=1)
     bend_narrows: bool = True
     memory: bool = True
+    #: Trip-aware growth (docs/campaigns.md, step 6): an accelerated window's top stays within
+    #: ``max_rise`` x the highest value run without a trip (0: no bound).
+    max_rise: float = Field(default=1.75, ge=0)
+    precursor: bool = True
+    trip_ceiling: bool = True
+    refine_before_stop: bool = True
+    #: A confirmation this far below its additive prediction narrows by ``miss_narrow_factor``
+    #: (0: never).
+    miss_margin_db: float = Field(default=1.0, ge=0)
+    miss_narrow_factor: float = Field(default=2.0, ge=1)
 
 
 def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
@@ -170,7 +180,9 @@ class Doe2Config(_Strict):
     #: paper's Table 5: KP 160/180/200 -> 170/180/190 or 200/210/220).
     rule: RuleConfig = Field(
         default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0, accelerate=1.0,
-                                           weak_fraction=0.15, bend_narrows=False))
+                                           weak_fraction=0.15, bend_narrows=False,
+                                           max_rise=0.0, precursor=False, trip_ceiling=False,
+                                           refine_before_stop=False, miss_margin_db=0.0))
     #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 

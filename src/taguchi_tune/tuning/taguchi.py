@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -48,6 +48,7 @@ from taguchi_tune.tuning.base import (
 )
 from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.windows import (
+    Safety,
     StageRule,
     Window,
     WindowDecision,
@@ -137,6 +138,10 @@ class _State:
     finest: dict[Slot, float] = field(default_factory=dict)
     decisions: list[StageDecision] = field(default_factory=list)
     stop: str | None = None
+    #: Highest value of each slot run at every noise level without a trip.
+    clean_top: dict[Slot, float] = field(default_factory=dict)
+    #: Lowest value at which a stage's trips concentrated on a slot's top level.
+    ceiling: dict[Slot, float] = field(default_factory=dict)
 
 
 class TaguchiStrategy(Strategy):
@@ -280,7 +285,11 @@ class TaguchiStrategy(Strategy):
         pending: dict[str, TaguchiAnalysis] | None = None
         stage_y: dict[str, np.ndarray] = {}
         stage_missing = 0
+        start_y = [history.start.y[a] for a in spec.axes]
+        if all(math.isfinite(v) for ys in start_y for v in ys):
+            self._clean(state, [history.start.gains])
         for measured in history.batches:
+            self._trips(state, measured, spec.axes)
             if measured.batch.role == "stage":
                 state.stage += 1
                 for slot, w in state.windows.items():
@@ -294,6 +303,63 @@ class TaguchiStrategy(Strategy):
                 self._conclude(state, spec, pending, stage_y, stage_missing, measured)
                 pending = None
         return state, pending
+
+    def _clean(self, state: _State, gain_sets: Sequence[Gains]) -> None:
+        for gains in gain_sets:
+            for (axis, factor) in self.columns:
+                value = gains.get(axis, {}).get(factor)
+                if value is not None:
+                    slot = (axis, factor)
+                    state.clean_top[slot] = max(float(value), state.clean_top.get(slot, -math.inf))
+
+    def _trips(self, state: _State, measured: Measured, axes: Sequence[str]) -> None:
+        """Update what the history says about trips: values run cleanly, trip ceilings.
+
+        Rows without a measurement are trips when the batch had no failed experiment (a failed
+        experiment says nothing about the gains). A stage whose every tripped row had a slot at
+        its top level, above anything that slot ran cleanly before, sets that slot's ceiling.
+        """
+        rows = measured.batch.candidates
+        missing = np.any([~np.isfinite(measured.y[a]) for a in axes], axis=(0, 2))
+        before = dict(state.clean_top)
+        self._clean(state, [c.gains for c, bad in zip(rows, missing, strict=True) if not bad])
+        if measured.failed or not missing.any() or measured.batch.role != "stage":
+            return
+        matrix = self.array.matrix
+        for slot, col in self.columns.items():
+            window = state.windows[slot]
+            top = len(window.levels)
+            if all(int(matrix[r, col]) == top for r in np.flatnonzero(missing)) \
+                    and window.levels[-1] > before.get(slot, -math.inf):
+                state.ceiling[slot] = min(window.levels[-1], state.ceiling.get(slot, math.inf))
+
+    def _precursor(self, spec: StudySpec, slot: Slot, y: Mapping[str, np.ndarray],
+                   means: Sequence[float]) -> str:
+        """Why acceleration should stop: a noise level already worse at the preferred edge.
+
+        The S/N prefers an edge level, but at some noise level the response at that edge is
+        worse than at the adjacent level (the plant's warning before a trip: at the highest
+        feedrate y rises with KP while the lower feedrates still improve). Empty when none, or
+        for the nominal-the-best ratios (no one-experiment S/N).
+        """
+        if spec.sn not in ("smaller", "larger"):
+            return ""
+        n = len(means)
+        pref = int(np.argmax(means)) + 1
+        if 1 < pref < n:
+            return ""
+        inner = pref - 1 if pref == n else pref + 1
+        codes = self.array.matrix[:, self.columns[slot]]
+        with np.errstate(divide="ignore"):
+            sn = 20 * np.log10(np.abs(y[slot[0]]))
+        sn = -sn if spec.sn == "smaller" else sn
+        for j, level in enumerate(spec.noise_levels):
+            edge = float(np.mean(sn[codes == pref, j]))
+            near = float(np.mean(sn[codes == inner, j]))
+            if edge < near:
+                return (f"at {spec.noise_name} {level:g} the response already worsens toward "
+                        f"level {pref} ({edge - near:+.2f} dB)")
+        return ""
 
     def _conclude(self, state: _State, spec: StudySpec, analyses: Mapping[str, TaguchiAnalysis],
                   y: Mapping[str, np.ndarray], missing: int, confirmation: Measured) -> None:
@@ -323,6 +389,14 @@ class TaguchiStrategy(Strategy):
         if adopted:
             state.current = chosen
         decisions: list[tuple[Slot, WindowDecision]] = []
+        # The confirmation missed the additive prediction: interactions the array cannot
+        # separate; an interior optimum is then narrowed less (the model is not to be trusted).
+        predicted = {a: analyses[a].optimum.predicted_sn for a in axes}
+        miss = max((p - confirmed.sn[a] for a, p in predicted.items() if p is not None),
+                   default=0.0)
+        rule = self.rule
+        if rule.miss_margin_db > 0 and miss > rule.miss_margin_db:
+            rule = replace(rule, narrow_factor=min(rule.narrow_factor, rule.miss_narrow_factor))
         last = {(a, d.name): d for a, d in state.decisions[-1].window_decisions} \
             if state.decisions else {}
         for axis in axes:
@@ -330,12 +404,19 @@ class TaguchiStrategy(Strategy):
             table = analyses[axis].response_table["sn"]
             assert table is not None
             response = {g: list(table.levels[g]) for _, g in slots}
-            moved = next_windows([state.windows[s] for s in slots], response, self.rule,
-                                 previous=[last.get(s) for s in slots], gained=gain > 0)
+            safety = [Safety(state.clean_top.get(s), state.ceiling.get(s),
+                             self._precursor(spec, s, y, response[s[1]])) for s in slots]
+            moved = next_windows([state.windows[s] for s in slots], response, rule,
+                                 previous=[last.get(s) for s in slots], gained=gain > 0,
+                                 safety=safety)
             for slot, d in zip(slots, moved, strict=True):
                 decisions.append((slot, d))
         stop = None
-        if gain < self.min_gain_db:
+        # A stage that gained and narrowed a window for the first time (the optimum located,
+        # not yet resolved) earns one refinement stage even when it gained little.
+        fresh = gain > 0 and any(d.action == "narrow" and getattr(
+            last.get((a, d.name)), "action", None) != "narrow" for (a, _), d in decisions)
+        if gain < self.min_gain_db and not (self.rule.refine_before_stop and fresh):
             stop = f"the stage gained {gain:+.2f} dB, less than min_gain_db {self.min_gain_db:g}"
         elif state.stage >= self.max_stages:
             stop = f"max_stages {self.max_stages} reached"

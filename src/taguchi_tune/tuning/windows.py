@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 from taguchi_tune.control.factors import Factor, quantize
 from taguchi_tune.errors import InputError
 
-__all__ = ["Window", "StageRule", "WindowDecision", "next_windows", "parabola_vertex",
+__all__ = ["Window", "StageRule", "Safety", "WindowDecision", "next_windows", "parabola_vertex",
            "window_around"]
 
 
@@ -103,6 +103,12 @@ class StageRule:
     accelerate: float = 3.0
     bend_narrows: bool = True
     memory: bool = True
+    max_rise: float = 1.75
+    precursor: bool = True
+    trip_ceiling: bool = True
+    refine_before_stop: bool = True
+    miss_margin_db: float = 1.0
+    miss_narrow_factor: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -166,7 +172,7 @@ def _centered(window: Window, center: float, step: float) -> tuple[float, ...]:
 
 def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: float,
             rule: StageRule, previous: WindowDecision | None = None,
-            gained: bool = False) -> WindowDecision:
+            gained: bool = False, safety: Safety | None = None) -> WindowDecision:
     n = len(window.levels)
     pref = int(max(range(n), key=lambda i: sn_means[i])) + 1
     value = window.value(pref)
@@ -209,6 +215,17 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
     elif before == ("shift-up" if toward > 0 else "shift-down") and gained:
         grow, factor = rule.accelerate > 1, rule.accelerate
         why = "same edge again and the stage gained"
+        if rule.precursor and safety is not None and safety.precursor:
+            grow, why = False, f"kept: {safety.precursor}"
+        elif toward > 0 and rule.max_rise > 0 and safety is not None \
+                and safety.clean_top is not None:
+            # Never raise a gain by acceleration beyond max_rise x the highest value that ran
+            # without a trip (the plain shift's top is always allowed).
+            room = (rule.max_rise * safety.clean_top - value) / (n - 1)
+            if room < step * factor:
+                factor = max(room / step, 1.0)
+                why += (f", bounded by {rule.max_rise:g} x {safety.clean_top:g} run without "
+                        "a trip")
     else:
         grow = last_gain < rule.min_step_effect_db
         factor, why = rule.step_growth, "flat response"
@@ -233,12 +250,61 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
                     f"preferred level {pref} at the bound: step narrowed around {value:g}")
 
 
+@dataclass(frozen=True)
+class Safety:
+    """What the history says about where a gain trips the drive (docs/campaigns.md, step 6).
+
+    Attributes
+    ----------
+    clean_top
+        The highest value of the gain in an experiment set that ran at every noise level without
+        a trip (``None``: unknown).
+    ceiling
+        The lowest value at which a stage's trips concentrated (every tripped row had the gain at
+        its top level, above ``clean_top`` before that stage): never reached again.
+    precursor
+        Why acceleration stops, when a noise level's response already worsens at the preferred
+        edge while the S/N still prefers it (empty: no precursor).
+    """
+
+    clean_top: float | None = None
+    ceiling: float | None = None
+    precursor: str = ""
+
+
+def _below(decision: WindowDecision, ceiling: float) -> WindowDecision:
+    """The decision's window kept strictly below ``ceiling`` (a value that tripped the drive).
+
+    The window keeps its bottom and is compressed under the ceiling (slid down when the grain
+    leaves no room); the ceiling becomes the window's upper bound from then on.
+    """
+    new = decision.new
+    n = len(new.levels)
+    cap = min(new.upper, ceiling - (_grain(new) or 0.01 * new.step))
+    if new.levels[-1] <= cap:
+        return replace(decision, new=replace(new, upper=cap)) if cap < new.upper else decision
+    grain = _grain(new) or 0.0
+    if cap - new.lower < (n - 1) * grain or cap <= new.lower:
+        return decision
+    proto = Window(new.name, (new.lower, cap), new.integer, new.lower, cap, new.resolution)
+    start = new.levels[0]
+    if start + (n - 1) * grain > cap:
+        start = cap - (n - 1) * max(grain, new.step)
+    start = max(start, new.lower)
+    levels = _make_levels(proto, start, min(new.step, (cap - start) / (n - 1)), n)
+    if not _fit(proto, levels):
+        return decision
+    return replace(decision, new=replace(new, levels=levels, upper=cap),
+                   reason=f"{decision.reason}; kept below {ceiling:g}, where the drive tripped")
+
+
 def next_windows(
     windows: Sequence[Window],
     sn_response: Mapping[str, Sequence[float]],
     rule: StageRule | None = None,
     previous: Sequence[WindowDecision | None] | None = None,
     gained: bool = False,
+    safety: Sequence[Safety | None] | None = None,
 ) -> list[WindowDecision]:
     """Apply the stage rule to every window.
 
@@ -256,6 +322,8 @@ def next_windows(
         the rule's memory (edge kept, edge reversed, narrowed).
     gained
         Whether the stage just concluded raised the study's S/N.
+    safety
+        Per window, what the history says about trips (:class:`Safety`; ``None``: nothing).
 
     Returns
     -------
@@ -266,8 +334,14 @@ def next_windows(
     deltas = {w.name: max(sn_response[w.name]) - min(sn_response[w.name]) for w in windows}
     strongest = max(deltas.values()) if deltas else 0.0
     before = list(previous) if previous is not None else [None] * len(windows)
-    return [_decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained)
-            for w, p in zip(windows, before, strict=True)]
+    known = list(safety) if safety is not None else [None] * len(windows)
+    out = []
+    for w, p, k in zip(windows, before, known, strict=True):
+        d = _decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained, k)
+        if rule.trip_ceiling and k is not None and k.ceiling is not None:
+            d = _below(d, k.ceiling)
+        out.append(d)
+    return out
 
 
 def parabola_vertex(window: Window, sn_means: Sequence[float]) -> float | None:
