@@ -26,7 +26,7 @@ def campaign(tmp_path, strategy, options):
         # The default (strong) window rule, not the paper-faithful one the file pins.
         "[doe1.rule]\nweak_fraction = 0.15\nbend_narrows = false\nmemory = false\n"
         "max_rise = 0.0\nprecursor = false\ntrip_ceiling = false\nrefine_before_stop = false\n"
-        "miss_margin_db = 0.0\n": "",
+        "miss_margin_db = 0.0\nweak_follow = false\nlast_stage_refines = false\n": "",
         "enabled = true": "enabled = false",
     })
     path = tmp_path / f"{strategy}.toml"

@@ -132,6 +132,10 @@ class RuleConfig(_Strict):
     #: (0: never).
     miss_margin_db: float = Field(default=1.0, ge=0)
     miss_narrow_factor: float = Field(default=2.0, ge=1)
+    weak_follow: bool = True
+    last_stage_refines: bool = True
+    #: The joint design's first windows: the spacing divided by this around the start.
+    joint_narrow: float = Field(default=1.0, ge=1)
 
 
 def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
@@ -182,7 +186,9 @@ class Doe2Config(_Strict):
         default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0, accelerate=1.0,
                                            weak_fraction=0.15, bend_narrows=False,
                                            max_rise=0.0, precursor=False, trip_ceiling=False,
-                                           refine_before_stop=False, miss_margin_db=0.0))
+                                           refine_before_stop=False, miss_margin_db=0.0,
+                                           weak_follow=False, last_stage_refines=False,
+                                           joint_narrow=2.0))
     #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
-from taguchi_tune.campaign.config import CampaignConfig, campaign_from_dict
+from taguchi_tune.campaign.config import CampaignConfig, Doe2Config, campaign_from_dict
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, History, Measured, Stop, StudySpec
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window
@@ -281,7 +281,9 @@ def run_task(task: Task) -> TaskResult:
         options = strategy_options(task.strategy, task.options, task.budget,
                                    stage_runs=(rows + 1) * len(spec.noise_levels))
         if task.strategy == "taguchi":
-            options = {"rule": config.doe2.rule.model_dump(), "min_gain_db": 0.0} | options
+            # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
+            # paper's own moves for the demo; the study compares the default, as in DOE I).
+            options = {"rule": Doe2Config().rule.model_dump(), "min_gain_db": 0.0} | options
         else:
             options["options"] = {"bounds": box} | dict(options["options"])
         layout = "joint" if task.design == "joint" else "per-axis"

@@ -54,6 +54,8 @@ from taguchi_tune.tuning.windows import (
     WindowDecision,
     next_windows,
     parabola_vertex,
+    recentre,
+    window_around,
 )
 
 __all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiStrategy", "penalised"]
@@ -243,15 +245,15 @@ class TaguchiStrategy(Strategy):
                                    level_values={g: windows[(a, g)].levels for a, g in slots})
         return result
 
-    def _optimum(self, windows: Mapping[Slot, Window],
-                 analyses: Mapping[str, TaguchiAnalysis], base: Gains) -> Gains:
+    def _optimum(self, state: _State, analyses: Mapping[str, TaguchiAnalysis],
+                 base: Gains) -> Gains:
         gains = {a: dict(g) for a, g in base.items()}
         for (axis, factor) in self.columns:
             level = analyses[axis].optimum.levels[factor]
-            gains[axis][factor] = windows[(axis, factor)].value(int(level))
+            gains[axis][factor] = state.windows[(axis, factor)].value(int(level))
         return gains
 
-    def _vertex(self, windows: Mapping[Slot, Window], analyses: Mapping[str, TaguchiAnalysis],
+    def _vertex(self, state: _State, analyses: Mapping[str, TaguchiAnalysis],
                 optimum: Gains) -> Gains | None:
         """The additive optimum with strong, bending factors at their parabola's vertex.
 
@@ -262,26 +264,41 @@ class TaguchiStrategy(Strategy):
         out = {a: dict(g) for a, g in optimum.items()}
         moved = False
         for axis in {a for a, _ in self.columns}:
-            table = analyses[axis].response_table["sn"]
-            assert table is not None
-            means = {g: list(table.levels[g]) for (a, g) in self.columns if a == axis}
+            means = _level_means(analyses[axis], self.columns, axis)
             deltas = {g: max(m) - min(m) for g, m in means.items()}
             strongest = max(deltas.values())
             for g, m in means.items():
                 if deltas[g] < self.rule.weak_delta_db \
                         or deltas[g] < self.rule.weak_fraction * strongest:
                     continue
-                v = parabola_vertex(windows[(axis, g)], m)
+                v = parabola_vertex(state.windows[(axis, g)], m)
                 if v is not None and v != out[axis][g]:
                     out[axis][g] = v
                     moved = True
         return out if moved else None
 
+    def _first_windows(self, start: Gains) -> dict[Slot, Window]:
+        """The first windows; in the joint design narrowed by ``joint_narrow`` around the start.
+
+        Every row of a joint array sets every axis's gains to window levels at once; on the
+        connected machine the edges' combined effect trips the drives (about a third of the
+        joint L81's machine runs at the per-axis spacing), so the joint design starts finer.
+        """
+        if self.design != "joint" or self.rule.joint_narrow <= 1:
+            return dict(self.first)
+        out = {}
+        for (axis, factor), w in self.first.items():
+            value = float(start.get(axis, {}).get(factor, w.levels[len(w.levels) // 2]))
+            out[(axis, factor)] = window_around(
+                value, w.step / self.rule.joint_narrow, integer=w.integer, lower=w.lower,
+                upper=w.upper, name=w.name, n=len(w.levels), resolution=w.resolution)
+        return out
+
     # --------------------------------------------------------------------- replay + step
     def _replay(self, history: History) -> tuple[_State, dict[str, TaguchiAnalysis] | None]:
         """The state after the history, and the analysis of a stage awaiting confirmation."""
         spec = history.spec
-        state = _State(windows=dict(self.first), current=history.start)
+        state = _State(windows=self._first_windows(history.start.gains), current=history.start)
         pending: dict[str, TaguchiAnalysis] | None = None
         stage_y: dict[str, np.ndarray] = {}
         stage_missing = 0
@@ -346,9 +363,9 @@ class TaguchiStrategy(Strategy):
             return ""
         n = len(means)
         pref = int(np.argmax(means)) + 1
-        if 1 < pref < n:
+        if pref != n:
             return ""
-        inner = pref - 1 if pref == n else pref + 1
+        inner = n - 1
         codes = self.array.matrix[:, self.columns[slot]]
         with np.errstate(divide="ignore"):
             sn = 20 * np.log10(np.abs(y[slot[0]]))
@@ -397,19 +414,24 @@ class TaguchiStrategy(Strategy):
         rule = self.rule
         if rule.miss_margin_db > 0 and miss > rule.miss_margin_db:
             rule = replace(rule, narrow_factor=min(rule.narrow_factor, rule.miss_narrow_factor))
+        if rule.last_stage_refines and state.stage + 1 == self.max_stages:
+            # The next stage is the last: an overshoot could not be corrected, so no step grows.
+            rule = replace(rule, accelerate=1.0, step_growth=1.0)
+        recentred = self.rule.miss_margin_db > 0 and miss > self.rule.miss_margin_db \
+            and choice == "best-run" and adopted
         last = {(a, d.name): d for a, d in state.decisions[-1].window_decisions} \
             if state.decisions else {}
         for axis in axes:
             slots = [s for s in self.columns if s[0] == axis]
-            table = analyses[axis].response_table["sn"]
-            assert table is not None
-            response = {g: list(table.levels[g]) for _, g in slots}
+            response = _level_means(analyses[axis], self.columns, axis)
             safety = [Safety(state.clean_top.get(s), state.ceiling.get(s),
                              self._precursor(spec, s, y, response[s[1]])) for s in slots]
             moved = next_windows([state.windows[s] for s in slots], response, rule,
                                  previous=[last.get(s) for s in slots], gained=gain > 0,
                                  safety=safety)
             for slot, d in zip(slots, moved, strict=True):
+                if recentred:
+                    d = recentre(d, float(state.current.gains[axis][slot[1]]))
                 decisions.append((slot, d))
         stop = None
         # A stage that gained and narrowed a window for the first time (the optimum located,
@@ -449,8 +471,8 @@ class TaguchiStrategy(Strategy):
                                                                                 stage_index)),)
         if pending is not None:
             base = state.current.gains
-            optimum = self._optimum(state.windows, pending, base)
-            refined = self._vertex(state.windows, pending, optimum)
+            optimum = self._optimum(state, pending, base)
+            refined = self._vertex(state, pending, optimum)
             name = self._stage_name(state.stage)
             if refined is None or self.vertex == "off":
                 candidates: tuple[Candidate, ...] = (Candidate(optimum, ""),)
@@ -499,6 +521,14 @@ class TaguchiStrategy(Strategy):
     def summary(self, history: History) -> dict[str, Any]:
         """Stages and their decisions for the campaign summary."""
         return {"stages": [d.to_dict() for d in self.decisions(history)]}
+
+
+def _level_means(analysis: TaguchiAnalysis, columns: Mapping[Slot, int], axis: str
+                 ) -> dict[str, list[float]]:
+    """The S/N response table of ``axis``'s factors (level means, Fig. 7)."""
+    table = analysis.response_table["sn"]
+    assert table is not None
+    return {g: [float(v) for v in table.levels[g]] for (a, g) in columns if a == axis}
 
 
 def _build(context: StudyContext) -> TaguchiStrategy:

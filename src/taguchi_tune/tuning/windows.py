@@ -36,7 +36,7 @@ from taguchi_tune.control.factors import Factor, quantize
 from taguchi_tune.errors import InputError
 
 __all__ = ["Window", "StageRule", "Safety", "WindowDecision", "next_windows", "parabola_vertex",
-           "window_around"]
+           "recentre", "window_around"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,9 @@ class StageRule:
     precursor: bool = True
     trip_ceiling: bool = True
     refine_before_stop: bool = True
+    weak_follow: bool = True
+    last_stage_refines: bool = True
+    joint_narrow: float = 1.0
     miss_margin_db: float = 1.0
     miss_narrow_factor: float = 2.0
 
@@ -216,7 +219,7 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
         grow, factor = rule.accelerate > 1, rule.accelerate
         why = "same edge again and the stage gained"
         if rule.precursor and safety is not None and safety.precursor:
-            grow, why = False, f"kept: {safety.precursor}"
+            grow, why = False, f"not enlarged: {safety.precursor}"
         elif toward > 0 and rule.max_rise > 0 and safety is not None \
                 and safety.clean_top is not None:
             # Never raise a gain by acceleration beyond max_rise x the highest value that ran
@@ -240,7 +243,7 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
     action = "shift-up" if toward > 0 else "shift-down"
     if _fit(window, levels):
         how = (f"step enlarged {step:g} -> {new_step:g} ({why})" if grow
-               else f"step {step:g} kept")
+               else f"step {step:g} kept" + (f" ({why})" if why.startswith("not") else ""))
         return decision(action, levels,
                         f"S/N still rising at level {pref} (+{last_gain:.2f} dB over the last "
                         f"step): window shifted {'up' if toward > 0 else 'down'}, {how}")
@@ -341,7 +344,41 @@ def next_windows(
         if rule.trip_ceiling and k is not None and k.ceiling is not None:
             d = _below(d, k.ceiling)
         out.append(d)
+    if rule.weak_follow and any(d.action == "narrow" and not _is_weak(d) for d in out):
+        # The strong factors are being located: a weak factor's wide window now only spreads
+        # interactions over their level means; it is narrowed around its preferred value.
+        for i, d in enumerate(out):
+            if _is_weak(d):
+                w = d.old
+                levels = _centered(w, d.preferred_value, w.step / rule.narrow_factor)
+                if levels != w.levels:
+                    out[i] = replace(d, action="narrow", new=replace(w, levels=levels),
+                                     reason=f"{d.reason.split(':')[0]}, strong factors "
+                                     f"narrowing: step {w.step:g} -> {levels[1] - levels[0]:g} "
+                                     f"around {d.preferred_value:g}")
     return out
+
+
+def recentre(decision: WindowDecision, value: float) -> WindowDecision:
+    """A narrowing decision's window moved to be centred on ``value`` (same step).
+
+    Used when the additive model missed its confirmation and the best row was adopted: the
+    next, narrower window is placed around the gains actually adopted, not around the level
+    means that mispredicted them. Other decisions, or a value outside the old window, are
+    returned unchanged.
+    """
+    old, new = decision.old, decision.new
+    if decision.action != "narrow" or not old.levels[0] <= value <= old.levels[-1] \
+            or value == decision.preferred_value:
+        return decision
+    levels = _centered(replace(new, lower=old.lower, upper=new.upper), value, new.step)
+    return replace(decision, new=replace(new, levels=levels),
+                   reason=f"{decision.reason}; centred on the adopted {value:g} (the additive "
+                   "prediction missed its confirmation)")
+
+
+def _is_weak(d: WindowDecision) -> bool:
+    return d.action == "keep" and d.reason.startswith("weak")
 
 
 def parabola_vertex(window: Window, sn_means: Sequence[float]) -> float | None:
