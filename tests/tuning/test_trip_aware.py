@@ -164,3 +164,13 @@ def test_a_stage_whose_top_level_tripped_sets_a_ceiling_that_is_never_reached_ag
     again = TaguchiStrategy(FIRST, max_stages=6, min_gain_db=0.0, rule=unbounded)
     assert [d.to_dict() for d in again.decisions(history)] == \
         [d.to_dict() for d in s.decisions(history)]
+
+
+def test_a_weak_window_that_follows_still_respects_its_ceiling():
+    kp = Window("KP", (140, 190, 240), lower=1)
+    ki = Window("KI", (1, 3, 5), lower=0, upper=100)
+    response = {"KP": [32.0, 34.0, 31.0], "KI": [32.9, 33.0, 33.2]}
+    _, ki_d = next_windows([kp, ki], response, StageRule(),
+                           safety=[None, Safety(clean_top=3.0, ceiling=5.0)])
+    # Followed around its preferred 5 it would run 4/5/6; the ceiling keeps it below 5.
+    assert ki_d.new.levels[-1] <= 4 and ki_d.new.upper == 4

@@ -338,24 +338,26 @@ def next_windows(
     strongest = max(deltas.values()) if deltas else 0.0
     before = list(previous) if previous is not None else [None] * len(windows)
     known = list(safety) if safety is not None else [None] * len(windows)
-    out = []
-    for w, p, k in zip(windows, before, known, strict=True):
-        d = _decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained, k)
-        if rule.trip_ceiling and k is not None and k.ceiling is not None:
-            d = _below(d, k.ceiling)
-        out.append(d)
-    if rule.weak_follow and any(d.action == "narrow" and not _is_weak(d) for d in out):
+    out = [_decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained, k)
+           for w, p, k in zip(windows, before, known, strict=True)]
+    weak = [deltas[w.name] < rule.weak_delta_db or deltas[w.name] < rule.weak_fraction * strongest
+            for w in windows]
+    if rule.weak_follow and any(d.action == "narrow" and not k for d, k in zip(out, weak,
+                                                                               strict=True)):
         # The strong factors are being located: a weak factor's wide window now only spreads
         # interactions over their level means; it is narrowed around its preferred value.
         for i, d in enumerate(out):
-            if _is_weak(d):
+            if weak[i]:
                 w = d.old
                 levels = _centered(w, d.preferred_value, w.step / rule.narrow_factor)
                 if levels != w.levels:
                     out[i] = replace(d, action="narrow", new=replace(w, levels=levels),
-                                     reason=f"{d.reason.split(':')[0]}, strong factors "
-                                     f"narrowing: step {w.step:g} -> {levels[1] - levels[0]:g} "
-                                     f"around {d.preferred_value:g}")
+                                     reason=f"weak effect (Delta {deltas[w.name]:.2f} dB), "
+                                     f"strong factors narrowing: step {w.step:g} -> "
+                                     f"{levels[1] - levels[0]:g} around {d.preferred_value:g}")
+    if rule.trip_ceiling:
+        out = [_below(d, k.ceiling) if k is not None and k.ceiling is not None else d
+               for d, k in zip(out, known, strict=True)]
     return out
 
 
@@ -371,14 +373,10 @@ def recentre(decision: WindowDecision, value: float) -> WindowDecision:
     if decision.action != "narrow" or not old.levels[0] <= value <= old.levels[-1] \
             or value == decision.preferred_value:
         return decision
-    levels = _centered(replace(new, lower=old.lower, upper=new.upper), value, new.step)
+    levels = _centered(new, value, new.step)
     return replace(decision, new=replace(new, levels=levels),
                    reason=f"{decision.reason}; centred on the adopted {value:g} (the additive "
                    "prediction missed its confirmation)")
-
-
-def _is_weak(d: WindowDecision) -> bool:
-    return d.action == "keep" and d.reason.startswith("weak")
 
 
 def parabola_vertex(window: Window, sn_means: Sequence[float]) -> float | None:
