@@ -8,8 +8,11 @@ array, every row measured at every noise level (Table 3: 9 rows x 3 feedrates). 
 3. choose: the confirmed optimum, or the best row actually run when that measured better
    (the paper adopted its best row, run 8 of Table 3);
 4. adopt the choice when it beats the gains the stage started from;
-5. move the windows (:mod:`taguchi_tune.tuning.windows`, Table 4) and stop when a stage gains
-   less than ``min_gain_db`` or after ``max_stages``.
+5. move the windows (:mod:`taguchi_tune.tuning.windows`, Table 4; with what the history says
+   about trips, narrowing less and centred on the adopted gains when the confirmation missed
+   its prediction, never growing into the last stage) and stop when a stage gains less than
+   ``min_gain_db`` (unless it just located an optimum: one refinement stage) or after
+   ``max_stages``.
 
 The same rule serves the three designs of a study: one axis on its own array (Design of
 Experiment I), every axis's gains on the same columns of one array (the paper's Design of

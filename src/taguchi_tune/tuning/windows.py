@@ -19,6 +19,12 @@ stage, the S/N response of every factor decides its next window:
   reverses, the optimum lies between the last two windows and the step is narrowed by
   ``narrow_factor`` around the preferred value; right after a narrowing the step is never
   enlarged (a shift keeps it). docs/campaigns.md gives the reasons for every constant.
+* **trips** (``safety``, from the replayed history): an accelerated window's top stays within
+  ``max_rise`` x the highest value run without a trip; a *precursor* (a noise level already
+  worse at the preferred top level) stops acceleration; a value at which a stage's trips
+  concentrated is a ceiling no later window reaches.
+* **weak windows follow** once a strong factor narrows: narrowed around their preferred value
+  (KI 1/3/5 -> 0/1/2) instead of kept.
 * **interior** (preferred level 2): the optimum lies inside; the step is *narrowed* by
   ``narrow_factor`` around the preferred value (KP 160/190/220 -> 180/190/200,
   KF 900/1200/1500 -> 1100/1200/1300, stage 3 -> 4 of Table 4).
