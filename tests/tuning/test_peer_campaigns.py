@@ -25,7 +25,9 @@ def campaign(tmp_path, strategy, options):
         '[doe1.options]\nvertex = "off"': f"[doe1.options]\n{options}",
         # The default (strong) window rule, not the paper-faithful one the file pins.
         "[doe1.rule]\nweak_fraction = 0.12\nbend_narrows = false\nmemory = true\n"
-        "accelerate = 1.0\n": "",
+        "accelerate = 1.0\nmax_rise = 0.0\nprecursor = false\ntrip_ceiling = false\n"
+        "refine_before_stop = false\nmiss_margin_db = 0.0\nweak_follow = false\n"
+        "last_stage_refines = false\n": "",
         "enabled = true": "enabled = false",
     })
     path = tmp_path / f"{strategy}.toml"

@@ -8,8 +8,11 @@ array, every row measured at every noise level (Table 3: 9 rows x 3 feedrates). 
 3. choose: the confirmed optimum, or the best row actually run when that measured better
    (the paper adopted its best row, run 8 of Table 3);
 4. adopt the choice when it beats the gains the stage started from;
-5. move the windows (:mod:`taguchi_tune.tuning.windows`, Table 4) and stop when a stage gains
-   less than ``min_gain_db`` or after ``max_stages``.
+5. move the windows (:mod:`taguchi_tune.tuning.windows`, Table 4; with what the history says
+   about trips, narrowing less and centred on the adopted gains when the confirmation missed
+   its prediction, never growing into the last stage) and stop when a stage gains less than
+   ``min_gain_db`` (unless it just located an optimum: one refinement stage) or after
+   ``max_stages``.
 
 The same rule serves the three designs of a study: one axis on its own array (Design of
 Experiment I), every axis's gains on the same columns of one array (the paper's Design of
@@ -24,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -48,11 +51,14 @@ from taguchi_tune.tuning.base import (
 )
 from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.windows import (
+    Safety,
     StageRule,
     Window,
     WindowDecision,
     next_windows,
     parabola_vertex,
+    recentre,
+    window_around,
 )
 
 __all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiStrategy", "penalised"]
@@ -137,6 +143,10 @@ class _State:
     finest: dict[Slot, float] = field(default_factory=dict)
     decisions: list[StageDecision] = field(default_factory=list)
     stop: str | None = None
+    #: Highest value of each slot run at every noise level without a trip.
+    clean_top: dict[Slot, float] = field(default_factory=dict)
+    #: Lowest value at which a stage's trips concentrated on a slot's top level.
+    ceiling: dict[Slot, float] = field(default_factory=dict)
 
 
 class TaguchiStrategy(Strategy):
@@ -247,15 +257,15 @@ class TaguchiStrategy(Strategy):
         self._analyses[key] = result
         return result
 
-    def _optimum(self, windows: Mapping[Slot, Window],
-                 analyses: Mapping[str, TaguchiAnalysis], base: Gains) -> Gains:
+    def _optimum(self, state: _State, analyses: Mapping[str, TaguchiAnalysis],
+                 base: Gains) -> Gains:
         gains = {a: dict(g) for a, g in base.items()}
         for (axis, factor) in self.columns:
             level = analyses[axis].optimum.levels[factor]
-            gains[axis][factor] = windows[(axis, factor)].value(int(level))
+            gains[axis][factor] = state.windows[(axis, factor)].value(int(level))
         return gains
 
-    def _vertex(self, windows: Mapping[Slot, Window], analyses: Mapping[str, TaguchiAnalysis],
+    def _vertex(self, state: _State, analyses: Mapping[str, TaguchiAnalysis],
                 optimum: Gains) -> Gains | None:
         """The additive optimum with strong, bending factors at their parabola's vertex.
 
@@ -266,30 +276,49 @@ class TaguchiStrategy(Strategy):
         out = {a: dict(g) for a, g in optimum.items()}
         moved = False
         for axis in {a for a, _ in self.columns}:
-            table = analyses[axis].response_table["sn"]
-            assert table is not None
-            means = {g: list(table.levels[g]) for (a, g) in self.columns if a == axis}
+            means = _level_means(analyses[axis], self.columns, axis)
             deltas = {g: max(m) - min(m) for g, m in means.items()}
             strongest = max(deltas.values())
             for g, m in means.items():
                 if deltas[g] < self.rule.weak_delta_db \
                         or deltas[g] < self.rule.weak_fraction * strongest:
                     continue
-                v = parabola_vertex(windows[(axis, g)], m)
+                v = parabola_vertex(state.windows[(axis, g)], m)
                 if v is not None and v != out[axis][g]:
                     out[axis][g] = v
                     moved = True
         return out if moved else None
 
+    def _first_windows(self, start: Gains) -> dict[Slot, Window]:
+        """The first windows; in the joint design narrowed by ``joint_narrow`` around the start.
+
+        Every row of a joint array sets every axis's gains to window levels at once; on the
+        connected machine the edges' combined effect trips the drives (about a third of the
+        joint L81's machine runs at the per-axis spacing), so the joint design starts finer.
+        """
+        if self.design != "joint" or self.rule.joint_narrow <= 1:
+            return dict(self.first)
+        out = {}
+        for (axis, factor), w in self.first.items():
+            value = float(start.get(axis, {}).get(factor, w.levels[len(w.levels) // 2]))
+            out[(axis, factor)] = window_around(
+                value, w.step / self.rule.joint_narrow, integer=w.integer, lower=w.lower,
+                upper=w.upper, name=w.name, n=len(w.levels), resolution=w.resolution)
+        return out
+
     # --------------------------------------------------------------------- replay + step
     def _replay(self, history: History) -> tuple[_State, dict[str, TaguchiAnalysis] | None]:
         """The state after the history, and the analysis of a stage awaiting confirmation."""
         spec = history.spec
-        state = _State(windows=dict(self.first), current=history.start)
+        state = _State(windows=self._first_windows(history.start.gains), current=history.start)
         pending: dict[str, TaguchiAnalysis] | None = None
         stage_y: dict[str, np.ndarray] = {}
         stage_missing = 0
+        start_y = [history.start.y[a] for a in spec.axes]
+        if all(math.isfinite(v) for ys in start_y for v in ys):
+            self._clean(state, [history.start.gains])
         for measured in history.batches:
+            self._trips(state, measured, spec.axes)
             if measured.batch.role == "stage":
                 state.stage += 1
                 for slot, w in state.windows.items():
@@ -303,6 +332,63 @@ class TaguchiStrategy(Strategy):
                 self._conclude(state, spec, pending, stage_y, stage_missing, measured)
                 pending = None
         return state, pending
+
+    def _clean(self, state: _State, gain_sets: Sequence[Gains]) -> None:
+        for gains in gain_sets:
+            for (axis, factor) in self.columns:
+                value = gains.get(axis, {}).get(factor)
+                if value is not None:
+                    slot = (axis, factor)
+                    state.clean_top[slot] = max(float(value), state.clean_top.get(slot, -math.inf))
+
+    def _trips(self, state: _State, measured: Measured, axes: Sequence[str]) -> None:
+        """Update what the history says about trips: values run cleanly, trip ceilings.
+
+        Rows without a measurement are trips when the batch had no failed experiment (a failed
+        experiment says nothing about the gains). A stage whose every tripped row had a slot at
+        its top level, above anything that slot ran cleanly before, sets that slot's ceiling.
+        """
+        rows = measured.batch.candidates
+        missing = np.any([~np.isfinite(measured.y[a]) for a in axes], axis=(0, 2))
+        before = dict(state.clean_top)
+        self._clean(state, [c.gains for c, bad in zip(rows, missing, strict=True) if not bad])
+        if measured.failed or not missing.any() or measured.batch.role != "stage":
+            return
+        matrix = self.array.matrix
+        for slot, col in self.columns.items():
+            window = state.windows[slot]
+            top = len(window.levels)
+            if all(int(matrix[r, col]) == top for r in np.flatnonzero(missing)) \
+                    and window.levels[-1] > before.get(slot, -math.inf):
+                state.ceiling[slot] = min(window.levels[-1], state.ceiling.get(slot, math.inf))
+
+    def _precursor(self, spec: StudySpec, slot: Slot, y: Mapping[str, np.ndarray],
+                   means: Sequence[float]) -> str:
+        """Why acceleration should stop: a noise level already worse at the preferred edge.
+
+        The S/N prefers an edge level, but at some noise level the response at that edge is
+        worse than at the adjacent level (the plant's warning before a trip: at the highest
+        feedrate y rises with KP while the lower feedrates still improve). Empty when none, or
+        for the nominal-the-best ratios (no one-experiment S/N).
+        """
+        if spec.sn not in ("smaller", "larger"):
+            return ""
+        n = len(means)
+        pref = int(np.argmax(means)) + 1
+        if pref != n:
+            return ""
+        inner = n - 1
+        codes = self.array.matrix[:, self.columns[slot]]
+        with np.errstate(divide="ignore"):
+            sn = 20 * np.log10(np.abs(y[slot[0]]))
+        sn = -sn if spec.sn == "smaller" else sn
+        for j, level in enumerate(spec.noise_levels):
+            edge = float(np.mean(sn[codes == pref, j]))
+            near = float(np.mean(sn[codes == inner, j]))
+            if edge < near:
+                return (f"at {spec.noise_name} {level:g} the response already worsens toward "
+                        f"level {pref} ({edge - near:+.2f} dB)")
+        return ""
 
     def _conclude(self, state: _State, spec: StudySpec, analyses: Mapping[str, TaguchiAnalysis],
                   y: Mapping[str, np.ndarray], missing: int, confirmation: Measured) -> None:
@@ -332,19 +418,39 @@ class TaguchiStrategy(Strategy):
         if adopted:
             state.current = chosen
         decisions: list[tuple[Slot, WindowDecision]] = []
+        # The confirmation missed the additive prediction: interactions the array cannot
+        # separate; an interior optimum is then narrowed less (the model is not to be trusted).
+        predicted = {a: analyses[a].optimum.predicted_sn for a in axes}
+        miss = max((p - confirmed.sn[a] for a, p in predicted.items() if p is not None),
+                   default=0.0)
+        rule = self.rule
+        if rule.miss_margin_db > 0 and miss > rule.miss_margin_db:
+            rule = replace(rule, narrow_factor=min(rule.narrow_factor, rule.miss_narrow_factor))
+        if rule.last_stage_refines and state.stage + 1 == self.max_stages:
+            # The next stage is the last: an overshoot could not be corrected, so no step grows.
+            rule = replace(rule, accelerate=1.0, step_growth=1.0)
+        recentred = self.rule.miss_margin_db > 0 and miss > self.rule.miss_margin_db \
+            and choice == "best-run" and adopted
         last = {(a, d.name): d for a, d in state.decisions[-1].window_decisions} \
             if state.decisions else {}
         for axis in axes:
             slots = [s for s in self.columns if s[0] == axis]
-            table = analyses[axis].response_table["sn"]
-            assert table is not None
-            response = {g: list(table.levels[g]) for _, g in slots}
-            moved = next_windows([state.windows[s] for s in slots], response, self.rule,
-                                 previous=[last.get(s) for s in slots], gained=gain > 0)
+            response = _level_means(analyses[axis], self.columns, axis)
+            safety = [Safety(state.clean_top.get(s), state.ceiling.get(s),
+                             self._precursor(spec, s, y, response[s[1]])) for s in slots]
+            moved = next_windows([state.windows[s] for s in slots], response, rule,
+                                 previous=[last.get(s) for s in slots], gained=gain > 0,
+                                 safety=safety)
             for slot, d in zip(slots, moved, strict=True):
+                if recentred:
+                    d = recentre(d, float(state.current.gains[axis][slot[1]]))
                 decisions.append((slot, d))
         stop = None
-        if gain < self.min_gain_db:
+        # A stage that gained and narrowed a window for the first time (the optimum located,
+        # not yet resolved) earns one refinement stage even when it gained little.
+        fresh = gain > 0 and any(d.action == "narrow" and getattr(
+            last.get((a, d.name)), "action", None) != "narrow" for (a, _), d in decisions)
+        if gain < self.min_gain_db and not (self.rule.refine_before_stop and fresh):
             stop = f"the stage gained {gain:+.2f} dB, less than min_gain_db {self.min_gain_db:g}"
         elif state.stage >= self.max_stages:
             stop = f"max_stages {self.max_stages} reached"
@@ -377,8 +483,8 @@ class TaguchiStrategy(Strategy):
                                                                                 stage_index)),)
         if pending is not None:
             base = state.current.gains
-            optimum = self._optimum(state.windows, pending, base)
-            refined = self._vertex(state.windows, pending, optimum)
+            optimum = self._optimum(state, pending, base)
+            refined = self._vertex(state, pending, optimum)
             name = self._stage_name(state.stage)
             if refined is None or self.vertex == "off":
                 candidates: tuple[Candidate, ...] = (Candidate(optimum, ""),)
@@ -427,6 +533,14 @@ class TaguchiStrategy(Strategy):
     def summary(self, history: History) -> dict[str, Any]:
         """Stages and their decisions for the campaign summary."""
         return {"stages": [d.to_dict() for d in self.decisions(history)]}
+
+
+def _level_means(analysis: TaguchiAnalysis, columns: Mapping[Slot, int], axis: str
+                 ) -> dict[str, list[float]]:
+    """The S/N response table of ``axis``'s factors (level means, Fig. 7)."""
+    table = analysis.response_table["sn"]
+    assert table is not None
+    return {g: [float(v) for v in table.levels[g]] for (a, g) in columns if a == axis}
 
 
 def _build(context: StudyContext) -> TaguchiStrategy:

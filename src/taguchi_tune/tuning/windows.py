@@ -19,6 +19,12 @@ stage, the S/N response of every factor decides its next window:
   reverses, the optimum lies between the last two windows and the step is narrowed by
   ``narrow_factor`` around the preferred value; right after a narrowing the step is never
   enlarged (a shift keeps it). docs/campaigns.md gives the reasons for every constant.
+* **trips** (``safety``, from the replayed history): an accelerated window's top stays within
+  ``max_rise`` x the highest value run without a trip; a *precursor* (a noise level already
+  worse at the preferred top level) stops acceleration; a value at which a stage's trips
+  concentrated is a ceiling no later window reaches.
+* **weak windows follow** once a strong factor narrows: narrowed around their preferred value
+  (KI 1/3/5 -> 0/1/2) instead of kept.
 * **interior** (preferred level 2): the optimum lies inside; the step is *narrowed* by
   ``narrow_factor`` around the preferred value (KP 160/190/220 -> 180/190/200,
   KF 900/1200/1500 -> 1100/1200/1300, stage 3 -> 4 of Table 4).
@@ -35,8 +41,8 @@ from dataclasses import dataclass, replace
 from taguchi_tune.control.factors import Factor, quantize
 from taguchi_tune.errors import InputError
 
-__all__ = ["Window", "StageRule", "WindowDecision", "next_windows", "parabola_vertex",
-           "window_around"]
+__all__ = ["Window", "StageRule", "Safety", "WindowDecision", "next_windows", "parabola_vertex",
+           "recentre", "window_around"]
 
 
 @dataclass(frozen=True)
@@ -103,6 +109,15 @@ class StageRule:
     accelerate: float = 3.0
     bend_narrows: bool = True
     memory: bool = True
+    max_rise: float = 1.75
+    precursor: bool = True
+    trip_ceiling: bool = True
+    refine_before_stop: bool = True
+    weak_follow: bool = True
+    last_stage_refines: bool = True
+    joint_narrow: float = 1.0
+    miss_margin_db: float = 1.0
+    miss_narrow_factor: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -166,7 +181,7 @@ def _centered(window: Window, center: float, step: float) -> tuple[float, ...]:
 
 def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: float,
             rule: StageRule, previous: WindowDecision | None = None,
-            gained: bool = False) -> WindowDecision:
+            gained: bool = False, safety: Safety | None = None) -> WindowDecision:
     n = len(window.levels)
     pref = int(max(range(n), key=lambda i: sn_means[i])) + 1
     value = window.value(pref)
@@ -209,6 +224,17 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
     elif before == ("shift-up" if toward > 0 else "shift-down") and gained:
         grow, factor = rule.accelerate > 1, rule.accelerate
         why = "same edge again and the stage gained"
+        if rule.precursor and safety is not None and safety.precursor:
+            grow, why = False, f"not enlarged: {safety.precursor}"
+        elif toward > 0 and rule.max_rise > 0 and safety is not None \
+                and safety.clean_top is not None:
+            # Never raise a gain by acceleration beyond max_rise x the highest value that ran
+            # without a trip (the plain shift's top is always allowed).
+            room = (rule.max_rise * safety.clean_top - value) / (n - 1)
+            if room < step * factor:
+                factor = max(room / step, 1.0)
+                why += (f", bounded by {rule.max_rise:g} x {safety.clean_top:g} run without "
+                        "a trip")
     else:
         grow = last_gain < rule.min_step_effect_db
         factor, why = rule.step_growth, "flat response"
@@ -223,7 +249,7 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
     action = "shift-up" if toward > 0 else "shift-down"
     if _fit(window, levels):
         how = (f"step enlarged {step:g} -> {new_step:g} ({why})" if grow
-               else f"step {step:g} kept")
+               else f"step {step:g} kept" + (f" ({why})" if why.startswith("not") else ""))
         return decision(action, levels,
                         f"S/N still rising at level {pref} (+{last_gain:.2f} dB over the last "
                         f"step): window shifted {'up' if toward > 0 else 'down'}, {how}")
@@ -233,12 +259,61 @@ def _decide(window: Window, sn_means: Sequence[float], delta: float, strongest: 
                     f"preferred level {pref} at the bound: step narrowed around {value:g}")
 
 
+@dataclass(frozen=True)
+class Safety:
+    """What the history says about where a gain trips the drive (docs/campaigns.md, step 6).
+
+    Attributes
+    ----------
+    clean_top
+        The highest value of the gain in an experiment set that ran at every noise level without
+        a trip (``None``: unknown).
+    ceiling
+        The lowest value at which a stage's trips concentrated (every tripped row had the gain at
+        its top level, above ``clean_top`` before that stage): never reached again.
+    precursor
+        Why acceleration stops, when a noise level's response already worsens at the preferred
+        edge while the S/N still prefers it (empty: no precursor).
+    """
+
+    clean_top: float | None = None
+    ceiling: float | None = None
+    precursor: str = ""
+
+
+def _below(decision: WindowDecision, ceiling: float) -> WindowDecision:
+    """The decision's window kept strictly below ``ceiling`` (a value that tripped the drive).
+
+    The window keeps its bottom and is compressed under the ceiling (slid down when the grain
+    leaves no room); the ceiling becomes the window's upper bound from then on.
+    """
+    new = decision.new
+    n = len(new.levels)
+    cap = min(new.upper, ceiling - (_grain(new) or 0.01 * new.step))
+    if new.levels[-1] <= cap:
+        return replace(decision, new=replace(new, upper=cap)) if cap < new.upper else decision
+    grain = _grain(new) or 0.0
+    if cap - new.lower < (n - 1) * grain or cap <= new.lower:
+        return decision
+    proto = Window(new.name, (new.lower, cap), new.integer, new.lower, cap, new.resolution)
+    start = new.levels[0]
+    if start + (n - 1) * grain > cap:
+        start = cap - (n - 1) * max(grain, new.step)
+    start = max(start, new.lower)
+    levels = _make_levels(proto, start, min(new.step, (cap - start) / (n - 1)), n)
+    if not _fit(proto, levels):
+        return decision
+    return replace(decision, new=replace(new, levels=levels, upper=cap),
+                   reason=f"{decision.reason}; kept below {ceiling:g}, where the drive tripped")
+
+
 def next_windows(
     windows: Sequence[Window],
     sn_response: Mapping[str, Sequence[float]],
     rule: StageRule | None = None,
     previous: Sequence[WindowDecision | None] | None = None,
     gained: bool = False,
+    safety: Sequence[Safety | None] | None = None,
 ) -> list[WindowDecision]:
     """Apply the stage rule to every window.
 
@@ -256,6 +331,8 @@ def next_windows(
         the rule's memory (edge kept, edge reversed, narrowed).
     gained
         Whether the stage just concluded raised the study's S/N.
+    safety
+        Per window, what the history says about trips (:class:`Safety`; ``None``: nothing).
 
     Returns
     -------
@@ -266,8 +343,46 @@ def next_windows(
     deltas = {w.name: max(sn_response[w.name]) - min(sn_response[w.name]) for w in windows}
     strongest = max(deltas.values()) if deltas else 0.0
     before = list(previous) if previous is not None else [None] * len(windows)
-    return [_decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained)
-            for w, p in zip(windows, before, strict=True)]
+    known = list(safety) if safety is not None else [None] * len(windows)
+    out = [_decide(w, sn_response[w.name], deltas[w.name], strongest, rule, p, gained, k)
+           for w, p, k in zip(windows, before, known, strict=True)]
+    weak = [deltas[w.name] < rule.weak_delta_db or deltas[w.name] < rule.weak_fraction * strongest
+            for w in windows]
+    if rule.weak_follow and any(d.action == "narrow" and not k for d, k in zip(out, weak,
+                                                                               strict=True)):
+        # The strong factors are being located: a weak factor's wide window now only spreads
+        # interactions over their level means; it is narrowed around its preferred value.
+        for i, d in enumerate(out):
+            if weak[i]:
+                w = d.old
+                levels = _centered(w, d.preferred_value, w.step / rule.narrow_factor)
+                if levels != w.levels:
+                    out[i] = replace(d, action="narrow", new=replace(w, levels=levels),
+                                     reason=f"weak effect (Delta {deltas[w.name]:.2f} dB), "
+                                     f"strong factors narrowing: step {w.step:g} -> "
+                                     f"{levels[1] - levels[0]:g} around {d.preferred_value:g}")
+    if rule.trip_ceiling:
+        out = [_below(d, k.ceiling) if k is not None and k.ceiling is not None else d
+               for d, k in zip(out, known, strict=True)]
+    return out
+
+
+def recentre(decision: WindowDecision, value: float) -> WindowDecision:
+    """A narrowing decision's window moved to be centred on ``value`` (same step).
+
+    Used when the additive model missed its confirmation and the best row was adopted: the
+    next, narrower window is placed around the gains actually adopted, not around the level
+    means that mispredicted them. Other decisions, or a value outside the old window, are
+    returned unchanged.
+    """
+    old, new = decision.old, decision.new
+    if decision.action != "narrow" or not old.levels[0] <= value <= old.levels[-1] \
+            or value == decision.preferred_value:
+        return decision
+    levels = _centered(new, value, new.step)
+    return replace(decision, new=replace(new, levels=levels),
+                   reason=f"{decision.reason}; centred on the adopted {value:g} (the additive "
+                   "prediction missed its confirmation)")
 
 
 def parabola_vertex(window: Window, sn_means: Sequence[float]) -> float | None:
