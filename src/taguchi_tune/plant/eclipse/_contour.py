@@ -101,10 +101,12 @@ def contour_error_mm(
     out = np.full(sample_index.size, np.nan)
     if not np.any(finite):
         return out
-    # Gauss-Newton from the commanded pose converges quadratically: the joints deviate by
-    # under a few mm, so three steps reach 1e-6 mm (a nanometre), far below any contour error.
+    # Gauss-Newton from the commanded pose: the joints deviate from it by a following error,
+    # so three steps reach about 1e-5 mm, far below any contour error. Always three (no early
+    # stop on the batch's largest step): each point's result then does not depend on which
+    # other points share its call, so callers may split the points over threads.
     poses = forward_kinematics_array(
-        actual_joints[finite], geometry, initial=path.poses[sample_index[finite]], tol=1e-6,
+        actual_joints[finite], geometry, initial=path.poses[sample_index[finite]], tol=0.0,
         max_iter=3,
     )
     out[finite] = distance_to_polyline(

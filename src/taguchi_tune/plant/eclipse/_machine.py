@@ -12,6 +12,7 @@ actual tool tip (forward kinematics of the actual joint positions) from the comm
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 from taguchi_tune.control import Gains, index_y
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant._catalogue import TABLE1_GAINS, pack_axis
-from taguchi_tune.plant._lanes import LaneTraces, run_lanes
+from taguchi_tune.plant._lanes import LaneTraces, _max_threads, run_lanes
 from taguchi_tune.plant._simulate import TRIPPED_Y_FLOOR
 from taguchi_tune.plant.eclipse._contour import contour_error_mm
 from taguchi_tune.plant.eclipse._geometry import ACTUATED_AXES, AXIS_GROUPS
@@ -181,9 +182,14 @@ def _lane_inputs(
 
 def _contours(
     n_log_max: int, raw: LaneTraces, steps: NDArray[np.int64], paths: Sequence[JointPath],
-    model: MachineModel,
+    model: MachineModel, threads: int = 1,
 ) -> list[NDArray[np.float64]]:
-    """Each lane's logged contour error; lanes on the same path share one batched FK call."""
+    """Each lane's logged contour error; lanes on the same path share batched FK calls.
+
+    The points are split into ``threads`` chunks evaluated in parallel (numpy's array
+    operations and the compiled distance search release the GIL); every point's error is
+    computed on its own, so the result is the same for any number of threads.
+    """
     counts_per_unit = model.geometry.counts_per_unit()
     n_lanes = len(paths)
     idx: list[NDArray[np.int64]] = []
@@ -195,11 +201,27 @@ def _contours(
     groups: dict[int, list[int]] = {}
     for lane, path in enumerate(paths):
         groups.setdefault(id(path), []).append(lane)
+    jobs = []
     for lanes in groups.values():
-        path = paths[lanes[0]]
         joints = np.concatenate([raw.log_load[lane, :, : idx[lane].size].T for lane in lanes])
-        error = contour_error_mm(path, np.concatenate([idx[lane] for lane in lanes]),
-                                 joints / counts_per_unit, model.geometry)
+        samples = np.concatenate([idx[lane] for lane in lanes])
+        jobs.append((lanes, joints / counts_per_unit, samples))
+    chunks = [(g, part) for g, (_, joints, _) in enumerate(jobs)
+              for part in np.array_split(np.arange(joints.shape[0]), max(threads, 1))
+              if part.size]
+
+    def evaluate(chunk: tuple[int, NDArray[np.int64]]) -> NDArray[np.float64]:
+        g, part = chunk
+        lanes, joints, samples = jobs[g]
+        return contour_error_mm(paths[lanes[0]], samples[part], joints[part], model.geometry)
+
+    if threads > 1 and len(chunks) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            errors = list(pool.map(evaluate, chunks))
+    else:
+        errors = [evaluate(chunk) for chunk in chunks]
+    for g, (lanes, _, _) in enumerate(jobs):
+        error = np.concatenate([e for (h, _), e in zip(chunks, errors, strict=True) if h == g])
         bounds = np.cumsum([0] + [idx[lane].size for lane in lanes])
         for j, lane in enumerate(lanes):
             out[lane] = error[bounds[j] : bounds[j + 1]]
@@ -295,7 +317,9 @@ def simulate_machine(
         n_sub=_N_SUB, log_every=_LOG_EVERY, trace_every=trace_every, threads=threads,
         tables=tables,
     )
-    contours = _contours(raw.log_pos.shape[2], raw, steps, [p for p, _ in inputs], model)
+    n_threads = _max_threads() if threads is None else max(int(threads), 1)
+    contours = _contours(raw.log_pos.shape[2], raw, steps, [p for p, _ in inputs], model,
+                         n_threads)
     results = []
     for lane, (req, (path, _)) in enumerate(zip(requests, inputs, strict=True)):
         tripped = int(raw.status[lane]) != 0
