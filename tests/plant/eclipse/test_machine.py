@@ -94,6 +94,19 @@ def test_same_seed_same_result(connected_and_not):
     np.testing.assert_array_equal(again.actual_counts, connected_and_not[0].actual_counts)
 
 
+def test_results_and_contour_errors_are_the_same_for_any_thread_count():
+    # The contour error's forward kinematics is split over the threads; every point is
+    # computed on its own (fixed Gauss-Newton steps), so the split cannot change a bit.
+    requests = [_request(), _request(gains=TIGHT), _request(gains=TIGHT, seed=4)]
+    one, two, three = (simulate_machine(requests, threads=n) for n in (1, 2, 3))
+    for a, b, c in zip(one, two, three, strict=True):
+        assert a.contour_error_mm.size > 10
+        np.testing.assert_array_equal(a.contour_error_mm, b.contour_error_mm)
+        np.testing.assert_array_equal(a.contour_error_mm, c.contour_error_mm)
+        np.testing.assert_array_equal(a.actual_counts, c.actual_counts)
+        assert a.y == b.y == c.y
+
+
 def test_one_tripped_axis_trips_the_machine():
     wild = dict(table1_gains())
     wild["M5"] = Gains(kp=60000, ki=0, kl=0, kf=0)
