@@ -284,3 +284,30 @@ def test_paths_from_the_campaign_file_stay_in_its_folder(tmp_path):
     proc = cli("run", str(toml), "--store", str(tmp_path / "s.sqlite"))
     assert proc.returncode == 2 and "backend" in one_line(proc.stderr)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.toml"]
+
+
+SADDLE = """
+g = request['gains']['X']
+p = min(max(round((g['Pgain'] - 20) / 20), 0), 2)
+f = min(max(round(g['FF1'] * 2), 0), 2)
+cells = ((20.0, 20.0, 40.0), (20.0, 20.0, 20.0), (33.0, 33.0, 20.0))  # S/N dB per cell
+print(json.dumps({'y': 10 ** (-cells[p][f] / 20)}))
+"""
+
+
+def test_an_interacting_pair_is_confirmed_at_its_best_cell_and_reported(tmp_path):
+    # Main effects prefer Pgain 60 and FF1 1.0 (a poor cell); the pair's best cell is 20 / 1.0.
+    write_program(tmp_path, SADDLE)
+    toml = campaign(tmp_path, "python3 prog.py",
+                    '[doe1.options]\nvertex = "off"\ninteractions = [["Pgain", "FF1"]]\n')
+    store = tmp_path / "s.sqlite"
+    done = cli("run", str(toml), "--store", str(store), "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    (stage,) = summary["doe1"]["X"]["history"]
+    assert stage["chosen"] == "interaction optimum (confirmed)" and stage["adopted"]
+    assert summary["axes"]["X"]["final_gains"] == {"Pgain": 20.0, "FF1": 1.0}
+    assert summary["axes"]["X"]["sn_final"] == pytest.approx(40.0)
+    report = tmp_path / "r.md"
+    assert cli("report", str(store), "-o", str(report)).returncode == 0
+    assert "interaction optimum (confirmed)" in report.read_text()

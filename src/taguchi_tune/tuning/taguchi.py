@@ -100,7 +100,7 @@ class StageDecision:
     confirmed_sn: Mapping[str, float]
     best_run: int
     best_run_sn: Mapping[str, float]
-    chosen: Literal["additive", "vertex", "best-run"]
+    chosen: Literal["additive", "vertex", "interaction", "best-run"]
     adopted: bool
     sn_before: float
     sn_after: float
@@ -112,12 +112,14 @@ class StageDecision:
 
     @property
     def chosen_label(self) -> str:
-        """For people: ``"additive optimum (confirmed)"``, ``"parabola vertex (confirmed)"``
-        or ``"best run 8"``."""
+        """For people: ``"additive optimum (confirmed)"``, ``"parabola vertex (confirmed)"``,
+        ``"interaction optimum (confirmed)"`` or ``"best run 8"``."""
         if self.chosen == "additive":
             return "additive optimum (confirmed)"
         if self.chosen == "vertex":
             return "parabola vertex (confirmed)"
+        if self.chosen == "interaction":
+            return "interaction optimum (confirmed)"
         return f"best run {self.best_run}"
 
     def to_dict(self) -> dict[str, Any]:
@@ -169,6 +171,12 @@ class TaguchiStrategy(Strategy):
         catalogue name.
     label
         Prefix of the stage names (``"DOE-I M5"``).
+    interactions
+        Pairs of factors whose interaction the array keeps clear (per-axis designs only): an
+        L27 instead of the L9 for the paper's four gains with one pair. At confirmation the
+        best cell of each pair's two-way table of S/N means (the other factors at their
+        additive optimum) is confirmed as well, when it differs from the additive optimum
+        (docs/campaigns.md, "Interactions").
     vertex
         The refinement at confirmation (docs/campaigns.md): ``"replace"`` confirms the additive
         optimum with each strong factor whose three level means bend down moved to the vertex
@@ -183,11 +191,13 @@ class TaguchiStrategy(Strategy):
     def __init__(self, windows: Mapping[Slot, Window], *, max_stages: int = 4,
                  min_gain_db: float = 0.5, rule: StageRule | None = None,
                  design: Literal["per-axis", "joint"] = "per-axis", array: str = "auto",
-                 label: str = "", vertex: Literal["replace", "both", "off"] = "replace") -> None:
+                 label: str = "", vertex: Literal["replace", "both", "off"] = "replace",
+                 interactions: Sequence[tuple[str, str]] = ()) -> None:
         self.first = dict(windows)
         if vertex not in ("replace", "both", "off"):
             raise InputError(f"taguchi option vertex must be replace, both or off, got {vertex!r}")
         self.vertex = vertex
+        self.interactions = _check_interactions(interactions, self.first, design)
         self.max_stages = max_stages
         self.min_gain_db = min_gain_db
         self.rule = rule or StageRule()
@@ -211,7 +221,7 @@ class TaguchiStrategy(Strategy):
             return assignment.array, {(a, g): assignment.columns[f"{a}.{g}"]
                                       for (a, g) in self.first}
         factors = list(dict.fromkeys(g for (_, g) in self.first))
-        assignment = select_array({g: n for g in factors}, array=forced)
+        assignment = select_array({g: n for g in factors}, self.interactions, array=forced)
         return assignment.array, {(a, g): assignment.columns[g] for (a, g) in self.first}
 
     def plan(self, spec: StudySpec, windows: Mapping[Slot, Window]) -> dict[str, Any]:
@@ -264,6 +274,37 @@ class TaguchiStrategy(Strategy):
             level = analyses[axis].optimum.levels[factor]
             gains[axis][factor] = state.windows[(axis, factor)].value(int(level))
         return gains
+
+    def _interaction_optimum(self, state: _State, analyses: Mapping[str, TaguchiAnalysis],
+                             optimum: Gains) -> Gains | None:
+        """The additive optimum with each interacting pair at the best cell of its two-way table.
+
+        The two-way table holds the mean row S/N of the rows at each pair of levels (the array
+        keeps the pair's interaction columns clear, so the other factors balance out in every
+        cell); its best cell is the pair's optimum when the effects do not add (Phadke 1989,
+        Ch. 5; the additive optimum would combine two main effects that do not hold together).
+        ``None`` when no pair's best cell differs from the additive levels.
+        """
+        if not self.interactions:
+            return None
+        out = {a: dict(g) for a, g in optimum.items()}
+        moved = False
+        matrix = self.array.matrix
+        for axis in dict.fromkeys(a for a, _ in self.columns):
+            row_sn = np.array([float(r.sn if r.sn is not None else -math.inf)
+                               for r in analyses[axis].runs])
+            for first, second in self.interactions:
+                ca = matrix[:, self.columns[(axis, first)]]
+                cb = matrix[:, self.columns[(axis, second)]]
+                cells = {(int(la), int(lb)): float(np.mean(row_sn[(ca == la) & (cb == lb)]))
+                         for la in np.unique(ca) for lb in np.unique(cb)}
+                (la, lb), _ = max(cells.items(), key=lambda kv: (kv[1], -kv[0][0], -kv[0][1]))
+                wa, wb = state.windows[(axis, first)], state.windows[(axis, second)]
+                pair = {first: wa.value(la), second: wb.value(lb)}
+                if any(out[axis][g] != v for g, v in pair.items()):
+                    out[axis].update(pair)
+                    moved = True
+        return out if moved else None
 
     def _vertex(self, state: _State, analyses: Mapping[str, TaguchiAnalysis],
                 optimum: Gains) -> Gains | None:
@@ -406,9 +447,11 @@ class TaguchiStrategy(Strategy):
                            y={a: tuple(float(v) for v in y[a][best_row]) for a in axes},
                            sn={a: float(analyses[a].runs[best_row].sn or -math.inf)
                                for a in axes})
-        choice: Literal["additive", "vertex", "best-run"]
+        choice: Literal["additive", "vertex", "interaction", "best-run"]
         if confirmed.mean_sn() >= float(row_sn[best_row]):
-            chosen, choice = confirmed, "vertex" if label == "vertex" else "additive"
+            chosen = confirmed
+            choice = ("vertex" if label == "vertex" else
+                      "interaction" if label == "interaction" else "additive")
         else:
             chosen, choice = best, "best-run"
         before = state.current.mean_sn()
@@ -485,6 +528,7 @@ class TaguchiStrategy(Strategy):
             base = state.current.gains
             optimum = self._optimum(state, pending, base)
             refined = self._vertex(state, pending, optimum)
+            paired = self._interaction_optimum(state, pending, optimum)
             name = self._stage_name(state.stage)
             if refined is None or self.vertex == "off":
                 candidates: tuple[Candidate, ...] = (Candidate(optimum, ""),)
@@ -492,9 +536,16 @@ class TaguchiStrategy(Strategy):
                 candidates = (Candidate(refined, "vertex"),)
             else:
                 candidates = (Candidate(optimum, "additive"), Candidate(refined, "vertex"))
+            if paired is not None:  # confirmed beside the others; the confirmation decides
+                candidates = tuple(Candidate(c.gains, c.label or "additive")
+                                   for c in candidates) + (Candidate(paired, "interaction"),)
+            plan: dict[str, Any] = {"gains": optimum}
+            if refined:
+                plan["vertex"] = refined
+            if paired:
+                plan["interaction"] = paired
             batch = Batch("confirmation", f"{name} confirmation",
-                          f"{spec.key}/s{state.stage}/confirm", candidates,
-                          {"gains": optimum} | ({"vertex": refined} if refined else {}),
+                          f"{spec.key}/s{state.stage}/confirm", candidates, plan,
                           parent=len(history.batches) - 1)
             return Proposal(batch, decisions)
         if state.stop is not None:
@@ -550,17 +601,52 @@ def _build(context: StudyContext) -> TaguchiStrategy:
                            min_gain_db=float(o.get("min_gain_db", 0.5)),
                            rule=StageRule(**rule), design=context.design,
                            array=str(o.get("array", "auto")), label=context.label,
-                           vertex=_vertex_option(o.get("options") or {}))
+                           vertex=_vertex_option(o.get("options") or {}),
+                           interactions=_interaction_option(o.get("options") or {}))
 
 
 def _vertex_option(options: Mapping[str, Any]) -> Literal["replace", "both", "off"]:
-    unknown = set(options) - {"vertex"}
+    unknown = set(options) - {"vertex", "interactions"}
     if unknown:
         raise InputError(f"strategy taguchi: unknown option(s) {', '.join(sorted(unknown))}")
     value = options.get("vertex", "replace")
     if value not in ("replace", "both", "off"):
         raise InputError(f"taguchi option vertex must be replace, both or off, got {value!r}")
     return value
+
+
+def _interaction_option(options: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
+    value = options.get("interactions", [])
+    if not isinstance(value, list) or not all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p)
+            for p in value):
+        raise InputError("taguchi option interactions must be a list of factor pairs, e.g. "
+                         f'[["KP", "KF"]], got {value!r}')
+    return tuple((str(a), str(b)) for a, b in value)
+
+
+def _check_interactions(pairs: Sequence[tuple[str, str]], windows: Mapping[Slot, Window],
+                        design: str) -> tuple[tuple[str, str], ...]:
+    """The interacting pairs, checked against the study's factors (per-axis designs only)."""
+    pairs = tuple((str(a), str(b)) for a, b in pairs)
+    if not pairs:
+        return ()
+    if design != "per-axis":
+        raise InputError("taguchi option interactions applies to per-axis designs (Design of "
+                         "Experiment I, the paper's layout of Design of Experiment II), not to "
+                         "the joint design")
+    factors = list(dict.fromkeys(g for (_, g) in windows))
+    seen: set[frozenset[str]] = set()
+    for a, b in pairs:
+        unknown = [n for n in (a, b) if n not in factors]
+        if unknown:
+            raise InputError(f"taguchi option interactions: {', '.join(unknown)} is not a "
+                             f"factor of the study ({', '.join(factors)})")
+        if a == b or frozenset((a, b)) in seen:
+            raise InputError(f"taguchi option interactions: pair {a} x {b} is a repeat or a "
+                             "factor with itself")
+        seen.add(frozenset((a, b)))
+    return pairs
 
 
 register("taguchi", _build)
