@@ -27,7 +27,7 @@ def campaign(tmp_path, strategy, options):
         "[doe1.rule]\nweak_fraction = 0.12\nbend_narrows = false\nmemory = true\n"
         "accelerate = 1.0\nmax_rise = 0.0\nprecursor = false\ntrip_ceiling = false\n"
         "refine_before_stop = false\nmiss_margin_db = 0.0\nweak_follow = false\n"
-        "last_stage_refines = false\n": "",
+        "last_stage_refines = false\nrecentre_best_run = false\n": "",
         "enabled = true": "enabled = false",
     })
     path = tmp_path / f"{strategy}.toml"

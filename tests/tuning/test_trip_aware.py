@@ -174,3 +174,36 @@ def test_a_weak_window_that_follows_still_respects_its_ceiling():
                            safety=[None, Safety(clean_top=3.0, ceiling=5.0)])
     # Followed around its preferred 5 it would run 4/5/6; the ceiling keeps it below 5.
     assert ki_d.new.levels[-1] <= 4 and ki_d.new.upper == 4
+
+
+def test_an_adopted_best_row_centres_the_narrowed_window_on_itself():
+    # Each L9 row is one (Pgain, FF1) cell. Pgain's level means prefer its middle (40), FF1 its
+    # top; the best row is Pgain 20 with FF1 1.0 (38 dB), which beats the confirmed additive
+    # optimum (Pgain 40, FF1 1.0: 30 dB) and is adopted.
+    from strategy_study import measure, start, windows
+
+    cells = ((20.0, 20.0, 38.0), (30.0, 30.0, 30.0), (20.0, 20.0, 20.0))
+
+    def y_of(g, feed):
+        p = min(max(round((g["Pgain"] - 20) / 20), 0), 2)
+        f = min(max(round(g["FF1"] * 2), 0), 2)
+        return 10 ** (-cells[p][f] / 20)
+
+    def next_pgain_window(**rule):
+        s = TaguchiStrategy(windows(), vertex="off",
+                            rule=StageRule(miss_margin_db=0.0, **rule))  # no miss-based rule
+        h = start(y_of)
+        h = h.then(measure(s.propose(h).next, y_of))
+        h = h.then(measure(s.propose(h).next, y_of))
+        (decision,) = s.decisions(h)
+        assert decision.chosen == "best-run" and decision.adopted
+        assert s.result(h).gains["X"]["Pgain"] == 20.0
+        pgain = next(d for _, d in decision.window_decisions if d.name == "Pgain")
+        return pgain, s.propose(h).next
+
+    d, _ = next_pgain_window(recentre_best_run=False)
+    assert d.action == "narrow" and d.new.levels[1] == 40.0  # around the level means' choice
+    d, stage = next_pgain_window(recentre_best_run=True)
+    assert d.new.levels[1] == 20.0 and "centred on the adopted 20 (the best row was adopted)" \
+        in d.reason
+    assert {c.gains["X"]["Pgain"] for c in stage.candidates} == set(d.new.levels)

@@ -132,6 +132,8 @@ class RuleConfig(_Strict):
     #: (0: never).
     miss_margin_db: float = Field(default=1.0, ge=0)
     miss_narrow_factor: float = Field(default=2.0, ge=1)
+    #: When the best row is adopted, centre the narrowed windows on it (not only after a miss).
+    recentre_best_run: bool = True
     weak_follow: bool = True
     last_stage_refines: bool = True
     #: The joint design's first windows: the spacing divided by this around the start.
@@ -188,7 +190,7 @@ class Doe2Config(_Strict):
                                            max_rise=0.0, precursor=False, trip_ceiling=False,
                                            refine_before_stop=False, miss_margin_db=0.0,
                                            weak_follow=False, last_stage_refines=False,
-                                           joint_narrow=2.0))
+                                           recentre_best_run=False, joint_narrow=2.0))
     #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 

@@ -197,14 +197,47 @@ class GPStrategy(PeerStrategy):
 
     ``n_startup`` points of a scrambled Sobol sequence (the starting gains count as one), then
     each trial maximises expected improvement over random and local candidates.
+
+    The kernel's hyperparameters (length scales, amplitude, noise) are fitted by maximum
+    likelihood at every trial up to ``refit_all_until`` evaluations, and from then on every
+    ``refit_every`` evaluations (the model itself is refitted to all data at every trial with
+    the last hyperparameters). A 32-gain likelihood fit on 160 points takes seconds here, one
+    per trial would take the joint Design of Experiment II's 164 trials past an hour; periodic
+    refits are what practical Bayesian-optimisation codes do at that size. Deterministic: the
+    hyperparameters of a trial depend only on the evaluations before it.
     """
 
     name = "gp"
 
     def __init__(self, windows: Mapping[Slot, Window], options: PeerOptions | None = None,
-                 seed: int = 0, label: str = "", n_startup: int = 8) -> None:
+                 seed: int = 0, label: str = "", n_startup: int = 8,
+                 refit_all_until: int = 60, refit_every: int = 10) -> None:
         super().__init__(windows, options, seed, label)
         self.n_startup = n_startup
+        self.refit_all_until = refit_all_until
+        self.refit_every = max(int(refit_every), 1)
+        self._kernels: dict[int, Any] = {}
+
+    def _fitted_kernel(self, x: np.ndarray, y: np.ndarray) -> Any:
+        """Maximum-likelihood kernel on the first ``n`` evaluations, ``n`` as the schedule says."""
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+        n = len(y)
+        if n > self.refit_all_until:
+            n = self.refit_all_until + (n - self.refit_all_until) // self.refit_every \
+                * self.refit_every
+        if n not in self._kernels:
+            kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+                length_scale=np.full(self.box.dim, 0.2), length_scale_bounds=(1e-3, 10.0),
+                nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
+            gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=2,
+                                          random_state=self.seed)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                gp.fit(x[:n], y[:n])
+            self._kernels[n] = gp.kernel_
+        return self._kernels[n]
 
     def _ask(self, history: History, room: int) -> list[Gains] | str:
         from scipy.stats import norm, qmc
@@ -218,15 +251,11 @@ class GPStrategy(PeerStrategy):
             points = sobol.random(self.n_startup)
             return [self.box.gains(points[n], base)]
         from sklearn.gaussian_process import GaussianProcessRegressor
-        from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
         x = np.clip(np.array([self.box.point(e.gains) for e in evals]), 0.0, 1.0)
         y = np.array([e.value for e in evals])
-        kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
-            length_scale=np.full(self.box.dim, 0.2), length_scale_bounds=(1e-3, 10.0),
-            nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
-        gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=2,
-                                      random_state=self.seed)
+        gp = GaussianProcessRegressor(self._fitted_kernel(x, y), normalize_y=True,
+                                      optimizer=None)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             gp.fit(x, y)

@@ -472,8 +472,10 @@ class TaguchiStrategy(Strategy):
         if rule.last_stage_refines and state.stage + 1 == self.max_stages:
             # The next stage is the last: an overshoot could not be corrected, so no step grows.
             rule = replace(rule, accelerate=1.0, step_growth=1.0)
-        recentred = self.rule.miss_margin_db > 0 and miss > self.rule.miss_margin_db \
-            and choice == "best-run" and adopted
+        missed = self.rule.miss_margin_db > 0 and miss > self.rule.miss_margin_db
+        recentred = choice == "best-run" and adopted and (self.rule.recentre_best_run or missed)
+        why = ("the additive prediction missed its confirmation" if missed
+               else "the best row was adopted")
         last = {(a, d.name): d for a, d in state.decisions[-1].window_decisions} \
             if state.decisions else {}
         for axis in axes:
@@ -486,7 +488,7 @@ class TaguchiStrategy(Strategy):
                                  safety=safety)
             for slot, d in zip(slots, moved, strict=True):
                 if recentred:
-                    d = recentre(d, float(state.current.gains[axis][slot[1]]))
+                    d = recentre(d, float(state.current.gains[axis][slot[1]]), why)
                 decisions.append((slot, d))
         stop = None
         # A stage that gained and narrowed a window for the first time (the optimum located,

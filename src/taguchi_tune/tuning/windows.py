@@ -118,6 +118,7 @@ class StageRule:
     joint_narrow: float = 1.0
     miss_margin_db: float = 1.0
     miss_narrow_factor: float = 2.0
+    recentre_best_run: bool = True
 
 
 @dataclass(frozen=True)
@@ -367,13 +368,15 @@ def next_windows(
     return out
 
 
-def recentre(decision: WindowDecision, value: float) -> WindowDecision:
+def recentre(decision: WindowDecision, value: float,
+             why: str = "the additive prediction missed its confirmation") -> WindowDecision:
     """A narrowing decision's window moved to be centred on ``value`` (same step).
 
-    Used when the additive model missed its confirmation and the best row was adopted: the
-    next, narrower window is placed around the gains actually adopted, not around the level
-    means that mispredicted them. Other decisions, or a value outside the old window, are
-    returned unchanged.
+    Used when the best row was adopted (its measurement beat the confirmed additive optimum,
+    or the additive model missed its confirmation): the next, narrower window is placed around
+    the gains actually adopted, not around the level means that mispredicted them, so the next
+    stage's rows surround the measured best point. Other decisions, or a value outside the old
+    window, are returned unchanged.
     """
     old, new = decision.old, decision.new
     if decision.action != "narrow" or not old.levels[0] <= value <= old.levels[-1] \
@@ -381,8 +384,7 @@ def recentre(decision: WindowDecision, value: float) -> WindowDecision:
         return decision
     levels = _centered(new, value, new.step)
     return replace(decision, new=replace(new, levels=levels),
-                   reason=f"{decision.reason}; centred on the adopted {value:g} (the additive "
-                   "prediction missed its confirmation)")
+                   reason=f"{decision.reason}; centred on the adopted {value:g} ({why})")
 
 
 def parabola_vertex(window: Window, sn_means: Sequence[float]) -> float | None:
