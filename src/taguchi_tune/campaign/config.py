@@ -168,6 +168,13 @@ class Doe1Config(_Strict):
     _noise = field_validator("noise")(_one_noise)
 
 
+#: The Taguchi strategy's options in Design of Experiment II unless the file sets them: the
+#: paper's additive optimum at confirmation. Fine-tuning windows are narrow, their level means
+#: differ by little more than the noise, and a parabola's vertex through them extrapolates the
+#: noise (the study: 48.30 against 48.25 dB in the paper's layout, 7 repetitions; docs/results.md).
+DOE2_TAGUCHI_OPTIONS: dict[str, Any] = {"vertex": "off"}
+
+
 class Doe2Config(_Strict):
     """Design of Experiment II: all axes together on the machine path (Section 5)."""
 

@@ -21,7 +21,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from taguchi_tune.backends.base import ExperimentRequest
-from taguchi_tune.campaign.config import CampaignConfig, Doe1Config, Doe2Config
+from taguchi_tune.campaign.config import (
+    DOE2_TAGUCHI_OPTIONS,
+    CampaignConfig,
+    Doe1Config,
+    Doe2Config,
+)
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.tuning.base import (
     Gains,
@@ -131,6 +136,8 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
     modes: list[Literal["paper", "joint"]] = (["paper", "joint"] if config.doe2.mode == "both"
                                               else [config.doe2.mode])
     options = _section(config.doe2) | {"max_stages": config.doe2.stages}
+    if config.doe2.strategy == "taguchi":
+        options["options"] = DOE2_TAGUCHI_OPTIONS | dict(options.get("options") or {})
     out = [Study(_doe2_spec(config, "DOE-II initial gains", "doe2/baseline"),
                  doe2_baseline(config), "DOE-II initial gains", "doe2/initial",
                  _Measured(), mode_label="initial")]

@@ -24,7 +24,12 @@ from typing import Any
 import numpy as np
 
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
-from taguchi_tune.campaign.config import CampaignConfig, Doe2Config, campaign_from_dict
+from taguchi_tune.campaign.config import (
+    DOE2_TAGUCHI_OPTIONS,
+    CampaignConfig,
+    Doe2Config,
+    campaign_from_dict,
+)
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, History, Measured, Stop, StudySpec
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window
@@ -283,7 +288,9 @@ def run_task(task: Task) -> TaskResult:
         if task.strategy == "taguchi":
             # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
             # paper's own moves for the demo; the study compares the default, as in DOE I).
-            options = {"rule": Doe2Config().rule.model_dump(), "min_gain_db": 0.0} | options
+            defaults: dict[str, Any] = {"rule": Doe2Config().rule.model_dump(), "min_gain_db": 0.0}
+            options = defaults | options
+            options["options"] = DOE2_TAGUCHI_OPTIONS | dict(options["options"])
         else:
             options["options"] = {"bounds": box} | dict(options["options"])
         layout = "joint" if task.design == "joint" else "per-axis"
