@@ -216,7 +216,7 @@ class GPStrategy(PeerStrategy):
         self.n_startup = n_startup
         self.refit_all_until = refit_all_until
         self.refit_every = max(int(refit_every), 1)
-        self._kernels: dict[int, Any] = {}
+        self._kernels: dict[tuple[int, bytes, bytes], Any] = {}
 
     def _fitted_kernel(self, x: np.ndarray, y: np.ndarray) -> Any:
         """Maximum-likelihood kernel on the first ``n`` evaluations, ``n`` as the schedule says."""
@@ -227,7 +227,8 @@ class GPStrategy(PeerStrategy):
         if n > self.refit_all_until:
             n = self.refit_all_until + (n - self.refit_all_until) // self.refit_every \
                 * self.refit_every
-        if n not in self._kernels:
+        key = (n, x[:n].tobytes(), y[:n].tobytes())  # the data, not the count: stays pure
+        if key not in self._kernels:
             kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
                 length_scale=np.full(self.box.dim, 0.2), length_scale_bounds=(1e-3, 10.0),
                 nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
@@ -236,8 +237,8 @@ class GPStrategy(PeerStrategy):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 gp.fit(x[:n], y[:n])
-            self._kernels[n] = gp.kernel_
-        return self._kernels[n]
+            self._kernels[key] = gp.kernel_
+        return self._kernels[key]
 
     def _ask(self, history: History, room: int) -> list[Gains] | str:
         from scipy.stats import norm, qmc
