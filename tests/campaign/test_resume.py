@@ -1,34 +1,17 @@
 """Crash-proof campaigns: kill -9 a real `taguchi-tune run`, resume, get the same result."""
 
-import json
 import os
 import signal
 import sqlite3
 import subprocess
-import sys
 import time
 
 import pytest
+from cli_runs import CLI, done_count, run_json
 
 from taguchi_tune.campaign.session import campaign_status
 
-CLI = [sys.executable, "-m", "taguchi_tune"]
-
 VOLATILE = {"elapsed_s", "stages", "counts"}
-
-
-def done_count(store):
-    try:
-        with sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1) as conn:
-            return conn.execute("SELECT count(*) FROM experiment WHERE status='done'").fetchone()[0]
-    except sqlite3.Error:
-        return 0
-
-
-def run_json(*args):
-    proc = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
 
 
 def strip(doc):

@@ -1,19 +1,17 @@
 """Peers in a real campaign (docs/campaigns.md, "Strategies"): ``strategy = "optuna"`` etc. in
 the campaign file, the engine, the store, kill -9 and resume ending like an uninterrupted run."""
 
-import json
 import os
 import signal
 import sqlite3
 import subprocess
-import sys
 import time
 
 import pytest
+from cli_runs import CLI, done_count, run_json
 
 from tests.paper_campaign import analytic_paper_text
 
-CLI = [sys.executable, "-m", "taguchi_tune"]
 VOLATILE = {"elapsed_s", "counts"}
 #: The closed-form backend's model is meant for gains near the paper's: search a box around them.
 BOX = "{ KP = [20, 400], KI = [0, 10], KL = [100, 3000], KF = [0, 1500] }"
@@ -33,20 +31,6 @@ def campaign(tmp_path, strategy, options):
     path = tmp_path / f"{strategy}.toml"
     path.write_text(text)
     return path
-
-
-def run_json(*args):
-    proc = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
-
-
-def done_count(store):
-    try:
-        with sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=1) as conn:
-            return conn.execute("SELECT count(*) FROM experiment WHERE status='done'").fetchone()[0]
-    except sqlite3.Error:
-        return 0
 
 
 @pytest.mark.parametrize(("strategy", "options"), [

@@ -16,30 +16,27 @@ def _rig(tmp_path: Path, streamer_depth: int, sampler_depth: int) -> UserHal:
     return UserHal(path, tmp_path / "user")
 
 
-def test_sampler_overruns_fail_the_experiment(tmp_path: Path) -> None:
-    hal = _rig(tmp_path, 1024, 2)  # the reader cannot keep up with a 2-row log queue
+def _one_experiment(tmp_path: Path, streamer_depth: int, sampler_depth: int):
+    """One attach-mode experiment on a rig with the given queue depths (the rig stopped after)."""
+    hal = _rig(tmp_path, streamer_depth, sampler_depth)
     try:
         b = backend(tmp_path, "attach")
         try:
-            o = b.run_batch([request()])[0]
+            return b.run_batch([request()])[0]
         finally:
             b.close()
     finally:
         hal.stop()
+
+
+def test_sampler_overruns_fail_the_experiment(tmp_path: Path) -> None:
+    o = _one_experiment(tmp_path, 1024, 2)  # the reader cannot keep up with a 2-row log queue
     assert o.status == "failed", o.message
     assert o.metrics["sampler_overruns"] > 0, (o.message, o.metrics)
     assert "log rows (overruns)" in o.message
 
 
 def test_streamer_underruns_are_reported(tmp_path: Path) -> None:
-    hal = _rig(tmp_path, 4, 16384)  # a few commands queued ahead of the servo thread at most
-    try:
-        b = backend(tmp_path, "attach")
-        try:
-            o = b.run_batch([request()])[0]
-        finally:
-            b.close()
-    finally:
-        hal.stop()
+    o = _one_experiment(tmp_path, 4, 16384)  # a few commands ahead of the servo thread at most
     assert o.metrics.get("stream_underruns", 0) > 0, o.message
     assert "streamer underruns" in o.message
