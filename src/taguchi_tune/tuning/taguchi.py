@@ -291,8 +291,7 @@ class TaguchiStrategy(Strategy):
         moved = False
         matrix = self.array.matrix
         for axis in dict.fromkeys(a for a, _ in self.columns):
-            row_sn = np.array([float(r.sn if r.sn is not None else -math.inf)
-                               for r in analyses[axis].runs])
+            row_sn = _row_sn(analyses[axis])
             for first, second in self.interactions:
                 ca = matrix[:, self.columns[(axis, first)]]
                 cb = matrix[:, self.columns[(axis, second)]]
@@ -438,8 +437,7 @@ class TaguchiStrategy(Strategy):
             c.gains, {a: confirmation.y[a][i] for a in axes}))
             for i, c in enumerate(confirmation.batch.candidates)]
         label, confirmed = max(tried, key=lambda t: t[1].mean_sn())
-        row_sn = np.mean([[float(r.sn if r.sn is not None else -math.inf)
-                           for r in analyses[a].runs] for a in axes], axis=0)
+        row_sn = np.mean([_row_sn(analyses[a]) for a in axes], axis=0)
         best_row = int(np.argmax(row_sn))
         best_gains = {a: {**state.current.gains[a], **g}
                       for a, g in self.gains_of_row(state.windows, best_row, axes).items()}
@@ -588,6 +586,11 @@ class TaguchiStrategy(Strategy):
         return {"stages": [d.to_dict() for d in self.decisions(history)]}
 
 
+def _row_sn(analysis: TaguchiAnalysis) -> np.ndarray:
+    """Each array row's S/N (``-inf`` for a row without one)."""
+    return np.array([float(r.sn if r.sn is not None else -math.inf) for r in analysis.runs])
+
+
 def _level_means(analysis: TaguchiAnalysis, columns: Mapping[Slot, int], axis: str
                  ) -> dict[str, list[float]]:
     """The S/N response table of ``axis``'s factors (level means, Fig. 7)."""
@@ -603,28 +606,24 @@ def _build(context: StudyContext) -> TaguchiStrategy:
                            min_gain_db=float(o.get("min_gain_db", 0.5)),
                            rule=StageRule(**rule), design=context.design,
                            array=str(o.get("array", "auto")), label=context.label,
-                           vertex=_vertex_option(o.get("options") or {}),
-                           interactions=_interaction_option(o.get("options") or {}))
+                           **_taguchi_options(o.get("options") or {}))
 
 
-def _vertex_option(options: Mapping[str, Any]) -> Literal["replace", "both", "off"]:
+def _taguchi_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[doeN.options]`` of the Taguchi strategy, checked: ``vertex`` and ``interactions``."""
     unknown = set(options) - {"vertex", "interactions"}
     if unknown:
         raise InputError(f"strategy taguchi: unknown option(s) {', '.join(sorted(unknown))}")
-    value = options.get("vertex", "replace")
-    if value not in ("replace", "both", "off"):
-        raise InputError(f"taguchi option vertex must be replace, both or off, got {value!r}")
-    return value
-
-
-def _interaction_option(options: Mapping[str, Any]) -> tuple[tuple[str, str], ...]:
-    value = options.get("interactions", [])
-    if not isinstance(value, list) or not all(
+    vertex = options.get("vertex", "replace")
+    if vertex not in ("replace", "both", "off"):
+        raise InputError(f"taguchi option vertex must be replace, both or off, got {vertex!r}")
+    pairs = options.get("interactions", [])
+    if not isinstance(pairs, list) or not all(
             isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p)
-            for p in value):
+            for p in pairs):
         raise InputError("taguchi option interactions must be a list of factor pairs, e.g. "
-                         f'[["KP", "KF"]], got {value!r}')
-    return tuple((str(a), str(b)) for a, b in value)
+                         f'[["KP", "KF"]], got {pairs!r}')
+    return {"vertex": vertex, "interactions": tuple((str(a), str(b)) for a, b in pairs)}
 
 
 def _check_interactions(pairs: Sequence[tuple[str, str]], windows: Mapping[Slot, Window],
