@@ -81,7 +81,7 @@ class SimulatorBackend(ExperimentBackend):
         self.model = MachineModel(unit_seed=self.seed, unit_variation=variation)
         self._axes = dict(zip(ACTUATED_AXES, self.model.axis_models(), strict=True))
         self.motors = dict(motors or {})
-        self._warned: set[tuple[str, float]] = set()
+        self._speed_checked: set[tuple[str, float]] = set()
 
     def describe(self) -> dict[str, Any]:
         """The plant and its settings, for reports."""
@@ -151,12 +151,12 @@ class SimulatorBackend(ExperimentBackend):
         from taguchi_tune.plant import axis_model
 
         motor = self._axes[axis].motor if axis in self._axes else self.motors.get(axis)
-        if motor is None or (axis, feedrate) in self._warned:
+        if motor is None or (axis, feedrate) in self._speed_checked:
             return
+        self._speed_checked.add((axis, feedrate))  # every request of a stage repeats them
         model = axis_model(motor)
         speed = counts_to_rad(pulse50_to_counts_per_s(feedrate), model.counts_per_rev)
         if speed > model.w_full:
-            self._warned.add((axis, feedrate))
             warn_extreme(f"axis {axis}: feedrate {feedrate:g} pulse/50 ms is "
                          f"{speed / model.w_full:.0%} of the {motor}'s full speed: the drive's "
                          "command saturates, y measures the saturation and runs may trip")
