@@ -270,6 +270,13 @@ class CampaignStore(StoreReader):
             self._conn.execute("UPDATE experiment SET status = 'pending' WHERE status = 'running'")
         self.recovered = tuple(row["key"] for row in rows)
 
+    @property
+    def beside_writer(self) -> bool:
+        """Whether this read-only store reads beside a running writer (through its WAL, with no
+        lock of its own); ``False`` for a writer and for a read-only open holding the readers'
+        lock."""
+        return self.readonly and self._lock is None
+
     def close(self) -> None:
         """Close the database and release the lock (idempotent)."""
         if self._conn is not None:

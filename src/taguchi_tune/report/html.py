@@ -28,7 +28,7 @@ from taguchi_tune.report.blocks import (
 )
 from taguchi_tune.report.figures import figure_style, svg_text
 
-__all__ = ["render_html", "CSP", "CSS"]
+__all__ = ["render_block", "render_html", "CSP", "CSS"]
 
 #: The page loads nothing and runs nothing: the browser enforces it (defence in depth against a
 #: string that escaped escaping, and proof that the page needs no network).
@@ -203,3 +203,16 @@ def render_html(blocks: Sequence[Block], title: str, footer: str = "",
         f"<title>{escape(title)}</title>\n<style>{CSS}</style>\n</head>\n"
         f"<body>\n{body}\n{foot}\n</body>\n</html>\n"
     )
+
+
+def render_block(b: Block, svg: str | None = None) -> str:
+    """One block as HTML, exactly as :func:`render_html` lays it out (the live view of
+    ``taguchi-tune serve`` renders the report's blocks with it, docs/report.md).
+
+    ``svg`` is the figure's SVG when it was rendered already (a figure block is otherwise drawn
+    here, inside the report's figure style).
+    """
+    if isinstance(b, FigureBlock) and svg is None:
+        with figure_style():
+            return _block(b)
+    return _block(b, svg)

@@ -1,0 +1,149 @@
+"""The live view's own figures: S/N per axis against experiments, and the latest experiment.
+
+They are drawn like the report's (:mod:`taguchi_tune.report.figures`: its style, colours,
+min-max decimation and literal-text escaping), on bare matplotlib figures, and shown as inline
+SVG. Everything else the live page draws is the report's own figures.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from taguchi_tune.report.figures import decimate, figure_style, text
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["SnPoint", "following_error", "sn_history_figure", "trace_signals",
+           "latest_trace_figure"]
+
+_COLOURS = ("#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860", "#DA8BC3",
+            "#8C8C8C", "#CCB974", "#64B5CD")
+
+
+@dataclass(frozen=True)
+class SnPoint:
+    """The S/N of one gain set of one axis, once all its noise levels finished.
+
+    ``experiment`` is how many experiments had finished when its last one did (the x of the
+    figure); ``measurement`` marks a baseline or confirmation (a gain set the strategy adopted
+    or checked) as opposed to one row of an array.
+    """
+
+    axis: str
+    experiment: int
+    sn: float
+    measurement: bool
+
+
+def _figure(width_in: float, height_in: float) -> Figure:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in, height_in))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.16, top=0.86, hspace=0.35)
+    return fig
+
+
+def sn_history_figure(points: Sequence[SnPoint], axes: Sequence[str], budget: int | None
+                      ) -> Figure:
+    """Every gain set's S/N against the experiments run, one colour per axis, with the best
+    so far as a step line (as optimisation dashboards plot a study's history)."""
+    with figure_style():
+        fig = _figure(7.5, 2.6)
+        ax = fig.subplots()
+        for i, axis in enumerate(axes):
+            mine = [p for p in points if p.axis == axis]
+            if not mine:
+                continue
+            colour = _COLOURS[i % len(_COLOURS)]
+            rows = [p for p in mine if not p.measurement]
+            ax.plot([p.experiment for p in rows], [p.sn for p in rows], "o", markersize=2.5,
+                    color=colour, alpha=0.45, linestyle="none")
+            marks = [p for p in mine if p.measurement]
+            ax.plot([p.experiment for p in marks], [p.sn for p in marks], "D", markersize=4,
+                    color=colour, linestyle="none")
+            x = np.array([p.experiment for p in mine], float)
+            best = np.maximum.accumulate(np.array([p.sn for p in mine], float))
+            ax.step(x, best, where="post", color=colour, linewidth=1.0, label=text(axis))
+        if budget:
+            ax.set_xlim(0, max(budget, max((p.experiment for p in points), default=0)) * 1.01)
+        ax.set_xlabel("experiments finished")
+        ax.set_ylabel("S/N (dB)")
+        ax.locator_params(nbins=5)
+        if points:
+            ax.legend(loc="lower right", ncols=min(len(axes), 8), frameon=False)
+        fig.suptitle("S/N per axis against experiments", x=0.08, ha="left")
+    return fig
+
+
+def following_error(arrays: Mapping[str, np.ndarray], axis: str) -> np.ndarray | None:
+    """The following error of ``axis``: the logged one, else command minus feedback."""
+    if f"{axis}.position_error" in arrays:
+        return np.asarray(arrays[f"{axis}.position_error"], float)
+    if f"{axis}.command" in arrays and f"{axis}.feedback" in arrays:
+        cmd = np.asarray(arrays[f"{axis}.command"], float)
+        fb = np.asarray(arrays[f"{axis}.feedback"], float)
+        n = min(len(cmd), len(fb))
+        return cmd[:n] - fb[:n]
+    return None
+
+
+def trace_signals(arrays: Mapping[str, np.ndarray], axis: str
+                  ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """Command, feedback and following error of ``axis`` (each ``None`` when not stored).
+
+    The simulator logs the command and the error (feedback = command - error), LinuxCNC the
+    command and the feedback (docs/backends.md).
+    """
+    cmd = arrays.get(f"{axis}.command")
+    err = following_error(arrays, axis)
+    fb = arrays.get(f"{axis}.feedback")
+    if fb is None and cmd is not None and err is not None:
+        n = min(len(cmd), len(err))
+        fb = np.asarray(cmd, float)[:n] - err[:n]
+    return (None if cmd is None else np.asarray(cmd, float),
+            None if fb is None else np.asarray(fb, float), err)
+
+
+def latest_trace_figure(title: str, arrays: Mapping[str, np.ndarray], axes: Sequence[str],
+                        units: Mapping[str, str], period_s: float | None = None) -> Figure:
+    """Command and feedback (top) and following error (bottom) of one experiment's axes.
+
+    The time axis is the logged ``t`` (s); without one, ``period_s`` per sample, else the
+    sample number.
+    """
+    unit = units.get("position", "")
+    suffix = f" ({unit})" if unit else ""
+    with figure_style():
+        fig = _figure(7.5, 3.6)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        for i, axis in enumerate(axes[:8]):
+            cmd, fb, err = trace_signals(arrays, axis)
+            colour = _COLOURS[i % len(_COLOURS)]
+            n = max(len(v) for v in (cmd, fb, err) if v is not None) if any(
+                v is not None for v in (cmd, fb, err)) else 0
+            if "t" in arrays:
+                t = np.asarray(arrays["t"], float)
+            elif period_s:
+                t = np.arange(n) * period_s
+            else:
+                t = np.arange(n, dtype=float)
+            if cmd is not None:
+                top.plot(*decimate(t, cmd), color=colour, linewidth=0.9)
+            if fb is not None:
+                top.plot(*decimate(t, fb), color=colour, linewidth=0.9, linestyle="--")
+            if err is not None:
+                bottom.plot(*decimate(t, err), color=colour, linewidth=0.8, label=text(axis))
+        top.set_ylabel(f"position{suffix}")
+        bottom.set_ylabel(f"following error{suffix}")
+        bottom.set_xlabel("time (s)" if "t" in arrays or period_s else "sample")
+        top.set_title("command (solid) and feedback (dashed)", loc="left")
+        bottom.legend(loc="upper right", ncols=min(len(axes), 8), frameon=False)
+        for ax in (top, bottom):
+            ax.locator_params(nbins=5)
+        fig.suptitle(text(title), x=0.08, ha="left")
+    return fig

@@ -1,0 +1,285 @@
+"""Watching stores: when to read them again, and the pages' data, built once per change.
+
+A store is read again only when its files changed (the size and modification time of
+``F.sqlite`` and ``F.sqlite-wal``, which every commit touches), and at most once per
+``interval``: the larger of the polling period and the last build's time divided by
+``duty`` (by default 5 %), so a live view takes a bounded share of one core however fast a
+campaign commits and however many browsers watch it - they all get the same built page.
+Each read opens the store read-only for a few milliseconds (:mod:`.reading`); nothing is
+written anywhere. The report part of the page (:func:`.views.report_fragment`) is built again
+only when a stage, the campaign's status or its summary changed, or every ``report_s`` while
+results keep coming. A store that disappears, or whose name now points to another file
+(another inode), is said so on its page.
+
+Every build runs in one worker thread at a time (matplotlib is not thread-safe).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+from taguchi_tune.campaign.eta import Estimate, estimate, experiment_budget
+from taguchi_tune.serve import views
+from taguchi_tune.serve.reading import Look, look
+
+__all__ = ["CampaignWatch", "Stats"]
+
+Fingerprint = tuple[tuple[int, int, int, int] | None, tuple[int, int] | None]
+
+
+def _stat(path: str) -> tuple[int, int, int, int] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def fingerprint(path: str) -> Fingerprint:
+    """What changes when the store changes: the file's identity, size and time, and its WAL's."""
+    wal = _stat(f"{path}-wal")
+    return _stat(path), None if wal is None else (wal[2], wal[3])
+
+
+@dataclass
+class Stats:
+    """What the watch cost: reads, builds and how long the store was held open."""
+
+    reads: int = 0
+    builds: int = 0
+    report_builds: int = 0
+    held_s_max: float = 0.0
+    held_s_total: float = 0.0
+    report_read_s_max: float = 0.0
+    build_s_total: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """As JSON."""
+        return dict(self.__dict__)
+
+
+@dataclass
+class _State:
+    version: int = 0
+    look: Look | None = None
+    eta: Estimate | None = None
+    row: dict[str, Any] = field(default_factory=dict)
+    sections: dict[str, str] = field(default_factory=dict)
+    sections_of: int = -1
+    report: str = ""
+    report_version: int = 0
+    report_key: Any = None
+    notice: str = ""
+
+
+class CampaignWatch:
+    """The live state of one store.
+
+    Parameters
+    ----------
+    name, path
+        The store's address and its resolved file (:class:`~.catalog.Entry`).
+    poll_s
+        The shortest time between two reads of a changing store.
+    duty
+        The largest share of time spent building (reads, figures, report) for this store.
+    report_s
+        While results keep coming, the report part is rebuilt at least this often.
+    """
+
+    def __init__(self, name: str, path: str, *, poll_s: float = 0.5, duty: float = 0.05,
+                 report_s: float = 10.0) -> None:
+        self.name, self.path = name, path
+        self.poll_s, self.duty, self.report_s = poll_s, duty, report_s
+        self.stats = Stats()
+        self.cache = views.SvgCache()
+        self._state = _State()
+        self._fp: Fingerprint | None = None
+        self._identity: tuple[int, int] | None = None
+        self._budget: tuple[Any, int | None] | None = None
+        self._read_at = -1e9
+        self._report_at = -1e9
+        self._last_build_s = 0.0
+        self._last_report_s = 0.0
+        self._payload: tuple[int, bytes] | None = None
+        self._lock = threading.Lock()
+
+    # ------------------------------------------------------------------------- reading
+    @property
+    def version(self) -> int:
+        """Bumped whenever what the pages show changed."""
+        return self._state.version
+
+    def _interval(self) -> float:
+        return max(self.poll_s, self._last_build_s / self.duty if self.duty > 0 else 0.0)
+
+    def _estimate(self, found: Look) -> Estimate | None:
+        record = found.campaign
+        if record is None or not isinstance(record.config, dict):
+            return None
+        key = json.dumps(record.config, sort_keys=True)
+        if self._budget is None or self._budget[0] != key:
+            try:
+                from taguchi_tune.campaign.config import campaign_from_dict
+
+                budget = experiment_budget(campaign_from_dict(record.config, self.path))
+            except Exception:  # a stored campaign this release cannot read: no budget
+                budget = None
+            self._budget = (key, budget)
+        return estimate(self._budget[1], found.experiments, record.status == "complete")
+
+    def _identity_changed(self, fp: Fingerprint) -> str:
+        state = self._state
+        main = fp[0]
+        now = datetime.now(UTC).isoformat(timespec="seconds")
+        if main is None:
+            if state.look is not None and not state.notice.startswith("vanished"):
+                return (f"vanished: the store {self.name} is gone (noticed {now}); the page "
+                        "shows what was last read")
+            return state.notice
+        identity = (main[0], main[1])
+        if self._identity is not None and identity != self._identity:
+            return self._replaced()
+        if state.notice.startswith("vanished"):
+            return f"reappeared: the store {self.name} is back (noticed {now})"
+        return state.notice
+
+    def _replaced(self) -> str:
+        self._budget = None
+        self.cache = views.SvgCache()
+        now = datetime.now(UTC).isoformat(timespec="seconds")
+        return (f"replaced: the name {self.name} now names another store file (noticed {now}); "
+                "the page shows the new one")
+
+    def refresh(self, sections: bool = True, report: bool = False) -> bool:
+        """Read the store again if it changed and the interval allows; build what is asked.
+
+        Parameters
+        ----------
+        sections
+            Build the campaign page's live sections (else only the campaign-list row).
+        report
+            Keep the report part current too.
+
+        Returns
+        -------
+        bool
+            Whether the pages' data changed (:attr:`version` was bumped).
+        """
+        with self._lock:
+            changed = self._refresh(sections, report)
+            if changed or self._payload is None:
+                self._payload = self._build_payload()
+            return changed
+
+    def _refresh(self, sections: bool, report: bool) -> bool:
+        state = self._state
+        now = time.monotonic()
+        fp = fingerprint(self.path)
+        notice = self._identity_changed(fp)
+        changed = notice != state.notice
+        state.notice = notice
+        if fp[0] is None:
+            if changed:
+                state.version += 1
+            return changed
+        self._identity = (fp[0][0], fp[0][1])
+        # A running campaign's elapsed time and time left move without a commit.
+        stale = (fp != self._fp or changed or state.look is None
+                 or (state.look.writer and now - self._read_at >= 5.0))
+        if stale and (changed or now - self._read_at >= self._interval()):
+            t0 = time.perf_counter()
+            self._fp = fp  # taken before the read: a commit during it triggers the next one
+            found = look(self.path)
+            self._read_at = now
+            self.stats.reads += 1
+            self.stats.held_s_max = max(self.stats.held_s_max, found.held_s)
+            self.stats.held_s_total += found.held_s
+            before = state.look.campaign if state.look is not None else None
+            if (before is not None and found.campaign is not None
+                    and before.created_at != found.campaign.created_at):
+                # Another campaign under the same name (its inode may be a reused one).
+                state.notice = self._replaced()
+            state.look = found
+            state.eta = self._estimate(found)
+            state.row = views.progress_row(found, state.eta)
+            state.version += 1
+            changed = True
+            self._last_build_s = time.perf_counter() - t0
+        if sections and state.look is not None and state.sections_of != state.version:
+            t0 = time.perf_counter()
+            budget = self._budget[1] if self._budget else None
+            state.sections = views.campaign_sections(state.look, state.eta, self.cache, budget)
+            state.sections_of = state.version
+            self.stats.builds += 1
+            self._last_build_s += time.perf_counter() - t0
+        if report and state.look is not None:
+            changed |= self._refresh_report(now)
+        self.stats.build_s_total += self._last_build_s if changed else 0.0
+        return changed
+
+    def _report_key(self) -> tuple[Any, ...]:
+        found = self._state.look
+        assert found is not None
+        record = found.campaign
+        stages = tuple((s.index, s.status, s.analysis is not None, s.decision is not None,
+                        s.confirmation is not None) for s in found.stages)
+        return (self._identity, None if record is None else record.status,
+                None if record is None else record.summary is not None, stages, found.error,
+                found.damage)
+
+    def _refresh_report(self, now: float) -> bool:
+        state = self._state
+        key = self._report_key()
+        finished = state.row.get("finished")
+        wait = max(self._last_report_s / self.duty if self.duty > 0 else 0.0, self.poll_s)
+        due = key != (state.report_key or (None,))[0] and now - self._report_at >= wait
+        late = (state.report_key is not None and finished != state.report_key[1]
+                and now - self._report_at >= max(self.report_s, wait))
+        if not (due or late or state.report_key is None):
+            return False
+        html, spent = views.report_fragment(self.path, self.cache)
+        self.stats.report_builds += 1
+        self.stats.report_read_s_max = max(self.stats.report_read_s_max, spent)
+        self._last_report_s = spent
+        self._report_at = now
+        state.report = html
+        state.report_key = (key, finished)
+        state.report_version += 1
+        state.version += 1
+        return True
+
+    # -------------------------------------------------------------------------- output
+    @property
+    def row(self) -> dict[str, Any]:
+        """The campaign-list entry (with the store's name and notice)."""
+        return {**self._state.row, "store": self.name, "notice": self._state.notice}
+
+    @property
+    def sections(self) -> dict[str, str]:
+        """The live sections, ``{element id: HTML}``, with the store notice."""
+        notice = self._state.notice
+        html = "" if not notice else views.render_notice(notice)
+        return {**self._state.sections, "live-store": html}
+
+    @property
+    def report(self) -> tuple[int, str]:
+        """The report part: its version and HTML."""
+        return self._state.report_version, self._state.report
+
+    def payload(self) -> tuple[int, bytes]:
+        """The server-sent event of the current version, built once per version for every
+        page that watches (its version and JSON)."""
+        return self._payload or (-1, b"")
+
+    def _build_payload(self) -> tuple[int, bytes]:
+        version = self._state.version
+        doc = {"version": version, "sections": self.sections,
+               "report": self._state.report_version, "row": self.row}
+        return version, json.dumps(doc).encode()

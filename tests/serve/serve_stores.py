@@ -1,0 +1,144 @@
+"""Stores and campaigns for the live-view tests.
+
+* :func:`quick_store`: the report tests' quick campaign (analytic plant, simulator-like traces).
+* :func:`make_evil_store`: a store written through the store API whose campaign, stage, axis,
+  factor and message texts carry markup, quotes and control characters.
+* :data:`PACED_CAMPAIGN` and ``python serve_stores.py run CAMPAIGN STORE PACE``: a small
+  simulator campaign run from Python in another process, each batch paced so that a browser
+  sees it progress (``PACE`` seconds per experiment).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+#: A name with every kind of trouble: markup, both quotes, an ampersand, control characters.
+EVIL = "<script>alert(\"x\")</script> 'q' & \x1b[31m\x07\x00end"
+
+#: A one-axis simulator campaign: three Design-of-Experiment-I stages on an L9 (about 100
+#: experiments), no Design of Experiment II.
+PACED_CAMPAIGN = """name = "Live M5 <b>bold</b>"
+seed = 7
+
+[backend]
+kind = "simulator"
+machine = "eclipse"
+unit_variation = false
+
+[quality]
+response = "y"
+sn = "smaller"
+
+[factors.KP]
+bounds = [1, 2000]
+[factors.KI]
+bounds = [0, 100]
+[factors.KL]
+bounds = [0, 32767]
+[factors.KF]
+bounds = [0, 4000]
+
+[groups.II]
+motor = "CSMG-04"
+axes = ["M5"]
+representative = "M5"
+initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
+windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
+
+[doe1]
+noise = { feedrate = [1350, 4000, 6800] }
+strategy = "taguchi"
+max_stages = 3
+min_gain_db = 0.0
+
+[doe2]
+enabled = false
+"""
+
+
+def quick_store(folder: Path) -> Path:
+    """The report tests' quick paper campaign, complete, with traces on every run."""
+    from report_stores import QUICK, TracingBackend, campaign_text, run_campaign
+
+    return run_campaign(folder, campaign_text(**QUICK), TracingBackend())
+
+
+def make_evil_store(folder: Path) -> Path:
+    """A one-stage L4 campaign written through the store API, every free text :data:`EVIL`."""
+    from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
+    from taguchi_tune.campaign.store import CampaignStore
+    from taguchi_tune.doe.arrays import get_array
+
+    path = folder / "evil.sqlite"
+    axis, factor = f"A{EVIL}", f"F{EVIL}"
+    array = get_array("L4")
+    windows = {"KP": [40.0, 80.0], factor: [1.0, 3.0]}
+    config = {"backend": {"kind": f"external{EVIL}"}, "quality": {"sn": "smaller"}}
+    with CampaignStore.create(path, f"Campaign {EVIL}", config, "") as store:
+        plan = {"design": {"array": "L4", "axes": [axis], "mode": "axis",
+                           "noise": {f"n{EVIL}": [1.0, 2.0]}},
+                "windows": {f"{axis}.{f}": v for f, v in windows.items()}}
+        stage_id = store.add_stage(0, f"Stage {EVIL}", "stage", plan, study=f"S{EVIL}")
+        requests = [ExperimentRequest(key=f"k{EVIL}/r{r + 1}/n{j + 1}", axes=(axis,),
+                                      gains={axis: {"KP": windows["KP"][array.matrix[r][0] - 1],
+                                                    factor: windows[factor][
+                                                        array.matrix[r][1] - 1]}},
+                                      noise={f"n{EVIL}": float(j + 1)})
+                    for r in range(array.runs) for j in range(2)]
+        records = store.plan_experiments(stage_id, requests)
+        store.claim([rec.id for rec in records])
+        for rec in records:
+            if rec.seq == 3:
+                outcome = ExperimentOutcome("tripped", None, message=f"trip {EVIL}")
+            elif rec.seq == 5:
+                outcome = ExperimentOutcome.failed(f"fault {EVIL}")
+            else:
+                t = np.linspace(0, 1, 50)
+                outcome = ExperimentOutcome("done", 0.1 + 0.01 * rec.seq, traces={
+                    "t": t, f"{axis}.command": np.sin(t), f"{axis}.position_error": 0.1 * t})
+            store.record(rec.id, outcome)
+        store.set_failure(f"failure {EVIL}")
+    return path
+
+
+def _paced_backend(pace: float) -> object:
+    from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+    from taguchi_tune.backends.simulator import SimulatorBackend
+
+    class Paced(ExperimentBackend):
+        name = "simulator"
+        deterministic = True
+
+        def __init__(self) -> None:
+            self.inner = SimulatorBackend(seed=7, unit_variation=False)
+
+        def describe(self) -> dict[str, object]:
+            return self.inner.describe()
+
+        def check(self, requests: Sequence[ExperimentRequest]) -> None:
+            self.inner.check(requests)
+
+        def iter_results(self, requests: Sequence[ExperimentRequest]
+                         ) -> Iterator[tuple[int, ExperimentOutcome]]:
+            for i, outcome in self.inner.iter_results(requests):
+                time.sleep(pace)
+                yield i, outcome
+
+    return Paced()
+
+
+def run_paced(campaign: str, store: str, pace: float) -> None:
+    """Run ``campaign`` into ``store`` from Python, each experiment taking ``pace`` s more."""
+    from taguchi_tune.campaign.session import start_campaign
+
+    start_campaign(campaign, store, backend=_paced_backend(pace))  # type: ignore[arg-type]
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "run":
+        run_paced(sys.argv[2], sys.argv[3], float(sys.argv[4]))
