@@ -79,27 +79,28 @@ class Catalog:
         seen: set[str] = set()
         skipped = 0
         root = self.real_root
+        candidates: list[tuple[bool, str]] = []
         for folder, dirs, files in os.walk(root, followlinks=False):
             depth = 0 if folder == root else os.path.relpath(folder, root).count(os.sep) + 1
             dirs[:] = sorted(d for d in dirs if not d.startswith(".") and depth < MAX_DEPTH)
-            for file in sorted(files):
-                if file.startswith(".") or not file.endswith(_SUFFIX):
-                    continue
-                full = os.path.join(folder, file)
-                real = os.path.realpath(full)
-                if not _inside(real, root) or not os.path.isfile(real):
-                    skipped += 1  # a link that leaves PATH (or a dangling one)
-                    continue
-                if real in seen:
-                    continue  # a link to a store listed already
-                if len(found) >= MAX_STORES:
-                    skipped += 1
-                    continue
-                seen.add(real)
-                name = Path(os.path.relpath(full, root)).as_posix()
-                found[name] = Entry(name, real)
+            candidates += [(os.path.islink(os.path.join(folder, f)), os.path.join(folder, f))
+                           for f in sorted(files)
+                           if not f.startswith(".") and f.endswith(_SUFFIX)]
+        for _link, full in sorted(candidates, key=lambda c: c[0]):  # real files before links
+            real = os.path.realpath(full)
+            if not _inside(real, root) or not os.path.isfile(real):
+                skipped += 1  # a link that leaves PATH (or a dangling one)
+                continue
+            if real in seen:
+                continue  # a link to a store listed already
+            if len(found) >= MAX_STORES:
+                skipped += 1
+                continue
+            seen.add(real)
+            name = Path(os.path.relpath(full, root)).as_posix()
+            found[name] = Entry(name, real)
         self.skipped = skipped
-        return found
+        return dict(sorted(found.items()))
 
     def entries(self, fresh: bool = False) -> dict[str, Entry]:
         """The stores found, by name (rescanned when the last scan is older than
