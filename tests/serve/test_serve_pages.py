@@ -137,3 +137,18 @@ def _wait_for(addr: tuple[str, int], word: str, timeout: float = 20.0) -> bool:
             return True
         time.sleep(0.1)
     return False
+
+
+def test_figures_are_cached_by_their_inputs_only() -> None:
+    from functools import partial
+
+    from taguchi_tune.report.blocks import FigureBlock
+    from taguchi_tune.serve.views import SvgCache
+
+    def draw(n: int) -> object:
+        return n
+
+    one, two = FigureBlock("f", "", partial(draw, 1)), FigureBlock("f", "", partial(draw, 2))
+    assert SvgCache.key(one) == SvgCache.key(FigureBlock("f", "", partial(draw, 1)))
+    assert SvgCache.key(one) != SvgCache.key(two)
+    assert SvgCache.key(FigureBlock("f", "", lambda: draw(1))) is None  # never reused

@@ -96,15 +96,19 @@ class Hub:
                 watch.refresh(sections=True, report=True)
         return watch
 
-    def tick(self) -> bool:
-        """Refresh what someone watches (in the worker thread); whether anything changed."""
+    def tick(self, report: bool = False) -> bool:
+        """Refresh what someone watches (in the worker thread); whether anything changed.
+
+        ``report``: the report parts of the open pages (a slower build, so done in a tick of
+        its own: the live sections never wait for it).
+        """
         changed = False
         with self._work:
             for name, count in list(self.pages.items()):
                 watch = self.watches.get(name)
                 if count > 0 and watch is not None:
-                    changed |= watch.refresh(sections=True, report=True)
-            if self.lists > 0:
+                    changed |= watch.refresh(sections=not report, report=report)
+            if self.lists > 0 and not report:
                 for name in list(self.catalog.entries()):
                     watch = self.watch(name)
                     if watch is not None and self.pages.get(name, 0) == 0:
@@ -131,6 +135,8 @@ class Hub:
                 self.notify()
             elif self.lists or any(self.pages.values()):
                 if await asyncio.to_thread(self.tick):
+                    self.notify()
+                if any(self.pages.values()) and await asyncio.to_thread(self.tick, True):
                     self.notify()
             await asyncio.sleep(self.poll_s)
 

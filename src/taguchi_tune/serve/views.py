@@ -10,6 +10,7 @@ of the page is the report itself: :func:`report_fragment` renders the blocks of
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import pickle
 import time
@@ -51,13 +52,14 @@ class SvgCache:
     def key(block: FigureBlock) -> str | None:
         """The content key of a figure block (``None`` when its inputs cannot be digested)."""
         build: Any = block.build
-        func = getattr(build, "func", build)
+        if not isinstance(build, functools.partial):  # a closure: its inputs are hidden
+            return None
+        func = build.func
         try:
             payload = pickle.dumps((block.name, getattr(func, "__module__", ""),
-                                    getattr(func, "__qualname__", repr(func)),
-                                    getattr(build, "args", ()), getattr(build, "keywords", {})),
-                                   protocol=5)
-        except Exception:  # a closure or another object pickle refuses: draw it every time
+                                    getattr(func, "__qualname__", repr(func)), build.args,
+                                    build.keywords), protocol=5)
+        except Exception:  # an argument pickle refuses: draw it every time
             return None
         return hashlib.sha256(payload).hexdigest()
 
