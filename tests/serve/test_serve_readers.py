@@ -1,0 +1,108 @@
+"""The live view never keeps a writer waiting, and follows a campaign run from the command line
+and resumed by another process."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from serve_http import get, live_server
+from serve_stores import PACED_CAMPAIGN
+
+from taguchi_tune.campaign._lock import READER_WAIT_S
+from taguchi_tune.campaign.store import CampaignStore
+
+CLI = [sys.executable, "-m", "taguchi_tune"]
+
+
+def _watch(addr: tuple[str, int], name: str) -> http.client.HTTPConnection:
+    conn = http.client.HTTPConnection(*addr, timeout=60)
+    conn.request("GET", f"/events/c/{name}")  # an open page: the store is polled
+    assert conn.getresponse().status == 200
+    return conn
+
+
+def test_a_writer_starting_under_the_polls_waits_milliseconds(finished_store: Path,
+                                                              tmp_path: Path) -> None:
+    # The worst case for a writer: no campaign runs, so every read holds the readers' lock,
+    # and the store "changes" every few milliseconds, so the server reads it back to back.
+    store = tmp_path / "quiet.sqlite"
+    shutil.copy(finished_store, store)
+    stop = threading.Event()
+
+    def touch() -> None:
+        ns = time.time_ns()
+        while not stop.is_set():
+            ns += 1_000_000
+            os.utime(store, ns=(ns, ns))
+            time.sleep(0.005)
+
+    waits = []
+    with live_server(tmp_path, poll_s=0.005, duty=1.0) as addr:
+        conn = _watch(addr, "quiet.sqlite")
+        toucher = threading.Thread(target=touch, daemon=True)
+        toucher.start()
+        try:
+            time.sleep(0.3)
+            for _ in range(30):
+                t0 = time.perf_counter()
+                CampaignStore.open(store).close()  # a writer: run / resume
+                waits.append(time.perf_counter() - t0)
+                time.sleep(0.02)
+        finally:
+            stop.set()
+            toucher.join()
+        stats = json.loads(get(addr, "/api/c/quiet.sqlite")[2])["stats"]
+        conn.close()
+    assert stats["reads"] >= 5, stats  # the server was reading all along
+    assert stats["held_s_max"] < 0.5  # each read holds the store for milliseconds
+    assert max(waits) < 1.0 < READER_WAIT_S, waits  # far from the 30 s a writer would wait at most
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["quiet.sqlite"]  # nothing left
+
+
+def _row(addr: tuple[str, int], name: str) -> dict[str, object]:
+    status, _, body = get(addr, f"/api/c/{name}")
+    assert status == 200
+    return dict(json.loads(body))
+
+
+def test_a_cli_campaign_killed_and_resumed_by_another_process(tmp_path: Path) -> None:
+    campaign = tmp_path / "m5.toml"
+    campaign.write_text(PACED_CAMPAIGN)
+    store = tmp_path / "m5.sqlite"
+    run = subprocess.Popen([*CLI, "run", str(campaign), "--store", str(store), "--quiet"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    with live_server(tmp_path, poll_s=0.05, duty=0.5) as addr:
+        deadline = time.monotonic() + 120
+        while not store.exists():
+            assert time.monotonic() < deadline and run.poll() is None
+            time.sleep(0.05)
+        conn = _watch(addr, "m5.sqlite")
+        while int(str(_row(addr, "m5.sqlite").get("finished") or 0)) < 10:
+            assert time.monotonic() < deadline, "the campaign made no progress"
+            time.sleep(0.05)
+        run.send_signal(signal.SIGTERM)  # stopped in the middle, as an operator would
+        assert run.wait(60) in (143, 1), run.stderr.read() if run.stderr else ""
+        while not str(_row(addr, "m5.sqlite")["status"]).startswith("stopped"):
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        stopped = _row(addr, "m5.sqlite")
+        assert 10 <= int(str(stopped["finished"])) < 93
+        resume = subprocess.run([*CLI, "resume", str(store), "--quiet"], capture_output=True,
+                                text=True, timeout=300)  # another process
+        assert resume.returncode == 0, resume.stderr
+        while _row(addr, "m5.sqlite")["status"] != "complete":
+            assert time.monotonic() < deadline + 120
+            time.sleep(0.05)
+        row = _row(addr, "m5.sqlite")
+        conn.close()
+    assert row["finished"] == 93 and row["stages"] == 7 and row["remaining_s"] == 0.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m5.sqlite", "m5.toml"]
