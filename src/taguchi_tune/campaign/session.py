@@ -193,10 +193,11 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
         if record.status == "complete" and record.summary is not None:
             return {**record.summary, "complete": True, "stages": stage_docs,
                     "counts": counts}
+        records = store.experiments()
+        eta = _eta(record.config, records, False)
         unfinished = [s for s in stages if s.status != "done"]
         stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
         best = next((d["gains"] for d in reversed(stage_docs) if d["gains"]), None)
-        records = store.experiments()
         failed = record.status == "failed"
         if failed:
             advice = ("fix the cause, then resume with retry_failed: the failed experiments "
@@ -217,4 +218,17 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
             "machine_runs": len(records),
             "experiments": sum(len(r.request.axes) for r in records),
             "elapsed_s": record.elapsed_s,
+            "eta": eta,
         }
+
+
+def _eta(config: Any, records: Any, complete: bool) -> dict[str, Any]:
+    """The ``eta`` document of ``status``: progress against the experiment budget and the time
+    left at the measured pace (:mod:`taguchi_tune.campaign.eta`)."""
+    from taguchi_tune.campaign.eta import estimate, experiment_budget
+
+    try:
+        budget = experiment_budget(campaign_from_dict(config))
+    except (InputError, ValueError, TypeError):
+        budget = None  # a stored campaign this release cannot plan: progress without budget
+    return estimate(budget, records, complete).to_dict()

@@ -65,6 +65,16 @@ def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
         lines.append(f"failed: {doc['failure']}")
     counts = doc.get("counts", {})
     lines.append("experiments: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    eta = doc.get("eta") or {}
+    if eta.get("budget"):
+        line = f"progress: {eta['finished']} of at most {eta['budget']} experiments"
+        if not doc.get("complete") and eta.get("remaining_s") is not None:
+            from taguchi_tune.report._format import duration
+
+            line += (f"; at most {duration(eta['remaining_s'])} left (motion "
+                     f"{eta['motion_s_per_experiment']:.2f} s + overhead "
+                     f"{eta['overhead_s_per_experiment']:.2f} s per experiment)")
+        lines.append(line)
     lines.append("")
     for s in doc.get("stages", []):
         line = f"[{s['status']:<7}] {s['name']}"

@@ -67,11 +67,33 @@ def _finish(args: argparse.Namespace, summary: dict[str, Any]) -> int:
     return 0
 
 
-def _guarded(args: argparse.Namespace, action: Callable[[Progress], dict[str, Any]]) -> int:
+def _budget(file: str | None = None, store: str | None = None) -> int | None:
+    """The campaign's experiment budget for the progress line (``None`` when the file or store
+    cannot be read: the command itself then says why)."""
+    from taguchi_tune.campaign.eta import experiment_budget
+    from taguchi_tune.errors import TaguchiTuneError
+
+    try:
+        if file is not None:
+            from taguchi_tune.campaign.config import load_campaign
+
+            return experiment_budget(load_campaign(file)[0])
+        from taguchi_tune.campaign.session import stored_config
+        from taguchi_tune.campaign.store import CampaignStore
+
+        with CampaignStore.open(str(store), readonly=True) as opened:
+            return experiment_budget(stored_config(opened))
+    except (TaguchiTuneError, OSError, ValueError):
+        return None
+
+
+def _guarded(args: argparse.Namespace, action: Callable[[Progress], dict[str, Any]],
+             budget: Callable[[], int | None] = lambda: None) -> int:
     from taguchi_tune.backends.manual import MeasurementsNeeded
     from taguchi_tune.cli.progress import make_progress
 
-    progress = make_progress(quiet=args.quiet or args.json)
+    quiet = args.quiet or args.json
+    progress = make_progress(quiet=quiet, budget=None if quiet else budget())
     try:
         summary = action(progress)
     except MeasurementsNeeded as exc:
@@ -85,14 +107,16 @@ def _guarded(args: argparse.Namespace, action: Callable[[Progress], dict[str, An
 def _run(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.session import start_campaign
 
-    return _guarded(args, lambda progress: start_campaign(args.file, args.store, progress))
+    return _guarded(args, lambda progress: start_campaign(args.file, args.store, progress),
+                    lambda: _budget(file=args.file))
 
 
 def _resume(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.session import resume_campaign
 
     return _guarded(args, lambda progress: resume_campaign(args.store, progress,
-                                                           retry_failed=args.retry_failed))
+                                                           retry_failed=args.retry_failed),
+                    lambda: _budget(store=args.store))
 
 
 def _status(args: argparse.Namespace) -> int:
