@@ -272,9 +272,9 @@ class CampaignStore(StoreReader):
 
     @property
     def beside_writer(self) -> bool:
-        """Whether this read-only store reads beside a running writer (through its WAL, with no
-        lock of its own); ``False`` for a writer and for a read-only open holding the readers'
-        lock."""
+        """Whether this read-only store reads without the readers' lock: beside a running
+        writer (through its WAL), or where the lock file could not be made; ``False`` for a
+        writer and for a read-only open holding the readers' lock."""
         return self.readonly and self._lock is None
 
     def close(self) -> None:

@@ -244,9 +244,9 @@ def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5, duty:
         watch = await asyncio.to_thread(hub.prepare, name)
         if watch is None:
             return missing()
-        title = watch.row.get("name") or name
-        return HTMLResponse(pages.campaign_page(name, str(title), watch.sections, watch.report,
-                                                watch.version))
+        return Response(watch.page(lambda: pages.campaign_page(
+            name, str(watch.row.get("name") or name), watch.sections, watch.report,
+            watch.version)), media_type="text/html; charset=utf-8")
 
     async def report(request: Request) -> Response:
         name = request.path_params["name"]
@@ -255,7 +255,7 @@ def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5, duty:
             watch = await asyncio.to_thread(hub.prepare, name)
         if watch is None:
             return missing()
-        return HTMLResponse(watch.report[1])
+        return Response(watch.report_bytes(), media_type="text/html; charset=utf-8")
 
     async def state(request: Request) -> Response:
         watch = hub.watch(request.path_params["name"])

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import pickle
+import re
 import time
 import warnings
 from collections import OrderedDict
@@ -81,13 +82,15 @@ class SvgCache:
 
 #: C0 control characters (but tab and newlines) and DEL, shown as their Unicode pictures.
 _CONTROLS = {c: 0x2400 + c for c in range(32) if chr(c) not in "\t\n\r"} | {127: 0x2421}
+_CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 
 
 def visible(html: str) -> str:
     """``html`` with every control character a name may carry shown as its picture (ESC as
     \u241b): escaping leaves them, and in a page they would be invisible or break the parse.
     Markup itself holds none, so this is safe on whole pages."""
-    return html.translate(_CONTROLS)
+    # A scan first: pages are large and names rarely hold control characters.
+    return html.translate(_CONTROLS) if _CONTROL.search(html) else html
 
 
 def _render(blocks: Sequence[Block], cache: SvgCache) -> str:

@@ -20,6 +20,7 @@ import json
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
@@ -108,6 +109,8 @@ class CampaignWatch:
         self._last_build_s = 0.0
         self._last_report_s = 0.0
         self._payload: tuple[int, bytes] | None = None
+        self._page: tuple[int, bytes] | None = None
+        self._report_bytes: tuple[int, bytes] | None = None
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------------------- reading
@@ -272,6 +275,25 @@ class CampaignWatch:
     def report(self) -> tuple[int, str]:
         """The report part: its version and HTML."""
         return self._state.report_version, self._state.report
+
+    def page(self, build: Callable[[], str]) -> bytes:
+        """The campaign page of the current version, built once for every browser that loads
+        it (``build`` makes it)."""
+        version = self._state.version
+        cached = self._page
+        if cached is None or cached[0] != version:
+            cached = (version, build().encode())
+            self._page = cached
+        return cached[1]
+
+    def report_bytes(self) -> bytes:
+        """The report part, encoded once per version."""
+        version, html = self.report
+        cached = self._report_bytes
+        if cached is None or cached[0] != version:
+            cached = (version, html.encode())
+            self._report_bytes = cached
+        return cached[1]
 
     def payload(self) -> tuple[int, bytes]:
         """The server-sent event of the current version, built once per version for every
