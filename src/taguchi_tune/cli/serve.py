@@ -42,6 +42,11 @@ def _serve(args: argparse.Namespace) -> int:
     if os.path.isfile(path):
         _schema.check_header(path)  # a file that is not a store: one line, exit 2
     sock = listen(args.host, args.port)
+    try:
+        # A viewer must not take a core from the campaign it watches (docs/report.md).
+        os.nice(10)
+    except OSError:
+        pass
     if not is_loopback(args.host):
         print(f"taguchi-tune serve: warning: listening on {terminal_text(args.host)}: anyone "
               "who can reach this machine can read these campaigns (there is no login); use "

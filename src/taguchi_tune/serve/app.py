@@ -55,7 +55,7 @@ class Hub:
         See :class:`~.watch.CampaignWatch`.
     """
 
-    def __init__(self, root: str, *, poll_s: float = 0.5, duty: float = 0.05,
+    def __init__(self, root: str, *, poll_s: float = 0.5, duty: float = 0.025,
                  report_s: float = 10.0, stopping: Callable[[], bool] = lambda: False) -> None:
         self.root = root
         self.stopping = stopping  # the server is shutting down: end the event streams
@@ -199,8 +199,9 @@ class _Headers:
         await self.app(scope, receive, with_headers)
 
 
-def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5, duty: float = 0.05,
-               report_s: float = 10.0, stopping: Callable[[], bool] = lambda: False) -> Any:
+def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
+               duty: float = 0.025, report_s: float = 10.0,
+               stopping: Callable[[], bool] = lambda: False) -> Any:
     """The ASGI application serving the stores under ``root``.
 
     Parameters

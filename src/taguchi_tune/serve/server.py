@@ -62,7 +62,7 @@ def listen(host: str, port: int) -> socket.socket:
 
 
 def make_server(path: str | os.PathLike[str], sock: socket.socket, *, poll_s: float = 0.5,
-                duty: float = 0.05, report_s: float = 10.0) -> Any:
+                duty: float = 0.025, report_s: float = 10.0) -> Any:
     """The uvicorn server of the stores under ``path`` on ``sock`` (``.run(sockets=[sock])``
     serves; setting ``.should_exit`` stops it). ``poll_s``, ``duty`` and ``report_s``: see
     :class:`taguchi_tune.serve.watch.CampaignWatch`."""
@@ -92,7 +92,7 @@ def address(sock: socket.socket) -> str:
 
 def serve(path: str | os.PathLike[str], sock: socket.socket, *,
           on_ready: Callable[[str], None] | None = None, poll_s: float = 0.5,
-          duty: float = 0.05) -> None:
+          duty: float = 0.025) -> None:
     """Serve the stores under ``path`` on ``sock`` until interrupted (Ctrl-C, SIGTERM).
 
     Parameters

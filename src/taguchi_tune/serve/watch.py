@@ -3,8 +3,9 @@
 A store is read again only when its files changed (the size and modification time of
 ``F.sqlite`` and ``F.sqlite-wal``, which every commit touches), and at most once per
 ``interval``: the larger of the polling period and the last build's time divided by
-``duty`` (by default 5 %), so a live view takes a bounded share of one core however fast a
-campaign commits and however many browsers watch it - they all get the same built page.
+``duty`` (by default 2.5 %, and as much for the report part: 5 % of one core in all), so a
+live view takes a bounded share of one core however fast a campaign commits and however many
+browsers watch it - they all get the same built page.
 Each read opens the store read-only for a few milliseconds (:mod:`.reading`); nothing is
 written anywhere. The report part of the page (:func:`.views.report_fragment`) is built again
 only when a stage, the campaign's status or its summary changed, or every ``report_s`` while
@@ -89,12 +90,13 @@ class CampaignWatch:
     poll_s
         The shortest time between two reads of a changing store.
     duty
-        The largest share of time spent building (reads, figures, report) for this store.
+        The largest share of time spent building the live sections (reads, figures), and
+        again the report part, for this store.
     report_s
         While results keep coming, the report part is rebuilt at least this often.
     """
 
-    def __init__(self, name: str, path: str, *, poll_s: float = 0.5, duty: float = 0.05,
+    def __init__(self, name: str, path: str, *, poll_s: float = 0.5, duty: float = 0.025,
                  report_s: float = 10.0) -> None:
         self.name, self.path = name, path
         self.poll_s, self.duty, self.report_s = poll_s, duty, report_s
