@@ -25,6 +25,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DESIGN = (ROOT / "examples" / "design_m5_stage1.toml").read_text()
 TABLE3 = (ROOT / "examples" / "paper_table3.csv").read_text()
 GOOD_CSV = "A,B,y1,y2\n1,1,1,2\n1,2,3,4\n2,1,5,6\n2,2,7,8\n"
+STUDY = ('plants = ["M5"]\nbudgets = [33]\nrepetitions = 2\nheldout = 1\n\n'
+         '[methods.taguchi]\nstrategy = "taguchi"\n')
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +57,13 @@ def _file(name: str, content: bytes | str = "") -> Callable[[Path], None]:
     def make(d: Path) -> None:
         data = content.encode() if isinstance(content, str) else content
         (d / name).write_bytes(data)
+    return make
+
+
+def _study(old: str = "", new: str = "") -> Callable[[Path], None]:
+    def make(d: Path) -> None:
+        assert old in STUDY
+        (d / "s.toml").write_text(STUDY.replace(old, new, 1) if old else STUDY)
     return make
 
 
@@ -172,6 +181,52 @@ CASES = [
     Case("status-text", _file("s.sqlite", "x" * 100), ("status", "s.sqlite"), r"not a SQLite"),
     Case("resume-missing", lambda d: None, ("resume", "s.sqlite"), r"store s\.sqlite does not"),
     Case("run-missing", lambda d: None, ("run", "c.toml"), r"c\.toml"),
+    # ------------------------------------------------------------------ compare
+    Case("compare-utf16", _file("s.toml", STUDY.encode("utf-16")), ("compare", "s.toml"),
+         r"s\.toml, line 1: not UTF-8 text \(it looks like UTF-16\)"),
+    Case("compare-budget-text", _study("[33]", '["abc"]'), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': .*integer"),
+    Case("compare-budget-number-text", _study("[33]", '["40"]'), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': text where a number is expected"),
+    Case("compare-budgets-not-list", _study("[33]", "123"), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets': .*valid list"),
+    Case("compare-budget-nan", _study("[33]", "[nan]"), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': nan is not a finite number"),
+    Case("compare-budget-too-small", _study("[33]", "[5]"), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': .*greater than or equal to 33"),
+    Case("compare-repetitions-text", _study("repetitions = 2", 'repetitions = "ten"'),
+         ("compare", "s.toml"), r"s\.toml, line 3, key 'repetitions'"),
+    Case("compare-repetitions-decimal", _study("repetitions = 2", "repetitions = 2.5"),
+         ("compare", "s.toml"), r"s\.toml, line 3, key 'repetitions': .*fractional"),
+    Case("compare-methods-list", _study('[methods.taguchi]\nstrategy = "taguchi"\n',
+                                        "methods = [1, 2]\n"),
+         ("compare", "s.toml"), r"s\.toml, line 6, key 'methods': .*dictionary"),
+    Case("compare-method-not-table", _study('[methods.taguchi]', "[methods]\nx = 5\n"
+                                            "[methods.taguchi]"),
+         ("compare", "s.toml"), r"s\.toml, line 7, key 'methods\.x': .*dictionary"),
+    Case("compare-unknown-key", _study("heldout = 1", "heldout = 1\nrepetiton = 3"),
+         ("compare", "s.toml"), r"s\.toml, line 5, key 'repetiton': unknown key"),
+    Case("compare-unknown-strategy", _study('strategy = "taguchi"', 'strategy = "annealing"'),
+         ("compare", "s.toml"), r"key 'methods\.taguchi\.strategy': unknown strategy"),
+    Case("compare-unknown-plant", _study('["M5"]', '["M9"]'), ("compare", "s.toml"),
+         r"s\.toml, line 1, key 'plants\.0': plant 'M9' is not an axis"),
+    Case("compare-out-is-input", _study(), ("compare", "s.toml", "--out", "s.toml"),
+         r"s\.toml: is an input"),
+    Case("compare-out-over-store", _both(_study(), _sqlite("c.json")),
+         ("compare", "s.toml", "--out", "c.json", "--force"), r"c\.json: is a SQLite"),
+    Case("compare-out-other-format", _both(_study(), _file("notes.txt", "my notes\n")),
+         ("compare", "s.toml", "--out", "notes.txt"), r"notes\.txt: the output must end in "
+         r"\.json"),
+    Case("compare-out-over-foreign", _both(_study(), _file("o.json", "my notes\n")),
+         ("compare", "s.toml", "--out", "o.json"), r"o\.json: exists .*--force"),
+    Case("compare-out-missing-folder", _study(), ("compare", "s.toml", "--out", "no/o.json"),
+         r"no/o\.json: the output folder no does not exist"),
+    Case("compare-figure-format", _study(), ("compare", "s.toml", "--figure", "f.txt"),
+         r"f\.txt: the output must end in \.png, \.svg or \.pdf"),
+    Case("compare-figure-missing-folder", _study(),
+         ("compare", "s.toml", "--figure", "no/f.png"), r"no/f\.png: the output folder"),
+    Case("compare-figure-over-foreign", _both(_study(), _file("f.png", "text")),
+         ("compare", "s.toml", "--figure", "f.png"), r"f\.png: exists .*--force"),
     # ------------------------------------------------------------------ simulate
     Case("simulate-csv-missing-folder", lambda d: None,
          ("simulate", "--csv", "no/t.csv"), r"no/t\.csv: the output folder"),

@@ -106,3 +106,19 @@ def test_design_of_experiment_two_methods_per_design():
     assert len(machine) == 6
     with pytest.raises(InputError, match="doe2.methods"):
         study_from_dict(STUDY | {"doe2": {"designs": ["paper"], "methods": ["gpx"]}})
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"budgets": ["40"]}, "study, key 'budgets.0': text where a number is expected"),
+    ({"budgets": [float("nan")]}, "study, key 'budgets.0': nan is not a finite number"),
+    ({"repetitions": 2.5}, "study, key 'repetitions'"),
+    ({"heldout": True}, "study, key 'heldout': a boolean where a number is expected"),
+    ({"methods": {"x": 5}}, "study, key 'methods.x': Input should be a valid dictionary"),
+    ({"methods": {"t": {"strategy": "taguchi", "rule": {"step_growth": "3"}}}},
+     "study, key 'methods.t.rule.step_growth': text where a number is expected"),
+    ({"best_known": {"methods": ["zz"]}}, "study, key 'best_known.methods.0': 'zz' is not"),
+])
+def test_a_study_given_as_a_mapping_is_checked_like_the_file(change, message):
+    with pytest.raises(InputError) as err:
+        study_from_dict(STUDY | change)
+    assert str(err.value).startswith(message)

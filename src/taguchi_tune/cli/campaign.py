@@ -111,16 +111,12 @@ def _status(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     from taguchi_tune.campaign.store import CampaignStore
-    from taguchi_tune.errors import InputError
-    from taguchi_tune.io.output import check_output
+    from taguchi_tune.io.output import guard_output
 
     out = str(args.output)
-    if not out.endswith((".csv", ".json")):
-        raise InputError(f"{out}: the output must end in .csv or .json")
-    check_output(out, "csv" if out.endswith(".csv") else "json", inputs=[args.store],
-                 force=args.force)
+    _, kind = guard_output(out, (".csv", ".json"), inputs=[args.store], force=args.force)
     with CampaignStore.open(args.store, readonly=True) as store:
-        (store.export_csv if out.endswith(".csv") else store.export_json)(out)
+        (store.export_csv if kind == "csv" else store.export_json)(out)
         n = len(store.experiments())
     print(f"{out}: {n} experiments", file=sys.stderr)
     return 0

@@ -17,7 +17,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register", "plot_curves"]
+__all__ = ["FIGURE_SUFFIXES", "register", "plot_curves"]
+
+#: The formats ``--figure`` writes.
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-dask", action="store_true", help="run the tasks in this process")
     p.add_argument("--out", help="write the summary and every run's result here (JSON)")
     p.add_argument("--figure", help="write the S/N-against-experiments figure here (PNG, SVG)")
+    p.add_argument("--force", action="store_true",
+                   help="let --out / --figure replace an existing file of another kind (never "
+                   "the study file or a store)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(handler=_run)
@@ -53,6 +59,8 @@ def _client(args: argparse.Namespace) -> tuple[Any, Any]:
 
 def _run(args: argparse.Namespace) -> int:
     from taguchi_tune.errors import InputError
+    from taguchi_tune.io.names import terminal_text
+    from taguchi_tune.io.output import guard_output
     from taguchi_tune.study.compare import (
         load_study,
         markdown_table,
@@ -65,14 +73,20 @@ def _run(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers must be at least 1")
+    # Every output is checked before the study runs: a refused one costs nothing.
+    if args.out:
+        guard_output(args.out, (".json",), inputs=[args.study], force=args.force)
+    if args.figure:
+        guard_output(args.figure, FIGURE_SUFFIXES, inputs=[args.study], force=args.force,
+                     others=[args.out])
     tasks = study_tasks(study)
 
     def progress(done: int, total: int, result: Any) -> None:
         if not args.quiet:
             t = result.task
-            print(f"[{done}/{total}] {t.plant} {t.method} budget {t.budget} rep {t.rep}: "
-                  f"{result.heldout_sn:.2f} dB held-out, {result.tripped} tripped",
-                  file=sys.stderr, flush=True)
+            print(terminal_text(f"[{done}/{total}] {t.plant} {t.method} budget {t.budget} "
+                                f"rep {t.rep}: {result.heldout_sn:.2f} dB held-out, "
+                                f"{result.tripped} tripped"), file=sys.stderr, flush=True)
 
     client, cluster = _client(args)
     try:
@@ -86,14 +100,17 @@ def _run(args: argparse.Namespace) -> int:
     summary = summarise(study, results) | {"seconds": seconds, "workers": workers,
                                            "tasks": len(tasks)}
     if args.out:
+        from taguchi_tune.io.output import write_text
+
         doc = summary | {"results": [r.to_dict() for r in results]}
-        Path(args.out).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        write_text(args.out, json.dumps(doc, indent=1), "json", inputs=[args.study],
+                   force=args.force)
     if args.figure:
         plot_curves(summary, args.figure)
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
-        print(markdown_table(summary))
+        print(terminal_text(markdown_table(summary), multiline=True))
         print(f"\n{len(tasks)} tasks on {workers} worker(s) in {seconds:.1f} s")
     return 0
 
@@ -104,6 +121,8 @@ def plot_curves(summary: Mapping[str, Any], path: str | Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from taguchi_tune.io.names import plot_text
 
     rows = [r for r in summary["rows"] if r["curve"]["experiments"]]
     panels = list(dict.fromkeys((r["budget"], r["plant"]) for r in rows))
@@ -117,13 +136,13 @@ def plot_curves(summary: Mapping[str, Any], path: str | Path) -> None:
                 continue
             c = r["curve"]
             colour = colours[r["method"]]
-            ax.plot(c["experiments"], c["median"], marker="o", ms=3, label=r["method"],
-                    color=colour)
+            ax.plot(c["experiments"], c["median"], marker="o", ms=3,
+                    label=plot_text(r["method"]), color=colour)
             ax.fill_between(c["experiments"], c["q1"], c["q3"], color=colour, alpha=0.15)
         best = summary["best_known_sn"].get(plant)
         if best is not None:
             ax.axhline(best, color="k", lw=0.8, ls="--", label="best known")
-        ax.set_title(f"{plant} (budget {budget})")
+        ax.set_title(plot_text(f"{plant} (budget {budget})"))
         ax.set_xlabel("experiments")
         ax.set_ylabel("held-out S/N (dB)")
         ax.grid(alpha=0.3)

@@ -38,6 +38,7 @@ __all__ = [
     "OUTPUT_KINDS",
     "atomic_output",
     "check_output",
+    "guard_output",
     "kind_of_suffix",
     "save_figure",
     "sweep_stale_temps",
@@ -117,6 +118,7 @@ def check_output(
     inputs: Sequence[str | os.PathLike[str]] = (),
     force: bool = False,
     option: str = "--force",
+    suffixes: Sequence[str] | None = None,
 ) -> Path:
     """Check that ``path`` may be written by a command that writes ``kind`` files.
 
@@ -132,6 +134,8 @@ def check_output(
         Replace an existing file that is not of ``kind`` (never an input, a store or a folder).
     option
         How the user says "replace it", for the message.
+    suffixes
+        The extensions the output may have (``(".png", ".svg")``); ``None``: any.
 
     Returns
     -------
@@ -142,7 +146,8 @@ def check_output(
     ------
     InputError
         When the folder does not exist, ``path`` is a folder, one of ``inputs``, a SQLite
-        database, or an existing file of another kind (without ``force``); nothing is written.
+        database, has an extension not in ``suffixes``, or is an existing file of another kind
+        (without ``force``); nothing is written.
     """
     if kind not in OUTPUT_KINDS:
         raise ValueError(f"unknown output kind {kind!r}")
@@ -160,18 +165,76 @@ def check_output(
                              "(choose another output file)", where)
     if out.is_dir():
         raise InputError("is a folder; give a file name", where)
-    if not out.exists():
-        return out
-    with open(out, "rb") as handle:  # an unreadable file: PermissionError, one line upstream
-        head = handle.read(_SNIFF)
+    head = b""
+    if out.exists():
+        with open(out, "rb") as handle:  # an unreadable file: PermissionError, one line upstream
+            head = handle.read(_SNIFF)
     if head.startswith(_SQLITE_MAGIC):
         raise InputError("is a SQLite database (a campaign store?); refusing to write over it",
                          where)
+    if suffixes is not None and out.suffix.lower() not in suffixes:
+        raise InputError(f"the output must end in {_either(suffixes)}", where)
+    if not out.exists():
+        return out
     suffixes, looks_like = OUTPUT_KINDS[kind]
     if not force and head and not (out.suffix.lower() in suffixes and looks_like(head)):
         raise InputError(f"exists and is not a {kind.upper()} file this command writes; "
                          f"refusing to replace it (pass {option} to replace it)", where)
     return out
+
+
+def _either(suffixes: Sequence[str]) -> str:
+    return (f"{', '.join(suffixes[:-1])} or {suffixes[-1]}" if len(suffixes) > 1
+            else suffixes[0])
+
+
+def guard_output(
+    path: str | os.PathLike[str],
+    suffixes: Sequence[str],
+    *,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+    force: bool = False,
+    option: str = "--force",
+    others: Sequence[str | os.PathLike[str] | None] = (),
+) -> tuple[Path, str]:
+    """The output guard of a command, called before it does any work: path and format.
+
+    Every command that writes a file calls this (or :func:`check_output`) first, so that a
+    refused output costs nothing: the extension names the format (one of ``suffixes``), and
+    :func:`check_output`'s rules apply (never over an input or a store, an existing file of
+    another kind only with ``force``, the folder must exist).
+
+    Parameters
+    ----------
+    path
+        The output file.
+    suffixes
+        The extensions the command writes (``(".json",)``, ``(".png", ".svg", ".pdf")``); the
+        first decides nothing, each maps to its kind in :data:`OUTPUT_KINDS`.
+    inputs, force, option
+        As for :func:`check_output`.
+    others
+        The command's other outputs: one file may not be written twice.
+
+    Returns
+    -------
+    (pathlib.Path, str)
+        ``path`` and the output kind its extension names (``"png"``).
+
+    Raises
+    ------
+    InputError
+        As :func:`check_output`, and when ``path`` is another output of the same command.
+    """
+    out = Path(path)
+    for other in others:
+        if other is not None and _same_file(out, Path(other)):
+            raise InputError("is named for two outputs of this command; give each its own "
+                             "file", location(file=str(out)))
+    kind = kind_of_suffix(out, "")
+    check_output(out, kind or "csv", inputs=inputs, force=force, option=option,
+                 suffixes=tuple(s.lower() for s in suffixes))
+    return out, kind
 
 
 # ------------------------------------------------------------------------- temporary files

@@ -55,8 +55,21 @@ class TomlDocument:
             raise InputError(f"not valid TOML: {exc}", where) from None
         doc = cls(path=path, data=data)
         doc._index(text)
-        doc._check_numbers(data, ())
+        doc.check_numbers()
         return doc
+
+    def check_numbers(self) -> None:
+        """Refuse NaN, infinity and huge numbers under any key; warn about extreme ones.
+
+        Called by :meth:`parse`; a document made from a mapping (a campaign given from
+        Python) calls it itself, so that it is told exactly what the same file would be.
+
+        Raises
+        ------
+        InputError
+            Naming the key (and its line when the document was parsed from text).
+        """
+        self._check_numbers(self.data, ())
 
     def _check_numbers(self, value: Any, key_path: tuple[str | int, ...]) -> None:
         # TOML has nan and inf; no setting of this package means them, and a huge value
@@ -120,11 +133,25 @@ def load_toml(path: str | Path) -> TomlDocument:
     """Read and parse a TOML file; missing or unreadable files are an :class:`InputError`."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise InputError("file not found", str(p)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read file: {exc}", str(p)) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a file", str(p)) from None
+    except OSError as exc:
+        raise InputError(f"cannot read file: {exc.strerror or exc}", str(p)) from None
+    try:
+        # TOML is UTF-8; a byte-order mark (a Windows editor's) is the one thing tolerated.
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        what = (" (it looks like UTF-16)" if raw[:2] in (b"\xff\xfe", b"\xfe\xff")
+                or b"\x00" in raw[:64] else "")
+        raise InputError(f"not UTF-8 text{what}: byte 0x{raw[exc.start]:02x} cannot be read; "
+                         "save the file as UTF-8", location(str(p), line)) from None
+    if "\x00" in text:
+        line = text[:text.index("\x00")].count("\n") + 1
+        raise InputError("contains a NUL byte (not a text file?)", location(str(p), line))
     return TomlDocument.parse(text, str(p))
 
 
@@ -133,7 +160,8 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
 
     The first validation error becomes one :class:`InputError` line that names the key, its line
     and what is wrong (unknown key, wrong type, value out of range). A boolean that pydantic
-    would take for the number 0 or 1 is refused the same way.
+    would take for the number 0 or 1 is refused the same way, and so is every other lax
+    coercion (text for a number or a boolean, a decimal number for a whole one).
     """
     data: Any = doc.data
     for part in section:
@@ -149,7 +177,8 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
         elif err["type"] == "missing":
             message = "missing required key"
         else:
-            message = err["msg"].removeprefix("Value error, ")
+            # "a valid dictionary or instance of MethodTable": the class is no user's word.
+            message = re.sub(r" or instance of \w+", "", err["msg"].removeprefix("Value error, "))
             if "input" in err and not isinstance(err["input"], dict | list):
                 message += f" (got {err['input']!r})"
         raise InputError(message, doc.where(key_path)) from None
@@ -157,10 +186,9 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
         dumped = validated.model_dump(by_alias=True)
     except Exception:  # a model with fields pydantic cannot dump: nothing to compare
         return validated
-    bad = _coerced_boolean(data, dumped, section)
+    bad = _coerced(data, dumped, section)
     if bad is not None:
-        raise InputError(f"a boolean where a number is expected (got {_toml_value(bad[1])})",
-                         doc.where(bad[0]))
+        raise InputError(bad[1], doc.where(bad[0]))
     return validated
 
 
@@ -168,22 +196,42 @@ def _toml_value(value: Any) -> str:
     return "true" if value is True else "false" if value is False else repr(value)
 
 
-def _coerced_boolean(raw: Any, dumped: Any, key_path: tuple[str | int, ...]
-                     ) -> tuple[tuple[str | int, ...], Any] | None:
-    # pydantic turns true into 1 for a number field; a boolean that did not stay a boolean
-    # after validation was taken for a number, which is never what the user meant.
+def _coercion(raw: Any, dumped: Any) -> str | None:
+    # What pydantic's lax mode turned into another type: true into 1, "7" into 7, "yes" into
+    # true, 2.0 into 2. Each is a typo or a wrong unit far more often than the user's intent,
+    # so every model read at the door is strict without giving up lists for tuples.
+    got = f"(got {_toml_value(raw)})"
     if isinstance(raw, bool):
-        return None if isinstance(dumped, bool) or not isinstance(dumped, (int, float)) else (
-            key_path, raw)
+        if isinstance(dumped, int | float) and not isinstance(dumped, bool):
+            return f"a boolean where a number is expected {got}"
+        return None
+    if isinstance(raw, str):
+        if isinstance(dumped, bool):
+            return f"text where true or false is expected {got}"
+        if isinstance(dumped, int | float):
+            return f"text where a number is expected {got}"
+        return None
+    if isinstance(raw, int | float) and isinstance(dumped, bool):
+        return f"a number where true or false is expected {got}"
+    if isinstance(raw, float) and isinstance(dumped, int):
+        return f"a decimal number where a whole number is expected {got}"
+    return None
+
+
+def _coerced(raw: Any, dumped: Any, key_path: tuple[str | int, ...]
+             ) -> tuple[tuple[str | int, ...], str] | None:
+    message = _coercion(raw, dumped)
+    if message is not None:
+        return key_path, message
     if isinstance(raw, dict) and isinstance(dumped, dict):
         for k, v in raw.items():
             if k in dumped:
-                found = _coerced_boolean(v, dumped[k], (*key_path, k))
+                found = _coerced(v, dumped[k], (*key_path, k))
                 if found is not None:
                     return found
     elif isinstance(raw, list) and isinstance(dumped, (list, tuple)) and len(raw) == len(dumped):
         for i, (v, d) in enumerate(zip(raw, dumped, strict=True)):
-            found = _coerced_boolean(v, d, (*key_path, i))
+            found = _coerced(v, d, (*key_path, i))
             if found is not None:
                 return found
     return None

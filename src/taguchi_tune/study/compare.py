@@ -18,9 +18,10 @@ The study file (TOML, docs/results.md "Strategies compared")::
     budget = 1203
     repetitions = 2
 
-Every task (:class:`~taguchi_tune.study.runner.Task`) goes to a ``dask.distributed`` client; the
-results are gathered by task, never in completion order, so they are identical for any number
-of workers. Per method and plant the summary gives the median, the spread (min, quartiles, max)
+The file is validated at the door by :mod:`taguchi_tune.study.studyfile`. Every task
+(:class:`~taguchi_tune.study.runner.Task`) goes to a ``dask.distributed`` client; the results
+are gathered by task, never in completion order, so they are identical for any number of
+workers. Per method and plant the summary gives the median, the spread (min, quartiles, max)
 of the held-out S/N, the gap of the median to the best-known S/N (the best held-out S/N any run
 of the study reached, long runs included) and the tripped experiments.
 """
@@ -29,133 +30,22 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from taguchi_tune.errors import InputError
 from taguchi_tune.study.runner import Task, TaskResult, checkpoints, run_task
+from taguchi_tune.study.studyfile import (
+    DOE2_BUDGETS,
+    Method,
+    StudyFile,
+    load_study,
+    study_from_dict,
+)
 
-__all__ = ["Method", "StudyFile", "load_study", "study_tasks", "run_study", "summarise",
-           "markdown_table"]
-
-
-@dataclass(frozen=True)
-class Method:
-    """A method of the study: a registered strategy with its options."""
-
-    name: str
-    strategy: str
-    options: Mapping[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class StudyFile:
-    """A validated study file."""
-
-    plants: tuple[str, ...]
-    budgets: tuple[int, ...]
-    repetitions: int
-    heldout: int
-    methods: tuple[Method, ...]
-    best_methods: tuple[str, ...] = ()
-    best_budget: int = 0
-    best_repetitions: int = 0
-    doe2_designs: tuple[str, ...] = ()
-    doe2_budgets: Mapping[str, int] = field(default_factory=dict)
-    doe2_repetitions: int = 0
-    doe2_methods: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
-
-
-_KEYS = {"plants", "budgets", "repetitions", "heldout", "methods", "best_known", "doe2"}
-
-#: Design of Experiment II's machine runs at the paper's budget, the start's 3 included:
-#: 2 stages x (9 + 1) x 3 (paper layout) and 2 stages x (81 + 1) x 3 (joint L81).
-DOE2_BUDGETS = {"paper": 63, "joint": 495}
-
-
-def study_from_dict(data: Mapping[str, Any]) -> StudyFile:
-    """Validate a study given as a mapping.
-
-    Raises
-    ------
-    InputError
-        Naming the first bad key.
-    """
-    unknown = set(data) - _KEYS
-    if unknown:
-        raise InputError(f"study: unknown key(s) {', '.join(sorted(unknown))}")
-    from taguchi_tune.study.runner import paper_campaign
-    from taguchi_tune.tuning.registry import strategies
-
-    axes = set(paper_campaign().axis_names)
-    plants = tuple(str(p) for p in data.get("plants", ["M2", "M5", "M7"]))
-    for p in plants:
-        if p not in axes:
-            raise InputError(f"study: plant {p!r} is not an axis of the Eclipse "
-                             f"({', '.join(sorted(axes))})")
-    budgets = tuple(int(b) for b in data.get("budgets", [123]))
-    if not budgets or min(budgets) < 33:
-        raise InputError("study: budgets must be at least 33 experiments (baseline + a stage)")
-    reps = int(data.get("repetitions", 10))
-    heldout = int(data.get("heldout", 5))
-    if reps < 1 or heldout < 1:
-        raise InputError("study: repetitions and heldout must be positive")
-    known = set(strategies())
-    methods = []
-    for name, table in dict(data.get("methods", {})).items():
-        extra = set(table) - {"strategy", "options", "rule", "min_gain_db", "array"}
-        if extra:
-            raise InputError(f"study: methods.{name}: unknown key(s) {', '.join(sorted(extra))}")
-        strategy = str(table.get("strategy", name))
-        if strategy not in known:
-            raise InputError(f"study: methods.{name}: unknown strategy {strategy!r} "
-                             f"(known: {', '.join(sorted(known))})")
-        methods.append(Method(str(name), strategy, {k: v for k, v in table.items()
-                                                    if k != "strategy"}))
-    if not methods:
-        raise InputError("study: give at least one [methods.NAME] table")
-    best = dict(data.get("best_known", {}))
-    names = {m.name for m in methods}
-    best_methods = tuple(str(m) for m in best.get("methods", []))
-    for m in best_methods:
-        if m not in names:
-            raise InputError(f"study: best_known.methods: {m!r} is not a method of the study")
-    doe2 = dict(data.get("doe2", {}))
-    extra = set(doe2) - {"designs", "repetitions", "budgets", "methods"}
-    if extra:
-        raise InputError(f"study: doe2: unknown key(s) {', '.join(sorted(extra))}")
-    designs = tuple(str(d) for d in doe2.get("designs", []))
-    for d in designs:
-        if d not in DOE2_BUDGETS:
-            raise InputError(f"study: doe2.designs: {d!r} is not paper or joint")
-    budgets2 = DOE2_BUDGETS | {str(k): int(v) for k, v in dict(doe2.get("budgets", {})).items()}
-    # ``methods``: a list for every design, or {design = [...]}; default every method.
-    raw = doe2.get("methods", sorted(names))
-    per = {d: tuple(raw.get(d, sorted(names)) if isinstance(raw, Mapping) else raw)
-           for d in designs}
-    for chosen in per.values():
-        for m in chosen:
-            if m not in names:
-                raise InputError(f"study: doe2.methods: {m!r} is not a method of the study")
-    return StudyFile(plants, budgets, reps, heldout, tuple(methods), best_methods,
-                     int(best.get("budget", 10 * max(budgets))),
-                     int(best.get("repetitions", 2)), designs,
-                     {d: budgets2[d] for d in designs}, int(doe2.get("repetitions", reps)),
-                     {d: tuple(str(m) for m in v) for d, v in per.items()})
-
-
-def load_study(path: str | Path) -> StudyFile:
-    """Read and validate a study file."""
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(f"study file {path}: {exc}") from exc
-    return study_from_dict(data)
+__all__ = ["DOE2_BUDGETS", "Method", "StudyFile", "load_study", "study_from_dict", "study_tasks",
+           "run_study", "summarise", "markdown_table"]
 
 
 def study_tasks(study: StudyFile) -> list[Task]:
