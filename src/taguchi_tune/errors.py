@@ -35,13 +35,19 @@ class InputError(TaguchiTuneError, ValueError):
         Where it is wrong, e.g. ``"runs.csv, line 4, column 'KP'"``; prefixed to the message.
     hint
         What to run about it on the command line (shown there after the message).
+    about
+        For a refusal raised where the file is not known (a backend's pre-run check, a
+        strategy's design): the campaign key it is about, for the caller that knows the file
+        to place it (``("factors", "FF2")``, ``("axis", "M5", "motor")``, ``("noise",
+        "axis")``, ``("backend", "sheet")``; docs/backends.md, "check before run").
     """
 
     def __init__(self, message: str, where: str | None = None, *,
-                 hint: str | None = None) -> None:
+                 hint: str | None = None, about: tuple[str, ...] | None = None) -> None:
         self.where = where
         self.detail = message
         self.hint = hint
+        self.about = about
         super().__init__(f"{where}: {message}" if where else message)
 
 

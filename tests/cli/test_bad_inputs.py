@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from paper_campaign import finished_analytic_store
+from paper_campaign import analytic_paper_text, finished_analytic_store, paper_campaign_text
 
 from taguchi_tune.cli import main
 
@@ -65,6 +65,24 @@ def _study(old: str = "", new: str = "") -> Callable[[Path], None]:
         assert old in STUDY
         (d / "s.toml").write_text(STUDY.replace(old, new, 1) if old else STUDY)
     return make
+
+
+def _campaign(*pairs: str, text: Callable[..., str] = paper_campaign_text
+              ) -> Callable[[Path], None]:
+    """``c.toml``: the packaged campaign with ``old, new, old, new ...`` replaced."""
+    def make(d: Path) -> None:
+        (d / "c.toml").write_text(text(**dict(zip(pairs[::2], pairs[1::2], strict=True))))
+    return make
+
+
+#: The external backend of the pid rig example (its program need not exist for these cases).
+EXTERNAL = ('kind = "simulator"\nmachine = "eclipse"\nunit_variation = true          '
+            '# identical motors differ unit to unit (Table 5)')
+
+
+def _external(env: str) -> Callable[[Path], None]:
+    return _campaign(EXTERNAL, f'kind = "external"\ncommand = "true"\nenv = {env}',
+                     "enabled = true", "enabled = false")
 
 
 def _dir(name: str) -> Callable[[Path], None]:
@@ -181,6 +199,90 @@ CASES = [
     Case("status-text", _file("s.sqlite", "x" * 100), ("status", "s.sqlite"), r"not a SQLite"),
     Case("resume-missing", lambda d: None, ("resume", "s.sqlite"), r"store s\.sqlite does not"),
     Case("run-missing", lambda d: None, ("run", "c.toml"), r"c\.toml"),
+    # ------------------------------------------------------------------ run: the campaign
+    Case("run-nothing-to-run", _campaign("enabled = true", "enabled = false",
+                                         "[doe1]\n", "[doe1]\nenabled = false\n"),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'doe1\.enabled': the campaign plans no "
+         r"experiment"),
+    Case("run-response-empty", _campaign('response = "y"', 'response = ""'), ("run", "c.toml"),
+         r"c\.toml, line 13, key 'quality\.response': response name '' must start"),
+    Case("run-response-unknown", _campaign('response = "y"', 'response = "max_folowing_error"'),
+         ("run", "c.toml"), r"c\.toml, line 13, key 'quality\.response': the simulator "
+         r"backend's axis runs do not report 'max_folowing_error' \(they report y, "
+         r"max_following_error"),
+    Case("run-response-not-in-machine-runs", _campaign('response = "y"', 'response = "overshoot"'),
+         ("run", "c.toml"), r"key 'quality\.response': the simulator backend's machine runs do "
+         r"not report 'overshoot'"),
+    Case("run-response-analytic", _campaign('response = "y"', 'response = "overshoot"',
+                                            text=analytic_paper_text),
+         ("run", "c.toml"), r"key 'quality\.response': the analytic backend's axis runs do not "
+         r"report 'overshoot' \(they report y\)"),
+    Case("run-units-misspelt", _campaign("[doe1]\n", '[units]\npostion = "mm"\n\n[doe1]\n'),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'units\.postion': unknown unit key "
+         r"'postion' \(the keys are position, velocity and the noise factors: feedrate, "
+         r"feedrate_m_per_min\)"),
+    Case("run-units-unknown-noise", _campaign("[doe1]\n", '[units]\nload = "kg"\n\n[doe1]\n'),
+         ("run", "c.toml"), r"key 'units\.load': unknown unit key 'load'"),
+    Case("run-units-empty", _campaign("[doe1]\n", '[units]\nposition = ""\n\n[doe1]\n'),
+         ("run", "c.toml"), r"key 'units\.position': a unit is a non-empty text"),
+    Case("run-units-escape", _campaign("[doe1]\n",
+                                       '[units]\nposition = "m\\u001b[2Jm"\n\n[doe1]\n'),
+         ("run", "c.toml"), r"key 'units\.position': unit 'm\\x1b\[2Jm' holds a character "
+         r"that is not printable"),
+    Case("run-factor-unit-escape", _campaign('unit = "counts"', 'unit = "c\\u001bm"'),
+         ("run", "c.toml"), r"key 'factors\.KL\.unit': 'c\\x1bm' holds a character"),
+    Case("run-integer-with-resolution",
+         _campaign("bounds = [1, 2000]", "bounds = [1, 2000]\nresolution = 0.5"),
+         ("run", "c.toml"), r"c\.toml, line 20, key 'factors\.KP': an integer factor steps by 1"),
+    Case("run-seed-text", _campaign("seed = 2000", 'seed = "7"'), ("run", "c.toml"),
+         r"c\.toml, line 5, key 'seed': text where a number is expected \(got '7'\)"),
+    Case("run-integer-text", _campaign("bounds = [1, 2000]", 'bounds = [1, 2000]\ninteger = "yes"'),
+         ("run", "c.toml"), r"key 'factors\.KP\.integer': text where true or false is expected"),
+    Case("run-stages-decimal", _campaign("max_stages = 4", "max_stages = 4.0"), ("run", "c.toml"),
+         r"key 'doe1\.max_stages': a decimal number where a whole number is expected"),
+    Case("run-retries-bool", _campaign("seed = 2000", "seed = 2000\nretries = true"),
+         ("run", "c.toml"), r"key 'retries': a boolean where a number is expected"),
+    Case("run-env-equals", _external('{ "A=B" = "x" }'), ("run", "c.toml"),
+         r"c\.toml, line 10, key 'backend\.env': environment variable name 'A=B' may not hold"),
+    Case("run-env-nul", _external('{ A = "x\\u0000y" }'), ("run", "c.toml"),
+         r"key 'backend\.env': the value of environment variable A holds a NUL byte"),
+    Case("run-env-empty-name", _external('{ "" = "x" }'), ("run", "c.toml"),
+         r"key 'backend\.env': an environment variable needs a name"),
+    Case("run-program-missing", _campaign(EXTERNAL, 'kind = "external"\ncommand = "./rig.py"',
+                                          "enabled = true", "enabled = false"),
+         ("run", "c.toml"), r"c\.toml, line 9, key 'backend\.command': the external program "
+         r".*rig\.py does not exist"),
+    Case("run-sheet-folder-missing",
+         _campaign('kind = "analytic"', 'kind = "manual"\nsheet = "nodir/sheet.csv"',
+                   text=analytic_paper_text),
+         ("run", "c.toml"), r"c\.toml, line 9, key 'backend\.sheet': the run sheet's folder "
+         r".*nodir does not exist"),
+    Case("run-motor-unknown", _campaign('motor = "CSMG-04"', 'motor = "CSMG-99"'),
+         ("run", "c.toml"), r"c\.toml, line 44, key 'groups\.II\.motor': axis M5: unknown motor"),
+    Case("run-motor-wrong", _campaign('motor = "CSMG-04"', 'motor = "CSMG-02"'),
+         ("run", "c.toml"), r"key 'groups\.II\.motor': axis M5 of the Eclipse is a CSMG-04"),
+    Case("run-noise-zero", _campaign("feedrate = [1350", "feedrate = [0"), ("run", "c.toml"),
+         r"c\.toml, line 58, key 'doe1\.noise': noise feedrate must be positive"),
+    Case("run-machine-noise-name", _campaign("feedrate_m_per_min = [", "speed = ["),
+         ("run", "c.toml"), r"key 'doe2\.noise': the simulator's machine runs need the noise "
+         r"factor 'feedrate_m_per_min'"),
+    Case("run-factor-simulator-lacks",
+         _campaign("[factors.KF]", "[factors.FF2]\nbounds = [0, 10]\n[factors.KF]",
+                   "KF = 100 }", "KF = 100, FF2 = 0 }", "KF = 3 }", "KF = 3, FF2 = 0 }",
+                   "KF = [100, 200, 300] }", "KF = [100, 200, 300], FF2 = [0, 1, 2] }",
+                   "KF = [0, 100, 200] }", "KF = [0, 100, 200], FF2 = [0, 1, 2] }"),
+         ("run", "c.toml"), r"key 'factors\.FF2': the simulator does not know factor\(s\) FF2"),
+    Case("run-safety-machine", _campaign("[doe1]\n", "[safety]\nfollowing_error_limit = 9\n\n"
+                                         "[doe1]\n"),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'safety': the simulated Eclipse's machine "
+         r"runs use"),
+    Case("run-array-too-small", _campaign('array = "auto"', 'array = "L4"'), ("run", "c.toml"),
+         r"c\.toml, line 60, key 'doe1\.array': L4\(2\^3\) cannot hold 4 factors"),
+    Case("run-array-unknown", _campaign('array = "auto"', 'array = "L99"'), ("run", "c.toml"),
+         r"key 'doe1\.array': unknown orthogonal array 'L99'"),
+    Case("run-strategy-unknown", _campaign('strategy = "taguchi"', 'strategy = "annealing"'),
+         ("run", "c.toml"), r"c\.toml, line 59, key 'doe1\.strategy': unknown strategy "
+         r"'annealing'"),
     # ------------------------------------------------------------------ compare
     Case("compare-utf16", _file("s.toml", STUDY.encode("utf-16")), ("compare", "s.toml"),
          r"s\.toml, line 1: not UTF-8 text \(it looks like UTF-16\)"),

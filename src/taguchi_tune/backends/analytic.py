@@ -161,6 +161,10 @@ class AnalyticBackend(ExperimentBackend):
         for index, request in enumerate(requests):
             yield index, self.run_one(request)
 
+    def responses(self, mode: str) -> tuple[str, ...] | None:
+        """Only the index ``y``: no other metric."""
+        return ()
+
     def describe(self) -> dict[str, Any]:
         """Name and the model's optimum."""
         return {"name": self.name, "plant": "closed-form test characteristic (analytic)",

@@ -259,8 +259,18 @@ class ExperimentBackend(ABC):
         backends.md, "check before run"). Implementations raise
         :class:`~taguchi_tune.errors.InputError` with one line naming the problem: an unknown
         axis, factor or noise name, a mode the backend cannot run, a safety limit it cannot
-        enforce. The default accepts everything.
+        enforce; its ``about`` names the campaign key (``("factors", "FF2")``), so that the
+        refusal names the file, line and key. The default accepts everything.
         """
+
+    def responses(self, mode: str) -> tuple[str, ...] | None:
+        """The metrics, besides ``y``, that a measured outcome of ``mode`` runs carries.
+
+        A campaign's ``[quality] response`` is checked against them before anything is
+        written. ``None`` (the default): the backend cannot say before it runs (a program's
+        own reply), and any name is accepted.
+        """
+        return None
 
     def describe(self) -> dict[str, Any]:
         """What this backend is and can do, as a JSON-serialisable document (for reports).

@@ -189,16 +189,19 @@ class ExternalProgramBackend(SingleRunBackend):
         program = self.command[0]
         if self.cwd is not None and not os.path.isdir(self.cwd):
             raise InputError(f"the external program's working directory {self.cwd} does not "
-                             "exist")
+                             "exist", about=("backend", "cwd"))
         if os.sep in program:
             path = program if os.path.isabs(program) else os.path.join(self.cwd or ".", program)
             if not os.path.isfile(path):
-                raise InputError(f"the external program {program} does not exist")
+                raise InputError(f"the external program {program} does not exist",
+                                 about=("backend", "command"))
             if not os.access(path, os.X_OK):
                 raise InputError(f"the external program {program} is not executable "
-                                 f"(chmod +x {program}, or run it through its interpreter)")
+                                 f"(chmod +x {program}, or run it through its interpreter)",
+                                 about=("backend", "command"))
         elif shutil.which(program, path=(self.env or os.environ).get("PATH")) is None:
-            raise InputError(f"the external program {program!r} is not on the PATH")
+            raise InputError(f"the external program {program!r} is not on the PATH",
+                             about=("backend", "command"))
 
     def run_one(self, request: ExperimentRequest) -> ExperimentOutcome:
         """Start the program, send the request, wait for and parse its reply."""
@@ -294,6 +297,21 @@ class ExternalOptions(BaseModel):
     #: Working directory (default: the campaign file's folder).
     cwd: str | None = None
 
+    @field_validator("env")
+    @classmethod
+    def _environment(cls, env: dict[str, str]) -> dict[str, str]:
+        # The operating system takes NAME=VALUE strings: a name with "=" or a NUL byte anywhere
+        # makes every start fail (after the store was created), so they are refused here.
+        for name, value in env.items():
+            if not name:
+                raise ValueError("an environment variable needs a name (got an empty one)")
+            if "=" in name or "\x00" in name or not name.isprintable():
+                raise ValueError(f"environment variable name {name!r} may not hold '=', a NUL "
+                                 "byte or a control character")
+            if "\x00" in value:
+                raise ValueError(f"the value of environment variable {name} holds a NUL byte")
+        return env
+
     @field_validator("command")
     @classmethod
     def _not_empty(cls, value: str | list[str]) -> str | list[str]:
@@ -311,10 +329,16 @@ def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgram
     # folder (recorded absolute); an absolute one is taken as written.
     parts = shlex.split(options.command) if isinstance(options.command, str) \
         else list(options.command)
-    if "/" in parts[0]:
-        parts[0] = str(resolve_from(context.base_dir, parts[0], "[backend] command"))
-    cwd = (str(resolve_from(context.base_dir, options.cwd, "[backend] cwd")) if options.cwd
-           else str(context.base_dir))
+    try:
+        if "/" in parts[0]:
+            parts[0] = str(resolve_from(context.base_dir, parts[0]))
+    except InputError as exc:
+        raise InputError(exc.detail, about=("backend", "command")) from None
+    try:
+        cwd = (str(resolve_from(context.base_dir, options.cwd)) if options.cwd
+               else str(context.base_dir))
+    except InputError as exc:
+        raise InputError(exc.detail, about=("backend", "cwd")) from None
     return ExternalProgramBackend(parts, timeout_s=options.timeout_s, workers=options.workers,
                                   cwd=cwd, env=options.env, grace_s=options.grace_s)
 

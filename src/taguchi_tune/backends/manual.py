@@ -284,13 +284,17 @@ class ManualBackend(ExperimentBackend):
         return {"name": self.name, "plant": "experiments run by hand from a run sheet",
                 "sheet": str(self.sheet_path), "details": [["run sheet", str(self.sheet_path)]]}
 
+    def responses(self, mode: str) -> tuple[str, ...] | None:
+        """Only ``y``: the run sheet has no other measured column."""
+        return ()
+
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """A person cannot be made to enforce a limit: refuse safety limits at planning."""
         for r in requests:
             if r.safety:
                 raise InputError(f"the manual backend cannot enforce the safety limit(s) "
                                  f"{', '.join(r.safety)}: set them on the drive and remove "
-                                 "them from [safety]")
+                                 "them from [safety]", about=("safety",))
 
     def iter_results(
         self, requests: Sequence[ExperimentRequest]
@@ -357,7 +361,17 @@ def _build(options: ManualOptions, context: BackendContext) -> ManualBackend:
     # The campaign's name becomes a file name (sanitised); a sheet path from the campaign file
     # stays inside the campaign's folder unless it is absolute.
     sheet = options.sheet or f"{file_stem(context.campaign)}-runsheet.csv"
-    return ManualBackend(resolve_from(context.base_dir, sheet, "[backend] sheet"))
+    try:
+        path = resolve_from(context.base_dir, sheet)
+    except InputError as exc:
+        raise InputError(exc.detail, about=("backend", "sheet")) from None
+    # The sheet is written when the first batch waits for a person: a folder that does not
+    # exist is found now, before the store is created, not after the baseline was planned.
+    if not path.parent.is_dir():
+        what = "is not a folder" if path.parent.exists() else "does not exist"
+        raise InputError(f"the run sheet's folder {path.parent} {what} (create it first)",
+                         about=("backend", "sheet"))
+    return ManualBackend(path)
 
 
 register("manual", ManualOptions, _build, "a person runs each experiment from a CSV run sheet")

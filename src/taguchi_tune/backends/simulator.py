@@ -83,6 +83,16 @@ class SimulatorBackend(ExperimentBackend):
         self.motors = dict(motors or {})
         self._speed_checked: set[tuple[str, float]] = set()
 
+    #: The metrics of each mode's outcomes (besides ``y``), see :meth:`responses`.
+    RESPONSES = {"axis": ("max_following_error", "rms_following_error", "overshoot",
+                          "settling_s"),
+                 "machine": ("max_following_error", "rms_following_error",
+                             "max_contour_error_mm", "rms_contour_error_mm")}
+
+    def responses(self, mode: str) -> tuple[str, ...] | None:
+        """The metrics an axis or machine run reports (a quality characteristic may use one)."""
+        return self.RESPONSES.get(mode, ())
+
     def describe(self) -> dict[str, Any]:
         """The plant and its settings, for reports."""
         return {"name": self.name,
@@ -106,42 +116,50 @@ class SimulatorBackend(ExperimentBackend):
                 if unknown:
                     raise InputError(f"the simulator does not know factor(s) "
                                      f"{', '.join(unknown)} (its position loop has "
-                                     f"{', '.join(self.FACTORS)})")
+                                     f"{', '.join(self.FACTORS)})",
+                                     about=("factors", unknown[0]))
                 missing = [g for g in ("KP", "KI", "KL", "KF") if g not in gains]
                 if missing:
-                    raise InputError(f"the simulator needs factor(s) {', '.join(missing)}")
+                    raise InputError(f"the simulator needs factor(s) {', '.join(missing)}",
+                                     about=("factors",))
             for name in r.safety:
                 if name not in self.SAFETY:
-                    raise InputError(f"the simulator cannot enforce the safety limit {name}")
+                    raise InputError(f"the simulator cannot enforce the safety limit {name}",
+                                     about=("safety", name))
             if r.mode == "machine":
                 if set(r.axes) != set(ACTUATED_AXES):
                     raise InputError("machine runs of the simulated Eclipse move all of "
                                      f"{', '.join(ACTUATED_AXES)}; this campaign has "
-                                     f"{', '.join(r.axes)} (disable [doe2] or name them all)")
+                                     f"{', '.join(r.axes)} (disable [doe2] or name them all)",
+                                     about=("doe2", "enabled"))
                 self._positive(r, "feedrate_m_per_min")
                 for axis in r.axes:
                     motor = self.motors.get(axis)
                     if motor is not None and motor != self._axes[axis].motor:
                         raise InputError(f"axis {axis} of the Eclipse is a "
-                                         f"{self._axes[axis].motor}, not a {motor}")
+                                         f"{self._axes[axis].motor}, not a {motor}",
+                                         about=("axis", axis, "motor"))
                 if r.safety:
                     raise InputError("the simulated Eclipse's machine runs use each drive's own "
                                      "following-error trip; [safety] limits apply to axis "
-                                     "runs only: remove them or disable [doe2]")
+                                     "runs only: remove them or disable [doe2]",
+                                     about=("safety",))
                 continue
             self._positive(r, "feedrate")
             for axis in r.axes:
                 motor = self.motors.get(axis)
                 if motor is not None and motor not in MOTOR_NAMES:
                     raise InputError(f"axis {axis}: unknown motor {motor!r} (the simulator has "
-                                     f"{', '.join(MOTOR_NAMES)})")
+                                     f"{', '.join(MOTOR_NAMES)})", about=("axis", axis, "motor"))
                 if axis in self._axes:
                     if motor is not None and motor != self._axes[axis].motor:
                         raise InputError(f"axis {axis} of the Eclipse is a "
-                                         f"{self._axes[axis].motor}, not a {motor}")
+                                         f"{self._axes[axis].motor}, not a {motor}",
+                                         about=("axis", axis, "motor"))
                 elif motor is None:
                     raise InputError(f"axis {axis} is not an Eclipse axis "
-                                     f"({', '.join(ACTUATED_AXES)}): name its motor class")
+                                     f"({', '.join(ACTUATED_AXES)}): name its motor class",
+                                     about=("axis", axis))
                 self._warn_beyond_full_speed(axis, r.noise["feedrate"])
 
     def _warn_beyond_full_speed(self, axis: str, feedrate: float) -> None:
@@ -165,9 +183,10 @@ class SimulatorBackend(ExperimentBackend):
     def _positive(r: ExperimentRequest, name: str) -> None:
         if name not in r.noise:
             raise InputError(f"the simulator's {r.mode} runs need the noise factor {name!r}, "
-                             f"got {', '.join(r.noise) or 'none'}")
+                             f"got {', '.join(r.noise) or 'none'}", about=("noise", r.mode))
         if r.noise[name] <= 0:
-            raise InputError(f"noise {name} must be positive, got {r.noise[name]:g}")
+            raise InputError(f"noise {name} must be positive, got {r.noise[name]:g}",
+                             about=("noise", r.mode))
 
     # ------------------------------------------------------------------------- axis runs
     def _overrides(self, axis: str, safety: Mapping[str, float]) -> tuple[str, dict[str, float]]:

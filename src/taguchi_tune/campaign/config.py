@@ -29,7 +29,7 @@ from pydantic import (
 
 from taguchi_tune.backends.registry import lookup
 from taguchi_tune.control.factors import Factor, check_factor_name
-from taguchi_tune.errors import InputError
+from taguchi_tune.errors import InputError, location
 from taguchi_tune.io.tomlfile import TomlDocument, load_toml, validate_model
 
 __all__ = [
@@ -41,6 +41,9 @@ __all__ = [
     "load_campaign",
     "campaign_from_dict",
     "check_campaign",
+    "campaign_key",
+    "placed",
+    "where_in",
 ]
 
 
@@ -52,6 +55,25 @@ def _one_line(name: str) -> str:
     if not name.isprintable():
         raise ValueError("the campaign name must be one printable line")
     return name
+
+
+def _unit(text: str) -> str:
+    # A unit reaches the terminal, the report and figure labels: one short printable text.
+    if not text or text != text.strip():
+        raise ValueError("a unit is a non-empty text without leading or trailing blanks")
+    if not text.isprintable():
+        raise ValueError(f"unit {text!r} holds a character that is not printable")
+    return text
+
+
+def _printable(text: str) -> str:
+    if not text.isprintable():
+        raise ValueError(f"{text!r} holds a character that is not printable")
+    return text
+
+
+#: A display unit (``"mm"``, ``"pulse/50 ms"``): non-empty, printable, at most 32 characters.
+Unit = Annotated[str, Field(max_length=32), AfterValidator(_unit)]
 
 
 #: A factor or axis name, checked where it stands (so the error names its key and line).
@@ -69,13 +91,17 @@ class FactorConfig(_Strict):
     integer: bool = True
     bounds: tuple[float, float] = (0.0, 1.0e6)
     resolution: float | None = Field(default=None, gt=0)
-    unit: str = Field(default="", max_length=32)
-    description: str = Field(default="", max_length=200)
+    unit: Annotated[str, Field(max_length=32), AfterValidator(_printable)] = ""
+    description: Annotated[str, Field(max_length=200), AfterValidator(_printable)] = ""
 
     @model_validator(mode="after")
     def _ordered(self) -> FactorConfig:
         if self.bounds[0] >= self.bounds[1]:
             raise ValueError("bounds must be [lower, upper] with lower < upper")
+        if self.integer and self.resolution is not None:
+            # Ignored until now: an integer factor steps by 1, whatever its resolution says.
+            raise ValueError("an integer factor steps by 1: remove its resolution, or set "
+                             "integer = false for a real factor on that grid")
         return self
 
     def factor(self, name: str) -> Factor:
@@ -107,7 +133,7 @@ class QualityConfig(_Strict):
 
     #: ``y`` (the paper's index of position and velocity errors) or any metric the backend
     #: returns, e.g. ``max_following_error``.
-    response: str = "y"
+    response: Annotated[str, AfterValidator(lambda v: check_factor_name(v, "response"))] = "y"
     sn: Literal["smaller", "larger", "nominal", "nominal1"] = "smaller"
 
 
@@ -246,7 +272,7 @@ class CampaignConfig(_Strict):
     safety: SafetyConfig = Field(default_factory=SafetyConfig)
     reference: ReferenceConfig | None = None
     #: Display units for the report and status (override what the backend says).
-    units: dict[str, str] = Field(default_factory=dict)
+    units: dict[str, Unit] = Field(default_factory=dict)
     #: Folder relative paths are resolved against (default: the campaign file's folder,
     #: recorded absolute in the store).
     base_dir: str | None = None
@@ -332,6 +358,42 @@ def _where(doc: TomlDocument | None, path: tuple[str | int, ...]) -> str | None:
     return doc.where(path) if doc is not None else ".".join(str(p) for p in path)
 
 
+def where_in(doc: TomlDocument | None, path: tuple[str | int, ...]) -> str:
+    """``file, line N, key 'a.b'`` of a campaign key (``key 'a.b'`` without a document)."""
+    return doc.where(path) if doc is not None else location(key=".".join(map(str, path)))
+
+
+def campaign_key(config: CampaignConfig, about: tuple[str, ...] | None) -> tuple[str, ...]:
+    """The campaign key a refusal's ``about`` names (:class:`~taguchi_tune.errors.InputError`).
+
+    Backends speak of axes and modes, not of the file's tables: ``("axis", "M5", "motor")``
+    is the ``motor`` of axis M5's own table or of its group's, ``("noise", "axis")`` the
+    noise of Design of Experiment I (``"machine"``: II). Anything else is a key already; no
+    ``about`` is the ``[backend]`` table, whose backend refused.
+    """
+    if not about:
+        return ("backend",)
+    if about[0] == "axis" and len(about) >= 2:
+        axis, rest = about[1], tuple(about[2:])
+        own = config.axes.get(axis)
+        if own is not None and (rest != ("motor",) or own.motor):
+            return ("axes", axis, *rest)
+        for gname, group in config.groups.items():
+            if axis in group.axes:
+                return ("groups", gname, *rest)
+        return ("axes", axis, *rest)
+    if about[0] == "noise":
+        return ("doe2" if about[1:] == ("machine",) else "doe1", "noise")
+    return tuple(about)
+
+
+def placed(exc: InputError, config: CampaignConfig, doc: TomlDocument | None) -> InputError:
+    """``exc`` naming its place in the campaign file (unchanged when it names one already)."""
+    if exc.where is not None:
+        return exc
+    return InputError(exc.detail, where_in(doc, campaign_key(config, exc.about)), hint=exc.hint)
+
+
 def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> None:
     """Cross-checks the models cannot make alone: names, windows and initial gains vs bounds.
 
@@ -354,6 +416,17 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
     for g in config.all_groups.values():
         table = "groups" if g.name in config.groups else "axes"
         _check_group(g, factors, doc, (table, g.name))
+    if not config.doe1.enabled and not config.doe2.enabled:
+        raise InputError("the campaign plans no experiment: enable [doe1] or [doe2]",
+                         _where(doc, ("doe1", "enabled")))
+    # [units]: display units of the position, the velocity and each noise factor; any other
+    # key (a typo, a noise factor the campaign does not have) would be silently ignored.
+    noise = [*config.doe1.noise, *config.doe2.noise]
+    for key in config.units:
+        if key not in ("position", "velocity", *noise):
+            raise InputError(f"unknown unit key {key!r} (the keys are position, velocity and "
+                             f"the noise factors: {', '.join(noise)})",
+                             _where(doc, ("units", key)))
     lookup_backend_options(config, doc)
 
 
@@ -435,8 +508,20 @@ def load_campaign(path: str | Path) -> tuple[CampaignConfig, TomlDocument]:
     return config, doc
 
 
-def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign") -> CampaignConfig:
+def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign",
+                       check_numbers: bool = True) -> CampaignConfig:
     """Validate a campaign given as a mapping (from Python, or read back from a store).
+
+    Parameters
+    ----------
+    data
+        The campaign file's content.
+    where
+        How messages name it.
+    check_numbers
+        Refuse NaN, infinity and huge numbers and warn about extreme ones
+        (:class:`~taguchi_tune.errors.ExtremeValueWarning`) exactly as for the file; a store's
+        campaign, told once when it was created, passes ``False``.
 
     Raises
     ------
@@ -444,6 +529,8 @@ def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign") -> Camp
         Naming the key of the first problem.
     """
     doc = TomlDocument(path=where, data=dict(data))
+    if check_numbers:
+        doc.check_numbers()
     config = validate_model(CampaignConfig, doc)
     check_campaign(config, doc)
     return config

@@ -28,6 +28,7 @@ from taguchi_tune.campaign.config import (
     Doe2Config,
 )
 from taguchi_tune.control.factors import Factor
+from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import (
     Gains,
     History,
@@ -77,6 +78,21 @@ def _section(section: Doe1Config | Doe2Config) -> dict[str, Any]:
     return section.model_dump(mode="json")
 
 
+def _strategy(section: Literal["doe1", "doe2"], name: str, context: StudyContext) -> Strategy:
+    # A strategy refuses its options and its design without knowing the file: the refusal
+    # names the study's section (``doe1.array``, ``doe2.strategy``), placed in the file by
+    # the caller (:func:`taguchi_tune.campaign.config.placed`).
+    try:
+        return build_strategy(name, context)
+    except KeyError as exc:
+        raise InputError(str(exc.args[0]), about=(section, "strategy")) from None
+    except InputError as exc:
+        if exc.where is not None:
+            raise
+        raise InputError(exc.detail, hint=exc.hint,
+                         about=(section, *(exc.about or ()))) from None
+
+
 def doe1_studies(config: CampaignConfig) -> list[Study]:
     """Design of Experiment I: one study per group, on its representative axis."""
     if not config.doe1.enabled:
@@ -90,7 +106,7 @@ def doe1_studies(config: CampaignConfig) -> list[Study]:
         context = StudyContext(_windows(config, [axis], {axis: group.windows}),
                                _section(config.doe1), f"DOE-I {axis}", "per-axis", config.seed)
         out.append(Study(spec, {axis: dict(group.initial)}, f"DOE-I {axis} initial gains",
-                         f"doe1/{axis}/initial", build_strategy(config.doe1.strategy, context),
+                         f"doe1/{axis}/initial", _strategy("doe1", config.doe1.strategy, context),
                          group=group.name))
     return out
 
@@ -147,7 +163,7 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
         context = StudyContext(dict(first), options, label,
                                "per-axis" if mode == "paper" else "joint", config.seed)
         out.append(Study(spec, seeded, "DOE-II start (DOE-I gains)", "doe2/start",
-                         build_strategy(config.doe2.strategy, context), mode_label=mode))
+                         _strategy("doe2", config.doe2.strategy, context), mode_label=mode))
     return out
 
 

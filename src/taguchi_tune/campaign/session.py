@@ -10,6 +10,7 @@ clear line and nothing is written.
 from __future__ import annotations
 
 import json
+import shutil
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -21,12 +22,15 @@ from taguchi_tune.campaign.config import (
     campaign_from_dict,
     load_campaign,
     lookup_backend_options,
+    placed,
+    where_in,
 )
 from taguchi_tune.campaign.engine import CampaignEngine
 from taguchi_tune.campaign.procedure import planned_requests
 from taguchi_tune.campaign.progress import Progress
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.errors import InputError
+from taguchi_tune.io.tomlfile import TomlDocument
 
 __all__ = ["start_campaign", "resume_campaign", "campaign_status", "default_store_path",
            "make_backend", "prepare"]
@@ -57,21 +61,58 @@ def make_backend(config: CampaignConfig, store_path: str | Path) -> ExperimentBa
 
 
 def prepare(config: CampaignConfig, store_path: str | Path,
-            backend: ExperimentBackend | None = None) -> ExperimentBackend:
+            backend: ExperimentBackend | None = None,
+            doc: TomlDocument | None = None) -> ExperimentBackend:
     """The campaign's backend (or ``backend``), having checked every planned experiment.
+
+    Everything that can be checked from the campaign and the backend's description is
+    checked here, before a store exists: the backend's own check of the first experiment of
+    every study (:meth:`~taguchi_tune.backends.base.ExperimentBackend.check`), the studies'
+    designs, and the quality characteristic against the metrics the backend reports.
+
+    Parameters
+    ----------
+    doc
+        The campaign file, so that a refusal names its line and key.
 
     Raises
     ------
     InputError
-        When the backend cannot run the campaign (unknown axis, factor, noise, mode, limit).
+        When the backend cannot run the campaign (unknown axis, factor, noise, mode, limit,
+        response), naming the file, the line and the key.
     """
-    backend = backend or make_backend(config, store_path)
     try:
-        backend.check(planned_requests(config))
+        # The studies' designs first: a refused array or strategy starts no backend.
+        requests = planned_requests(config)
+        backend = backend or make_backend(config, store_path)
+    except InputError as exc:
+        raise placed(exc, config, doc) from None
+    try:
+        backend.check(requests)
+        _check_response(config, backend, {r.mode for r in requests}, doc)
+    except InputError as exc:
+        backend.close()
+        raise placed(exc, config, doc) from None
     except BaseException:
         backend.close()
         raise
     return backend
+
+
+def _check_response(config: CampaignConfig, backend: ExperimentBackend, modes: set[str],
+                    doc: TomlDocument | None) -> None:
+    # A response no run reports would be found only after the baseline ran, as a campaign
+    # that measured nothing; the backend says what it reports, so it is refused now.
+    response = config.quality.response
+    if response == "y":
+        return
+    for mode in sorted(modes):
+        known = backend.responses(mode)
+        if known is not None and response not in known:
+            offer = ", ".join(("y", *known))
+            raise InputError(f"the {backend.name} backend's {mode} runs do not report "
+                             f"{response!r} (they report {offer})",
+                             where_in(doc, ("quality", "response")))
 
 
 def _run(store: CampaignStore, config: CampaignConfig, backend: ExperimentBackend,
@@ -108,12 +149,14 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
         When a measurement gave no result (the store says so).
     """
     text = ""
+    doc: TomlDocument | None = None
     if isinstance(campaign, CampaignConfig):
         config = campaign
     elif isinstance(campaign, Mapping):
         config = campaign_from_dict(campaign)
+        doc = TomlDocument(path="campaign", data=dict(campaign))
     else:
-        config, _doc = load_campaign(campaign)
+        config, doc = load_campaign(campaign)
         text = Path(campaign).read_text(encoding="utf-8")
         if config.base_dir is None:
             config = config.model_copy(
@@ -127,14 +170,31 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
         raise InputError(f"store {path} exists already",
                          hint=f"continue it with `taguchi-tune resume {path}`, or choose "
                               "another --store")
-    backend = prepare(config, path, backend)
+    state = _state_dir(path)
+    fresh = not state.exists()
     try:
-        store = CampaignStore.create(path, config.name, config.to_document(), text)
+        backend = prepare(config, path, backend, doc)
+        try:
+            store = CampaignStore.create(path, config.name, config.to_document(), text)
+        except BaseException:
+            backend.close()
+            raise
     except BaseException:
-        backend.close()
+        # A refused campaign leaves nothing behind, not even the state folder its backend
+        # made (the backend is closed by now: what it changed is undone).
+        if fresh:
+            _remove_state(state)
         raise
     with store:
         return _run(store, config, backend, progress)
+
+
+def _remove_state(folder: Path) -> None:
+    if not folder.is_dir():
+        return
+    if any(p.name.endswith("journal.json") for p in folder.iterdir()):
+        return  # a record of machine changes not undone: the next run recovers from it
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def stored_config(store: CampaignStore) -> CampaignConfig:
@@ -143,7 +203,7 @@ def stored_config(store: CampaignStore) -> CampaignConfig:
     config = record.config
     if isinstance(config, str):  # pragma: no cover - defensive: written as a JSON object
         config = json.loads(config)
-    return campaign_from_dict(config, f"{store.path} (stored campaign)")
+    return campaign_from_dict(config, f"{store.path} (stored campaign)", check_numbers=False)
 
 
 def resume_campaign(store_path: str | Path, progress: Progress | None = None,
@@ -171,7 +231,8 @@ def resume_campaign(store_path: str | Path, progress: Progress | None = None,
             store.retry_failed()
         elif record.status == "failed":
             store.set_campaign_status("running")
-        runner = prepare(config, store_path, backend)
+        runner = prepare(config, store_path, backend,
+                         TomlDocument(path=str(store_path), data={}))
         return _run(store, config, runner, progress)
 
 

@@ -210,6 +210,14 @@ class TaguchiStrategy(Strategy):
 
     # ----------------------------------------------------------------------- the design
     def _assign(self, array: str) -> tuple[OrthogonalArray, dict[Slot, int]]:
+        try:
+            return self._select(array)
+        except InputError as exc:  # the array the file names (or none fits): its key
+            if exc.where is not None:
+                raise
+            raise InputError(exc.detail, hint=exc.hint, about=("array",)) from None
+
+    def _select(self, array: str) -> tuple[OrthogonalArray, dict[Slot, int]]:
         n_levels = {len(w.levels) for w in self.first.values()}
         if len(n_levels) != 1:
             raise ValueError("every window of a study needs the same number of levels")
