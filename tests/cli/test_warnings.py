@@ -85,3 +85,23 @@ def test_python_callers_get_ordinary_warnings_they_can_turn_into_errors(tmp_path
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert sn_ratio([0.02, 0.03]) == pytest.approx(31.87, abs=0.01)  # -10 log10(6.5e-4)
+
+
+def test_a_library_warning_is_one_escaped_line_without_its_source(monkeypatch, capsys):
+    # No raw Python warning reaches the user: not the file and line of the library that
+    # raised it, not its control characters.
+    import taguchi_tune.cli.arrays as arrays
+
+    real = arrays._list
+
+    def noisy(args):
+        for _ in range(2):  # told once
+            warnings.warn("Glyph 27 (\x1b) missing from font(s) DejaVu Sans.", UserWarning,
+                          stacklevel=1)
+        return real(args)
+
+    monkeypatch.setattr(arrays, "_list", noisy)
+    assert main(["arrays"]) == 0
+    err = capsys.readouterr().err
+    assert err.splitlines() == ["taguchi-tune arrays: warning: UserWarning: Glyph 27 (\\x1b) "
+                                "missing from font(s) DejaVu Sans."]

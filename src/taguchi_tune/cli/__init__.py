@@ -108,18 +108,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 @contextlib.contextmanager
 def _warning_lines(command: str) -> Iterator[None]:
-    """Print each legal-but-extreme value's warning once, as one line on stderr."""
+    """Print each warning once, as one escaped line on stderr (never Python's raw form).
+
+    A legal-but-extreme value (:class:`ExtremeValueWarning`) is the user's to know; any other
+    warning (a library's) is told the same way, without the source file and line of the
+    library that raised it, and with its control characters escaped.
+    """
     from taguchi_tune.io.names import terminal_text
 
     seen: set[str] = set()
-    default = warnings.showwarning
 
     def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
              file: TextIO | None = None, line: str | None = None) -> None:
-        if not issubclass(category, ExtremeValueWarning):
-            default(message, category, filename, lineno, file, line)
-            return
         text = terminal_text(" ".join(str(message).split()))
+        if not issubclass(category, ExtremeValueWarning):
+            text = f"{category.__name__}: {text}"
         if text not in seen:
             seen.add(text)
             print(f"taguchi-tune {command}: warning: {text}", file=sys.stderr)

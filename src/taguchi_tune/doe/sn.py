@@ -114,7 +114,9 @@ def _row_ratio(y: npt.NDArray[np.float64], kind: str, where: str) -> float:
             f"{where}nominal-the-best S/N needs at least 2 replicates or noise levels per run"
         )
     s2 = float(np.var(y, ddof=1))
-    if s2 == 0.0:
+    # Equal values, not s2 == 0: the mean of three 0.1s is 0.1 + 2e-17, so their computed
+    # variance is 1e-33 and the S/N a meaningless 315 dB; identical replicates have no S/N.
+    if s2 == 0.0 or bool(np.all(y == y.flat[0])):
         raise InputError(f"{where}the replicates are identical (s = 0): the S/N is infinite")
     ybar = float(np.mean(y))
     if kind == "nominal1":

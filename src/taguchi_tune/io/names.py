@@ -148,14 +148,17 @@ def terminal_text(text: str, multiline: bool = False) -> str:
 def csv_text(text: str) -> str:
     """A text cell that a spreadsheet will not run as a formula (``=``, ``+``, ``-``, ``@``).
 
+    Control characters other than line breaks are shown as escapes (``\\x1b``), as on the
+    terminal: a cell opened in a pager or printed by ``cat`` drives nothing.
+
     Only for names and messages, never numbers: ``-1.5`` stays a number where it is one.
     """
     if text[:1] in ("=", "+", "-", "@", "\t", "\r"):
         try:
             float(text)
         except ValueError:
-            return "'" + text
-    return text
+            return "'" + terminal_text(text, multiline=True)
+    return terminal_text(text, multiline=True)
 
 
 def plot_text(text: str) -> str:

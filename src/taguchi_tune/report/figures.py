@@ -229,8 +229,14 @@ def response_figure(stage: StageView) -> Figure | None:
 
 
 def text(value: str) -> str:
-    """A user string as literal matplotlib text: ``$`` would otherwise start mathtext."""
-    return value.replace("$", r"\$")
+    """A user string as literal matplotlib text (:func:`taguchi_tune.io.names.plot_text`).
+
+    ``$`` would start mathtext, and a control character would reach the terminal inside
+    matplotlib's missing-glyph warning: both are escaped.
+    """
+    from taguchi_tune.io.names import plot_text
+
+    return plot_text(value)
 
 
 def _label(noise: Mapping[str, float]) -> str:
@@ -284,9 +290,9 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
                     ax.plot(*decimate(t, np.asarray(data)), label=label, color=colour,
                             linewidth=0.8)
         units = units or {}
-        pos = f"position error ({units['position']})" if units.get("position") \
+        pos = f"position error ({text(units['position'])})" if units.get("position") \
             else "position error"
-        vel = f"velocity error ({units['velocity']})" if units.get("velocity") \
+        vel = f"velocity error ({text(units['velocity'])})" if units.get("velocity") \
             else "velocity error"
         if len(axes) == 1:
             panels[0, 0].set_title(pos)

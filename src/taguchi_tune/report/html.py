@@ -15,8 +15,9 @@ import multiprocessing as mp
 import os
 import threading
 from collections.abc import Callable, Sequence
-from html import escape
+from html import escape as _html_escape
 
+from taguchi_tune.io.names import terminal_text
 from taguchi_tune.report.blocks import (
     Block,
     FigureBlock,
@@ -29,6 +30,11 @@ from taguchi_tune.report.blocks import (
 from taguchi_tune.report.figures import figure_style, svg_text
 
 __all__ = ["render_html", "CSP", "CSS"]
+
+
+def escape(text: str) -> str:
+    """``text`` for HTML: control characters shown as escapes (``\\x1b``), then ``& < > "``."""
+    return _html_escape(terminal_text(text, multiline=True))
 
 #: The page loads nothing and runs nothing: the browser enforces it (defence in depth against a
 #: string that escaped escaping, and proof that the page needs no network).

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import quote
 
+from taguchi_tune.io.names import terminal_text
 from taguchi_tune.report.blocks import (
     Block,
     FigureBlock,
@@ -31,7 +32,7 @@ _MD_SPECIAL = re.compile(r"([\\`*_\[\]|#])")
 
 def escape_md(text: str) -> str:
     """Plain text made safe for Markdown: HTML-escaped, Markdown specials backslashed."""
-    flat = " ".join(text.split())  # a newline would end a table row
+    flat = terminal_text(" ".join(text.split()))  # a newline would end a table row
     return _MD_SPECIAL.sub(r"\\\1", html.escape(flat, quote=False))
 
 
