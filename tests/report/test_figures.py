@@ -33,3 +33,44 @@ def test_svg_ids_are_prefixed_and_resolved() -> None:
     ids = set(re.findall(r'id="([^"]+)"', svg))
     assert ids and all(i.startswith("fig-x-") for i in ids)
     assert set(re.findall(r'(?:url\(#|href="#)([^)"]+)', svg)) <= ids
+
+
+def _page(store: object) -> str:
+    from taguchi_tune.report.document import build_document
+    from taguchi_tune.report.html import render_html
+    from taguchi_tune.report.model import load_report_model
+
+    return render_html(build_document(load_report_model(store)), "t")
+
+
+def test_figures_reused_by_layout_draw_what_new_ones_draw(traced_store, handmade_store,
+                                                          monkeypatch) -> None:
+    # The report keeps one figure per layout and empties it for the next (the speed-up of
+    # docs/report.md): every page is byte for byte the page of a new figure per figure.
+    import contextlib
+
+    import taguchi_tune.report.html as html
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")  # no creation date in the SVGs
+    pages = {s: _page(s) for s in (traced_store, handmade_store)}
+    monkeypatch.setattr(html, "reused_layouts", contextlib.nullcontext)
+    for store, page in pages.items():
+        assert _page(store) == page
+
+
+def test_the_report_starts_no_process(traced_store, tmp_path, monkeypatch) -> None:
+    # A fork of a process whose native threads hold a lock can wait for ever; the report
+    # draws its figures in this process, so none is forked, spawned or left behind.
+    import multiprocessing
+    import os
+
+    from taguchi_tune.report import write_report
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the report started a process")
+
+    monkeypatch.setattr(os, "fork", refuse)
+    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start", refuse)
+    write_report(traced_store, tmp_path / "r.html")
+    write_report(traced_store, tmp_path / "r.md", format="md")
+    assert multiprocessing.active_children() == []

@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -33,6 +33,7 @@ __all__ = [
     "has_contour",
     "has_errors",
     "response_figure",
+    "reused_layouts",
     "save_png",
     "summary_figure",
     "svg_text",
@@ -186,8 +187,11 @@ def response_figure(stage: StageView) -> Figure | None:
     factors = ordered(stage.analysis[axes[0]]["factors"])
     single = len(axes) == 1
     with _style():
-        fig = _figure(7.5, 2.5, left=0.08, right=0.98, bottom=0.2, top=0.82)
-        ax = fig.subplots()
+        def make() -> tuple[Figure, np.ndarray]:
+            fig = _figure(7.5, 2.5, left=0.08, right=0.98, bottom=0.2, top=0.82)
+            return fig, np.asarray([fig.subplots()])
+
+        fig, (ax,) = _layout(("response",), make)
         first = stage.analysis[axes[0]]
         n_levels = [len(first["response_table"]["sn"].get(f, [])) for f in factors]
         starts = np.concatenate([[0], np.cumsum(np.asarray(n_levels) + 1)])[:-1]
@@ -257,6 +261,66 @@ def has_contour(run: TraceRun) -> bool:
     return CONTOUR_TRACES <= set(run.arrays)
 
 
+# Figures of one layout kept while a report renders (:func:`reused_layouts`): the trace
+# figures of a campaign share a handful of layouts, and a new Figure per trace spent most of
+# its time making axes and tick artists that the previous figure had already made.
+_LAYOUTS: list[dict[tuple[Any, ...], tuple[Figure, np.ndarray]] | None] = [None]
+
+
+@contextmanager
+def reused_layouts() -> Iterator[None]:
+    """Within this block the trace figures of one layout reuse one Figure and its axes.
+
+    For a caller that renders each figure before it builds the next (the report): a figure
+    returned by :func:`trace_figure` is valid until the next one of its layout is built.
+    Nested blocks share the outer one's figures.
+    """
+    if _LAYOUTS[0] is not None:
+        yield
+        return
+    _LAYOUTS[0] = {}
+    try:
+        yield
+    finally:
+        _LAYOUTS[0] = None
+
+
+def _layout(key: tuple[Any, ...], make: Callable[[], tuple[Figure, np.ndarray]]
+            ) -> tuple[Figure, np.ndarray]:
+    # A kept figure of this layout, emptied of the previous figure's data, labels and
+    # legends; or a new one from ``make``. Everything a builder sets, it sets again.
+    cache = _LAYOUTS[0]
+    if cache is not None and key in cache:
+        fig, panels = cache[key]
+        for ax in panels.ravel():
+            for artist in [*ax.lines, *ax.texts]:
+                artist.remove()
+            if ax.get_legend() is not None:
+                ax.get_legend().remove()
+            ax.set_title("")
+            ax.relim()
+            ax.autoscale()
+        for legend in list(fig.legends):
+            legend.remove()
+        return fig, panels
+    fig, panels = make()
+    if cache is not None:
+        cache[key] = (fig, panels)
+    return fig, panels
+
+
+def _trace_layout(n_axes: int, n_runs: int) -> tuple[Figure, np.ndarray]:
+    def make() -> tuple[Figure, np.ndarray]:
+        if n_axes == 1:
+            fig = _figure(7.5, 2.5, bottom=0.17, top=0.84, wspace=0.25)
+            return fig, np.asarray(fig.subplots(1, 2, squeeze=False))
+        fig = _figure(7.5, 3.8, left=0.13, bottom=0.1, top=0.88, hspace=0.3)
+        panels = np.asarray(fig.subplots(2, n_runs, squeeze=False, sharex="col", sharey="row"))
+        return fig, panels.T.reshape(n_runs, 2)
+
+    return _layout(("traces", min(n_axes, 2), n_runs), make)
+
+
 def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
                  units: Mapping[str, str] | None = None) -> Figure:
     """Position and velocity errors against time at fixed gains, in the backend's units.
@@ -265,16 +329,11 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
     (Design of Experiment II, Figs. 12 and 13): one column per noise level, one line per axis.
     """
     with _style():
+        fig, panels = _trace_layout(len(axes), len(runs))
         if len(axes) == 1:
-            fig = _figure(7.5, 2.5, bottom=0.17, top=0.84, wspace=0.25)
-            panels = np.asarray(fig.subplots(1, 2, squeeze=False))
             columns = [(j, run, [(axes[0], _label(run.noise) + _status(run))])
                        for j, run in enumerate(runs)]
         else:
-            fig = _figure(7.5, 3.8, left=0.13, bottom=0.1, top=0.88, hspace=0.3)
-            panels = np.asarray(fig.subplots(2, len(runs), squeeze=False, sharex="col",
-                                             sharey="row"))
-            panels = panels.T.reshape(len(runs), 2)
             columns = [(j, run, [(a, text(a)) for a in axes]) for j, run in enumerate(runs)]
             for j, run in enumerate(runs):
                 panels[j, 0].set_title(_label(run.noise) + _status(run))

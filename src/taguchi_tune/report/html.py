@@ -11,9 +11,6 @@ from breaking across pages and shows the figures at the page width.
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import threading
 from collections.abc import Callable, Sequence
 from html import escape as _html_escape
 
@@ -27,7 +24,7 @@ from taguchi_tune.report.blocks import (
     Paragraph,
     Table,
 )
-from taguchi_tune.report.figures import figure_style, svg_text
+from taguchi_tune.report.figures import figure_style, reused_layouts, svg_text
 
 __all__ = ["render_html", "CSP", "CSS"]
 
@@ -35,6 +32,7 @@ __all__ = ["render_html", "CSP", "CSS"]
 def escape(text: str) -> str:
     """``text`` for HTML: control characters shown as escapes (``\\x1b``), then ``& < > "``."""
     return _html_escape(terminal_text(text, multiline=True))
+
 
 #: The page loads nothing and runs nothing: the browser enforces it (defence in depth against a
 #: string that escaped escaping, and proof that the page needs no network).
@@ -115,43 +113,6 @@ def _figure(f: FigureBlock, svg: str | None = None) -> str:
             f"<figcaption>{escape(f.caption)}</figcaption></figure>")
 
 
-# The figures of the report being rendered, for the forked workers of :func:`_render_svgs`
-# (fork hands them over without pickling the figure builders, which are closures).
-_PENDING: list[FigureBlock] = []
-_WORKER_TIMEOUT_S = 60.0
-
-
-def _render_pending(index: int) -> str:
-    with figure_style():
-        return _svg(_PENDING[index])
-
-
-def _render_svgs(figures: Sequence[FigureBlock]) -> list[str] | None:
-    """Render the figures' SVG on all cores (matplotlib is the report's hot path).
-
-    Returns None where that is not worth it or not safe (few figures, one core, no fork, or
-    other threads alive: a fork copies the locks they hold, and a worker that needs one of them
-    waits for ever); the figures are then rendered in order, in this process.
-    """
-    workers = min(os.cpu_count() or 1, 4)
-    if len(figures) < 8 or workers < 2 or "fork" not in mp.get_all_start_methods() \
-            or threading.active_count() > 1:
-        return None
-    _PENDING[:] = figures
-    try:
-        with mp.get_context("fork").Pool(workers) as pool:
-            job = pool.map_async(_render_pending, range(len(figures)), chunksize=1)
-            try:
-                # A figure takes well under a second; a worker that hangs (a lock copied by
-                # the fork) must not hang the report: render in this process instead.
-                return job.get(timeout=_WORKER_TIMEOUT_S + 2.0 * len(figures))
-            except mp.TimeoutError:
-                pool.terminate()
-                return None
-    finally:
-        _PENDING.clear()
-
-
 def _block(b: Block, svg: str | None = None) -> str:
     if isinstance(b, Heading):
         ident = f' id="{escape(b.anchor)}"' if b.anchor else ""
@@ -189,14 +150,15 @@ def render_html(blocks: Sequence[Block], title: str, footer: str = "",
         Called before each block is rendered (progress reporting).
     """
     parts = []
-    figures = [b for b in blocks if isinstance(b, FigureBlock)]
-    rendered: Sequence[str | None] = _render_svgs(figures) or [None] * len(figures)
-    svgs = iter(rendered)
-    with figure_style():
+    # Every figure is drawn here, in order, in this process: no worker process to fork (a fork
+    # of a process whose native threads hold a lock can wait for ever, bench/report_time.py
+    # measured spawned workers slower on a loaded machine), none to leave behind, and a
+    # library's warning reaches the caller's handler (docs/report.md, "Speed").
+    with figure_style(), reused_layouts():
         for i, b in enumerate(blocks):
             if on_block is not None:
                 on_block(b)
-            parts.append(_block(b, next(svgs) if isinstance(b, FigureBlock) else None))
+            parts.append(_block(b))
             if i == 0:
                 parts.append(_nav(blocks))
     body = "\n".join(parts)
