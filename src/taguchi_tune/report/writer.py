@@ -8,7 +8,7 @@ from typing import Literal
 
 from taguchi_tune import __version__
 from taguchi_tune.errors import InputError, location
-from taguchi_tune.io.output import atomic_output, check_output
+from taguchi_tune.io.output import OUTPUT_KINDS, atomic_output, check_output
 
 __all__ = ["REPORT_FORMATS", "write_report"]
 
@@ -55,7 +55,9 @@ def write_report(store_path: str | os.PathLike[str], output_path: str | os.PathL
     if format not in REPORT_FORMATS:
         raise InputError(f"unknown report format {format!r}; use one of "
                          f"{', '.join(REPORT_FORMATS)}")
-    out = check_output(output_path, format, inputs=[store_path], force=force)
+    # The extension names the format: an HTML page is not written as notes.txt.
+    out = check_output(output_path, format, inputs=[store_path], force=force,
+                       suffixes=OUTPUT_KINDS[format][0])
     model = load_report_model(store_path)
     blocks = build_document(model)
     if format == "html":
