@@ -135,6 +135,13 @@ CASES = [
          ("design", "d.toml"), r"not printable"),
     Case("design-empty-name", _design('name = "M5 stage 1"', 'name = ""'),
          ("design", "d.toml"), r"d\.toml, line 3, key 'name': name is empty"),
+    Case("design-array-too-small", _design('array = "auto"', 'array = "L8"'),
+         ("design", "d.toml"), r"d\.toml, line 21, key 'design\.array': L8\(2\^7\) cannot "
+         r"hold 4 factors"),
+    Case("design-array-unknown", _design('array = "auto"', 'array = "L99"'),
+         ("design", "d.toml"), r"d\.toml, line 21, key 'design\.array': unknown orthogonal"),
+    Case("design-replicates-decimal", _design("replicates = 1", "replicates = 2.0"),
+         ("design", "d.toml"), r"key 'design\.replicates': a decimal number where a whole"),
     Case("design-missing-file", lambda d: None, ("design", "nope.toml"),
          r"nope\.toml: file not found"),
     Case("design-folder-input", _dir("d.toml"), ("design", "d.toml"), r"d\.toml"),

@@ -35,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from taguchi_tune.doe.design import DesignSpec, design_from_spec
+    from taguchi_tune.errors import InputError
     from taguchi_tune.io.output import check_output, write_text
     from taguchi_tune.io.tomlfile import load_toml, validate_model
 
@@ -42,7 +43,13 @@ def _run(args: argparse.Namespace) -> int:
         check_output(args.output, "csv", inputs=[args.file], force=args.force)
     doc = load_toml(args.file)
     spec = validate_model(DesignSpec, doc)
-    design = design_from_spec(spec)
+    try:
+        design = design_from_spec(spec)
+    except InputError as exc:  # no array holds the factors (and their interactions) as asked
+        if exc.where is not None:
+            raise
+        key = "interactions" if "interaction" in exc.detail else "array"
+        raise InputError(exc.detail, doc.where(("design", key))) from None
     if args.layout == "wide":
         table = design.wide_table()
     else:
