@@ -298,6 +298,9 @@ CASES = [
     Case("run-strategy-unknown", _campaign('strategy = "taguchi"', 'strategy = "annealing"'),
          ("run", "c.toml"), r"c\.toml, line 59, key 'doe1\.strategy': unknown strategy "
          r"'annealing'"),
+    Case("run-strategy-option-unknown", _campaign('vertex = "off"', 'vertex = "off"\nbogus = 1'),
+         ("run", "c.toml"), r"c\.toml, line 84, key 'doe1\.options': strategy taguchi: unknown "
+         r"option\(s\) bogus"),
     # ------------------------------------------------------------------ compare
     Case("compare-utf16", _file("s.toml", STUDY.encode("utf-16")), ("compare", "s.toml"),
          r"s\.toml, line 1: not UTF-8 text \(it looks like UTF-16\)"),

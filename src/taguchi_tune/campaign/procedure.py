@@ -89,8 +89,10 @@ def _strategy(section: Literal["doe1", "doe2"], name: str, context: StudyContext
     except InputError as exc:
         if exc.where is not None:
             raise
-        raise InputError(exc.detail, hint=exc.hint,
-                         about=(section, *(exc.about or ()))) from None
+        # Untagged, a strategy's refusal is of its options table ("strategy gp: unknown
+        # option(s) vertex") or of the study as a whole.
+        about = exc.about or (("options",) if "option" in exc.detail else ())
+        raise InputError(exc.detail, hint=exc.hint, about=(section, *about)) from None
 
 
 def doe1_studies(config: CampaignConfig) -> list[Study]:

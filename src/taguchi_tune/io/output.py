@@ -209,8 +209,8 @@ def guard_output(
     path
         The output file.
     suffixes
-        The extensions the command writes (``(".json",)``, ``(".png", ".svg", ".pdf")``); the
-        first decides nothing, each maps to its kind in :data:`OUTPUT_KINDS`.
+        The extensions the command writes (``(".json",)``, ``(".png", ".svg", ".pdf")``), each
+        the extension of a kind of :data:`OUTPUT_KINDS`.
     inputs, force, option
         As for :func:`check_output`.
     others
