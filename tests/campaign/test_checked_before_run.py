@@ -110,3 +110,26 @@ def test_a_refused_campaign_leaves_no_state_folder(tmp_path: Path) -> None:
         tt.tune(tmp_path / "c.toml")
     assert (tmp_path / ".c.sqlite.state" / "backend-journal.json").exists()
     assert not (tmp_path / "c.sqlite").exists()
+
+
+def test_a_config_object_is_cross_checked_and_an_old_empty_store_still_reads(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import taguchi_tune.campaign.session as session
+    from taguchi_tune.cli import main
+
+    text = analytic_paper_text(**{"enabled = true": "enabled = false",
+                                  "[doe1]\n": "[doe1]\nenabled = false\n"})
+    from taguchi_tune.campaign.config import CampaignConfig
+
+    empty = CampaignConfig.model_validate(tomllib.loads(text))  # the model alone accepts it
+    with pytest.raises(InputError, match="key 'doe1.enabled': the campaign plans no experiment"):
+        tt.tune(empty, store=tmp_path / "s.sqlite")
+    assert not (tmp_path / "s.sqlite").exists()
+    # A store of such a campaign, made before it was refused, is still read: no traceback.
+    monkeypatch.setattr(session, "check_campaign", lambda *args, **kwargs: None)
+    result = tt.tune(empty, store=tmp_path / "s.sqlite")
+    assert result.complete and result.average_sn_increase_db is None
+    assert main(["status", str(tmp_path / "s.sqlite")]) == 0
+    assert "the campaign planned no experiment" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "s.sqlite"), "-o", str(tmp_path / "r.html")]) == 0

@@ -355,7 +355,7 @@ class Group:
 
 
 def _where(doc: TomlDocument | None, path: tuple[str | int, ...]) -> str | None:
-    return doc.where(path) if doc is not None else ".".join(str(p) for p in path)
+    return where_in(doc, path)
 
 
 def where_in(doc: TomlDocument | None, path: tuple[str | int, ...]) -> str:

@@ -142,10 +142,9 @@ class CampaignResult:
         return cls(
             name=record.name, store=str(path), status=record.status, complete=complete,
             failure=record.failure, axes=axes,
-            average_sn_increase_db=(float(summary["average_sn_increase_db"])
-                                    if complete and summary else None),
-            average_mean_reduction_pct=(float(summary["average_mean_reduction_pct"])
-                                        if complete and summary else None),
+            average_sn_increase_db=_number(summary, "average_sn_increase_db", complete),
+            average_mean_reduction_pct=_number(summary, "average_mean_reduction_pct",
+                                               complete),
             stages=tuple(StageOutcome(s.index, s.name, s.kind, s.study, s.parent, s.status,
                                       (s.plan or {}).get("windows")
                                       if isinstance(s.plan, Mapping) else None,
@@ -204,3 +203,9 @@ class CampaignResult:
         from taguchi_tune.report import write_report
 
         return str(write_report(self.store, path, "md" if str(path).endswith(".md") else "html"))
+
+
+def _number(summary: Mapping[str, Any] | None, key: str, complete: bool) -> float | None:
+    # None also for a stored campaign that planned no experiment (refused at load since).
+    value = summary.get(key) if complete and summary else None
+    return None if value is None else float(value)

@@ -20,6 +20,7 @@ from taguchi_tune.backends.registry import BackendContext, build_backend
 from taguchi_tune.campaign.config import (
     CampaignConfig,
     campaign_from_dict,
+    check_campaign,
     load_campaign,
     lookup_backend_options,
     placed,
@@ -152,6 +153,7 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
     doc: TomlDocument | None = None
     if isinstance(campaign, CampaignConfig):
         config = campaign
+        check_campaign(config)  # the cross-checks a model made in Python has not been through
     elif isinstance(campaign, Mapping):
         config = campaign_from_dict(campaign)
         doc = TomlDocument(path="campaign", data=dict(campaign))

@@ -48,7 +48,9 @@ def axis_rows(axes: list[str], initial: Measurement, final: Measurement) -> dict
     return rows
 
 
-def _averages(rows: Mapping[str, Mapping[str, Any]]) -> tuple[float, float]:
+def _averages(rows: Mapping[str, Mapping[str, Any]]) -> tuple[float | None, float | None]:
+    if not rows:  # no axis tuned (a campaign that planned nothing is refused at load)
+        return None, None
     return (float(np.mean([r["sn_increase_db"] for r in rows.values()])),
             float(np.mean([r["mean_reduction_pct"] for r in rows.values()])))
 

@@ -37,10 +37,13 @@ def format_summary(doc: Mapping[str, Any]) -> str:
             f"{axis:<{wa}} {_gains(r['initial_gains']):<{wg}} {_gains(r['final_gains']):<{wg}} "
             f"{r['sn_initial']:9.2f} {r['sn_final']:9.2f} {r['sn_increase_db']:8.2f} "
             f"{r['mean_reduction_pct']:9.1f}{ref_text}")
-    average = (f"average S/N increase {doc['average_sn_increase_db']:.2f} dB"
-               + (f" (paper {paper['sn_increase_db']} dB)" if paper else "")
-               + f"; average mean reduction {doc['average_mean_reduction_pct']:.1f} %"
-               + (f" (paper {paper['mean_reduction_pct']} %)" if paper else ""))
+    if doc.get("average_sn_increase_db") is None:  # a store of a campaign that planned nothing
+        average = "no axis was tuned: the campaign planned no experiment"
+    else:
+        average = (f"average S/N increase {doc['average_sn_increase_db']:.2f} dB"
+                   + (f" (paper {paper['sn_increase_db']} dB)" if paper else "")
+                   + f"; average mean reduction {doc['average_mean_reduction_pct']:.1f} %"
+                   + (f" (paper {paper['mean_reduction_pct']} %)" if paper else ""))
     lines += ["-" * len(head), average]
     modes = doc.get("doe2", {}).get("modes", {})
     if len(modes) > 1:

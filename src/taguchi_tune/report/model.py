@@ -215,7 +215,7 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
     axis_results = tuple(axis_outcomes(summary).values())
     averages = ({"sn_increase_db": float(summary["average_sn_increase_db"]),
                  "mean_reduction_pct": float(summary["average_mean_reduction_pct"])}
-                if summary and "average_sn_increase_db" in summary else {})
+                if summary and summary.get("average_sn_increase_db") is not None else {})
     paper: Mapping[str, Any] = (summary or {}).get("reference") or {}
     units = {**dict(described.get("units") or {}), **dict(config.get("units") or {})}
     return ReportModel(
