@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from paper_campaign import finished_analytic_store
+from paper_campaign import analytic_paper_text, finished_analytic_store, paper_campaign_text
 
 from taguchi_tune.cli import main
 
@@ -25,6 +25,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DESIGN = (ROOT / "examples" / "design_m5_stage1.toml").read_text()
 TABLE3 = (ROOT / "examples" / "paper_table3.csv").read_text()
 GOOD_CSV = "A,B,y1,y2\n1,1,1,2\n1,2,3,4\n2,1,5,6\n2,2,7,8\n"
+STUDY = ('plants = ["M5"]\nbudgets = [33]\nrepetitions = 2\nheldout = 1\n\n'
+         '[methods.taguchi]\nstrategy = "taguchi"\n')
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +58,31 @@ def _file(name: str, content: bytes | str = "") -> Callable[[Path], None]:
         data = content.encode() if isinstance(content, str) else content
         (d / name).write_bytes(data)
     return make
+
+
+def _study(old: str = "", new: str = "") -> Callable[[Path], None]:
+    def make(d: Path) -> None:
+        assert old in STUDY
+        (d / "s.toml").write_text(STUDY.replace(old, new, 1) if old else STUDY)
+    return make
+
+
+def _campaign(*pairs: str, text: Callable[..., str] = paper_campaign_text
+              ) -> Callable[[Path], None]:
+    """``c.toml``: the packaged campaign with ``old, new, old, new ...`` replaced."""
+    def make(d: Path) -> None:
+        (d / "c.toml").write_text(text(**dict(zip(pairs[::2], pairs[1::2], strict=True))))
+    return make
+
+
+#: The external backend of the pid rig example (its program need not exist for these cases).
+EXTERNAL = ('kind = "simulator"\nmachine = "eclipse"\nunit_variation = true          '
+            '# identical motors differ unit to unit (Table 5)')
+
+
+def _external(env: str) -> Callable[[Path], None]:
+    return _campaign(EXTERNAL, f'kind = "external"\ncommand = "true"\nenv = {env}',
+                     "enabled = true", "enabled = false")
 
 
 def _dir(name: str) -> Callable[[Path], None]:
@@ -108,6 +135,13 @@ CASES = [
          ("design", "d.toml"), r"not printable"),
     Case("design-empty-name", _design('name = "M5 stage 1"', 'name = ""'),
          ("design", "d.toml"), r"d\.toml, line 3, key 'name': name is empty"),
+    Case("design-array-too-small", _design('array = "auto"', 'array = "L8"'),
+         ("design", "d.toml"), r"d\.toml, line 21, key 'design\.array': L8\(2\^7\) cannot "
+         r"hold 4 factors"),
+    Case("design-array-unknown", _design('array = "auto"', 'array = "L99"'),
+         ("design", "d.toml"), r"d\.toml, line 21, key 'design\.array': unknown orthogonal"),
+    Case("design-replicates-decimal", _design("replicates = 1", "replicates = 2.0"),
+         ("design", "d.toml"), r"key 'design\.replicates': a decimal number where a whole"),
     Case("design-missing-file", lambda d: None, ("design", "nope.toml"),
          r"nope\.toml: file not found"),
     Case("design-folder-input", _dir("d.toml"), ("design", "d.toml"), r"d\.toml"),
@@ -126,6 +160,9 @@ CASES = [
          ("analyze", "t.csv", "--sn", "nominal"), r"t\.csv: run 3: .*identical"),
     Case("analyze-nominal-zero-spread-raw", _csv(GOOD_CSV.replace("2,1,5,6", "2,1,5,5")),
          ("analyze", "t.csv", "--sn", "nominal", "--anova", "raw"), r"t\.csv: run 3"),
+    Case("analyze-nominal-equal-decimals",
+         _csv("A,B,y1,y2,y3\n1,1,0.1,0.1,0.1\n1,2,3,4,5\n2,1,5,6,7\n2,2,7,8,9\n"),
+         ("analyze", "t.csv", "--sn", "nominal"), r"t\.csv: run 1: the replicates are identical"),
     Case("analyze-extreme-larger", _csv(GOOD_CSV.replace("1,1,1,2", "1,1,1e-200,2")),
          ("analyze", "t.csv", "--sn", "larger"), r"t\.csv: the responses are too extreme",
          warns=r"t\.csv, line 2, column 'y1': response 1e-200 is extreme"),
@@ -152,6 +189,11 @@ CASES = [
          store="s.sqlite"),
     Case("report-missing-folder", lambda d: None, ("report", "s.sqlite", "-o", "no/r.html"),
          r"no/r\.html: the output folder", store="s.sqlite"),
+    Case("report-other-format", lambda d: None, ("report", "s.sqlite", "-o", "r.txt"),
+         r"r\.txt: the output must end in \.html or \.htm", store="s.sqlite"),
+    Case("report-md-as-html", lambda d: None,
+         ("report", "s.sqlite", "-o", "r.html", "--format", "md"),
+         r"r\.html: the output must end in \.md or \.markdown", store="s.sqlite"),
     Case("report-not-a-store", _file("s.sqlite", "hello"), ("report", "s.sqlite", "-o", "r.html"),
          r"s\.sqlite is not a taguchi-tune campaign store"),
     Case("report-missing-store", lambda d: None, ("report", "s.sqlite", "-o", "r.html"),
@@ -172,6 +214,139 @@ CASES = [
     Case("status-text", _file("s.sqlite", "x" * 100), ("status", "s.sqlite"), r"not a SQLite"),
     Case("resume-missing", lambda d: None, ("resume", "s.sqlite"), r"store s\.sqlite does not"),
     Case("run-missing", lambda d: None, ("run", "c.toml"), r"c\.toml"),
+    # ------------------------------------------------------------------ run: the campaign
+    Case("run-nothing-to-run", _campaign("enabled = true", "enabled = false",
+                                         "[doe1]\n", "[doe1]\nenabled = false\n"),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'doe1\.enabled': the campaign plans no "
+         r"experiment"),
+    Case("run-response-empty", _campaign('response = "y"', 'response = ""'), ("run", "c.toml"),
+         r"c\.toml, line 13, key 'quality\.response': response name '' must start"),
+    Case("run-response-unknown", _campaign('response = "y"', 'response = "max_folowing_error"'),
+         ("run", "c.toml"), r"c\.toml, line 13, key 'quality\.response': the simulator "
+         r"backend's axis runs do not report 'max_folowing_error' \(they report y, "
+         r"max_following_error"),
+    Case("run-response-not-in-machine-runs", _campaign('response = "y"', 'response = "overshoot"'),
+         ("run", "c.toml"), r"key 'quality\.response': the simulator backend's machine runs do "
+         r"not report 'overshoot'"),
+    Case("run-response-analytic", _campaign('response = "y"', 'response = "overshoot"',
+                                            text=analytic_paper_text),
+         ("run", "c.toml"), r"key 'quality\.response': the analytic backend's axis runs do not "
+         r"report 'overshoot' \(they report y\)"),
+    Case("run-units-misspelt", _campaign("[doe1]\n", '[units]\npostion = "mm"\n\n[doe1]\n'),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'units\.postion': unknown unit key "
+         r"'postion' \(the keys are position, velocity and the noise factors: feedrate, "
+         r"feedrate_m_per_min\)"),
+    Case("run-units-unknown-noise", _campaign("[doe1]\n", '[units]\nload = "kg"\n\n[doe1]\n'),
+         ("run", "c.toml"), r"key 'units\.load': unknown unit key 'load'"),
+    Case("run-units-empty", _campaign("[doe1]\n", '[units]\nposition = ""\n\n[doe1]\n'),
+         ("run", "c.toml"), r"key 'units\.position': a unit is a non-empty text"),
+    Case("run-units-escape", _campaign("[doe1]\n",
+                                       '[units]\nposition = "m\\u001b[2Jm"\n\n[doe1]\n'),
+         ("run", "c.toml"), r"key 'units\.position': unit 'm\\x1b\[2Jm' holds a character "
+         r"that is not printable"),
+    Case("run-factor-unit-escape", _campaign('unit = "counts"', 'unit = "c\\u001bm"'),
+         ("run", "c.toml"), r"key 'factors\.KL\.unit': 'c\\x1bm' holds a character"),
+    Case("run-integer-with-resolution",
+         _campaign("bounds = [1, 2000]", "bounds = [1, 2000]\nresolution = 0.5"),
+         ("run", "c.toml"), r"c\.toml, line 20, key 'factors\.KP': an integer factor steps by 1"),
+    Case("run-seed-text", _campaign("seed = 2000", 'seed = "7"'), ("run", "c.toml"),
+         r"c\.toml, line 5, key 'seed': text where a number is expected \(got '7'\)"),
+    Case("run-integer-text", _campaign("bounds = [1, 2000]", 'bounds = [1, 2000]\ninteger = "yes"'),
+         ("run", "c.toml"), r"key 'factors\.KP\.integer': text where true or false is expected"),
+    Case("run-stages-decimal", _campaign("max_stages = 4", "max_stages = 4.0"), ("run", "c.toml"),
+         r"key 'doe1\.max_stages': a decimal number where a whole number is expected"),
+    Case("run-retries-bool", _campaign("seed = 2000", "seed = 2000\nretries = true"),
+         ("run", "c.toml"), r"key 'retries': a boolean where a number is expected"),
+    Case("run-env-equals", _external('{ "A=B" = "x" }'), ("run", "c.toml"),
+         r"c\.toml, line 10, key 'backend\.env': environment variable name 'A=B' may not hold"),
+    Case("run-env-nul", _external('{ A = "x\\u0000y" }'), ("run", "c.toml"),
+         r"key 'backend\.env': the value of environment variable A holds a NUL byte"),
+    Case("run-env-empty-name", _external('{ "" = "x" }'), ("run", "c.toml"),
+         r"key 'backend\.env': an environment variable needs a name"),
+    Case("run-program-missing", _campaign(EXTERNAL, 'kind = "external"\ncommand = "./rig.py"',
+                                          "enabled = true", "enabled = false"),
+         ("run", "c.toml"), r"c\.toml, line 9, key 'backend\.command': the external program "
+         r".*rig\.py does not exist"),
+    Case("run-sheet-folder-missing",
+         _campaign('kind = "analytic"', 'kind = "manual"\nsheet = "nodir/sheet.csv"',
+                   text=analytic_paper_text),
+         ("run", "c.toml"), r"c\.toml, line 9, key 'backend\.sheet': the run sheet's folder "
+         r".*nodir does not exist"),
+    Case("run-motor-unknown", _campaign('motor = "CSMG-04"', 'motor = "CSMG-99"'),
+         ("run", "c.toml"), r"c\.toml, line 44, key 'groups\.II\.motor': axis M5: unknown motor"),
+    Case("run-motor-wrong", _campaign('motor = "CSMG-04"', 'motor = "CSMG-02"'),
+         ("run", "c.toml"), r"key 'groups\.II\.motor': axis M5 of the Eclipse is a CSMG-04"),
+    Case("run-noise-zero", _campaign("feedrate = [1350", "feedrate = [0"), ("run", "c.toml"),
+         r"c\.toml, line 58, key 'doe1\.noise': noise feedrate must be positive"),
+    Case("run-machine-noise-name", _campaign("feedrate_m_per_min = [", "speed = ["),
+         ("run", "c.toml"), r"key 'doe2\.noise': the simulator's machine runs need the noise "
+         r"factor 'feedrate_m_per_min'"),
+    Case("run-factor-simulator-lacks",
+         _campaign("[factors.KF]", "[factors.FF2]\nbounds = [0, 10]\n[factors.KF]",
+                   "KF = 100 }", "KF = 100, FF2 = 0 }", "KF = 3 }", "KF = 3, FF2 = 0 }",
+                   "KF = [100, 200, 300] }", "KF = [100, 200, 300], FF2 = [0, 1, 2] }",
+                   "KF = [0, 100, 200] }", "KF = [0, 100, 200], FF2 = [0, 1, 2] }"),
+         ("run", "c.toml"), r"key 'factors\.FF2': the simulator does not know factor\(s\) FF2"),
+    Case("run-safety-machine", _campaign("[doe1]\n", "[safety]\nfollowing_error_limit = 9\n\n"
+                                         "[doe1]\n"),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'safety': the simulated Eclipse's machine "
+         r"runs use"),
+    Case("run-array-too-small", _campaign('array = "auto"', 'array = "L4"'), ("run", "c.toml"),
+         r"c\.toml, line 60, key 'doe1\.array': L4\(2\^3\) cannot hold 4 factors"),
+    Case("run-array-unknown", _campaign('array = "auto"', 'array = "L99"'), ("run", "c.toml"),
+         r"key 'doe1\.array': unknown orthogonal array 'L99'"),
+    Case("run-strategy-unknown", _campaign('strategy = "taguchi"', 'strategy = "annealing"'),
+         ("run", "c.toml"), r"c\.toml, line 59, key 'doe1\.strategy': unknown strategy "
+         r"'annealing'"),
+    Case("run-strategy-option-unknown", _campaign('vertex = "off"', 'vertex = "off"\nbogus = 1'),
+         ("run", "c.toml"), r"c\.toml, line 84, key 'doe1\.options': strategy taguchi: unknown "
+         r"option\(s\) bogus"),
+    # ------------------------------------------------------------------ compare
+    Case("compare-utf16", _file("s.toml", STUDY.encode("utf-16")), ("compare", "s.toml"),
+         r"s\.toml, line 1: not UTF-8 text \(it looks like UTF-16\)"),
+    Case("compare-budget-text", _study("[33]", '["abc"]'), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': .*integer"),
+    Case("compare-budget-number-text", _study("[33]", '["40"]'), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': text where a number is expected"),
+    Case("compare-budgets-not-list", _study("[33]", "123"), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets': .*valid list"),
+    Case("compare-budget-nan", _study("[33]", "[nan]"), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': nan is not a finite number"),
+    Case("compare-budget-too-small", _study("[33]", "[5]"), ("compare", "s.toml"),
+         r"s\.toml, line 2, key 'budgets\.0': .*greater than or equal to 33"),
+    Case("compare-repetitions-text", _study("repetitions = 2", 'repetitions = "ten"'),
+         ("compare", "s.toml"), r"s\.toml, line 3, key 'repetitions'"),
+    Case("compare-repetitions-decimal", _study("repetitions = 2", "repetitions = 2.5"),
+         ("compare", "s.toml"), r"s\.toml, line 3, key 'repetitions': .*fractional"),
+    Case("compare-methods-list", _study('[methods.taguchi]\nstrategy = "taguchi"\n',
+                                        "methods = [1, 2]\n"),
+         ("compare", "s.toml"), r"s\.toml, line 6, key 'methods': .*dictionary"),
+    Case("compare-method-not-table", _study('[methods.taguchi]', "[methods]\nx = 5\n"
+                                            "[methods.taguchi]"),
+         ("compare", "s.toml"), r"s\.toml, line 7, key 'methods\.x': .*dictionary"),
+    Case("compare-unknown-key", _study("heldout = 1", "heldout = 1\nrepetiton = 3"),
+         ("compare", "s.toml"), r"s\.toml, line 5, key 'repetiton': unknown key"),
+    Case("compare-unknown-strategy", _study('strategy = "taguchi"', 'strategy = "annealing"'),
+         ("compare", "s.toml"), r"key 'methods\.taguchi\.strategy': unknown strategy"),
+    Case("compare-unknown-plant", _study('["M5"]', '["M9"]'), ("compare", "s.toml"),
+         r"s\.toml, line 1, key 'plants\.0': plant 'M9' is not an axis"),
+    Case("compare-out-is-input", _study(), ("compare", "s.toml", "--out", "s.toml"),
+         r"s\.toml: is an input"),
+    Case("compare-out-over-store", _both(_study(), _sqlite("c.json")),
+         ("compare", "s.toml", "--out", "c.json", "--force"), r"c\.json: is a SQLite"),
+    Case("compare-out-other-format", _both(_study(), _file("notes.txt", "my notes\n")),
+         ("compare", "s.toml", "--out", "notes.txt"), r"notes\.txt: the output must end in "
+         r"\.json"),
+    Case("compare-out-over-foreign", _both(_study(), _file("o.json", "my notes\n")),
+         ("compare", "s.toml", "--out", "o.json"), r"o\.json: exists .*--force"),
+    Case("compare-out-missing-folder", _study(), ("compare", "s.toml", "--out", "no/o.json"),
+         r"no/o\.json: the output folder no does not exist"),
+    Case("compare-figure-format", _study(), ("compare", "s.toml", "--figure", "f.txt"),
+         r"f\.txt: the output must end in \.png, \.svg or \.pdf"),
+    Case("compare-figure-missing-folder", _study(),
+         ("compare", "s.toml", "--figure", "no/f.png"), r"no/f\.png: the output folder"),
+    Case("compare-figure-over-foreign", _both(_study(), _file("f.png", "text")),
+         ("compare", "s.toml", "--figure", "f.png"), r"f\.png: exists .*--force"),
     # ------------------------------------------------------------------ simulate
     Case("simulate-csv-missing-folder", lambda d: None,
          ("simulate", "--csv", "no/t.csv"), r"no/t\.csv: the output folder"),

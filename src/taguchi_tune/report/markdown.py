@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from urllib.parse import quote
 
+from taguchi_tune.io.names import terminal_text
 from taguchi_tune.report.blocks import (
     Block,
     FigureBlock,
@@ -22,7 +23,7 @@ from taguchi_tune.report.blocks import (
     Paragraph,
     Table,
 )
-from taguchi_tune.report.figures import figure_style, save_png
+from taguchi_tune.report.figures import figure_style, reused_layouts, save_png
 
 __all__ = ["escape_md", "render_markdown"]
 
@@ -31,7 +32,7 @@ _MD_SPECIAL = re.compile(r"([\\`*_\[\]|#])")
 
 def escape_md(text: str) -> str:
     """Plain text made safe for Markdown: HTML-escaped, Markdown specials backslashed."""
-    flat = " ".join(text.split())  # a newline would end a table row
+    flat = terminal_text(" ".join(text.split()))  # a newline would end a table row
     return _MD_SPECIAL.sub(r"\\\1", html.escape(flat, quote=False))
 
 
@@ -59,7 +60,7 @@ def render_markdown(blocks: Sequence[Block], figure_dir: Path, link_prefix: str)
     link_prefix
         How the Markdown file refers to that folder (relative, e.g. ``"report_files"``).
     """
-    with figure_style():
+    with figure_style(), reused_layouts():  # each figure is written before the next is built
         return _render(blocks, figure_dir, link_prefix)
 
 
