@@ -42,10 +42,15 @@ GAIN_SETS = ((80.0, 4.0, 800.0, 100.0, 0.0), (200.0, 1.0, 500.0, 1300.0, 0.0),
 FEEDS = (1350.0, 4000.0, 6800.0)
 
 
-def build(cc: str, folder: pathlib.Path) -> ctypes.CDLL:
-    """Compile the C port with ``cc -O2`` and load it."""
-    lib = folder / "libaxis.so"
-    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(SOURCE), "-lm"],
+#: The C port's compiler flags: full optimisation for this CPU, but no FMA contraction (which
+#: would change the rounding of ``a * b + c``; the kernel is compiled without it too).
+CFLAGS = ("-O3", "-march=native", "-ffp-contract=off")
+
+
+def build(cc: str, folder: pathlib.Path, flags: tuple[str, ...] = CFLAGS) -> ctypes.CDLL:
+    """Compile the C port with ``cc flags`` and load it."""
+    lib = folder / ("libaxis" + "".join(flags).replace("=", "") + ".so")
+    subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", str(lib), str(SOURCE), "-lm"],
                    check=True)
     so = ctypes.CDLL(str(lib))
     if so.axis_n_params() != P.N_PARAMS:
