@@ -51,6 +51,16 @@ data up to and including the trip sample are kept.
 
 Noise comes from a per-lane xorshift64* generator seeded from ``seeds[lane]`` (splitmix64), so
 results are identical for any number of threads.
+
+Layout (docs/plant-model.md §7): each thread advances a *block* of lanes together, one column
+per axis of a lane, in the structure-of-arrays rows of :mod:`taguchi_tune.plant._block`, whose
+passes over the columns LLVM vectorises; the scalar code here does what is per lane or
+irregular (noise draws, segment changes, coupling, logs, trips). A lane that trips or ends
+leaves the block at once and the next lane of the thread's list takes its place; when none is
+left the block shrinks, so a finished lane costs no more time. Every column does exactly the
+arithmetic of the one-lane-at-a-time kernel it replaced, in the same order (no FMA
+contraction: ``fastmath=False``), so every lane's outputs are bit-identical to it and to the C
+port in ``bench/c_axis`` (``tests/plant/test_kernel_reference.py``).
 """
 
 from __future__ import annotations
@@ -60,162 +70,172 @@ import math
 import numba
 import numpy as np
 
+from taguchi_tune.plant import _block as B
 from taguchi_tune.plant import _layout as P
-from taguchi_tune.plant._numerics import discretize, fast_sin, gauss, splitmix
+from taguchi_tune.plant._block import W
+from taguchi_tune.plant._numerics import discretize, gauss, splitmix
 
-__all__ = ["run_kernel", "STATUS_NAMES", "discretize"]
+__all__ = ["run_kernel", "STATUS_NAMES", "discretize", "MAX_AXES", "BLOCK_COLUMNS"]
 
 STATUS_NAMES = ("ok", "following_error", "overspeed", "overload", "non_finite", "vibration")
+
+#: Most axes per lane (the block's row stride).
+MAX_AXES = W
+#: Columns a block aims at: lanes per block = max(1, BLOCK_COLUMNS // axes).
+BLOCK_COLUMNS = 8
 
 _TWO_PI = 2.0 * math.pi
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
-def _substeps(
-    pp: np.ndarray, a: int, x: np.ndarray, phi: np.ndarray, gam: np.ndarray, w_old: float,
-    w_new: float, integ: float, heat: float, w_eps: float, ext: float, dt: float, n_sub: int,
-    fmul: float, s_rip: np.ndarray, cog: np.ndarray,
-) -> tuple[float, float, float]:
-    """The ``n_sub`` sub-steps of one control sample of axis ``a``: drive, torques, plant.
-
-    Each sub-step runs the speed PI loop on ``w_old`` (the first ``delay_sub`` sub-steps) or
-    ``w_new`` with its torque limit and clamped integrator, the I²t state of the overload trip,
-    cogging ``cog[j]`` and torque ripple ``ripple_amp * tau * s_rip[j]`` (motor side;
-    harmonics from :func:`_harmonics`), Coulomb + Stribeck friction (direction-dependent,
-    scaled by ``fmul``, its variation along the stroke) plus ``ext`` (gravity, run-out,
-    coupling) on the load side, and then the exact ZOH step ``x <- Phi x + Gamma u``. The
-    state is kept in locals over the sub-steps (no store-to-load round trips through
-    ``x``). Returns ``(tau_cmd, integ, heat)`` after the last sub-step.
-    """
-    tpk = pp[a, P.TORQUE_PEAK]
-    kis = pp[a, P.KI_SPEED] * dt
-    kps = pp[a, P.KP_SPEED]
-    lag = pp[a, P.TAU_CURRENT] > 0.0
-    rated = pp[a, P.TORQUE_RATED]
-    rip = pp[a, P.RIPPLE_AMP]
-    fc_pos = pp[a, P.FC_POS]
-    fc_neg = pp[a, P.FC_NEG]
-    ws = pp[a, P.W_STRIBECK]
-    stiction = pp[a, P.STICTION_RATIO] - 1.0
-    delay = pp[a, P.DELAY_SUB]
-    x0 = x[a, 0]
-    x1 = x[a, 1]
-    x2 = x[a, 2]
-    x3 = x[a, 3]
-    x4 = x[a, 4]
-    tc = 0.0
-    for j in range(n_sub):
-        w_in = w_old if j < delay else w_new
-        err = w_in - x1
-        integ = min(max(integ + kis * err, -tpk), tpk)
-        tc = min(max(kps * err + integ, -tpk), tpk)
-        tm = x4 if lag else tc
-        ratio = tm / rated
-        heat = max(heat + dt * (ratio * ratio - 1.0), 0.0)
-        u1 = rip * tm * s_rip[j] + cog[j]
-        u2 = ext
-        fc = fc_pos if x3 > 0.0 else fc_neg
-        if fc != 0.0:
-            if ws > 0.0 and abs(x3) < 5.0 * ws:
-                fc *= 1.0 + stiction * math.exp(-(x3 / ws) ** 2)
-            u2 -= fc * fmul * min(max(x3 / w_eps, -1.0), 1.0)
-        y0 = (phi[a, 0, 0] * x0 + phi[a, 0, 1] * x1 + phi[a, 0, 2] * x2 + phi[a, 0, 3] * x3
-              + phi[a, 0, 4] * x4 + gam[a, 0, 0] * tc + gam[a, 0, 1] * u1 + gam[a, 0, 2] * u2)
-        y1 = (phi[a, 1, 0] * x0 + phi[a, 1, 1] * x1 + phi[a, 1, 2] * x2 + phi[a, 1, 3] * x3
-              + phi[a, 1, 4] * x4 + gam[a, 1, 0] * tc + gam[a, 1, 1] * u1 + gam[a, 1, 2] * u2)
-        y2 = (phi[a, 2, 0] * x0 + phi[a, 2, 1] * x1 + phi[a, 2, 2] * x2 + phi[a, 2, 3] * x3
-              + phi[a, 2, 4] * x4 + gam[a, 2, 0] * tc + gam[a, 2, 1] * u1 + gam[a, 2, 2] * u2)
-        y3 = (phi[a, 3, 0] * x0 + phi[a, 3, 1] * x1 + phi[a, 3, 2] * x2 + phi[a, 3, 3] * x3
-              + phi[a, 3, 4] * x4 + gam[a, 3, 0] * tc + gam[a, 3, 1] * u1 + gam[a, 3, 2] * u2)
-        x4 = (phi[a, 4, 0] * x0 + phi[a, 4, 1] * x1 + phi[a, 4, 2] * x2 + phi[a, 4, 3] * x3
-              + phi[a, 4, 4] * x4 + gam[a, 4, 0] * tc + gam[a, 4, 1] * u1 + gam[a, 4, 2] * u2)
-        x0 = y0
-        x1 = y1
-        x2 = y2
-        x3 = y3
-    x[a, 0] = x0
-    x[a, 1] = x1
-    x[a, 2] = x2
-    x[a, 3] = x3
-    x[a, 4] = x4
-    return tc, integ, heat
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _load_lane(
+    S: np.ndarray, H: np.ndarray, gi: int, lane: int, tab: int, n_axes: int, params: np.ndarray,
+    gains: np.ndarray, commands: np.ndarray, ext_torque: np.ndarray, ts: float, dt: float,
+    n_sub: int,
+) -> None:
+    """Put ``lane`` into group ``gi`` of the block: its parameters, gains, initial state."""
+    for a in range(n_axes):
+        c = gi * n_axes + a
+        for r in range(B.N_ROWS):
+            S[r * W + c] = 0.0
+        for j in range(2 * n_sub):
+            H[j * W + c] = 0.0
+        p = params[lane, a]
+        g = gains[lane, a]
+        rpc = _TWO_PI / p[P.COUNTS_PER_REV]
+        S[B.RPC * W + c] = rpc
+        S[B.FRIC_K * W + c] = _TWO_PI / p[P.FRIC_PERIOD]
+        if p[P.FRIC_STEP_PERIOD] > 0.0:
+            S[B.STEP_K * W + c] = 1.0 / p[P.FRIC_STEP_PERIOD]
+        S[B.W_SCALE * W + c] = p[P.W_FULL] / p[P.DAC_MAX]
+        S[B.TPK * W + c] = p[P.TORQUE_PEAK]
+        S[B.KIS * W + c] = p[P.KI_SPEED] * dt
+        S[B.KPS * W + c] = p[P.KP_SPEED]
+        S[B.LAG * W + c] = 1.0 if p[P.TAU_CURRENT] > 0.0 else 0.0
+        S[B.RATED * W + c] = p[P.TORQUE_RATED]
+        S[B.RIP * W + c] = p[P.RIPPLE_AMP]
+        S[B.FCP * W + c] = p[P.FC_POS]
+        S[B.FCN * W + c] = p[P.FC_NEG]
+        S[B.WS * W + c] = p[P.W_STRIBECK]
+        S[B.STIC * W + c] = p[P.STICTION_RATIO] - 1.0
+        S[B.DELAY * W + c] = p[P.DELAY_SUB]
+        S[B.OFFSET * W + c] = p[P.OFFSET_W]
+        S[B.VNW * W + c] = p[P.VNOISE_W]
+        S[B.ENC * W + c] = p[P.ENC_NOISE]
+        S[B.QUANT * W + c] = p[P.QUANTIZE]
+        S[B.DROUND * W + c] = p[P.DAC_ROUND]
+        S[B.DMAX * W + c] = p[P.DAC_MAX]
+        S[B.SHDIV * W + c] = 2.0 ** p[P.SHIFT]
+        S[B.KP * W + c] = g[0]
+        S[B.KI * W + c] = g[1]
+        S[B.KL * W + c] = g[2]
+        S[B.KFF * W + c] = g[3]
+        S[B.KD * W + c] = g[4]
+        S[B.VIBL * W + c] = p[P.VIB_LEVEL]
+        S[B.VIBL2 * W + c] = p[P.VIB_LEVEL] ** 2
+        S[B.VIBK * W + c] = min(ts / p[P.VIB_TAU], 1.0)
+        S[B.FEL * W + c] = p[P.FE_LIMIT]
+        S[B.OVS * W + c] = p[P.OVERSPEED_W]
+        S[B.OVL * W + c] = p[P.OVERLOAD_S] * ((p[P.TORQUE_PEAK] / p[P.TORQUE_RATED]) ** 2 - 1.0)
+        S[B.FVAR * W + c] = p[P.FRIC_VAR]
+        S[B.FPH * W + c] = p[P.FRIC_PHASE]
+        S[B.BAMP * W + c] = p[P.BALL_AMP]
+        S[B.BPR * W + c] = p[P.BALL_PER_REV]
+        S[B.BPH * W + c] = p[P.BALL_PHASE]
+        S[B.FSTEP * W + c] = p[P.FRIC_STEP]
+        S[B.SAMP * W + c] = p[P.SCREW_AMP]
+        S[B.SPH * W + c] = p[P.SCREW_PHASE]
+        S[B.NRIP * W + c] = p[P.RIPPLE_PER_REV]
+        S[B.NCOG * W + c] = p[P.COG_PER_REV]
+        S[B.CAMP * W + c] = p[P.COG_AMP]
+        S[B.TRIPLE * W + c] = 1.0 if p[P.COG_PER_REV] == 3.0 * p[P.RIPPLE_PER_REV] else 0.0
+        S[B.HARM * W + c] = 1.0 if (p[P.RIPPLE_AMP] != 0.0 or p[P.COG_AMP] != 0.0) else 0.0
+        S[B.JCUR * W + c] = -1.0
+        # Servo-on at rest: the encoder reads the first command, the drive's integrator
+        # already holds the static load, which winds the compliant train up (load lags).
+        hold = -ext_torque[tab, a, 0]
+        x0 = commands[tab, a, 0] * rpc
+        S[B.X0 * W + c] = x0
+        S[B.X2 * W + c] = x0 - hold / p[P.K_SHAFT]
+        S[B.X4 * W + c] = hold
+        S[B.INTEG * W + c] = hold
+        S[B.C_PREV * W + c] = commands[tab, a, 0]
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
-def _substeps_interleaved(
-    pp: np.ndarray, n_axes: int, x: np.ndarray, phi: np.ndarray, gam: np.ndarray,
-    w_old: np.ndarray, w_new: np.ndarray, integ: np.ndarray, heat: np.ndarray,
-    w_eps: np.ndarray, ext: np.ndarray, dt: float, n_sub: int, fmul: np.ndarray,
-    s_rip: np.ndarray, cog: np.ndarray, tau_cmd: np.ndarray,
+def _segment(
+    S: np.ndarray, gi: int, lane: int, tab: int, lane_plant: int, seg: int, n_axes: int,
+    params: np.ndarray, inertia_scale: np.ndarray, ext_torque: np.ndarray,
+    seg_phi: np.ndarray, seg_gam: np.ndarray, dt: float, phi: np.ndarray, gam: np.ndarray,
 ) -> None:
-    """:func:`_substeps` of every axis of a lane, the axes interleaved sub-step by sub-step.
-
-    The same arithmetic, in the same order, per axis as :func:`_substeps` (bit-identical
-    results): the axes are independent within a sample (the coupling torque is held over it),
-    so running sub-step ``j`` of all axes before sub-step ``j + 1`` lets one axis's arithmetic
-    fill the latency of another's serial recursion. ``integ``, ``heat`` and ``tau_cmd`` are
-    updated in place.
-    """
-    for j in range(n_sub):
-        for a in range(n_axes):
-            tpk = pp[a, P.TORQUE_PEAK]
-            x0 = x[a, 0]
-            x1 = x[a, 1]
-            x2 = x[a, 2]
-            x3 = x[a, 3]
-            x4 = x[a, 4]
-            w_in = w_old[a] if j < pp[a, P.DELAY_SUB] else w_new[a]
-            err = w_in - x1
-            ig = min(max(integ[a] + pp[a, P.KI_SPEED] * dt * err, -tpk), tpk)
-            integ[a] = ig
-            tc = min(max(pp[a, P.KP_SPEED] * err + ig, -tpk), tpk)
-            tm = x4 if pp[a, P.TAU_CURRENT] > 0.0 else tc
-            ratio = tm / pp[a, P.TORQUE_RATED]
-            heat[a] = max(heat[a] + dt * (ratio * ratio - 1.0), 0.0)
-            u1 = pp[a, P.RIPPLE_AMP] * tm * s_rip[a, j] + cog[a, j]
-            u2 = ext[a]
-            fc = pp[a, P.FC_POS] if x3 > 0.0 else pp[a, P.FC_NEG]
-            if fc != 0.0:
-                ws = pp[a, P.W_STRIBECK]
-                if ws > 0.0 and abs(x3) < 5.0 * ws:
-                    fc *= 1.0 + (pp[a, P.STICTION_RATIO] - 1.0) * math.exp(-(x3 / ws) ** 2)
-                u2 -= fc * fmul[a] * min(max(x3 / w_eps[a], -1.0), 1.0)
+    """A new segment for group ``gi``: load torque, and the plant matrices where the load
+    inertia changed (shared per path, or discretised here)."""
+    for a in range(n_axes):
+        c = gi * n_axes + a
+        pp = params[lane, a]
+        S[B.EXT_T * W + c] = ext_torque[tab, a, seg]
+        js = inertia_scale[tab, a, seg]
+        if js != S[B.JCUR * W + c]:
+            S[B.JCUR * W + c] = js
+            if lane_plant >= 0:  # discretised once for all lanes of the path
+                phi[:, :] = seg_phi[lane_plant, a, seg]
+                gam[:, :] = seg_gam[lane_plant, a, seg]
+            else:
+                discretize(pp, js, dt, phi, gam)
             for i in range(5):
-                x[a, i] = (phi[a, i, 0] * x0 + phi[a, i, 1] * x1 + phi[a, i, 2] * x2
-                           + phi[a, i, 3] * x3 + phi[a, i, 4] * x4 + gam[a, i, 0] * tc
-                           + gam[a, i, 1] * u1 + gam[a, i, 2] * u2)
-            tau_cmd[a] = tc
+                for q in range(5):
+                    S[(B.PHI + 5 * i + q) * W + c] = phi[i, q]
+                for q in range(3):
+                    S[(B.GAM + 3 * i + q) * W + c] = gam[i, q]
+            fs = max(pp[P.FC_POS], pp[P.FC_NEG]) * max(pp[P.STICTION_RATIO], 1.0)
+            # A regularised sign(w) is a steep damper near w = 0; keep that damper stable
+            # under the explicit sub-step (slope * dt / J below 1).
+            S[B.W_EPS * W + c] = max(pp[P.W_EPS], 1.5 * fs * dt / (pp[P.J_LOAD] * js))
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _harmonics(
-    pp: np.ndarray, a: int, th0: float, w0: float, acc: float, dt: float, n_sub: int,
-    s_rip: np.ndarray, cog: np.ndarray,
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _coupling(
+    S: np.ndarray, gi: int, tab: int, seg: int, k: int, n: int, n_axes: int,
+    commands: np.ndarray, coupling_k: np.ndarray, coupling_c: np.ndarray, ts: float,
+    th_cmd: np.ndarray, w_cmd: np.ndarray,
 ) -> None:
-    """Ripple harmonic ``sin(N_r theta)`` and cogging torque at each sub-step of one sample.
+    """Internal forces of group ``gi``'s closed loop, once per sample and held over its
+    sub-steps: the structural modes they excite lie far below the sample rate
+    (docs/eclipse-model.md), and the deviation is taken at mid-sample (start + Ts/2 * rate),
+    so holding it adds no half-sample lag."""
+    k1 = min(k + 1, n - 1)
+    for a in range(n_axes):
+        c = gi * n_axes + a
+        rpc = S[B.RPC * W + c]
+        w_cmd[a] = S[B.X3 * W + c] - (commands[tab, a, k1] - commands[tab, a, k]) * rpc / ts
+        th_cmd[a] = S[B.X2 * W + c] - commands[tab, a, k] * rpc + 0.5 * ts * w_cmd[a]
+    for a in range(n_axes):
+        tq = 0.0
+        for b in range(n_axes):
+            tq -= (coupling_k[tab, seg, a, b] * th_cmd[b] + coupling_c[tab, seg, a, b] * w_cmd[b])
+        S[B.TDL * W + gi * n_axes + a] = tq
 
-    The motor angle at sub-step ``j`` is predicted to second order from the start of the
-    sample (``th0 + w0 t + acc t^2 / 2``, ``acc`` from the last sample's speed change), so the
-    sines do not sit on the sub-step recursion's critical path; the angle error is of order
-    jerk · Ts³ / 6, micro-radians at these accelerations.
-    """
-    n_rip = pp[a, P.RIPPLE_PER_REV]
-    n_cog = pp[a, P.COG_PER_REV]
-    amp = pp[a, P.COG_AMP]
-    triple = n_cog == 3.0 * n_rip
-    for j in range(n_sub):
-        t = j * dt
-        th = th0 + (w0 + 0.5 * acc * t) * t
-        s1 = fast_sin(n_rip * th)
-        s_rip[j] = s1
-        if amp == 0.0:
-            cog[j] = 0.0
-        elif triple:
-            # The usual 9-slot/8-pole motor: cogging at 72/rev, ripple (6th electrical
-            # harmonic) at 24/rev: sin(3 phi) = sin(phi) (3 - 4 sin^2 phi) saves a sine.
-            cog[j] = amp * s1 * (3.0 - 4.0 * s1 * s1)
-        else:
-            cog[j] = amp * fast_sin(n_cog * th)
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _move_group(
+    S: np.ndarray, H: np.ndarray, src: int, dst: int, n_axes: int, n_sub: int,
+    gint: np.ndarray, rngs: np.ndarray,
+) -> None:
+    """Compaction: group ``src`` (the last one in use) takes the place of ``dst``."""
+    for a in range(n_axes):
+        cs = src * n_axes + a
+        cd = dst * n_axes + a
+        for r in range(B.N_ROWS):
+            S[r * W + cd] = S[r * W + cs]
+        for j in range(2 * n_sub):
+            H[j * W + cd] = H[j * W + cs]
+    gint[dst, :] = gint[src, :]
+    rngs[dst] = rngs[src]
+
+
+# Per-group integers (gint[g, :]): the lane, its path table and shared plant, the sample k,
+# samples to run, the segment, samples left in it, the log and trace counters, done flag.
+_LANE, _TAB, _PLANT, _K, _N, _SEG, _SEG_LEFT, _LOG_I, _LOG_LEFT, _TR_I, _TR_LEFT, _DONE = range(12)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
@@ -247,225 +267,160 @@ def run_kernel(
     status: np.ndarray,  # out [L] int64 status code
     trip_step: np.ndarray,  # out [L] int64 (-1 when ok)
     trip_axis: np.ndarray,  # out [L] int64 (-1 when ok)
+    block_columns: int,  # columns a block aims at (BLOCK_COLUMNS)
 ) -> None:
     """Simulate the lanes ``lanes``; see the module docstring. Outputs are written in place.
 
     Serial and ``nogil``: :func:`taguchi_tune.plant.run_lanes` runs disjoint lane lists on a
     thread pool. Lanes share nothing (each has its own noise generator), so results do not
-    depend on how lanes are split among threads.
+    depend on how lanes are split among threads or blocks.
     """
     n_axes = commands.shape[1]
     n_seg = inertia_scale.shape[2]
     dt = ts / n_sub
-    for lane in lanes:
-        pp = params[lane]
-        gg = gains[lane]
-        tab = tables[lane]
-        lane_plant = plant[lane]
-        cm = commands[tab]
-        x = np.zeros((n_axes, 5))
-        phi = np.zeros((n_axes, 5, 5))
-        gam = np.zeros((n_axes, 5, 3))
-        jcur = np.full(n_axes, -1.0)
-        w_eps = np.zeros(n_axes)
-        integ = np.zeros(n_axes)
-        s_sum = np.zeros(n_axes)
-        e_prev = np.zeros(n_axes)
-        c_prev = np.zeros(n_axes)
-        dac_prev = np.zeros(n_axes)
-        dac = np.zeros(n_axes)
-        vnoise = np.zeros(n_axes)
-        heat = np.zeros(n_axes)
-        tau_cmd = np.zeros(n_axes)
-        tau_dl = np.zeros(n_axes)
-        th_cmd = np.zeros(n_axes)  # coupled lanes: load deviation at mid-sample, rad
-        w_cmd = np.zeros(n_axes)  # and its rate, rad/s
-        w_scale = np.zeros(n_axes)
-        rpc = np.zeros(n_axes)
-        fric_k = np.zeros(n_axes)
-        step_k = np.zeros(n_axes)
-        fb_prev = np.zeros(n_axes)  # feedback part of the DAC word, last two samples
-        fb_pp = np.zeros(n_axes)
-        vib = np.zeros(n_axes)
-        fmul = np.ones(n_axes)
-        screw = np.zeros(n_axes)
-        w_last = np.zeros(n_axes)
-        acc = np.zeros(n_axes)
-        s_rip = np.zeros((n_axes, n_sub))
-        ext_a = np.zeros(n_axes)
-        w_new_a = np.zeros(n_axes)
-        w_old_a = np.zeros(n_axes)
-        cogt = np.zeros((n_axes, n_sub))
-        rng = np.empty(1, dtype=np.uint64)
-        rng[0] = splitmix(np.uint64(seeds[lane]))
-        code = 0
-        last = -1
-        bad_axis = -1
-        n = n_steps[lane]
-        for a in range(n_axes):
-            rpc[a] = _TWO_PI / pp[a, P.COUNTS_PER_REV]
-            fric_k[a] = _TWO_PI / pp[a, P.FRIC_PERIOD]
-            if pp[a, P.FRIC_STEP_PERIOD] > 0.0:
-                step_k[a] = 1.0 / pp[a, P.FRIC_STEP_PERIOD]
-            w_scale[a] = pp[a, P.W_FULL] / pp[a, P.DAC_MAX]
-            hold = -ext_torque[tab, a, 0]
-            # Servo-on at rest: the encoder reads the first command, the drive's integrator
-            # already holds the static load, which winds the compliant train up (load lags).
-            x[a, 0] = cm[a, 0] * rpc[a]
-            x[a, 2] = x[a, 0] - hold / pp[a, P.K_SHAFT]
-            x[a, 4] = hold
-            integ[a] = hold
-            c_prev[a] = cm[a, 0]
-        seg_prev = -1
-        has_coupling = False
-        for k in range(n):
-            seg = min(k // segment_steps, n_seg - 1)
-            if seg != seg_prev:
-                seg_prev = seg
-                has_coupling = coupled[tab, seg] != 0
-                for a in range(n_axes):
-                    js = inertia_scale[tab, a, seg]
-                    if js != jcur[a]:
-                        jcur[a] = js
-                        if lane_plant >= 0:  # discretised once for all lanes of the path
-                            phi[a] = seg_phi[lane_plant, a, seg]
-                            gam[a] = seg_gam[lane_plant, a, seg]
-                        else:
-                            discretize(pp[a], js, dt, phi[a], gam[a])
-                        fs = max(pp[a, P.FC_POS], pp[a, P.FC_NEG]) * max(
-                            pp[a, P.STICTION_RATIO], 1.0)
-                        # A regularised sign(w) is a steep damper near w = 0; keep that damper
-                        # stable under the explicit sub-step (slope * dt / J below 1).
-                        w_eps[a] = max(pp[a, P.W_EPS], 1.5 * fs * dt / (pp[a, P.J_LOAD] * js))
-            # --- position loop (docs/plant-model.md §1), one sample per axis ---
-            for a in range(n_axes):
-                g1 = gauss(rng) if pp[a, P.ENC_NOISE] > 0.0 else 0.0
-                g2 = gauss(rng) if pp[a, P.VNOISE_W] > 0.0 else 0.0
-                # Slow position-dependent load torques (friction varying along the stroke,
-                # once-per-revolution run-out) are evaluated once per sample and held: below
-                # 3000 rpm they change over >= 20 samples per period.
-                fmul[a] = 1.0
-                if pp[a, P.FRIC_VAR] != 0.0:
-                    fmul[a] += pp[a, P.FRIC_VAR] * fast_sin(x[a, 2] * fric_k[a]
-                                                        + pp[a, P.FRIC_PHASE])
-                if pp[a, P.BALL_AMP] != 0.0:
-                    # Rolling elements entering and leaving the loaded zone of the nut and
-                    # the guide blocks: a friction fluctuation at the ball-passing period,
-                    # a fraction of a revolution (docs/plant-model.md §2).
-                    fmul[a] += pp[a, P.BALL_AMP] * fast_sin(x[a, 2] * pp[a, P.BALL_PER_REV]
-                                                        + pp[a, P.BALL_PHASE])
-                if pp[a, P.FRIC_STEP] != 0.0:
-                    # Tight spots (preload, wipers) at fixed places of the stroke: steps.
-                    ph = x[a, 2] * step_k[a]
-                    fmul[a] += pp[a, P.FRIC_STEP] if ph - math.floor(ph) < 0.5 else 0.0
-                screw[a] = 0.0
-                if pp[a, P.SCREW_AMP] != 0.0:
-                    screw[a] = pp[a, P.SCREW_AMP] * fast_sin(x[a, 2] + pp[a, P.SCREW_PHASE])
-                pos = x[a, 0] / rpc[a] + pp[a, P.ENC_NOISE] * g1
-                if pp[a, P.QUANTIZE] > 0.0:
-                    pos = math.floor(pos)
-                vnoise[a] = pp[a, P.VNOISE_W] * g2
-                cmd = cm[a, k]
-                e = cmd - pos
-                ae = abs(e)
-                if ae > stats[lane, a, 0]:
-                    stats[lane, a, 0] = ae
-                stats[lane, a, 1] += e * e
-                stats[lane, a, 2] += 1.0
-                if k % log_every == 0:
-                    log_pos[lane, a, k // log_every] = pos
-                    log_load[lane, a, k // log_every] = x[a, 2] / rpc[a]
-                kl = gg[a, 2]
-                s_sum[a] = min(max(s_sum[a] + e, -kl), kl)
-                fb = (gg[a, 0] * e + gg[a, 1] * s_sum[a] + gg[a, 4] * (e - e_prev[a])
-                      ) / 2.0 ** pp[a, P.SHIFT]
-                u = fb + gg[a, 3] * (cmd - c_prev[a]) / 2.0 ** pp[a, P.SHIFT]
-                if pp[a, P.DAC_ROUND] > 0.0:
-                    dm = pp[a, P.DAC_MAX]
-                    u = min(max(math.floor(u + 0.5), -dm), dm)
-                dac[a] = u
-                if pp[a, P.VIB_LEVEL] > 0.0 and k >= 2:
-                    # Vibration detection (docs/plant-model.md §2): the mean square second
-                    # difference of the feedback part of the speed reference, averaged over
-                    # vib_tau. Ramps and the command's own feed-forward do not count; a loop
-                    # that chatters does.
-                    d2 = fb - 2.0 * fb_prev[a] + fb_pp[a]
-                    vib[a] += (d2 * d2 - vib[a]) * min(ts / pp[a, P.VIB_TAU], 1.0)
-                fb_pp[a] = fb_prev[a]
-                fb_prev[a] = fb
-                e_prev[a] = e
-                c_prev[a] = cmd
-                if trace_every > 0 and k % trace_every == 0:
-                    i = k // trace_every
-                    trace[lane, a, i, 0] = pos
-                    trace[lane, a, i, 1] = u
-                    trace[lane, a, i, 2] = x[a, 1] / rpc[a]
-                    trace[lane, a, i, 3] = x[a, 4] if pp[a, P.TAU_CURRENT] > 0.0 else tau_cmd[a]
-                if code == 0:
-                    if not (ae <= pp[a, P.FE_LIMIT]):
-                        code = 1 if math.isfinite(e) else 4
-                        bad_axis = a
-                    elif abs(x[a, 1]) > pp[a, P.OVERSPEED_W]:
-                        code = 2
-                        bad_axis = a
-                    elif heat[a] > pp[a, P.OVERLOAD_S] * (
-                        (pp[a, P.TORQUE_PEAK] / pp[a, P.TORQUE_RATED]) ** 2 - 1.0
-                    ):
-                        code = 3
-                        bad_axis = a
-                    elif vib[a] > pp[a, P.VIB_LEVEL] ** 2 and pp[a, P.VIB_LEVEL] > 0.0:
-                        code = 5
-                        bad_axis = a
-            last = k
-            if code != 0:
-                break
-            for a in range(n_axes):
-                if k > 0:
-                    acc[a] = (x[a, 1] - w_last[a]) / ts
-                w_last[a] = x[a, 1]
-                if pp[a, P.RIPPLE_AMP] != 0.0 or pp[a, P.COG_AMP] != 0.0:
-                    _harmonics(pp, a, x[a, 0], x[a, 1], acc[a], dt, n_sub, s_rip[a], cogt[a])
-            # --- drive and plant: n_sub sub-steps of dt ---
-            k1 = min(k + 1, n - 1)
-            if has_coupling:
-                # Internal forces of the closed loop, once per sample and held over its
-                # sub-steps: the structural modes they excite lie far below the sample rate
-                # (docs/eclipse-model.md), and the deviation is taken at mid-sample
-                # (start + Ts/2 * rate), so holding it adds no half-sample lag.
-                for a in range(n_axes):
-                    w_cmd[a] = x[a, 3] - (cm[a, k1] - cm[a, k]) * rpc[a] / ts
-                    th_cmd[a] = x[a, 2] - cm[a, k] * rpc[a] + 0.5 * ts * w_cmd[a]
-                for a in range(n_axes):
-                    tq = 0.0
-                    for b in range(n_axes):
-                        tq -= (coupling_k[tab, seg, a, b] * th_cmd[b]
-                               + coupling_c[tab, seg, a, b] * w_cmd[b])
-                    tau_dl[a] = tq
-            if n_axes == 1:
-                # One axis: its sub-steps with the state in registers.
-                ext0 = ext_torque[tab, 0, seg] + screw[0] + (tau_dl[0] if has_coupling else 0.0)
-                w_new = dac[0] * w_scale[0] + pp[0, P.OFFSET_W] + vnoise[0]
-                w_old = dac_prev[0] * w_scale[0] + pp[0, P.OFFSET_W] + vnoise[0]
-                tau_cmd[0], integ[0], heat[0] = _substeps(
-                    pp, 0, x, phi, gam, w_old, w_new, integ[0], heat[0], w_eps[0], ext0, dt,
-                    n_sub, fmul[0], s_rip[0], cogt[0])
+    n_groups = max(1, min(block_columns // n_axes, W // n_axes))
+    S = np.zeros(B.N_ROWS * W)
+    H = np.zeros(2 * n_sub * W)
+    gint = np.zeros((n_groups, 12), dtype=np.int64)
+    rngs = np.zeros(n_groups, dtype=np.uint64)
+    phi = np.zeros((5, 5))
+    gam = np.zeros((5, 3))
+    th_cmd = np.zeros(n_axes)
+    w_cmd = np.zeros(n_axes)
+    n_lanes = lanes.size
+    nxt = 0
+    n_act = 0
+    while True:
+        # --- refill the block from the lane list, compact it when the list is done ---
+        g = 0
+        while g < n_groups:
+            if g < n_act and gint[g, _DONE] == 0:
+                g += 1
+            elif nxt < n_lanes:
+                lane = lanes[nxt]
+                nxt += 1
+                tab = tables[lane]
+                _load_lane(S, H, g, lane, tab, n_axes, params, gains, commands, ext_torque, ts,
+                           dt, n_sub)
+                gint[g, :] = 0
+                gint[g, _LANE] = lane
+                gint[g, _TAB] = tab
+                gint[g, _PLANT] = plant[lane]
+                gint[g, _N] = n_steps[lane]
+                gint[g, _SEG] = -1
+                rngs[g] = splitmix(np.uint64(seeds[lane]))
+                if g >= n_act:
+                    n_act = g + 1
+                g += 1
+            elif g < n_act:  # done, nothing to refill with: the last group moves here
+                n_act -= 1
+                if g != n_act:
+                    _move_group(S, H, n_act, g, n_axes, n_sub, gint, rngs)
             else:
-                # Several axes: interleaved, so their serial recursions overlap.
-                for a in range(n_axes):
-                    ext_a[a] = (ext_torque[tab, a, seg] + screw[a]
-                                + (tau_dl[a] if has_coupling else 0.0))
-                    w_new_a[a] = dac[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
-                    w_old_a[a] = dac_prev[a] * w_scale[a] + pp[a, P.OFFSET_W] + vnoise[a]
-                _substeps_interleaved(pp, n_axes, x, phi, gam, w_old_a, w_new_a, integ, heat,
-                                      w_eps, ext_a, dt, n_sub, fmul, s_rip, cogt, tau_cmd)
-            for a in range(n_axes):
-                dac_prev[a] = dac[a]
-                if not (math.isfinite(x[a, 0]) and math.isfinite(x[a, 1])):
-                    if code == 0:
-                        code = 4
-                        bad_axis = a
-            if code != 0:
                 break
-        status[lane] = code
-        trip_step[lane] = last if code != 0 else -1
-        trip_axis[lane] = bad_axis
+        if n_act == 0:
+            break
+        n_cols = n_act * n_axes
+        # --- per group: segment changes, noise (lane-ordered draws), this sample's command ---
+        any_harm = False
+        cog_sine = False
+        for g in range(n_act):
+            lane = gint[g, _LANE]
+            tab = gint[g, _TAB]
+            k = gint[g, _K]
+            if gint[g, _SEG_LEFT] == 0:
+                seg = min(k // segment_steps, n_seg - 1)
+                gint[g, _SEG_LEFT] = segment_steps
+                if seg != gint[g, _SEG]:
+                    gint[g, _SEG] = seg
+                    _segment(S, g, lane, tab, gint[g, _PLANT], seg, n_axes, params,
+                             inertia_scale, ext_torque, seg_phi, seg_gam, dt, phi, gam)
+                    if coupled[tab, seg] == 0:
+                        for a in range(n_axes):
+                            S[B.TDL * W + g * n_axes + a] = 0.0
+            gint[g, _SEG_LEFT] -= 1
+            rng = rngs[g:g + 1]
+            for a in range(n_axes):
+                c = g * n_axes + a
+                S[B.G1 * W + c] = gauss(rng) if S[B.ENC * W + c] > 0.0 else 0.0
+                S[B.G2 * W + c] = gauss(rng) if S[B.VNW * W + c] > 0.0 else 0.0
+                S[B.CMD * W + c] = commands[tab, a, k]
+                S[B.KF * W + c] = k
+                if S[B.HARM * W + c] != 0.0:
+                    any_harm = True
+                    if S[B.TRIPLE * W + c] == 0.0 and S[B.CAMP * W + c] != 0.0:
+                        cog_sine = True
+        # --- position loop (docs/plant-model.md §1), every column ---
+        B.position_pass(S, n_cols)
+        # --- per group: logs, trace, trips ---
+        for g in range(n_act):
+            lane = gint[g, _LANE]
+            k = gint[g, _K]
+            if gint[g, _LOG_LEFT] == 0:
+                i = gint[g, _LOG_I]
+                for a in range(n_axes):
+                    c = g * n_axes + a
+                    log_pos[lane, a, i] = S[B.POS * W + c]
+                    log_load[lane, a, i] = S[B.X2 * W + c] / S[B.RPC * W + c]
+                gint[g, _LOG_I] = i + 1
+                gint[g, _LOG_LEFT] = log_every
+            gint[g, _LOG_LEFT] -= 1
+            if trace_every > 0:
+                if gint[g, _TR_LEFT] == 0:
+                    i = gint[g, _TR_I]
+                    for a in range(n_axes):
+                        c = g * n_axes + a
+                        trace[lane, a, i, 0] = S[B.POS * W + c]
+                        trace[lane, a, i, 1] = S[B.DAC * W + c]
+                        trace[lane, a, i, 2] = S[B.X1 * W + c] / S[B.RPC * W + c]
+                        trace[lane, a, i, 3] = (S[B.X4 * W + c] if S[B.LAG * W + c] > 0.0
+                                                else S[B.TC * W + c])
+                    gint[g, _TR_I] = i + 1
+                    gint[g, _TR_LEFT] = trace_every
+                gint[g, _TR_LEFT] -= 1
+            for a in range(n_axes):
+                code = S[B.CODE * W + g * n_axes + a]
+                if code != 0.0:
+                    _finish(S, gint, g, n_axes, int(code), k, a, stats, status, trip_step,
+                            trip_axis)
+                    break
+            if gint[g, _DONE] == 0 and coupled[gint[g, _TAB], gint[g, _SEG]] != 0:
+                _coupling(S, g, gint[g, _TAB], gint[g, _SEG], k, gint[g, _N], n_axes, commands,
+                          coupling_k, coupling_c, ts, th_cmd, w_cmd)
+        # --- drive and plant: n_sub sub-steps of dt, every column ---
+        B.drive_pass(S, n_cols, ts)
+        if any_harm:
+            B.harmonics_pass(S, H, n_cols, dt, n_sub, cog_sine)
+        B.substeps_pass(S, H, n_cols, dt, n_sub)
+        B.finish_pass(S, n_cols)
+        for g in range(n_act):
+            if gint[g, _DONE] != 0:
+                continue
+            k = gint[g, _K]
+            for a in range(n_axes):
+                if S[B.NONFIN * W + g * n_axes + a] != 0.0:
+                    _finish(S, gint, g, n_axes, 4, k, a, stats, status, trip_step, trip_axis)
+                    break
+            if gint[g, _DONE] == 0:
+                gint[g, _K] = k + 1
+                if k + 1 >= gint[g, _N]:
+                    _finish(S, gint, g, n_axes, 0, k, -1, stats, status, trip_step,
+                            trip_axis)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _finish(
+    S: np.ndarray, gint: np.ndarray, g: int, n_axes: int, code: int, k: int, axis: int,
+    stats: np.ndarray, status: np.ndarray, trip_step: np.ndarray, trip_axis: np.ndarray,
+) -> None:
+    """Lane of group ``g`` ends (``code`` 0: all samples run; else tripped at sample ``k``)."""
+    lane = gint[g, _LANE]
+    for a in range(n_axes):
+        c = g * n_axes + a
+        stats[lane, a, 0] = S[B.M_ABS * W + c]
+        stats[lane, a, 1] = S[B.SUM_SQ * W + c]
+        stats[lane, a, 2] = S[B.N_SAMP * W + c]
+    status[lane] = code
+    trip_step[lane] = k if code != 0 else -1
+    trip_axis[lane] = axis
+    gint[g, _DONE] = 1

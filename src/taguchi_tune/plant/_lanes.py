@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant import _layout as P
-from taguchi_tune.plant._kernel import STATUS_NAMES, run_kernel
+from taguchi_tune.plant._kernel import BLOCK_COLUMNS, MAX_AXES, STATUS_NAMES, run_kernel
 from taguchi_tune.plant._numerics import discretize_segments
 
 __all__ = ["LaneTraces", "run_lanes"]
@@ -199,6 +199,8 @@ def run_lanes(
         if tab.size < 1 or np.any(tab < 0) or np.any(tab >= n_tab):
             raise InputError(f"tables must index the {n_tab} entries of commands")
     n_lanes = tab.size
+    if n_axes > MAX_AXES:
+        raise InputError(f"a lane has at most {MAX_AXES} axes, commands have {n_axes}")
     if not np.all(np.isfinite(cmd)):
         raise InputError("commands hold a non-finite value")
     steps = np.ascontiguousarray(n_steps, dtype=np.int64).reshape(-1)
@@ -267,7 +269,7 @@ def run_lanes(
     args = (tab, cmd, steps, par, gn, isc, ext, ck, cc, coupled, plant, seg_phi, seg_gam,
             int(segment_steps), sd, float(ts_s),
             int(n_sub), int(log_every), int(trace_every), log_pos, log_load, trace, stats,
-            status, trip_step, trip_axis)
+            status, trip_step, trip_axis, BLOCK_COLUMNS)
     # Longest lanes first, dealt round-robin: the threads get similar amounts of work.
     order = np.argsort(-steps, kind="stable").astype(np.int64)
     if n_threads == 1:
