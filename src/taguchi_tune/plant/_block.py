@@ -119,13 +119,52 @@ def position_pass(S: np.ndarray, n: int) -> None:
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+def _uniform(x: np.uint64) -> tuple[np.uint64, float]:
+    # taguchi_tune.plant._numerics._next_uniform on a state value instead of an array cell.
+    x ^= x >> np.uint64(12)
+    x ^= x << np.uint64(25)
+    x ^= x >> np.uint64(27)
+    r = x * np.uint64(2685821657736338717)
+    return x, (float(r >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+def _gauss(x: np.uint64) -> tuple[np.uint64, float]:
+    # taguchi_tune.plant._numerics.gauss (Irwin-Hall), the same sum in the same order.
+    x, u1 = _uniform(x)
+    x, u2 = _uniform(x)
+    x, u3 = _uniform(x)
+    x, u4 = _uniform(x)
+    return x, (u1 + u2 + u3 + u4 - 2.0) * 1.7320508075688772
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+def noise_pass(S: np.ndarray, rngs: np.ndarray, n: int) -> None:
+    """Encoder and command noise of single-axis columns, column ``c`` drawing from its own
+    generator ``rngs[c]``: the encoder's normal first, then the command's, each only where
+    the axis has that noise (both are computed, the state advances where it is used), so
+    every lane's stream is the one-lane kernel's."""
+    for c in range(n):
+        x = rngs[c]
+        enc = S[ENC * W + c] > 0.0
+        x1, g1 = _gauss(x)
+        x = x1 if enc else x
+        S[G1 * W + c] = g1 if enc else 0.0
+        vnw = S[VNW * W + c] > 0.0
+        x2, g2 = _gauss(x)
+        rngs[c] = x2 if vnw else x
+        S[G2 * W + c] = g2 if vnw else 0.0
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
 def drive_pass(S: np.ndarray, n: int, ts: float) -> None:
     """The drive's inputs for this sample's sub-steps: speed references before and after the
     new DAC word (computation delay), the held load torque, the motor's acceleration."""
     for c in range(n):
         x1 = S[X1 * W + c]
         t = (x1 - S[W_LAST * W + c]) / ts
-        S[ACC * W + c] = t if S[KF * W + c] > 0.0 else S[ACC * W + c]
+        acc = S[ACC * W + c]
+        S[ACC * W + c] = t if S[KF * W + c] > 0.0 else acc
         S[W_LAST * W + c] = x1
         sc = S[W_SCALE * W + c]
         off = S[OFFSET * W + c]
@@ -145,18 +184,35 @@ def harmonics_pass(
     column's cogging is not the ripple's third harmonic and needs a sine of its own."""
     for j in range(n_sub):
         t = j * dt
-        for c in range(n):
-            th = S[X0 * W + c] + (S[X1 * W + c] + 0.5 * S[ACC * W + c] * t) * t
-            s1 = fast_sin(S[NRIP * W + c] * th)
-            amp = S[CAMP * W + c]
-            cg = amp * s1 * (3.0 - 4.0 * s1 * s1)
-            if cog_sine:
+        if cog_sine:
+            for c in range(n):
+                th = S[X0 * W + c] + (S[X1 * W + c] + 0.5 * S[ACC * W + c] * t) * t
+                s1 = fast_sin(S[NRIP * W + c] * th)
+                amp = S[CAMP * W + c]
+                cg = amp * s1 * (3.0 - 4.0 * s1 * s1)
                 other = amp * fast_sin(S[NCOG * W + c] * th)
                 cg = cg if S[TRIPLE * W + c] != 0.0 else other
-            cg = 0.0 if amp == 0.0 else cg
-            harm = S[HARM * W + c] != 0.0
-            H[j * W + c] = s1 if harm else H[j * W + c]
-            H[(n_sub + j) * W + c] = cg if harm else H[(n_sub + j) * W + c]
+                _store_harmonics(S, H, c, j, n_sub, s1, 0.0 if amp == 0.0 else cg)
+        else:
+            for c in range(n):
+                th = S[X0 * W + c] + (S[X1 * W + c] + 0.5 * S[ACC * W + c] * t) * t
+                s1 = fast_sin(S[NRIP * W + c] * th)
+                amp = S[CAMP * W + c]
+                cg = amp * s1 * (3.0 - 4.0 * s1 * s1)
+                _store_harmonics(S, H, c, j, n_sub, s1, 0.0 if amp == 0.0 else cg)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+def _store_harmonics(
+    S: np.ndarray, H: np.ndarray, c: int, j: int, n_sub: int, s1: float, cg: float
+) -> None:
+    # Columns without ripple and cogging keep their zeros. Both old values are loaded first:
+    # a load inside one side of a select would be a branch, which stops the vectoriser.
+    old_s = H[j * W + c]
+    old_c = H[(n_sub + j) * W + c]
+    harm = S[HARM * W + c] != 0.0
+    H[j * W + c] = s1 if harm else old_s
+    H[(n_sub + j) * W + c] = cg if harm else old_c
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")

@@ -342,14 +342,17 @@ def run_kernel(
             rng = rngs[g:g + 1]
             for a in range(n_axes):
                 c = g * n_axes + a
-                S[B.G1 * W + c] = gauss(rng) if S[B.ENC * W + c] > 0.0 else 0.0
-                S[B.G2 * W + c] = gauss(rng) if S[B.VNW * W + c] > 0.0 else 0.0
+                if n_axes > 1:  # one generator for the lane's axes, drawn in axis order
+                    S[B.G1 * W + c] = gauss(rng) if S[B.ENC * W + c] > 0.0 else 0.0
+                    S[B.G2 * W + c] = gauss(rng) if S[B.VNW * W + c] > 0.0 else 0.0
                 S[B.CMD * W + c] = commands[tab, a, k]
                 S[B.KF * W + c] = k
                 if S[B.HARM * W + c] != 0.0:
                     any_harm = True
                     if S[B.TRIPLE * W + c] == 0.0 and S[B.CAMP * W + c] != 0.0:
                         cog_sine = True
+        if n_axes == 1:  # one generator per column
+            B.noise_pass(S, rngs, n_cols)
         # --- position loop (docs/plant-model.md §1), every column ---
         B.position_pass(S, n_cols)
         # --- per group: logs, trace, trips ---
