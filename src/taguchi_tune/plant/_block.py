@@ -38,13 +38,13 @@ M_ABS, SUM_SQ, N_SAMP, JCUR = range(18, 22)
 # this sample's inputs (written by the scalar pre-pass) and derived values
 KF, G1, G2, CMD, EXT_T, TDL, FMUL, SCREW, VNOISE, W_OLD, W_NEW, EXT, W_EPS = range(22, 35)
 # this sample's outputs and the sub-step temporaries
-POS, CODE, NONFIN, Q, FCV, TM, NEED, EXPV = range(35, 43)
+POS, CODE, NONFIN, FCV, TM, NEED, EXPV = range(35, 42)
 # axis parameters (set when a lane is loaded)
-TPK, KIS, KPS, LAG, RATED, RIP, FCP, FCN, WS, STIC, DELAY = range(43, 54)
-RPC, FRIC_K, STEP_K, W_SCALE, OFFSET, VNW, ENC, QUANT, DROUND, DMAX, SHDIV = range(54, 65)
-KP, KI, KL, KFF, KD, VIBL, VIBL2, VIBK, FEL, OVS, OVL = range(65, 76)
-FVAR, FPH, BAMP, BPR, BPH, FSTEP, SAMP, SPH, NRIP, NCOG, CAMP, TRIPLE, HARM = range(76, 89)
-PHI = 89  # 25 rows: Phi[i, q] at PHI + 5 i + q
+TPK, KIS, KPS, LAG, RATED, RIP, FCP, FCN, WS, STIC, DELAY = range(42, 53)
+RPC, FRIC_K, STEP_K, W_SCALE, OFFSET, VNW, ENC, QUANT, DROUND, DMAX, SHDIV = range(53, 64)
+KP, KI, KL, KFF, KD, VIBL, VIBL2, VIBK, FEL, OVS, OVL = range(64, 75)
+FVAR, FPH, BAMP, BPR, BPH, FSTEP, SAMP, SPH, NRIP, NCOG, CAMP, TRIPLE, HARM = range(75, 88)
+PHI = 88  # 25 rows: Phi[i, q] at PHI + 5 i + q
 GAM = PHI + 25  # 15 rows: Gamma[i, q] at GAM + 3 i + q
 N_ROWS = GAM + 15
 
@@ -241,7 +241,6 @@ def _drive_torques(S: np.ndarray, n: int, j: int, dt: float) -> None:
         fc = fp if x3 > 0.0 else fn
         S[FCV * W + c] = fc
         ws = S[WS * W + c]
-        S[Q * W + c] = x3 / ws
         S[NEED * W + c] = 1.0 if (fc != 0.0) & (ws > 0.0) & (abs(x3) < 5.0 * ws) else 0.0
 
 
@@ -301,7 +300,7 @@ def substeps_pass(S: np.ndarray, H: np.ndarray, n: int, dt: float, n_sub: int) -
         _drive_torques(S, n, j, dt)
         for c in range(n):
             if S[NEED * W + c] != 0.0:
-                q = S[Q * W + c]
+                q = S[X3 * W + c] / S[WS * W + c]
                 S[EXPV * W + c] = math.exp(-(q * q))
         _plant_step(S, H, n, j, n_sub)
 

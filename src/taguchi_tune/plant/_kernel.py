@@ -82,7 +82,7 @@ STATUS_NAMES = ("ok", "following_error", "overspeed", "overload", "non_finite", 
 #: Most axes per lane (the block's row stride).
 MAX_AXES = W
 #: Columns a block aims at: lanes per block = max(1, BLOCK_COLUMNS // axes).
-BLOCK_COLUMNS = 8
+BLOCK_COLUMNS = 16
 
 _TWO_PI = 2.0 * math.pi
 
@@ -290,6 +290,10 @@ def run_kernel(
     n_lanes = lanes.size
     nxt = 0
     n_act = 0
+    cols_seen = -1
+    loaded_seen = -1
+    any_harm = False  # some column has ripple or cogging
+    cog_sine = False  # some column's cogging needs a sine of its own
     while True:
         # --- refill the block from the lane list, compact it when the list is done ---
         g = 0
@@ -321,9 +325,17 @@ def run_kernel(
         if n_act == 0:
             break
         n_cols = n_act * n_axes
+        if n_cols != cols_seen or nxt != loaded_seen:  # the block's lanes changed
+            cols_seen = n_cols
+            loaded_seen = nxt
+            any_harm = False
+            cog_sine = False
+            for c in range(n_cols):
+                if S[B.HARM * W + c] != 0.0:
+                    any_harm = True
+                    if S[B.TRIPLE * W + c] == 0.0 and S[B.CAMP * W + c] != 0.0:
+                        cog_sine = True
         # --- per group: segment changes, noise (lane-ordered draws), this sample's command ---
-        any_harm = False
-        cog_sine = False
         for g in range(n_act):
             lane = gint[g, _LANE]
             tab = gint[g, _TAB]
@@ -347,10 +359,6 @@ def run_kernel(
                     S[B.G2 * W + c] = gauss(rng) if S[B.VNW * W + c] > 0.0 else 0.0
                 S[B.CMD * W + c] = commands[tab, a, k]
                 S[B.KF * W + c] = k
-                if S[B.HARM * W + c] != 0.0:
-                    any_harm = True
-                    if S[B.TRIPLE * W + c] == 0.0 and S[B.CAMP * W + c] != 0.0:
-                        cog_sine = True
         if n_axes == 1:  # one generator per column
             B.noise_pass(S, rngs, n_cols)
         # --- position loop (docs/plant-model.md §1), every column ---
