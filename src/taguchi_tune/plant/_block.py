@@ -12,6 +12,12 @@ on ``ymm``, four columns per instruction). The one transcendental of the sub-ste
 Stribeck ``exp``, has no vector version that rounds like libm's, so it runs in a scalar loop
 over only the columns that need it, between two vector passes.
 
+Rounding down is ``np.floor`` (a float, one ``vroundpd`` for four columns) where the scalar
+kernel had ``math.floor`` (an integer, converted back: AVX2 has no packed conversion between
+float64 and int64, so it cannot be vectorised). The two agree for every finite value below
+2^63 in magnitude, far beyond any state a lane reaches before it trips; beyond that, and for
+NaN, the float floor is the C port's (``floor`` of ``math.h``).
+
 ``W`` and the row numbers are compile-time constants: the distance between any two rows is a
 constant multiple of ``W``, which lets LLVM prove that the passes' loads and stores do not
 overlap across columns (no runtime alias checks, no scalar fallback).
@@ -71,14 +77,14 @@ def position_pass(S: np.ndarray, n: int) -> None:
         fmul = t if ba != 0.0 else fmul
         fs = S[FSTEP * W + c]
         ph = x2 * S[STEP_K * W + c]
-        t = fmul + (fs if ph - math.floor(ph) < 0.5 else 0.0)
+        t = fmul + (fs if ph - np.floor(ph) < 0.5 else 0.0)
         fmul = t if fs != 0.0 else fmul
         S[FMUL * W + c] = fmul
         sa = S[SAMP * W + c]
         t = sa * fast_sin(x2 + S[SPH * W + c])
         S[SCREW * W + c] = t if sa != 0.0 else 0.0
         pos = x0 / S[RPC * W + c] + S[ENC * W + c] * S[G1 * W + c]
-        t = math.floor(pos)
+        t = np.floor(pos)
         pos = t if S[QUANT * W + c] > 0.0 else pos
         S[POS * W + c] = pos
         S[VNOISE * W + c] = S[VNW * W + c] * S[G2 * W + c]
@@ -97,7 +103,7 @@ def position_pass(S: np.ndarray, n: int) -> None:
               ) / shd
         u = fb + S[KFF * W + c] * (cmd - S[C_PREV * W + c]) / shd
         dm = S[DMAX * W + c]
-        t = min(max(math.floor(u + 0.5), -dm), dm)
+        t = min(max(np.floor(u + 0.5), -dm), dm)
         u = t if S[DROUND * W + c] > 0.0 else u
         S[DAC * W + c] = u
         vl = S[VIBL * W + c]
@@ -216,9 +222,10 @@ def _store_harmonics(
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
-def _drive_torques(S: np.ndarray, n: int, j: int, dt: float) -> None:
+def _drive_torques(S: np.ndarray, n: int, j: int, dt: float) -> int:
     # Sub-step j, first half: speed PI with torque limit and clamped integrator, I²t state,
     # the Coulomb level of the direction of motion and whether its Stribeck rise applies.
+    some = 0
     for c in range(n):
         x1 = S[X1 * W + c]
         x3 = S[X3 * W + c]
@@ -241,7 +248,10 @@ def _drive_torques(S: np.ndarray, n: int, j: int, dt: float) -> None:
         fc = fp if x3 > 0.0 else fn
         S[FCV * W + c] = fc
         ws = S[WS * W + c]
-        S[NEED * W + c] = 1.0 if (fc != 0.0) & (ws > 0.0) & (abs(x3) < 5.0 * ws) else 0.0
+        need = (fc != 0.0) & (ws > 0.0) & (abs(x3) < 5.0 * ws)
+        S[NEED * W + c] = 1.0 if need else 0.0
+        some |= need
+    return some
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
@@ -297,8 +307,8 @@ def substeps_pass(S: np.ndarray, H: np.ndarray, n: int, dt: float, n_sub: int) -
     scalar kernel, for the columns near standstill only.
     """
     for j in range(n_sub):
-        _drive_torques(S, n, j, dt)
-        for c in range(n):
+        some = _drive_torques(S, n, j, dt)
+        for c in range(n if some else 0):
             if S[NEED * W + c] != 0.0:
                 q = S[X3 * W + c] / S[WS * W + c]
                 S[EXPV * W + c] = math.exp(-(q * q))

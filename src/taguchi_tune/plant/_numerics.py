@@ -31,8 +31,9 @@ _S13 = 1.0 / 6227020800.0
 def fast_sin(x: float) -> float:
     # Branch-free range reduction to [-pi, pi], folding to [-pi/2, pi/2] (sin(pi - r) = sin r)
     # and a Horner polynomial: |error| < 1e-9, several times cheaper than libm; used for the
-    # disturbance harmonics and noise, where that accuracy is ample.
-    r = x - math.floor(x * _INV_TWO_PI + 0.5) * _TWO_PI
+    # disturbance harmonics and noise, where that accuracy is ample. np.floor (a float) rather
+    # than math.floor (an int64 and back), so that loops over lanes vectorise (plant/_block.py).
+    r = x - np.floor(x * _INV_TWO_PI + 0.5) * _TWO_PI
     r = max(min(r, math.pi - r), -math.pi - r)
     r2 = r * r
     return r * (1.0 + r2 * (_S3 + r2 * (_S5 + r2 * (_S7 + r2 * (_S9 + r2 * (
