@@ -1,15 +1,21 @@
 """The numba kernel against a C port of its single-axis path: same outputs, and the speed.
 
 ``bench/c_axis/axis_kernel.c`` is the single-axis path of
-:func:`taguchi_tune.plant._kernel.run_kernel` written in C (same model, same noise generator,
-same arithmetic order). This script compiles it with ``cc -O2`` into a temporary folder, runs
-both on the same inputs (the paper's M5 stroke at the three feedrates, Table 1 and final
-gains, several seeds: lanes of the full CSMG-04 model with gravity, friction, ripple, noise and
-quantization), checks that every output (the 50 ms logs, the per-sample trace, the error
-statistics, status and trip sample) agrees to 1e-9, and times both on one core.
+:func:`taguchi_tune.plant._kernel.run_kernel` written as plain scalar C, one lane at a time
+(same model, same noise generator, same arithmetic order). This script compiles it into a
+temporary folder with ``cc -O3 -march=native -ffp-contract=off`` (full optimisation for this
+CPU, no FMA contraction, which would change the rounding) and, for comparison, ``-O2``, runs
+them and the kernel on the same inputs (the paper's M5 stroke at the three feedrates, Table 1,
+final, stage-3 and tripping gains, one seed per lane: lanes of the full CSMG-04 model with
+gravity, friction, ripple, noise and quantization), checks that every output (the 50 ms logs,
+the per-sample trace, the error statistics, status and trip sample) is bit-identical, and
+times them alternately, best of ``--repeat``, on one core: wall time, and the calling
+thread's CPU time, which other processes on a shared machine do not inflate. The kernel on 2
+threads against 1 (wall time) is timed on twice the lanes in the same loop.
 
-Prints one JSON document: ``{"max_abs_diff": ..., "identical": ..., "numba_axis_steps_per_s":
-..., "c_axis_steps_per_s": ..., "numba_over_c": ..., "lanes": ..., "steps": ...}``.
+Prints one JSON document: ``{"identical": ..., "numba_over_c": ..., "numba_over_c_cpu_time":
+..., "threads_2_over_1": ..., "numba_axis_steps_per_s": ..., "c_axis_steps_per_s": ...,
+"load_average": [before, after], ...}``; exits 1 unless the outputs are bit-identical.
 
 Usage: ``python bench/kernel_c_vs_numba.py --json [--lanes L] [--repeat R] [--cc CC]``
 """
@@ -19,6 +25,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -82,13 +89,14 @@ def inputs(n_lanes: int) -> dict[str, np.ndarray]:
             "phi": np.tile(phi.ravel(), (n_lanes, 1)), "gam": np.tile(gam.ravel(), (n_lanes, 1))}
 
 
-def run_numba(d: dict[str, np.ndarray], trace_every: int = 1):
-    """The numba kernel, one thread (every sample traced unless ``trace_every`` is 0)."""
+def run_numba(d: dict[str, np.ndarray], trace_every: int = 1, threads: int = 1):
+    """The numba kernel on ``threads`` threads (every sample traced unless ``trace_every``
+    is 0)."""
     n_lanes = d["cmd"].shape[0]
     return run_lanes(d["cmd"][:, None, :], d["steps"], d["par"][:, None, :],
                      d["gains"][:, None, :], ext_torque=d["ext"].reshape(n_lanes, 1, 1),
                      seeds=d["seeds"], ts_s=TS, n_sub=N_SUB, log_every=LOG_EVERY,
-                     trace_every=trace_every, threads=1)
+                     trace_every=trace_every, threads=threads)
 
 
 def run_c(so: ctypes.CDLL, d: dict[str, np.ndarray], trace_every: int = 1
@@ -138,36 +146,74 @@ def compare(raw, c: dict[str, np.ndarray]) -> tuple[float, bool]:
     return worst, identical
 
 
+def _best(fn, repeat: int) -> tuple[float, float]:
+    """Best wall time and best CPU time of the calling thread (what preemption by other
+    processes does not inflate) over ``repeat`` calls."""
+    wall = cpu = float("inf")
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.thread_time()
+        fn()
+        cpu = min(cpu, time.thread_time() - c0)
+        wall = min(wall, time.perf_counter() - w0)
+    return wall, cpu
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print JSON (the default output)")
     ap.add_argument("--lanes", type=int, default=48)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--cc", default="cc")
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        so = build(args.cc, pathlib.Path(tmp))
+        ports = {"O3": build(args.cc, pathlib.Path(tmp)),
+                 "O2": build(args.cc, pathlib.Path(tmp), ("-O2", "-ffp-contract=off"))}
         d = inputs(args.lanes)
         raw = run_numba(d)  # compile / load the cache outside the timing
-        c = run_c(so, d)
-        diff, identical = compare(raw, c)
+        checks = {name: compare(raw, run_c(so, d)) for name, so in ports.items()}
+        diff = max(v[0] for v in checks.values())
+        identical = all(v[1] for v in checks.values())
         steps = int(np.sum(np.where(raw.status != 0, raw.trip_step + 1, d["steps"])))
-        # Timed without the per-sample trace (as campaigns run), alternating, best of repeats.
-        t_numba = t_c = float("inf")
+        # Timed without the per-sample trace (as campaigns run), alternating, best of repeats;
+        # the threads' comparison on twice the lanes, so that both threads have a full block.
+        d2 = inputs(2 * args.lanes)
+        raw2 = run_numba(d2, trace_every=0)
+        steps2 = int(np.sum(np.where(raw2.status != 0, raw2.trip_step + 1, d2["steps"])))
+        t: dict[str, list[tuple[float, float]]] = {}
+        jobs = {"numba": lambda: run_numba(d, trace_every=0),
+                "c_O3": lambda: run_c(ports["O3"], d, trace_every=0),
+                "c_O2": lambda: run_c(ports["O2"], d, trace_every=0),
+                "numba_1t": lambda: run_numba(d2, trace_every=0),
+                "numba_2t": lambda: run_numba(d2, trace_every=0, threads=2)}
         for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            run_numba(d, trace_every=0)
-            t_numba = min(t_numba, time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            run_c(so, d, trace_every=0)
-            t_c = min(t_c, time.perf_counter() - t0)
+            for name, fn in jobs.items():
+                t.setdefault(name, []).append(_best(fn, 1))
+    wall = {k: min(w for w, _ in v) for k, v in t.items()}
+    cpu = {k: min(c for _, c in v) for k, v in t.items()}
     out = {"max_abs_diff": diff, "identical": identical, "within_1e-9": diff <= 1e-9,
-           "numba_axis_steps_per_s": steps / t_numba, "c_axis_steps_per_s": steps / t_c,
-           "numba_over_c": t_c / t_numba, "lanes": args.lanes, "steps": steps,
-           "tripped_lanes": int(np.sum(raw.status != 0)), "cc": args.cc + " -O2"}
+           "numba_axis_steps_per_s": steps / wall["numba"],
+           "c_axis_steps_per_s": steps / wall["c_O3"],
+           "numba_over_c": wall["c_O3"] / wall["numba"],
+           "numba_over_c_cpu_time": cpu["c_O3"] / cpu["numba"],
+           "numba_over_c_O2": wall["c_O2"] / wall["numba"],
+           "numba_over_c_O2_cpu_time": cpu["c_O2"] / cpu["numba"],
+           "numba_cpu_axis_steps_per_s": steps / cpu["numba"],
+           "c_cpu_axis_steps_per_s": steps / cpu["c_O3"],
+           "threads_2_over_1": wall["numba_1t"] / wall["numba_2t"],
+           "numba_2_threads_axis_steps_per_s": steps2 / wall["numba_2t"],
+           "lanes": args.lanes, "steps": steps, "repeat": args.repeat,
+           "tripped_lanes": int(np.sum(raw.status != 0)),
+           "cc": " ".join([args.cc, *CFLAGS]), "cc_version": _cc_version(args.cc),
+           "load_average": [load_before, os.getloadavg()[0]]}
     json.dump(out, sys.stdout, indent=1)
     print()
-    return 0 if diff <= 1e-9 else 1
+    return 0 if identical else 1
+
+
+def _cc_version(cc: str) -> str:
+    run = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False)
+    return run.stdout.splitlines()[0] if run.stdout else "?"
 
 
 if __name__ == "__main__":
