@@ -99,6 +99,31 @@ def test_bad_shapes_and_values_are_input_errors() -> None:
     cmd2, n2, par2, g2 = _batch(1, 2)
     with pytest.raises(InputError, match="symmetric"):
         run_lanes(cmd2, n2, par2, g2, coupling=np.array([[[[1.0, 2.0], [0.0, 1.0]]]]))
+    cmd17, n17, par17, g17 = _batch(1, 17)
+    with pytest.raises(InputError, match="at most 16 axes"):
+        run_lanes(cmd17, n17, par17, g17)
+
+
+def test_a_lane_gives_the_same_bits_alone_and_in_a_block_that_refills_and_shrinks() -> None:
+    # 40 lanes on one thread: blocks of 16 columns refill as lanes trip or end (different
+    # lengths, unstable gains), then shrink; every lane's outputs must be the ones it has run
+    # alone, whatever its neighbours did.
+    rng = np.random.default_rng(3)
+    cmd, n, par, g = _batch(40, 1)
+    g = g.copy()
+    g[:, 0, 0] = rng.uniform(30.0, 1500.0, 40)  # many of these trip, at different samples
+    n = rng.integers(200, cmd.shape[2] + 1, 40)
+    seeds = rng.integers(0, 1 << 30, 40)
+    batch = run_lanes(cmd, n, par, g, seeds=seeds, threads=1, trace_every=1)
+    assert 0 < np.count_nonzero(batch.status) < 40
+    for lane in (0, 7, 16, 17, 31, 39):
+        alone = run_lanes(cmd[lane:lane + 1], n[lane:lane + 1], par[lane:lane + 1],
+                          g[lane:lane + 1], seeds=seeds[lane:lane + 1], threads=1,
+                          trace_every=1)
+        np.testing.assert_array_equal(alone.trace[0], batch.trace[lane])
+        np.testing.assert_array_equal(alone.log_load[0], batch.log_load[lane])
+        np.testing.assert_array_equal(alone.sum_sq_error[0], batch.sum_sq_error[lane])
+        assert alone.trip_step[0] == batch.trip_step[lane]
 
 
 def test_lanes_sharing_a_path_table_equal_lanes_with_their_own_copies() -> None:
