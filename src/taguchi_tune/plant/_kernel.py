@@ -162,38 +162,44 @@ def _load_lane(
         S[B.C_PREV * W + c] = commands[tab, a, 0]
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
 def _segment(
     S: np.ndarray, gi: int, lane: int, tab: int, lane_plant: int, seg: int, n_axes: int,
     params: np.ndarray, inertia_scale: np.ndarray, ext_torque: np.ndarray,
     seg_phi: np.ndarray, seg_gam: np.ndarray, dt: float, phi: np.ndarray, gam: np.ndarray,
 ) -> None:
     """A new segment for group ``gi``: load torque, and the plant matrices where the load
-    inertia changed (shared per path, or discretised here)."""
+    inertia changed (shared per path, or discretised here). No views of the shared inputs on
+    the common path: a view counts a reference on the parent array, an atomic operation on a
+    cache line that the other threads' kernels touch as well."""
     for a in range(n_axes):
         c = gi * n_axes + a
-        pp = params[lane, a]
         S[B.EXT_T * W + c] = ext_torque[tab, a, seg]
         js = inertia_scale[tab, a, seg]
         if js != S[B.JCUR * W + c]:
             S[B.JCUR * W + c] = js
             if lane_plant >= 0:  # discretised once for all lanes of the path
-                phi[:, :] = seg_phi[lane_plant, a, seg]
-                gam[:, :] = seg_gam[lane_plant, a, seg]
+                for i in range(5):
+                    for q in range(5):
+                        S[(B.PHI + 5 * i + q) * W + c] = seg_phi[lane_plant, a, seg, i, q]
+                    for q in range(3):
+                        S[(B.GAM + 3 * i + q) * W + c] = seg_gam[lane_plant, a, seg, i, q]
             else:
-                discretize(pp, js, dt, phi, gam)
-            for i in range(5):
-                for q in range(5):
-                    S[(B.PHI + 5 * i + q) * W + c] = phi[i, q]
-                for q in range(3):
-                    S[(B.GAM + 3 * i + q) * W + c] = gam[i, q]
-            fs = max(pp[P.FC_POS], pp[P.FC_NEG]) * max(pp[P.STICTION_RATIO], 1.0)
+                discretize(params[lane, a], js, dt, phi, gam)
+                for i in range(5):
+                    for q in range(5):
+                        S[(B.PHI + 5 * i + q) * W + c] = phi[i, q]
+                    for q in range(3):
+                        S[(B.GAM + 3 * i + q) * W + c] = gam[i, q]
+            fs = max(params[lane, a, P.FC_POS], params[lane, a, P.FC_NEG]) * max(
+                params[lane, a, P.STICTION_RATIO], 1.0)
             # A regularised sign(w) is a steep damper near w = 0; keep that damper stable
             # under the explicit sub-step (slope * dt / J below 1).
-            S[B.W_EPS * W + c] = max(pp[P.W_EPS], 1.5 * fs * dt / (pp[P.J_LOAD] * js))
+            S[B.W_EPS * W + c] = max(params[lane, a, P.W_EPS],
+                                     1.5 * fs * dt / (params[lane, a, P.J_LOAD] * js))
 
 
-@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
 def _coupling(
     S: np.ndarray, gi: int, tab: int, seg: int, k: int, n: int, n_axes: int,
     commands: np.ndarray, coupling_k: np.ndarray, coupling_c: np.ndarray, ts: float,
