@@ -135,7 +135,7 @@ def _uniform(x: np.uint64) -> tuple[np.uint64, float]:
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
-def _gauss(x: np.uint64) -> tuple[np.uint64, float]:
+def normal(x: np.uint64) -> tuple[np.uint64, float]:
     # taguchi_tune.plant._numerics.gauss (Irwin-Hall), the same sum in the same order.
     x, u1 = _uniform(x)
     x, u2 = _uniform(x)
@@ -153,11 +153,11 @@ def noise_pass(S: np.ndarray, rngs: np.ndarray, n: int) -> None:
     for c in range(n):
         x = rngs[c]
         enc = S[ENC * W + c] > 0.0
-        x1, g1 = _gauss(x)
+        x1, g1 = normal(x)
         x = x1 if enc else x
         S[G1 * W + c] = g1 if enc else 0.0
         vnw = S[VNW * W + c] > 0.0
-        x2, g2 = _gauss(x)
+        x2, g2 = normal(x)
         rngs[c] = x2 if vnw else x
         S[G2 * W + c] = g2 if vnw else 0.0
 

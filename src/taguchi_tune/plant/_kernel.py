@@ -73,7 +73,7 @@ import numpy as np
 from taguchi_tune.plant import _block as B
 from taguchi_tune.plant import _layout as P
 from taguchi_tune.plant._block import W
-from taguchi_tune.plant._numerics import discretize, gauss, splitmix
+from taguchi_tune.plant._numerics import discretize, splitmix
 
 __all__ = ["run_kernel", "STATUS_NAMES", "discretize", "MAX_AXES", "BLOCK_COLUMNS"]
 
@@ -357,12 +357,17 @@ def run_kernel(
                         for a in range(n_axes):
                             S[B.TDL * W + g * n_axes + a] = 0.0
             gint[g, _SEG_LEFT] -= 1
-            rng = rngs[g:g + 1]
+            if n_axes > 1:  # one generator for the lane's axes, drawn in axis order
+                x = rngs[g]
+                for a in range(n_axes):
+                    c = g * n_axes + a
+                    if S[B.ENC * W + c] > 0.0:
+                        x, S[B.G1 * W + c] = B.normal(x)
+                    if S[B.VNW * W + c] > 0.0:
+                        x, S[B.G2 * W + c] = B.normal(x)
+                rngs[g] = x
             for a in range(n_axes):
                 c = g * n_axes + a
-                if n_axes > 1:  # one generator for the lane's axes, drawn in axis order
-                    S[B.G1 * W + c] = gauss(rng) if S[B.ENC * W + c] > 0.0 else 0.0
-                    S[B.G2 * W + c] = gauss(rng) if S[B.VNW * W + c] > 0.0 else 0.0
                 S[B.CMD * W + c] = commands[tab, a, k]
                 S[B.KF * W + c] = k
         if n_axes == 1:  # one generator per column
