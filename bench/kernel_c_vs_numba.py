@@ -17,7 +17,10 @@ Prints one JSON document: ``{"identical": ..., "numba_over_c": ..., "numba_over_
 ..., "threads_2_over_1": ..., "numba_axis_steps_per_s": ..., "c_axis_steps_per_s": ...,
 "load_average": [before, after], ...}``; exits 1 unless the outputs are bit-identical.
 
-Usage: ``python bench/kernel_c_vs_numba.py --json [--lanes L] [--repeat R] [--cc CC]``
+With ``--asm`` it also counts the packed AVX2 arithmetic in the kernel's machine code
+(``"vector_code"``: vectorised loops, ``vmulpd``/``vaddpd``/``vdivpd`` on ``ymm``, FMA).
+
+Usage: ``python bench/kernel_c_vs_numba.py --json [--lanes L] [--repeat R] [--cc CC] [--asm]``
 """
 
 from __future__ import annotations
@@ -158,12 +161,45 @@ def _best(fn, repeat: int) -> tuple[float, float]:
     return wall, cpu
 
 
+def vector_code(d: dict[str, np.ndarray]) -> dict[str, int]:
+    """Count packed AVX2 arithmetic in the kernel's machine code (a fresh compile: numba does
+    not keep the code of cached functions for inspection)."""
+    import re
+
+    import numba
+
+    from taguchi_tune.plant import _kernel
+
+    fresh = numba.njit(fastmath=False, error_model="numpy", nogil=True)(
+        _kernel.run_kernel.py_func)
+    saved = _kernel.run_kernel
+    _kernel.run_kernel = fresh
+    import taguchi_tune.plant._lanes as lanes_mod
+
+    lanes_mod.run_kernel = fresh
+    try:
+        run_numba(d, trace_every=0)
+    finally:
+        _kernel.run_kernel = saved
+        lanes_mod.run_kernel = saved
+    sig = fresh.signatures[0]
+    asm = fresh.inspect_asm(sig)
+    ir = fresh.inspect_llvm(sig)
+    return {"vectorised_loops": len(re.findall(r"^vector\.body[\w.]*:", ir, re.M)),
+            "vmulpd_ymm": len(re.findall(r"vmulpd\s[^\n]*ymm", asm)),
+            "vaddpd_ymm": len(re.findall(r"vaddpd\s[^\n]*ymm", asm)),
+            "vdivpd_ymm": len(re.findall(r"vdivpd\s[^\n]*ymm", asm)),
+            "fma": len(re.findall(r"vfn?m(add|sub)", asm))}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print JSON (the default output)")
     ap.add_argument("--lanes", type=int, default=48)
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--cc", default="cc")
+    ap.add_argument("--asm", action="store_true",
+                    help="also count the packed AVX2 instructions of the kernel (compiles it)")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -206,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
            "tripped_lanes": int(np.sum(raw.status != 0)),
            "cc": " ".join([args.cc, *CFLAGS]), "cc_version": _cc_version(args.cc),
            "load_average": [load_before, os.getloadavg()[0]]}
+    if args.asm:
+        out["vector_code"] = vector_code(inputs(8))
     json.dump(out, sys.stdout, indent=1)
     print()
     return 0 if identical else 1
