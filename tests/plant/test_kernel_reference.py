@@ -186,6 +186,18 @@ def test_every_lane_is_bit_identical_to_the_scalar_kernel(case: str, reference) 
     assert not wrong, f"{len(wrong)} outputs differ, first: {wrong[:8]}"
 
 
+def test_the_random_case_saturates_the_dac_and_the_torque() -> None:
+    reqs = random_requests()
+    res = simulate(reqs)
+    dac_max = [float(np.max(np.abs(r.dac))) for r in res]
+    assert sum(d >= 32767.0 for d in dac_max) >= 5  # rounded and clamped DAC words
+    assert any(d > 32767.0 for d in dac_max)  # the switch without DAC rounding
+    peak = {"CSMG-06": 5.73, "CSMG-04": 3.82, "CSMG-02": 1.91}
+    at_limit = [float(np.max(np.abs(r.torque))) >= 0.999 * peak[q.motor]
+                for r, q in zip(res, reqs, strict=True)]
+    assert sum(at_limit) >= 5  # the drive's torque limit
+
+
 def test_the_reference_covers_trips_and_saturation(reference) -> None:
     # The cases must exercise what the kernel's masks and compaction handle: lanes that trip
     # early, late and not at all, for several reasons, on one axis and on the machine.
