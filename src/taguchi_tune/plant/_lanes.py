@@ -98,6 +98,20 @@ def _shared_plants(
     return coupled, plant, seg_phi, seg_gam
 
 
+def _deal(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: int
+          ) -> list[NDArray[np.int64]]:
+    """Deal the lanes, longest first, each to the thread with the fewest samples so far (the
+    threads then get nearly equal work, also for a few lanes of three lengths, as a machine
+    stage has); each thread's list stays longest first."""
+    total = [0] * n_threads
+    parts: list[list[int]] = [[] for _ in range(n_threads)]
+    for lane in order.tolist():
+        i = total.index(min(total))
+        parts[i].append(lane)
+        total[i] += int(steps[lane])
+    return [np.array(p, dtype=np.int64) for p in parts if p]
+
+
 #: Largest ``K[a, a] ts^2 / J_load`` the per-sample coupling takes: (omega ts)^2 of the load
 #: on the coupling spring. Held once per sample, the coupling stays stable up to omega ts ~ 1
 #: (measured on the Eclipse: 0.83 runs, 1.17 diverges); 0.8 leaves a margin.
@@ -270,7 +284,6 @@ def run_lanes(
             int(segment_steps), sd, float(ts_s),
             int(n_sub), int(log_every), int(trace_every), log_pos, log_load, trace, stats,
             status, trip_step, trip_axis, BLOCK_COLUMNS)
-    # Longest lanes first, dealt round-robin: the threads get similar amounts of work.
     order = np.argsort(-steps, kind="stable").astype(np.int64)
     if n_threads == 1:
         run_kernel(order, *args)
@@ -278,8 +291,8 @@ def run_lanes(
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=n_threads) as pool:
-            jobs = [pool.submit(run_kernel, np.ascontiguousarray(order[i::n_threads]), *args)
-                    for i in range(n_threads)]
+            jobs = [pool.submit(run_kernel, part, *args)
+                    for part in _deal(order, steps, n_threads)]
             for job in jobs:
                 job.result()
     return LaneTraces(
