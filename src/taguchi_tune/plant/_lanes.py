@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant import _layout as P
-from taguchi_tune.plant._kernel import STATUS_NAMES, run_kernel
+from taguchi_tune.plant._kernel import BLOCK_COLUMNS, MAX_AXES, STATUS_NAMES, run_kernel
 from taguchi_tune.plant._numerics import discretize_segments
 
 __all__ = ["LaneTraces", "run_lanes"]
@@ -96,6 +96,20 @@ def _shared_plants(
     for i, (t, lane) in enumerate(shared):
         discretize_segments(par[lane], isc[t], dt, seg_phi[i], seg_gam[i])
     return coupled, plant, seg_phi, seg_gam
+
+
+def _deal(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: int
+          ) -> list[NDArray[np.int64]]:
+    """Deal the lanes, longest first, each to the thread with the fewest samples so far (the
+    threads then get nearly equal work, also for a few lanes of three lengths, as a machine
+    stage has); each thread's list stays longest first."""
+    total = [0] * n_threads
+    parts: list[list[int]] = [[] for _ in range(n_threads)]
+    for lane in order.tolist():
+        i = total.index(min(total))
+        parts[i].append(lane)
+        total[i] += int(steps[lane])
+    return [np.array(p, dtype=np.int64) for p in parts if p]
 
 
 #: Largest ``K[a, a] ts^2 / J_load`` the per-sample coupling takes: (omega ts)^2 of the load
@@ -199,6 +213,8 @@ def run_lanes(
         if tab.size < 1 or np.any(tab < 0) or np.any(tab >= n_tab):
             raise InputError(f"tables must index the {n_tab} entries of commands")
     n_lanes = tab.size
+    if n_axes > MAX_AXES:
+        raise InputError(f"a lane has at most {MAX_AXES} axes, commands have {n_axes}")
     if not np.all(np.isfinite(cmd)):
         raise InputError("commands hold a non-finite value")
     steps = np.ascontiguousarray(n_steps, dtype=np.int64).reshape(-1)
@@ -267,8 +283,7 @@ def run_lanes(
     args = (tab, cmd, steps, par, gn, isc, ext, ck, cc, coupled, plant, seg_phi, seg_gam,
             int(segment_steps), sd, float(ts_s),
             int(n_sub), int(log_every), int(trace_every), log_pos, log_load, trace, stats,
-            status, trip_step, trip_axis)
-    # Longest lanes first, dealt round-robin: the threads get similar amounts of work.
+            status, trip_step, trip_axis, BLOCK_COLUMNS)
     order = np.argsort(-steps, kind="stable").astype(np.int64)
     if n_threads == 1:
         run_kernel(order, *args)
@@ -276,8 +291,8 @@ def run_lanes(
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=n_threads) as pool:
-            jobs = [pool.submit(run_kernel, np.ascontiguousarray(order[i::n_threads]), *args)
-                    for i in range(n_threads)]
+            jobs = [pool.submit(run_kernel, part, *args)
+                    for part in _deal(order, steps, n_threads)]
             for job in jobs:
                 job.result()
     return LaneTraces(
