@@ -118,7 +118,7 @@ def _assert_clean(html: str) -> None:
                    for _, attrs in parser.tags for name, value in attrs)
     text = "".join(parser.text)
     assert '<script>alert("x")</script>' in text  # shown literally, as text
-    assert "\u241b[31m\u2407\u2400end" in text  # ESC, BEL and NUL shown as their pictures
+    assert "\\x1b[31m\\x07\\x00end" in text  # ESC, BEL and NUL shown as escapes, as in the report
     assert not re.search(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]", html)
 
 

@@ -80,17 +80,18 @@ class SvgCache:
         return svg
 
 
-#: C0 control characters (but tab and newlines) and DEL, shown as their Unicode pictures.
-_CONTROLS = {c: 0x2400 + c for c in range(32) if chr(c) not in "\t\n\r"} | {127: 0x2421}
 _CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 
 
 def visible(html: str) -> str:
-    """``html`` with every control character a name may carry shown as its picture (ESC as
-    \u241b): escaping leaves them, and in a page they would be invisible or break the parse.
-    Markup itself holds none, so this is safe on whole pages."""
+    """``html`` with every control character shown as an escape (ESC as ``\\x1b``), as the
+    report and the terminal show them (:func:`taguchi_tune.io.names.terminal_text`): a last
+    guard for text that reached the page unescaped; markup itself holds none, so this is safe
+    on whole pages."""
     # A scan first: pages are large and names rarely hold control characters.
-    return html.translate(_CONTROLS) if _CONTROL.search(html) else html
+    if not _CONTROL.search(html):
+        return html
+    return _CONTROL.sub(lambda m: ascii(m.group())[1:-1], html)
 
 
 def _render(blocks: Sequence[Block], cache: SvgCache) -> str:
