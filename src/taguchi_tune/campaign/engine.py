@@ -34,6 +34,7 @@ from taguchi_tune.campaign.config import CampaignConfig
 from taguchi_tune.campaign.procedure import Study, doe1_studies, doe2_studies
 from taguchi_tune.campaign.progress import Progress, QuietProgress
 from taguchi_tune.campaign.store import CampaignStore
+from taguchi_tune.campaign.trips import describe_trips, trips_in
 from taguchi_tune.errors import RuntimeFailure
 from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Measurement, Stop
 
@@ -101,7 +102,7 @@ class CampaignEngine:
         self.progress = progress or QuietProgress()
         self._index = 0
         self._tick = time.perf_counter()
-        self._baselines: dict[str, Measured] = {}
+        self._baselines: dict[str, tuple[Measured, list[ExperimentRecord]]] = {}
 
     # ------------------------------------------------------------------ running experiments
     def _elapsed(self) -> None:
@@ -197,8 +198,13 @@ class CampaignEngine:
             if left:
                 self.store.release(left)
 
-    def measure(self, study: Study, batch: Batch, parent: int | None) -> tuple[int, Measured]:
-        """Run one batch of a study; return its stage index and what it measured.
+    def measure(self, study: Study, batch: Batch, parent: int | None,
+                reference: Mapping[str, np.ndarray] | None = None
+                ) -> tuple[int, Measured, list[ExperimentRecord]]:
+        """Run one batch of a study; return its stage index, what it measured and its records.
+
+        ``reference`` is, per axis, what a single gain set's missing responses are penalised
+        against (a confirmation's stage, a trial's study so far; docs/campaigns.md, "Trips").
 
         Raises
         ------
@@ -216,40 +222,62 @@ class CampaignEngine:
         failed = sum(r.status == "failed" for r in records)
         messages = tuple(dict.fromkeys(f"{r.key}: {r.message}" for r in records
                                        if r.status != "done" and r.message))
-        # An optimiser's trial that only tripped is an outcome (the worst one, penalised by
-        # the strategy); a stage, baseline or confirmation without a measurement is not.
-        only_trips = batch.role == "trial" and failed == 0 and tripped > 0
+        # An optimiser's trial or a confirmation that only tripped is an outcome (the worst
+        # one, penalised against what was measured before it); a stage or a baseline without
+        # any measurement is not: there is nothing to scale a penalty to.
+        only_trips = batch.role in ("trial", "confirmation") and failed == 0 and tripped > 0 \
+            and reference is not None
         if all(not np.isfinite(v).any() for v in y.values()) and not only_trips:
-            what = (f"no {self.config.quality.response!r} in the results"
-                    if not (tripped or failed) else f"{failed} failed, {tripped} tripped")
-            detail = "; ".join(list(messages)[:3])
-            raise CampaignFailed(f"{batch.name}: no experiment gave a measurement ({what})"
-                                 + (f": {detail}" if detail else ""))
+            if all(r.finished for r in records):
+                self.store.update_stage(stage_id, status="done")
+            raise CampaignFailed(self._nothing_measured(batch, records, tripped, failed,
+                                                        messages))
         measured = Measured(batch, y, tripped=tripped, failed=failed, messages=messages)
         if len(batch.candidates) == 1:
             m = spec.measurement(batch.candidates[0].gains, {a: y[a][0] for a in spec.axes},
-                                 penalised=tripped + failed)
+                                 penalised=tripped + failed, reference=reference)
             self.store.update_stage(stage_id, confirmation=m.to_dict(), status="done")
         else:
             self.store.update_stage(stage_id, status="done")
         self._elapsed()
-        return index, measured
+        return index, measured, records
+
+    def _nothing_measured(self, batch: Batch, records: Sequence[ExperimentRecord], tripped: int,
+                          failed: int, messages: Sequence[str]) -> str:
+        """Why a batch stops the campaign, naming its experiments (docs/campaigns.md)."""
+        response = self.config.quality.response
+        if not (tripped or failed):
+            return (f"{batch.name}: no experiment gave a measurement (no {response!r} in the "
+                    "results)")
+        what = describe_trips(trips_in(records), len(records), self.config.units)
+        if failed == 0:
+            advice = ("the starting gains cannot hold the axis at any noise level: lower them "
+                      "(or check the drive and the safety limit) in the campaign file and run "
+                      "it into a new store" if batch.role == "baseline" else
+                      "every gain set of the batch tripped: narrow its windows toward gains "
+                      "that hold the axis in the campaign file and run it into a new store")
+            return f"{batch.name}: every experiment tripped, nothing to score: {what}; {advice}"
+        detail = "; ".join(list(messages)[:3])
+        return (f"{batch.name}: no experiment gave a measurement ({failed} failed, {tripped} "
+                f"tripped)" + (f": {detail}" if detail else ""))
 
     # ------------------------------------------------------------------------- the studies
     def run_study(self, study: Study) -> StudyOutcome:
         """Baseline, then the strategy's batches until it stops."""
         spec = study.spec
-        measured = self._baselines.get(study.baseline_key)
-        if measured is None:
+        shared = self._baselines.get(study.baseline_key)
+        if shared is None:
             # Studies that start from the same gains share one measurement (the Design of
             # Experiment II layouts all start from the Design of Experiment I gains).
             base_batch = Batch("baseline", study.baseline_name, study.baseline_key,
                                (Candidate(study.baseline, ""),), {"gains": study.baseline})
-            _, measured = self.measure(study, base_batch, None)
-            self._baselines[study.baseline_key] = measured
+            _, measured, records = self.measure(study, base_batch, None)
+            self._baselines[study.baseline_key] = (measured, records)
+        else:
+            measured, records = shared
         start = spec.measurement(study.baseline, {a: measured.y[a][0] for a in spec.axes},
                                  penalised=measured.missing)
-        self.progress.finish("S/N " + ", ".join(f"{a} {start.sn[a]:.2f} dB" for a in spec.axes))
+        self.progress.finish(self._scored("S/N", start, records))
         history = History(spec, start)
         stage_index: list[int] = []
         runs = 0
@@ -264,18 +292,19 @@ class CampaignEngine:
                 stop_reason = step.reason
                 break
             parent = stage_index[step.parent] if step.parent is not None else None
-            index, measured = self.measure(study, step, parent)
+            reference = _reference(history, step)
+            index, measured, records = self.measure(study, step, parent, reference)
             stage_index.append(index)
             runs += len(step.candidates) * len(spec.noise_levels)
             history = history.then(measured)
             if len(step.candidates) == 1 and step.role == "confirmation":
                 m = spec.measurement(step.candidates[0].gains,
-                                     {a: measured.y[a][0] for a in spec.axes})
-                self.progress.finish("S/N confirmed " + ", ".join(
-                    f"{a} {m.sn[a]:.2f} dB" for a in spec.axes))
+                                     {a: measured.y[a][0] for a in spec.axes},
+                                     reference=reference)
+                self.progress.finish(self._scored("S/N confirmed", m, records))
             else:
-                self.progress.finish(f"{measured.missing} tripped/failed" if measured.missing
-                                     else "analysed")
+                self.progress.finish(describe_trips(trips_in(records), len(records),
+                                                    self.config.units) or "analysed")
         summary = strategy.summary(history)
         finest = getattr(strategy, "finest_steps", None)
         return StudyOutcome(study=study, start=start, result=strategy.result(history),
@@ -291,9 +320,16 @@ class CampaignEngine:
         if follow:
             m = history.batches[follow[-1]]
             confirmation = history.spec.measurement(
-                m.batch.candidates[0].gains, {a: m.y[a][0] for a in history.spec.axes}).to_dict()
+                m.batch.candidates[0].gains, {a: m.y[a][0] for a in history.spec.axes},
+                reference=history.batches[batch].y).to_dict()
         self.store.update_stage(stage.id, analysis=analysis, decision=dict(record),
                                 confirmation=confirmation, status="done")
+
+    def _scored(self, head: str, m: Measurement, records: Sequence[ExperimentRecord]) -> str:
+        """``S/N X 31.20 dB (penalised: 1 of 3 tripped: feedrate 4000 (...))``."""
+        text = f"{head} " + ", ".join(f"{a} {m.sn[a]:.2f} dB" for a in m.sn)
+        trips = describe_trips(trips_in(records), len(records), self.config.units)
+        return text + (f" (penalised: {trips})" if trips else "")
 
     # ----------------------------------------------------------------------------- the run
     def run(self) -> dict[str, Any]:
@@ -328,6 +364,22 @@ class CampaignEngine:
         self.store.set_campaign_status("complete")
         self.progress.close()
         return summary
+
+
+def _reference(history: History, step: Batch) -> dict[str, np.ndarray] | None:
+    """What a single gain set's missing responses are penalised against (docs/campaigns.md).
+
+    A confirmation: the stage it confirms; an optimiser's trial: every response of the study so
+    far (the peers' rule, :mod:`taguchi_tune.tuning._search`); anything else: its own.
+    """
+    if step.parent is not None:
+        return {a: np.asarray(v, float) for a, v in history.batches[step.parent].y.items()}
+    if step.role == "trial":
+        return {a: np.concatenate([np.asarray(history.start.y[a], float).ravel(),
+                                   *(np.asarray(m.y[a], float).ravel()
+                                     for m in history.batches)])
+                for a in history.spec.axes}
+    return None
 
 
 def _decision_note(record: Mapping[str, Any]) -> str:

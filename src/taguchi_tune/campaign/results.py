@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from taguchi_tune.campaign.store import CampaignStore
+from taguchi_tune.campaign.trips import Trip
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -25,7 +26,13 @@ __all__ = ["AxisOutcome", "StageOutcome", "ExperimentRow", "CampaignResult", "ax
 
 @dataclass(frozen=True)
 class AxisOutcome:
-    """One axis: initial against final gains (the paper's Fig. 14)."""
+    """One axis: initial against final gains (the paper's Fig. 14).
+
+    When experiments of the initial or the final gains tripped (or failed), their S/N and mean
+    are penalised (docs/campaigns.md, "Trips"): ``initial_penalised`` / ``final_penalised``
+    count those experiments and ``initial_trips`` / ``final_trips`` name them; ``noise_levels``
+    are the levels each gain set ran at.
+    """
 
     axis: str
     initial_gains: Mapping[str, float]
@@ -36,15 +43,30 @@ class AxisOutcome:
     mean_initial: float
     mean_final: float
     mean_reduction_pct: float
+    initial_penalised: int = 0
+    final_penalised: int = 0
+    initial_trips: tuple[Trip, ...] = ()
+    final_trips: tuple[Trip, ...] = ()
+    noise_levels: tuple[float, ...] = ()
+
+
+def _float(value: Any) -> float:
+    # A store written before trips were penalised holds null for an S/N it could not compute.
+    return float(value) if isinstance(value, int | float) else math.nan
 
 
 def axis_outcomes(summary: Mapping[str, Any] | None) -> dict[str, AxisOutcome]:
     """The per-axis rows of a summary document (``{}`` without one)."""
     rows = (summary or {}).get("axes") or {}
-    return {a: AxisOutcome(a, r["initial_gains"], r["final_gains"], float(r["sn_initial"]),
-                           float(r["sn_final"]), float(r["sn_increase_db"]),
-                           float(r.get("mean_initial", math.nan)),
-                           float(r.get("mean_final", math.nan)), float(r["mean_reduction_pct"]))
+    return {a: AxisOutcome(a, r["initial_gains"], r["final_gains"], _float(r.get("sn_initial")),
+                           _float(r.get("sn_final")), _float(r.get("sn_increase_db")),
+                           _float(r.get("mean_initial")), _float(r.get("mean_final")),
+                           _float(r.get("mean_reduction_pct")),
+                           int(r.get("initial_penalised") or 0), int(r.get("final_penalised") or 0),
+                           tuple(Trip.from_dict(t) for t in r.get("initial_trips") or ()),
+                           tuple(Trip.from_dict(t) for t in r.get("final_trips") or ()),
+                           tuple(float(v) for v in
+                                 next(iter((r.get("noise") or {}).values()), ())))
             for a, r in rows.items()}
 
 
@@ -85,6 +107,7 @@ class ExperimentRow:
     attempts: int
     started_at: str | None
     finished_at: str | None
+    metrics: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -142,9 +165,9 @@ class CampaignResult:
         return cls(
             name=record.name, store=str(path), status=record.status, complete=complete,
             failure=record.failure, axes=axes,
-            average_sn_increase_db=(float(summary["average_sn_increase_db"])
+            average_sn_increase_db=(_float(summary.get("average_sn_increase_db"))
                                     if complete and summary else None),
-            average_mean_reduction_pct=(float(summary["average_mean_reduction_pct"])
+            average_mean_reduction_pct=(_float(summary.get("average_mean_reduction_pct"))
                                         if complete and summary else None),
             stages=tuple(StageOutcome(s.index, s.name, s.kind, s.study, s.parent, s.status,
                                       (s.plan or {}).get("windows")
@@ -154,7 +177,8 @@ class CampaignResult:
             experiments=tuple(ExperimentRow(r.key, index[r.stage_id], r.request.axes,
                                             r.request.gains, r.request.noise, r.request.mode,
                                             r.status, r.y, r.y_axes, r.message, r.attempts,
-                                            r.started_at, r.finished_at) for r in records),
+                                            r.started_at, r.finished_at, dict(r.metrics))
+                               for r in records),
             factors=tuple({"name": n, **dict(f)} for n, f in (config.get("factors") or {}).items()
                           if isinstance(f, Mapping)),
             units={**dict(described.get("units") or {}), **dict(config.get("units") or {})},
@@ -167,7 +191,14 @@ class CampaignResult:
         return {a: dict(o.final_gains) for a, o in self.axes.items()}
 
     def to_pandas(self) -> pd.DataFrame:
-        """One row per experiment and axis: key, stage, axis, gains, noise, status, y."""
+        """One row per experiment and axis: key, stage, axis, gains, noise, status, y, metrics.
+
+        ``metric.<name>`` holds each metric the backend returned (docs/store.md): a per-axis
+        one (``{"X": ...}``) as that axis's value, one named ``<axis>.<name>`` of a machine run
+        as ``metric.<name>`` of that axis, any other as it is. ``y`` is empty (None) for an
+        experiment without a measurement (tripped, failed, pending); its metrics are kept
+        (a tripped run's following error at the trip).
+        """
         import pandas as pd
 
         rows = []
@@ -178,6 +209,7 @@ class CampaignResult:
                              **{f"gain.{k}": v for k, v in e.gains.get(axis, {}).items()},
                              **{f"noise.{k}": v for k, v in e.noise.items()},
                              "status": e.status, "y": y if e.status == "done" else None,
+                             **_axis_metrics(e.metrics, axis, e.axes),
                              "attempts": e.attempts, "message": e.message})
         return pd.DataFrame(rows)
 
@@ -204,3 +236,20 @@ class CampaignResult:
         from taguchi_tune.report import write_report
 
         return str(write_report(self.store, path, "md" if str(path).endswith(".md") else "html"))
+
+
+def _axis_metrics(metrics: Mapping[str, Any], axis: str, axes: tuple[str, ...]
+                  ) -> dict[str, Any]:
+    """``metric.<name>`` columns of one axis of an experiment (see ``to_pandas``)."""
+    out: dict[str, Any] = {}
+    own = f"{axis}."
+    others = tuple(f"{a}." for a in axes if a != axis)
+    for name, value in metrics.items():
+        if isinstance(value, Mapping):
+            if axis in value:
+                out[f"metric.{name}"] = value[axis]
+        elif name.startswith(own):
+            out[f"metric.{name[len(own):]}"] = value
+        elif not name.startswith(others) and f"metric.{name}" not in out:
+            out[f"metric.{name}"] = value
+    return out

@@ -16,6 +16,7 @@ from typing import Any
 
 from taguchi_tune.backends.base import ExperimentBackend
 from taguchi_tune.backends.registry import BackendContext, build_backend
+from taguchi_tune.campaign._records import CampaignRecord, StageRecord
 from taguchi_tune.campaign.config import (
     CampaignConfig,
     campaign_from_dict,
@@ -26,6 +27,7 @@ from taguchi_tune.campaign.engine import CampaignEngine
 from taguchi_tune.campaign.procedure import planned_requests
 from taguchi_tune.campaign.progress import Progress
 from taguchi_tune.campaign.store import CampaignStore
+from taguchi_tune.campaign.trips import describe_trips, stage_trips
 from taguchi_tune.errors import InputError
 
 __all__ = ["start_campaign", "resume_campaign", "campaign_status", "default_store_path",
@@ -185,36 +187,68 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
         record = store.campaign()
         stages = store.stages()
         counts = store.counts()
-        stage_docs = [{"index": s.index, "name": s.name, "role": s.kind, "study": s.study,
-                       "parent": s.parent, "status": s.status,
-                       "windows": (s.plan or {}).get("windows"),
-                       "gain_db": (s.decision or {}).get("gain_db"),
-                       "gains": (s.decision or {}).get("gains")} for s in stages]
-        if record.status == "complete" and record.summary is not None:
-            return {**record.summary, "complete": True, "stages": stage_docs,
-                    "counts": counts}
-        unfinished = [s for s in stages if s.status != "done"]
-        stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
-        best = next((d["gains"] for d in reversed(stage_docs) if d["gains"]), None)
         records = store.experiments()
-        failed = record.status == "failed"
-        if failed:
-            advice = ("fix the cause, then resume with retry_failed: the failed experiments "
-                      "run again and the campaign continues")
-        else:
-            advice = (f"resume runs the {counts.get('pending', 0)} pending experiments and "
-                      "continues from there")
-        return {
-            "campaign": record.name,
-            "complete": False,
-            "status": record.status,
-            "failure": record.failure,
-            "stopped_in": stopped,
-            "next": advice,
-            "best_gains_so_far": best,
-            "stages": stage_docs,
-            "counts": counts,
-            "machine_runs": len(records),
-            "experiments": sum(len(r.request.axes) for r in records),
-            "elapsed_s": record.elapsed_s,
-        }
+    units = _units(record)
+    trips = stage_trips(stages, records)
+    problems = [t.to_dict() for s in stages for t in trips[s.id][1]]
+    stage_docs = [{"index": s.index, "name": s.name, "role": s.kind, "study": s.study,
+                   "parent": s.parent, "status": s.status,
+                   "windows": (s.plan or {}).get("windows"),
+                   "gain_db": (s.decision or {}).get("gain_db"),
+                   "gains": (s.decision or {}).get("gains"),
+                   "tripped": describe_trips(trips[s.id][1], trips[s.id][0], units)}
+                  for s in stages]
+    if record.status == "complete" and record.summary is not None:
+        return {**record.summary, "complete": True, "stages": stage_docs,
+                "counts": counts, "problems": problems}
+    unfinished = [s for s in stages if s.status != "done"]
+    stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
+    failed = record.status == "failed"
+    if failed and not counts.get("failed"):
+        # Tripped experiments are final: retrying runs nothing, the campaign must change.
+        advice = ("no experiment failed, so there is nothing to retry (tripped experiments "
+                  "are final): change the campaign file as the failure says and run it into "
+                  "a new store")
+    elif failed:
+        advice = ("fix the cause, then resume with retry_failed: the failed experiments "
+                  "run again and the campaign continues")
+    else:
+        advice = (f"resume runs the {counts.get('pending', 0)} pending experiments and "
+                  "continues from there")
+    return {
+        "campaign": record.name,
+        "complete": False,
+        "status": record.status,
+        "failure": record.failure,
+        "stopped_in": stopped,
+        "next": advice,
+        "best_gains_so_far": _best_so_far(stages),
+        "stages": stage_docs,
+        "counts": counts,
+        "problems": problems,
+        "machine_runs": len(records),
+        "experiments": sum(len(r.request.axes) for r in records),
+        "elapsed_s": record.elapsed_s,
+    }
+
+
+def _units(record: CampaignRecord) -> dict[str, str]:
+    described = record.backend if isinstance(record.backend, Mapping) else {}
+    config = record.config if isinstance(record.config, Mapping) else {}
+    return {**dict(described.get("units") or {}), **dict(config.get("units") or {})}
+
+
+def _best_so_far(stages: list[StageRecord]) -> dict[str, dict[str, float]] | None:
+    """Per axis, the gains adopted by the last decided stage of its study, else its start.
+
+    A campaign interrupted before any stage concluded still has its starting gains (the
+    baseline's plan); ``None`` only before the first baseline was planned.
+    """
+    best: dict[str, dict[str, float]] = {}
+    for s in stages:
+        gains = (s.decision or {}).get("gains") if s.decision else None
+        if gains is None and s.kind == "baseline":
+            gains = (s.plan or {}).get("gains")
+        for axis, values in (gains or {}).items():
+            best[str(axis)] = {str(k): float(v) for k, v in values.items()}
+    return best or None

@@ -2,10 +2,33 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
+from taguchi_tune.campaign.trips import Trip, describe_trips
+
 __all__ = ["format_summary", "format_status"]
+
+
+def _num(value: Any, width: int, digits: int = 2, mark: str = "") -> str:
+    """A right-aligned number; ``-`` for a value a store from an older release left empty."""
+    ok = isinstance(value, int | float) and math.isfinite(value)
+    return f"{(f'{value:.{digits}f}' if ok else '-') + mark:>{width}}"
+
+
+def _trip_notes(rows: Mapping[str, Mapping[str, Any]], units: Mapping[str, str]) -> list[str]:
+    """``* X initial gains: S/N penalised, 1 of 3 tripped: feedrate 4000 (...)``."""
+    out = []
+    for axis, r in rows.items():
+        for label in ("initial", "final"):
+            trips = [Trip.from_dict(t) for t in r.get(f"{label}_trips") or []]
+            if trips:
+                levels: list[float] = next(iter((r.get("noise") or {}).values()), [])
+                total = max(len(trips), len(levels))
+                out.append(f"* {axis} {label} gains: S/N and mean penalised (trip penalty, "
+                           f"docs/campaigns.md), {describe_trips(trips, total, units)}")
+    return out
 
 
 def _gains(g: Mapping[str, float] | None) -> str:
@@ -33,15 +56,19 @@ def format_summary(doc: Mapping[str, Any]) -> str:
         ref = fig14.get(axis)
         ref_text = (f" {ref['sn_increase_db']:8.1f} {ref['mean_reduction_pct']:8.1f}"
                     if ref else "")
+        m0 = "*" if r.get("initial_penalised") else ""
+        m1 = "*" if r.get("final_penalised") else ""
         lines.append(
             f"{axis:<{wa}} {_gains(r['initial_gains']):<{wg}} {_gains(r['final_gains']):<{wg}} "
-            f"{r['sn_initial']:9.2f} {r['sn_final']:9.2f} {r['sn_increase_db']:8.2f} "
-            f"{r['mean_reduction_pct']:9.1f}{ref_text}")
-    average = (f"average S/N increase {doc['average_sn_increase_db']:.2f} dB"
+            f"{_num(r.get('sn_initial'), 9, mark=m0)} {_num(r.get('sn_final'), 9, mark=m1)} "
+            f"{_num(r.get('sn_increase_db'), 8)} "
+            f"{_num(r.get('mean_reduction_pct'), 9, 1)}{ref_text}")
+    average = (f"average S/N increase {_num(doc.get('average_sn_increase_db'), 0)} dB"
                + (f" (paper {paper['sn_increase_db']} dB)" if paper else "")
-               + f"; average mean reduction {doc['average_mean_reduction_pct']:.1f} %"
+               + f"; average mean reduction {_num(doc.get('average_mean_reduction_pct'), 0, 1)} %"
                + (f" (paper {paper['mean_reduction_pct']} %)" if paper else ""))
     lines += ["-" * len(head), average]
+    lines += _trip_notes(rows, doc.get("units") or {})
     modes = doc.get("doe2", {}).get("modes", {})
     if len(modes) > 1:
         lines.append("")
@@ -68,9 +95,11 @@ def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
     lines.append("")
     for s in doc.get("stages", []):
         line = f"[{s['status']:<7}] {s['name']}"
-        if s.get("gain_db") is not None:
+        if isinstance(s.get("gain_db"), int | float):
             line += f"   gain {s['gain_db']:+.2f} dB"
         lines.append(line)
+        if s.get("tripped"):
+            lines.append(f"           {s['tripped']}")
         if s.get("windows"):
             items = list(s["windows"].items())
             windows = "; ".join(f"{k} {'/'.join(f'{v:g}' for v in lv)}" for k, lv in items[:8])
@@ -80,8 +109,14 @@ def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
     if doc.get("complete"):
         lines += ["", format_summary(doc)]
     else:
-        retry = " --retry-failed" if doc.get("status") == "failed" else ""
+        failed = doc.get("status") == "failed"
+        retry = " --retry-failed" if failed else ""
+        best = doc.get("best_gains_so_far") or {}
+        best_text = "; ".join(f"{a} {_gains(g)}" for a, g in best.items()) or \
+            "none yet (no gains were planned)"
         lines += ["", f"stopped in: {doc.get('stopped_in')}",
-                  f"best gains so far: {doc.get('best_gains_so_far')}",
-                  f"next: {doc.get('next', '')}", f"  taguchi-tune resume {store}{retry}"]
+                  f"best gains so far: {best_text}",
+                  f"next: {doc.get('next', '')}"]
+        if not failed or counts.get("failed"):
+            lines.append(f"  taguchi-tune resume {store}{retry}")
     return "\n".join(lines)

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from taguchi_tune.campaign.trips import Trip, describe_trips, noise_text
 from taguchi_tune.report import figures
 from taguchi_tune.report._format import anchor, duration, gain, gains_text, num, ordered, sig
 from taguchi_tune.report.blocks import (
@@ -32,7 +33,7 @@ from taguchi_tune.report.blocks import (
     cell,
 )
 from taguchi_tune.report.model import MeasurementView, ReportModel, StageView, TraceRun
-from taguchi_tune.tuning.taguchi import PENALTY_FACTOR
+from taguchi_tune.tuning.penalty import PENALTY_FACTOR
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -97,7 +98,8 @@ def _final(m: ReportModel) -> list[Block]:
             (Cell(""),) if with_paper else ())
 
     rows = [(cell(r.axis), cell(gains_text(r.initial_gains)), cell(gains_text(r.final_gains)),
-             cell(num(r.sn_initial)), cell(num(r.sn_final)), cell(num(r.sn_increase_db)),
+             cell(_penalised(num(r.sn_initial), r.initial_penalised)),
+             cell(_penalised(num(r.sn_final), r.final_penalised)), cell(num(r.sn_increase_db)),
              *paper(r.axis, "sn_increase_db"), cell(num(r.mean_reduction_pct, 1)),
              *paper(r.axis, "mean_reduction_pct")) for r in m.axis_results]
     rows.append((Cell("average", True), Cell(""), Cell(""), Cell(""), Cell(""),
@@ -112,6 +114,18 @@ def _final(m: ReportModel) -> list[Block]:
                       "S/N final (dB)", "S/N increase (dB)", *ref,
                       "mean reduction (%)", *ref_pct),
                      tuple(rows), "final"))
+    notes = [f"{r.axis} {label} gains: "
+             f"{describe_trips(trips, max(len(trips), len(r.noise_levels)), m.units)}"
+             for r in m.axis_results
+             for label, trips in (("initial", r.initial_trips), ("final", r.final_trips))
+             if trips]
+    if notes:
+        out.append(Notice("warning", "Penalised S/N (marked): some experiments of these gains "
+                          f"tripped or failed; each counts as {PENALTY_FACTOR:g} times the worst "
+                          "response measured beside it (the other noise levels of the starting "
+                          "gains, the stage of gains chosen from a stage: the trip penalty, "
+                          "docs/campaigns.md), so the S/N and the mean are defined but the "
+                          "increase is mostly the penalty. " + "; ".join(notes) + "."))
     caption = ("S/N increase and mean reduction per axis (bars)" + (
         f", the published values of {m.reference} (grey) and averages (dashed)"
         if with_paper else ""))
@@ -136,26 +150,30 @@ def _problems(m: ReportModel) -> list[Block]:
         return [*out, Paragraph("None: every experiment that ran gave a measurement.")]
     n = len(m.problems)
     out.append(Paragraph(f"{n} experiment{'s' if n != 1 else ''} gave no measurement. The "
-                         "analysis "
-                         f"counts such a run as {PENALTY_FACTOR:g} times the worst y of its "
-                         "stage, so that the "
-                         "S/N steers away from the gains that caused it. Grouped by stage and "
-                         "reason here; every one is listed at the end of the report."))
-    groups: dict[tuple[str, str, str], int] = {}
+                         f"analysis counts such a run as {PENALTY_FACTOR:g} times the worst "
+                         "response measured in its reference (a stage: the stage; a "
+                         "confirmation: the stage it confirms; the starting gains: their other "
+                         "noise levels; docs/campaigns.md, \u201cTrips\u201d), so that the S/N "
+                         "is defined and steers away from the gains that caused it. Grouped "
+                         "by stage and reason here; every one is listed at the end of the "
+                         "report."))
+    groups: dict[tuple[str, str, str], list[str]] = {}
     for p in m.problems:
         key = (p.stage, p.status, p.message or "\u2014")
-        groups[key] = groups.get(key, 0) + 1
-    rows = tuple((cell(stage), Cell(status, status == "failed"), cell(reason), cell(n))
-                 for (stage, status, reason), n in groups.items())
+        groups.setdefault(key, []).append(noise_text(p.noise, m.units))
+    rows = tuple((cell(stage), Cell(status, status == "failed"),
+                  cell(", ".join(dict.fromkeys(where))), cell(reason), cell(len(where)))
+                 for (stage, status, reason), where in groups.items())
     return [*out, Table("Experiments without a measurement, by stage and reason",
-                        ("stage", "status", "reason", "experiments"), rows, "problem-groups")]
+                        ("stage", "status", "noise level", "reason", "experiments"), rows,
+                        "problem-groups")]
 
 
 def _problem_list(m: ReportModel) -> list[Block]:
     if not m.problems:
         return []
     rows = tuple((cell(p.stage), cell(p.key), Cell(p.status, p.status == "failed"),
-                  cell(", ".join(f"{k} {v:g}" for k, v in p.noise.items())),
+                  cell(noise_text(p.noise, m.units)),
                   cell(p.message or "\u2014"), cell(p.attempts)) for p in m.problems)
     return [Heading(2, "Appendix: every failed and tripped experiment", "problem-list"),
             Table(f"{len(m.problems)} experiments without a measurement",
@@ -208,11 +226,25 @@ def _measurement_table(mv: MeasurementView, caption: str) -> Table:
     header = ("axis", "gains", *(f"y @ {mv.noise_name} {v:g}" for v in mv.noise_levels),
               "S/N (dB)")
     statuses = mv.statuses or ("done",) * len(mv.noise_levels)
+    missing = sum(st in ("tripped", "failed") for st in statuses)
     rows = tuple((cell(a), cell(gains_text(mv.gains.get(a))),
                   *(cell(sig(v)) if st == "done" else Cell(st)
                     for v, st in zip(mv.y[a], statuses, strict=False)),
-                  cell(num(mv.sn.get(a)))) for a in mv.axes)
+                  cell(_penalised(num(mv.sn.get(a)), missing))) for a in mv.axes)
     return Table(caption, header, rows, "measurement")
+
+
+def _penalised(text: str | None, missing: int) -> str | None:
+    """``31.20 (penalised)`` for an S/N that counts tripped or failed experiments."""
+    return f"{text} (penalised)" if text and missing else text
+
+
+def _trip_note(trips: Sequence[Trip], total: int, units: Mapping[str, str]) -> list[Block]:
+    """Which experiments of a measurement or stage tripped, where and why (one paragraph)."""
+    if not trips:
+        return []
+    return [Paragraph(f"Without a measurement, penalised in the S/N: "
+                      f"{describe_trips(trips, total, units)}.")]
 
 
 def _measurements(m: ReportModel) -> list[Block]:
@@ -222,6 +254,7 @@ def _measurements(m: ReportModel) -> list[Block]:
     for mv in m.measurements:
         name = f"m{mv.index}-{anchor(mv.name)}"
         out += [Heading(3, mv.name, name), _measurement_table(mv, mv.name),
+                *_trip_note(mv.trips, len(mv.statuses), m.units),
                 *_trace_blocks(name, mv.name, mv.traces, mv.axes, m.units)]
     return out
 
@@ -265,7 +298,8 @@ def _run_table(s: StageView, axis: str) -> Table:
                                                                           strict=False)]
         body.append((Cell(str(r.run), r.run == best_run),
                      *(cell(gain(r.values[f]) if f in r.values else None) for f in factors),
-                     *ys, cell(num(r.sn))))
+                     *ys, cell(_penalised(num(r.sn), sum(st in ("tripped", "failed")
+                                                         for st in r.status)))))
     return Table(f"{s.name}: runs of {axis} ({s.array})", header, tuple(body), "runs")
 
 
@@ -336,6 +370,8 @@ def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
         out.append(Notice("warning", f"Stage {s.status}: not analysed yet."))
     for axis in s.axes:
         out.append(_run_table(s, axis))
+    out += _trip_note(s.trips, sum(len(r.status) for r in next(iter(s.runs.values()), ())),
+                      units)
     if s.analysis:
         out.append(FigureBlock(f"{name}-response", f"{s.name}: S/N response graphs",
                                partial(_response, s), "response"))
@@ -362,6 +398,7 @@ def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
     if s.confirmation is not None:
         c = s.confirmation
         out.append(_measurement_table(c, f"{c.name} (the additive optimum)"))
+        out += _trip_note(c.trips, len(c.statuses), units)
         out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes, units)
     return out
 

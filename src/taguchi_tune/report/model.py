@@ -19,6 +19,7 @@ from typing import Any
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
 from taguchi_tune.campaign.results import axis_outcomes
 from taguchi_tune.campaign.store import CampaignStore
+from taguchi_tune.campaign.trips import trips_in
 from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.report._format import ordered
 from taguchi_tune.report.views import (
@@ -85,7 +86,7 @@ def _measurement(store: CampaignStore, stage: StageRecord,
     gains = (stage.plan or {}).get("gains") or (records[0].request.gains if records else {})
     return MeasurementView(stage.index, stage.name, stage.status, tuple(axes), gains,
                            noise_name, levels, y, sn, _traces(store, records),
-                           tuple(r.status for r in records))
+                           tuple(r.status for r in records), tuple(trips_in(records)))
 
 
 def _run_rows(stage: StageRecord, records: list[ExperimentRecord], axes: tuple[str, ...],
@@ -142,7 +143,7 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
                      str(plan.get("study_name") or stage.study),
                      str(design.get("array", "")), str(design.get("mode", "")), axes,
                      noise_name, levels, windows, preferred, runs, analysis, decision,
-                     confirmation, best_traces)
+                     confirmation, best_traces, tuple(trips_in(records)))
 
 
 def _axes_of(config: Mapping[str, Any], records: list[ExperimentRecord]) -> tuple[str, ...]:
@@ -213,9 +214,10 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
                              e.status, e.message, e.attempts, e.request.axes, e.request.noise)
                      for e in experiments if e.status in ("failed", "tripped"))
     axis_results = tuple(axis_outcomes(summary).values())
-    averages = ({"sn_increase_db": float(summary["average_sn_increase_db"]),
-                 "mean_reduction_pct": float(summary["average_mean_reduction_pct"])}
-                if summary and "average_sn_increase_db" in summary else {})
+    averages = ({k: v for k, v in (
+        ("sn_increase_db", summary.get("average_sn_increase_db")),
+        ("mean_reduction_pct", summary.get("average_mean_reduction_pct")))
+        if isinstance(v, int | float)} if summary else {})
     paper: Mapping[str, Any] = (summary or {}).get("reference") or {}
     units = {**dict(described.get("units") or {}), **dict(config.get("units") or {})}
     return ReportModel(

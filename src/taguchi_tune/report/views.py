@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from taguchi_tune.campaign.results import AxisOutcome
+from taguchi_tune.campaign.trips import Trip
 
 __all__ = [
     "AxisResult",
@@ -60,6 +61,9 @@ class MeasurementView:
         The traces of the experiments that stored some (empty for backends that log none).
     statuses
         The status of the experiment at each level (``done``, ``failed``, ``pending``, ...).
+    trips
+        The experiments that tripped or failed, with their noise level and reason (their
+        responses are penalised in ``sn``, docs/campaigns.md).
     """
 
     index: int
@@ -73,6 +77,7 @@ class MeasurementView:
     sn: Mapping[str, float | None]
     traces: tuple[TraceRun, ...]
     statuses: tuple[str, ...] = ()
+    trips: tuple[Trip, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -81,7 +86,7 @@ class RunRow:
 
     ``y`` holds the measured index at each noise level (``None`` when the experiment tripped,
     failed or has not run; ``status`` says which) and ``sn`` the S/N the analysis used, with
-    the penalty for missing values of :func:`taguchi_tune.campaign.study.penalised_y`.
+    the penalty for missing values (:func:`taguchi_tune.tuning.penalty.penalise`).
     """
 
     run: int
@@ -115,6 +120,8 @@ class StageView:
         The confirmation measurement at the chosen gains, when it exists.
     best_run_traces
         Traces of the best row, when the engine adopted the best run rather than the optimum.
+    trips
+        The stage's tripped and failed experiments (noise level, reason).
     """
 
     index: int
@@ -133,6 +140,7 @@ class StageView:
     decision: Mapping[str, Any] | None
     confirmation: MeasurementView | None
     best_run_traces: tuple[TraceRun, ...]
+    trips: tuple[Trip, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -224,3 +232,4 @@ class ReportModel:
     stopped_in: str | None
     next_step: str | None
     best_gains_so_far: Mapping[str, Mapping[str, float]] | None
+

@@ -7,10 +7,10 @@ factor's grid (integer or resolution) and clipped to its bounds before the engin
 measured at every noise level like a row of the Taguchi strategy's array.
 
 The objective a peer maximises is the study's S/N (mean over the axes, Section 4's eta); a
-tripped or failed experiment counts as :data:`~taguchi_tune.tuning.taguchi.PENALTY_FACTOR`
-times the worst response measured so far in the study (a drive that trips is the worst
-outcome), so the objective is finite and a pure function of the history, as it is for the
-Taguchi strategy.
+tripped or failed experiment counts as :data:`~taguchi_tune.tuning.penalty.PENALTY_FACTOR`
+times the worst response of that axis measured so far in the study (a drive that trips is the
+worst outcome; :func:`~taguchi_tune.tuning.penalty.penalise`, the rule every strategy uses), so
+the objective is finite and a pure function of the history, as it is for the Taguchi strategy.
 """
 
 from __future__ import annotations
@@ -25,15 +25,13 @@ import numpy as np
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import Candidate, Gains, History, Measured, Measurement, StudySpec
+from taguchi_tune.tuning.penalty import penalise
 from taguchi_tune.tuning.windows import Window
 
 __all__ = ["Box", "Evaluated", "PeerOptions", "Slot", "best_measured", "evaluations", "no_unknown",
            "spent"]
 
 Slot = tuple[str, str]
-
-#: Same penalty as the Taguchi strategy's (one rule for trips across strategies).
-_PENALTY = 10.0
 
 
 @dataclass(frozen=True)
@@ -154,24 +152,24 @@ class Evaluated:
     row: int
 
 
-def _worst(history: History) -> float:
-    values: list[float] = [float(v) for ys in history.start.y.values() for v in ys]
-    for m in history.batches:
-        for arr in m.y.values():
-            values.extend(float(x) for x in np.ravel(arr) if np.isfinite(x))
-    finite = [abs(v) for v in values if math.isfinite(v)]
-    return max(finite) if finite else 1.0
+def _measured(history: History) -> dict[str, np.ndarray]:
+    """Every response of each axis measured in the study so far (the penalty's reference)."""
+    out = {}
+    for axis in history.spec.axes:
+        parts = [np.asarray(history.start.y[axis], dtype=float).ravel()]
+        parts += [np.asarray(m.y[axis], dtype=float).ravel() for m in history.batches]
+        out[axis] = np.concatenate(parts)
+    return out
 
 
-def _value(spec: StudySpec, y: Mapping[str, np.ndarray | Sequence[float]], worst: float) -> float:
+def _value(spec: StudySpec, y: Mapping[str, np.ndarray | Sequence[float]],
+           reference: Mapping[str, np.ndarray]) -> float:
     sn = []
     for axis in spec.axes:
-        arr = np.array(y[axis], dtype=float)
-        bad = ~np.isfinite(arr)
-        if spec.sn == "larger":
-            arr[bad] = worst / _PENALTY
-        else:
-            arr[bad] = _PENALTY * worst
+        ref = reference[axis]
+        if not np.isfinite(ref).any():  # a study where nothing held the axis yet
+            ref = np.ones(1)
+        arr, _ = penalise(y[axis], spec.sn, ref)
         sn.append(spec.sn_of(arr))
     return float(np.mean(sn))
 
@@ -179,7 +177,7 @@ def _value(spec: StudySpec, y: Mapping[str, np.ndarray | Sequence[float]], worst
 def evaluations(history: History) -> list[Evaluated]:
     """Every candidate measured in the study (the start first), with its penalised objective."""
     spec = history.spec
-    worst = _worst(history)
+    worst = _measured(history)
     out = [Evaluated(history.start.gains, _value(spec, history.start.y, worst),
                      all(np.isfinite(v).all() for v in
                          (np.asarray(y, dtype=float) for y in history.start.y.values())), -1, 0)]
@@ -188,7 +186,8 @@ def evaluations(history: History) -> list[Evaluated]:
     return out
 
 
-def _rows(spec: StudySpec, m: Measured, b: int, worst: float) -> list[Evaluated]:
+def _rows(spec: StudySpec, m: Measured, b: int,
+          worst: Mapping[str, np.ndarray]) -> list[Evaluated]:
     rows = []
     for r, c in enumerate(m.batch.candidates):
         y = {a: m.y[a][r] for a in spec.axes}

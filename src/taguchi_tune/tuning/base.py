@@ -23,6 +23,7 @@ import numpy as np
 
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.doe.sn import sn_ratio
+from taguchi_tune.tuning.penalty import penalise
 
 __all__ = [
     "Gains",
@@ -86,16 +87,23 @@ class Batch:
 
 @dataclass(frozen=True)
 class Measurement:
-    """Per-axis responses at each noise level for one gain set, and the per-axis S/N."""
+    """Per-axis responses at each noise level for one gain set, and the per-axis S/N.
+
+    ``y`` holds what was measured (NaN where an experiment tripped or failed); ``sn`` is the
+    S/N of the penalised responses (:mod:`taguchi_tune.tuning.penalty`), finite whenever
+    something was measured; ``scored`` holds those penalised responses per axis when some were
+    missing (else empty) and ``penalised`` counts the experiments without a measurement.
+    """
 
     gains: Gains
     y: Mapping[str, tuple[float, ...]]
     sn: Mapping[str, float]
     penalised: int = 0
+    scored: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
 
     def mean_y(self, axis: str) -> float:
-        """Mean of the response over the noise levels."""
-        return float(np.mean(self.y[axis]))
+        """Mean of the response over the noise levels (a missing one counts as its penalty)."""
+        return float(np.mean(self.scored.get(axis, self.y[axis])))
 
     def mean_sn(self) -> float:
         """Mean S/N over the axes (what a multi-axis study maximises)."""
@@ -103,8 +111,11 @@ class Measurement:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
-        return {"gains": self.gains, "y": {a: list(v) for a, v in self.y.items()},
-                "sn": dict(self.sn), "penalised": self.penalised}
+        out = {"gains": self.gains, "y": {a: list(v) for a, v in self.y.items()},
+               "sn": dict(self.sn), "penalised": self.penalised}
+        if self.scored:
+            out["scored_y"] = {a: list(v) for a, v in self.scored.items()}
+        return out
 
 
 @dataclass(frozen=True)
@@ -148,11 +159,39 @@ class StudySpec:
         return float(sn_ratio(arr, self.sn))
 
     def measurement(self, gains: Gains, y: Mapping[str, Sequence[float]],
-                    penalised: int = 0) -> Measurement:
-        """A :class:`Measurement` of ``gains`` from per-axis responses over the noise levels."""
-        return Measurement(gains={a: dict(gains[a]) for a in self.axes},
-                           y={a: tuple(float(v) for v in y[a]) for a in self.axes},
-                           sn={a: self.sn_of(y[a]) for a in self.axes}, penalised=penalised)
+                    penalised: int | None = None,
+                    reference: Mapping[str, Sequence[float] | np.ndarray] | None = None
+                    ) -> Measurement:
+        """A :class:`Measurement` of ``gains`` from per-axis responses over the noise levels.
+
+        Parameters
+        ----------
+        gains, y
+            The gain set and, per axis, its responses at the noise levels (NaN: none).
+        penalised
+            Experiments without a measurement; default: the noise levels where some axis
+            has none (a machine run that trips stops every axis).
+        reference
+            Per axis, the measured responses a missing one is penalised against
+            (:func:`~taguchi_tune.tuning.penalty.penalise`); default the gain set's own.
+
+        Raises
+        ------
+        ValueError
+            When an axis has no measurement and no reference to penalise against.
+        """
+        raw = {a: tuple(float(v) for v in y[a]) for a in self.axes}
+        scored, sn = {}, {}
+        for a in self.axes:
+            arr, missing = penalise(raw[a], self.sn, None if reference is None
+                                    else np.concatenate([np.ravel(reference[a]), raw[a]]))
+            if missing:
+                scored[a] = tuple(float(v) for v in arr)
+            sn[a] = float(sn_ratio(arr, self.sn))
+        if penalised is None:
+            penalised = int(np.any([~np.isfinite(raw[a]) for a in self.axes], axis=0).sum())
+        return Measurement(gains={a: dict(gains[a]) for a in self.axes}, y=raw, sn=sn,
+                           penalised=penalised, scored=scored)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ Experiment II: machine run ``r`` sets every axis to row ``r``; Table 5) or all s
 joint array (L81(3^40)) that keeps every axis's gains orthogonal to the others'.
 
 Tripped or failed experiments count as :data:`PENALTY_FACTOR` times the stage's worst measured
-response (a drive that trips is the worst possible outcome) without inventing a measurement.
+response (a drive that trips is the worst possible outcome) without inventing a measurement;
+a confirmation is penalised against the stage it confirms (:mod:`taguchi_tune.tuning.penalty`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from taguchi_tune.tuning.base import (
     Strategy,
     StudySpec,
 )
+from taguchi_tune.tuning.penalty import PENALTY_FACTOR, penalise
 from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.windows import (
     Safety,
@@ -65,28 +67,18 @@ __all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiStrategy", "penali
 
 Slot = tuple[str, str]  # (axis, factor)
 
-#: A tripped or failed experiment counts as this many times the worst measured response of its
-#: stage (divided by it for larger-the-better): the S/N then steers away from what caused it.
-PENALTY_FACTOR = 10.0
-
 
 def penalised(values: np.ndarray, sn: str) -> tuple[np.ndarray, int]:
-    """Replace missing (NaN) responses by the penalty; return the array and how many.
+    """A stage's responses of one axis with each missing one penalised against the stage.
+
+    :func:`taguchi_tune.tuning.penalty.penalise` with the stage itself as the reference.
 
     Raises
     ------
     ValueError
         When nothing was measured (the engine stops the campaign before that happens).
     """
-    arr = np.array(values, dtype=float)
-    missing = ~np.isfinite(arr)
-    if missing.all():
-        raise ValueError("no experiment of the stage gave a measurement")
-    if sn == "larger":
-        arr[missing] = np.nanmin(arr) / PENALTY_FACTOR
-    else:
-        arr[missing] = PENALTY_FACTOR * np.nanmax(np.abs(arr))
-    return arr, int(missing.sum())
+    return penalise(values, sn)
 
 
 @dataclass(frozen=True)
@@ -353,6 +345,7 @@ class TaguchiStrategy(Strategy):
         state = _State(windows=self._first_windows(history.start.gains), current=history.start)
         pending: dict[str, TaguchiAnalysis] | None = None
         stage_y: dict[str, np.ndarray] = {}
+        stage_raw: dict[str, np.ndarray] = {}
         stage_missing = 0
         start_y = [history.start.y[a] for a in spec.axes]
         if all(math.isfinite(v) for ys in start_y for v in ys):
@@ -363,13 +356,15 @@ class TaguchiStrategy(Strategy):
                 state.stage += 1
                 for slot, w in state.windows.items():
                     state.finest[slot] = min(w.step, state.finest.get(slot, math.inf))
-                stage_y = {axis: penalised(measured.y[axis], spec.sn)[0] for axis in spec.axes}
+                stage_raw = {axis: np.asarray(measured.y[axis], float) for axis in spec.axes}
+                stage_y = {axis: penalised(stage_raw[axis], spec.sn)[0] for axis in spec.axes}
                 # Experiments without a measurement (any axis missing: a trip stops them all).
                 stage_missing = int(np.any([~np.isfinite(measured.y[a]) for a in spec.axes],
                                            axis=0).sum())
                 pending = self.analyse(spec, state.windows, stage_y)
             elif measured.batch.role == "confirmation" and pending is not None:
-                self._conclude(state, spec, pending, stage_y, stage_missing, measured)
+                self._conclude(state, spec, pending, stage_y, stage_raw, stage_missing,
+                               measured)
                 pending = None
         return state, pending
 
@@ -431,20 +426,26 @@ class TaguchiStrategy(Strategy):
         return ""
 
     def _conclude(self, state: _State, spec: StudySpec, analyses: Mapping[str, TaguchiAnalysis],
-                  y: Mapping[str, np.ndarray], missing: int, confirmation: Measured) -> None:
+                  y: Mapping[str, np.ndarray], raw: Mapping[str, np.ndarray], missing: int,
+                  confirmation: Measured) -> None:
         axes = spec.axes
+        # A confirmation that tripped is penalised against the stage it confirms.
         tried = [(c.label or "additive", spec.measurement(
-            c.gains, {a: confirmation.y[a][i] for a in axes}))
+            c.gains, {a: confirmation.y[a][i] for a in axes}, reference=raw))
             for i, c in enumerate(confirmation.batch.candidates)]
         label, confirmed = max(tried, key=lambda t: t[1].mean_sn())
         row_sn = np.mean([_row_sn(analyses[a]) for a in axes], axis=0)
         best_row = int(np.argmax(row_sn))
         best_gains = {a: {**state.current.gains[a], **g}
                       for a, g in self.gains_of_row(state.windows, best_row, axes).items()}
+        gaps = {a: bool((~np.isfinite(raw[a][best_row])).any()) for a in axes}
         best = Measurement(gains=best_gains,
-                           y={a: tuple(float(v) for v in y[a][best_row]) for a in axes},
-                           sn={a: float(analyses[a].runs[best_row].sn or -math.inf)
-                               for a in axes})
+                           y={a: tuple(float(v) for v in raw[a][best_row]) for a in axes},
+                           sn={a: float(_row_sn(analyses[a])[best_row]) for a in axes},
+                           penalised=int(np.any([~np.isfinite(raw[a][best_row]) for a in axes],
+                                                axis=0).sum()),
+                           scored={a: tuple(float(v) for v in y[a][best_row])
+                                   for a in axes if gaps[a]})
         choice: Literal["additive", "vertex", "interaction", "best-run"]
         if confirmed.mean_sn() >= float(row_sn[best_row]):
             chosen = confirmed
