@@ -71,7 +71,9 @@ def test_demo_like_report_has_the_figures_and_tables(traced_store: Path, traced_
     assert figures["response"] == len(m.stages)  # Figs. 7 and 9, one per analysed stage
     n_measured = len(m.measurements) + sum(s.confirmation is not None for s in m.stages)
     n_best = sum(bool(s.best_run_traces) for s in m.stages)
-    assert figures["traces"] == n_measured + n_best  # Figs. 6, 8, 10, 12, 13
+    # Figs. 6, 8, 10, 12, 13, and one start-against-final figure per study.
+    assert len(m.final_traces) == len({s.study for s in m.stages})
+    assert figures["traces"] == n_measured + n_best + len(m.final_traces)
     assert figures["contour"] == 1  # the machining path, all measurements compared
     machine = [v for v in m.measurements if len(v.axes) > 1]
     machine += [s.confirmation for s in m.stages if s.mode == "machine" and s.confirmation]

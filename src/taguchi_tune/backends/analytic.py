@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
 from taguchi_tune.backends.registry import BackendContext, register
+from taguchi_tune.backends.traces import describe_traces
 
 __all__ = ["AnalyticBackend", "AnalyticModel"]
 
@@ -162,9 +163,9 @@ class AnalyticBackend(ExperimentBackend):
             yield index, self.run_one(request)
 
     def describe(self) -> dict[str, Any]:
-        """Name and the model's optimum."""
+        """Name and the model's optimum (it logs no traces)."""
         return {"name": self.name, "plant": "closed-form test characteristic (analytic)",
-                "optimum": dict(self.model.optimum)}
+                "optimum": dict(self.model.optimum), **describe_traces({})}
 
 
 class AnalyticOptions(BaseModel):

@@ -267,7 +267,9 @@ class ExperimentBackend(ABC):
 
         Keys the report reads: ``name``; ``plant`` (one line: what is being tuned);
         ``units`` (``{"position": "counts", "velocity": ..., <noise name>: ...}``);
-        ``details`` (``[[label, value], ...]`` shown as they are).
+        ``details`` (``[[label, value], ...]`` shown as they are); ``traces`` and
+        ``trace_period_s``, the traces it logs and their roles
+        (:func:`taguchi_tune.backends.traces.describe_traces`, docs/backends.md).
         """
         return {"name": self.name}
 

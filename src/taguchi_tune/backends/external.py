@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend
 from taguchi_tune.backends.registry import BackendContext, register
+from taguchi_tune.backends.traces import STANDARD, describe_traces
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.names import resolve_from
 
@@ -173,12 +174,13 @@ class ExternalProgramBackend(SingleRunBackend):
         self.env = None if env is None else {**os.environ, **env}
 
     def describe(self) -> dict[str, Any]:
-        """Command, timeout and workers."""
+        """Command, timeout, workers and the trace names a program may return (docs/backends.md)."""
         return {**super().describe(), "plant": f"the program {self.command[0]}",
                 "command": self.command, "timeout_s": self.timeout_s,
                 "details": [["program", shlex.join(self.command)],
                             ["working directory", self.cwd or os.getcwd()],
-                            ["timeout", f"{self.timeout_s:g} s"]]}
+                            ["timeout", f"{self.timeout_s:g} s"]],
+                **describe_traces(STANDARD)}
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse a program that cannot be started (missing, not executable) before any run.

@@ -31,6 +31,7 @@ from taguchi_tune.backends.base import (
     ExperimentRequest,
 )
 from taguchi_tune.backends.registry import BackendContext, register
+from taguchi_tune.backends.traces import describe_traces
 from taguchi_tune.errors import InputError, RuntimeFailure, location
 from taguchi_tune.io.names import file_stem, resolve_from
 
@@ -280,9 +281,10 @@ class ManualBackend(ExperimentBackend):
         self.sheet_path = Path(sheet_path)
 
     def describe(self) -> dict[str, Any]:
-        """Name and run sheet."""
+        """Name and run sheet (a sheet holds no traces)."""
         return {"name": self.name, "plant": "experiments run by hand from a run sheet",
-                "sheet": str(self.sheet_path), "details": [["run sheet", str(self.sheet_path)]]}
+                "sheet": str(self.sheet_path), "details": [["run sheet", str(self.sheet_path)]],
+                **describe_traces({})}
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """A person cannot be made to enforce a limit: refuse safety limits at planning."""

@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
 from taguchi_tune.backends.registry import BackendContext, register
+from taguchi_tune.backends.traces import describe_traces
 from taguchi_tune.control.factors import PAPER_LOOP
 from taguchi_tune.errors import InputError, warn_extreme
 
@@ -93,7 +94,13 @@ class SimulatorBackend(ExperimentBackend):
                           "feedrate": "pulse/50 ms", "feedrate_m_per_min": "m/min"},
                 "details": [["plant", "built-in Eclipse simulator"],
                             ["unit seed", str(self.model.unit_seed)],
-                            ["unit variation", f"{self.model.unit_variation:g}"]]}
+                            ["unit variation", f"{self.model.unit_variation:g}"]],
+                # The 50 ms log of every run (the paper's index is taken from it); machine
+                # runs add the tool path and its contour error (tool.x/y/z, tool.tilt_deg,
+                # contour_error_mm, in mm and degrees).
+                **describe_traces({"t": "time", "{axis}.command": "command",
+                                   "{axis}.position_error": "following_error",
+                                   "{axis}.velocity_error": "velocity_error"})}
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse factors, axes, motors, noise and modes the simulator cannot run."""

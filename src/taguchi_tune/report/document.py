@@ -211,11 +211,18 @@ def _windows(m: ReportModel) -> list[Block]:
 
 
 def _trace_blocks(name: str, title: str, runs: Sequence[TraceRun], axes: Sequence[str],
-                  units: Mapping[str, str]) -> list[Block]:
+                  m: ReportModel) -> list[Block]:
     out: list[Block] = []
-    if figures.has_errors(runs, axes):
-        out.append(FigureBlock(f"{name}-errors", f"{title}: position and velocity errors",
-                               partial(figures.trace_figure, title, runs, axes, units), "traces"))
+    if figures.has_errors(runs, axes, m.traces):
+        caption = (f"{title}: command and feedback, following error" if len(axes) == 1 else
+                   f"{title}: following error of every axis")
+        out.append(FigureBlock(f"{name}-errors", caption,
+                               partial(figures.trace_figure, title, runs, axes, m.units,
+                                       m.traces), "traces"))
+    elif runs:
+        out.append(Paragraph("The stored traces of these runs hold no command, feedback or "
+                             "following error the report can read (docs/backends.md, "
+                             "\u201cTraces\u201d), so there is no error plot."))
     else:
         out.append(Paragraph("No traces stored for these runs (this backend logs none), so "
                              "there is no error plot."))
@@ -255,7 +262,33 @@ def _measurements(m: ReportModel) -> list[Block]:
         name = f"m{mv.index}-{anchor(mv.name)}"
         out += [Heading(3, mv.name, name), _measurement_table(mv, mv.name),
                 *_trip_note(mv.trips, len(mv.statuses), m.units),
-                *_trace_blocks(name, mv.name, mv.traces, mv.axes, m.units)]
+                *_trace_blocks(name, mv.name, mv.traces, mv.axes, m)]
+    return out
+
+
+def _start_final(m: ReportModel) -> list[Block]:
+    """Each study's starting gains against its final ones, at every noise level."""
+    shown = [f for f in m.final_traces if any(
+        figures.has_errors(runs, f.axes, m.traces) for runs in (f.start, f.final))]
+    if not shown:
+        if any(f.start or f.final for f in m.final_traces):
+            return [Heading(2, "Traces: starting against final gains", "start-final"),
+                    Paragraph("The stored traces hold no command, feedback or following error "
+                              "the report can read (docs/backends.md, \u201cTraces\u201d).")]
+        return []
+    out: list[Block] = [Heading(2, "Traces: starting against final gains", "start-final"),
+                        Paragraph("For each study, the runs of its starting gains (grey) and of "
+                                  "the gains it ended with (colour) at every noise level, from "
+                                  "the backend's own log, in the campaign's units: command "
+                                  "against feedback and the following error over time "
+                                  "(a tripped run ends where its drive was disabled).")]
+    for k, f in enumerate(shown):
+        label = f.final_label if f.final else f"{f.final_label}: the starting gains were kept"
+        out.append(FigureBlock(f"start-final-{k}-{anchor(f.study)}",
+                               f"{f.study}: starting gains against {label}",
+                               partial(figures.start_final_figure, f"{f.study}: starting "
+                                       f"against {f.final_label}", f.start, f.final, f.axes,
+                                       m.units, m.traces, f.final_label), "traces"))
     return out
 
 
@@ -357,7 +390,8 @@ def _prediction_table(s: StageView) -> Table | None:
                  tuple(rows), "prediction")
 
 
-def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
+def _stage(s: StageView, m: ReportModel) -> list[Block]:
+    units = m.units
     name = f"s{s.index}-{anchor(s.name)}"
     out: list[Block] = [Heading(3, s.name, name)]
     d = s.decision
@@ -394,12 +428,12 @@ def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
                                   for w in d["window_decisions"])))
     if s.best_run_traces:
         out += _trace_blocks(f"{name}-best", f"{s.name}: best run {(d or {}).get('best_run')} "
-                             "(chosen gains)", s.best_run_traces, s.axes, units)
+                             "(chosen gains)", s.best_run_traces, s.axes, m)
     if s.confirmation is not None:
         c = s.confirmation
         out.append(_measurement_table(c, f"{c.name} (the additive optimum)"))
         out += _trip_note(c.trips, len(c.statuses), units)
-        out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes, units)
+        out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes, m)
     return out
 
 
@@ -413,10 +447,11 @@ def build_document(m: ReportModel) -> list[Block]:
     """The report of ``m`` as blocks, ready for :func:`~taguchi_tune.report.html.render_html`
     or :func:`~taguchi_tune.report.markdown.render_markdown`."""
     out: list[Block] = [Heading(1, f"Tuning report: {m.name}", "top")]
-    out += _overview(m) + _final(m) + _problems(m) + _windows(m) + _measurements(m)
+    out += _overview(m) + _final(m) + _problems(m) + _windows(m) + _start_final(m)
+    out += _measurements(m)
     out += _contour(m)
     if m.stages:
         out.append(Heading(2, "Stages", "stages"))
         for s in m.stages:
-            out += _stage(s, m.units)
+            out += _stage(s, m)
     return out + _problem_list(m)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.report._format import ordered
 
 if TYPE_CHECKING:
@@ -34,6 +35,7 @@ __all__ = [
     "has_errors",
     "response_figure",
     "save_png",
+    "start_final_figure",
     "summary_figure",
     "svg_text",
     "trace_figure",
@@ -233,13 +235,17 @@ def text(value: str) -> str:
     return value.replace("$", r"\$")
 
 
-def _label(noise: Mapping[str, float]) -> str:
-    return text(", ".join(f"{k} {v:g}" for k, v in noise.items())) or "run"
+def _label(noise: Mapping[str, float], units: Mapping[str, str] | None = None) -> str:
+    units = units or {}
+    return text(", ".join(f"{k} {v:g}" + (f" {units[k]}" if units.get(k) else "")
+                          for k, v in noise.items())) or "run"
 
 
-def has_errors(runs: Sequence[TraceRun], axes: Sequence[str]) -> bool:
-    """Whether any run logged a position-error trace for one of ``axes``."""
-    return any("t" in r.arrays and f"{a}.position_error" in r.arrays for r in runs for a in axes)
+def has_errors(runs: Sequence[TraceRun], axes: Sequence[str],
+               names: TraceNames | None = None) -> bool:
+    """Whether any run logged a following error (stored or derived) for one of ``axes``."""
+    names = names or TraceNames.of(None)
+    return any(names.has(r.arrays, a) for r in runs for a in axes)
 
 
 #: The traces the machine's contour figure needs.
@@ -251,56 +257,153 @@ def has_contour(run: TraceRun) -> bool:
     return CONTOUR_TRACES <= set(run.arrays)
 
 
-def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
-                 units: Mapping[str, str] | None = None) -> Figure:
-    """Position and velocity errors against time at fixed gains, in the backend's units.
+def _unit(units: Mapping[str, str], quantity: str, label: str) -> str:
+    unit = units.get(quantity)
+    return f"{label} ({unit})" if unit else label
 
-    One axis (Design of Experiment I, Figs. 6, 8, 10): one line per noise level. Several axes
-    (Design of Experiment II, Figs. 12 and 13): one column per noise level, one line per axis.
+
+def _third(runs: Sequence[TraceRun], axes: Sequence[str], names: TraceNames) -> str | None:
+    """The third signal worth a panel: the velocity error, else the controller's output."""
+    for role in ("velocity_error", "output"):
+        if any(names.signal(r.arrays, a, role) is not None for r in runs for a in axes):
+            return role
+    return None
+
+
+_TITLES = {"following_error": ("following error", "position"),
+           "velocity_error": ("velocity error", "velocity"), "output": ("output", "output"),
+           "command": ("command and feedback", "position")}
+
+
+def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
+                 units: Mapping[str, str] | None = None,
+                 names: TraceNames | None = None) -> Figure:
+    """Command against feedback, the following error and the velocity error (or the output)
+    against time at fixed gains, in the campaign's units, for any backend's traces.
+
+    One axis (Design of Experiment I, Figs. 6, 8, 10): one panel per signal, one colour per
+    noise level (the command dashed under the feedback). Several axes (Design of Experiment II,
+    Figs. 12 and 13): one column per noise level, a row per signal, one line per axis. The
+    backend's :class:`~taguchi_tune.backends.traces.TraceNames` say which stored trace is
+    which (docs/backends.md).
     """
+    names = names or TraceNames.of(None)
+    units = units or {}
+    third = _third(runs, axes, names)
+    if len(axes) == 1:
+        signals = ["command", "following_error", *([third] if third else [])]
+    else:
+        signals = ["following_error", *([third] if third else [])]
+    seconds = True
     with _style():
         if len(axes) == 1:
-            fig = _figure(7.5, 2.5, bottom=0.17, top=0.84, wspace=0.25)
-            panels = np.asarray(fig.subplots(1, 2, squeeze=False))
-            columns = [(j, run, [(axes[0], _label(run.noise) + _status(run))])
-                       for j, run in enumerate(runs)]
+            fig = _figure(7.5, 2.5, bottom=0.17, top=0.84, wspace=0.3)
+            panels = np.asarray(fig.subplots(1, len(signals), squeeze=False))
         else:
-            fig = _figure(7.5, 3.8, left=0.13, bottom=0.1, top=0.88, hspace=0.3)
-            panels = np.asarray(fig.subplots(2, len(runs), squeeze=False, sharex="col",
-                                             sharey="row"))
-            panels = panels.T.reshape(len(runs), 2)
-            columns = [(j, run, [(a, text(a)) for a in axes]) for j, run in enumerate(runs)]
+            fig = _figure(7.5, 1.9 * len(signals) + 0.4, left=0.13, bottom=0.1, top=0.88,
+                          hspace=0.3)
+            panels = np.asarray(fig.subplots(len(signals), len(runs), squeeze=False,
+                                             sharex="col", sharey="row"))
             for j, run in enumerate(runs):
-                panels[j, 0].set_title(_label(run.noise) + _status(run))
-        for j, run, lines in columns:
-            t = np.asarray(run.arrays.get("t", []), dtype=float)
-            for i, signal in enumerate(("position_error", "velocity_error")):
-                ax = panels[j, i] if len(axes) > 1 else panels[0, i]
-                for k, (axis, label) in enumerate(lines):
-                    data = run.arrays.get(f"{axis}.{signal}")
-                    if data is None or len(t) == 0:
-                        continue
-                    colour = _COLOURS[(k if len(axes) > 1 else j) % len(_COLOURS)]
-                    ax.plot(*decimate(t, np.asarray(data)), label=label, color=colour,
-                            linewidth=0.8)
-        units = units or {}
-        pos = f"position error ({units['position']})" if units.get("position") \
-            else "position error"
-        vel = f"velocity error ({units['velocity']})" if units.get("velocity") \
-            else "velocity error"
+                panels[0, j].set_title(_label(run.noise, units) + _status(run))
+        for j, run in enumerate(runs):
+            for k, axis in enumerate(axes):
+                colour = _COLOURS[(k if len(axes) > 1 else j) % len(_COLOURS)]
+                label = text(axis) if len(axes) > 1 else _label(run.noise, units) + _status(run)
+                for i, role in enumerate(signals):
+                    ax = panels[0, i] if len(axes) == 1 else panels[i, j]
+                    lines = ([("command", "--", 0.6, None), ("feedback", "-", 1.0, label)]
+                             if role == "command" else [(role, "-", 1.0, label)])
+                    for part, style, alpha, name in lines:
+                        data = names.signal(run.arrays, axis, part)
+                        if data is None or len(data) == 0:
+                            continue
+                        t, in_s = names.time(run.arrays, len(data))
+                        seconds = seconds and in_s
+                        ax.plot(*decimate(t, data), color=colour, linestyle=style, alpha=alpha,
+                                linewidth=0.8, label=name if i == 0 or len(axes) > 1 else None)
+        xlabel = "time (s)" if seconds else "sample"
+        for i, role in enumerate(signals):
+            head, quantity = _TITLES[role]
+            if role == "command":
+                head = "command (dashed) and feedback"
+            if len(axes) == 1:
+                panels[0, i].set_title(_unit(units, quantity, head))
+                panels[0, i].set_xlabel(xlabel)
+            else:
+                panels[i, 0].set_ylabel(_unit(units, quantity, head).replace(" (", "\n("))
         if len(axes) == 1:
-            panels[0, 0].set_title(pos)
-            panels[0, 1].set_title(vel)
-            for ax in panels[0]:
-                ax.set_xlabel("time (s)")
-            panels[0, 0].legend(loc="upper right")
+            # Beside the title, not over a panel's data.
+            fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",
+                       ncols=min(len(runs), 4), frameon=False)
         else:
-            panels[0, 0].set_ylabel(pos.replace(" (", "\n("))
-            panels[0, 1].set_ylabel(vel.replace(" (", "\n("))
             for j in range(len(runs)):
-                panels[j, 1].set_xlabel("time (s)")
+                panels[-1, j].set_xlabel(xlabel)
             fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",
                        ncols=min(len(axes), 8), frameon=False)
+        _few_ticks(*panels.ravel())
+        fig.suptitle(text(title), x=0.07, ha="left")
+    return fig
+
+
+def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[TraceRun],
+                       axes: Sequence[str], units: Mapping[str, str] | None = None,
+                       names: TraceNames | None = None, final_label: str = "final gains"
+                       ) -> Figure:
+    """The starting gains (grey) against the final ones (colour), one column per noise level.
+
+    One axis: command and feedback (command dashed) above, the following error below. Several
+    axes (a machine study): the following error of each axis, one row per axis.
+    """
+    names = names or TraceNames.of(None)
+    units = units or {}
+    levels = list(dict.fromkeys(tuple(sorted(r.noise.items())) for r in (*start, *final)))
+    rows: list[tuple[str, str]] = ([(axes[0], "command"), (axes[0], "following_error")]
+                                   if len(axes) == 1 else [(a, "following_error") for a in axes])
+    seconds = True
+    with _style():
+        height = 0.8 + 1.6 * len(rows)
+        fig = _figure(7.5, height, left=0.12, bottom=0.75 / height, top=1 - 0.55 / height,
+                      hspace=0.35, wspace=0.25)
+        panels = np.asarray(fig.subplots(len(rows), len(levels), squeeze=False, sharex="col",
+                                         sharey="row"))
+        for j, level in enumerate(levels):
+            notes = []
+            for runs, colour, label in ((start, "0.55", "starting gains"),
+                                        (final, _COLOURS[0], final_label)):
+                run = next((r for r in runs if tuple(sorted(r.noise.items())) == level), None)
+                if run is None:
+                    continue
+                if run.status != "done":
+                    notes.append(f"{'start' if runs is start else 'final'} {run.status}"
+                                 + ("" if run.arrays else ", no trace"))
+                for i, (axis, role) in enumerate(rows):
+                    parts = ([("command", "--", 0.7, None), ("feedback", "-", 1.0, label)]
+                             if role == "command" else [(role, "-", 1.0, label)])
+                    for part, style, alpha, name in parts:
+                        data = names.signal(run.arrays, axis, part)
+                        if data is None or len(data) == 0:
+                            continue
+                        t, in_s = names.time(run.arrays, len(data))
+                        seconds = seconds and in_s
+                        panels[i, j].plot(*decimate(t, data), color=colour, linestyle=style,
+                                          alpha=alpha, linewidth=0.8,
+                                          label=name if name and i == 0 else None)
+            panels[0, j].set_title(_label(dict(level), units)
+                                   + (f"\n({'; '.join(notes)})" if notes else ""))
+            panels[-1, j].set_xlabel("time (s)" if seconds else "sample")
+        for i, (axis, role) in enumerate(rows):
+            head, quantity = _TITLES[role]
+            head = ("command (dashed) and feedback" if role == "command" else head)
+            prefix = f"{text(axis)} " if len(axes) > 1 else ""
+            panels[i, 0].set_ylabel(_unit(units, quantity, prefix + head).replace(" (", "\n("))
+        handles: dict[str, Any] = {}
+        for ax in panels[0]:
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                handles.setdefault(lab, h)
+        # Below the panels: above them it would run into the column titles.
+        fig.legend(list(handles.values()), list(handles), loc="lower center", ncols=4,
+                   frameon=False)
         _few_ticks(*panels.ravel())
         fig.suptitle(text(title), x=0.07, ha="left")
     return fig

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
+from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
 from taguchi_tune.campaign.results import axis_outcomes
 from taguchi_tune.campaign.store import CampaignStore
@@ -24,6 +25,7 @@ from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.report._format import ordered
 from taguchi_tune.report.views import (
     AxisResult,
+    FinalTraces,
     MeasurementView,
     Problem,
     ReportModel,
@@ -34,6 +36,7 @@ from taguchi_tune.report.views import (
 
 __all__ = [
     "AxisResult",
+    "FinalTraces",
     "MeasurementView",
     "Problem",
     "ReportModel",
@@ -146,6 +149,62 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
                      confirmation, best_traces, tuple(trips_in(records)))
 
 
+def _final_traces(store: CampaignStore, stages: list[StageRecord],
+                  by_stage: Mapping[int, list[ExperimentRecord]], complete: bool
+                  ) -> tuple[FinalTraces, ...]:
+    """Per study: the runs of its starting gains and of the gains it adopted last (for the
+    start-against-final trace figures), one run with traces per noise level each."""
+    studies: dict[str, list[StageRecord]] = {}
+    for s in stages:
+        studies.setdefault(s.study, []).append(s)
+    out = []
+    baseline: StageRecord | None = None
+    for s in stages:
+        if s.kind == "baseline":
+            baseline = s
+        members = studies.get(s.study)
+        if not members or members[0] is not s or all(m.kind == "baseline" for m in members):
+            continue  # a study of its start alone (Design of Experiment II's) is a measurement
+        start_stage = next((m for m in members if m.kind == "baseline"), baseline)
+        if start_stage is None:
+            continue
+        start = by_stage[start_stage.id]
+        decided = [m.decision["gains"] for m in members
+                   if isinstance(m.decision, Mapping) and m.decision.get("gains")]
+        start_gains = (start_stage.plan or {}).get("gains") or {}
+        final_gains = decided[-1] if decided else None
+        final: list[ExperimentRecord] = []
+        if final_gains and final_gains != start_gains:
+            pool = [r for m in members for r in by_stage[m.id]]
+            final = _one_per_level([r for r in pool if r.finished and all(
+                dict(r.request.gains.get(a, {})) == dict(g) for a, g in final_gains.items())])
+        name = str((s.plan or {}).get("study_name") or s.study)
+        axes = tuple(start[0].request.axes) if start else ()
+        out.append(FinalTraces(name, axes, _runs(store, _one_per_level(
+            [r for r in start if r.finished])), _runs(store, final),
+            "final gains" if complete else "best gains so far"))
+    return tuple(f for f in out if f.start or f.final)
+
+
+def _runs(store: CampaignStore, records: list[ExperimentRecord]) -> tuple[TraceRun, ...]:
+    """Every run given, with its traces (none for a run that stored none: a tripped run of a
+    program that logs nothing still says that it tripped)."""
+    return tuple(TraceRun(r.request.noise, r.status, store.traces(r.id) if r.has_traces else {})
+                 for r in records)
+
+
+def _one_per_level(records: list[ExperimentRecord]) -> list[ExperimentRecord]:
+    """The first run at each noise level (one with traces first, then a measured one)."""
+    chosen: dict[tuple[tuple[str, float], ...], ExperimentRecord] = {}
+    for r in records:
+        level = tuple(sorted(r.request.noise.items()))
+        old = chosen.get(level)
+        if old is None or (r.has_traces, r.status == "done") > (old.has_traces,
+                                                                 old.status == "done"):
+            chosen[level] = r
+    return sorted(chosen.values(), key=lambda r: tuple(sorted(r.request.noise.items())))
+
+
 def _axes_of(config: Mapping[str, Any], records: list[ExperimentRecord]) -> tuple[str, ...]:
     axes: list[str] = []
     for group in (config.get("groups") or {}).values():
@@ -197,6 +256,8 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         stages = tuple(_stage(store, s, by_stage[s.id],
                               measured.get(follow_ups.get(s.index, -1)), sn_kind)
                        for s in stage_records if s.kind not in _MEASUREMENTS)
+        finals = _final_traces(store, stage_records, by_stage,
+                               record.status == "complete" and record.summary is not None)
     measurements = tuple(m for index, m in measured.items()
                          if index not in follow_ups.values())
     config = record.config or {}
@@ -244,4 +305,5 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         measurements=measurements, stages=stages, problems=problems,
         stopped_in=status.get("stopped_in"), next_step=status.get("next"),
         best_gains_so_far=status.get("best_gains_so_far"),
+        traces=TraceNames.of(described), final_traces=finals,
     )

@@ -4,16 +4,18 @@ returns): a campaign, its stages, measurements, traces and failures, as the repo
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign.results import AxisOutcome
 from taguchi_tune.campaign.trips import Trip
 
 __all__ = [
     "AxisResult",
+    "FinalTraces",
     "MeasurementView",
     "Problem",
     "ReportModel",
@@ -144,6 +146,28 @@ class StageView:
 
 
 @dataclass(frozen=True)
+class FinalTraces:
+    """One study's runs at its starting gains and at the gains it ended with.
+
+    Attributes
+    ----------
+    study, axes
+        The study's name (``"DOE-I X"``) and axes.
+    start, final
+        The runs with traces at each noise level (the final ones empty when the study kept
+        its starting gains or has not adopted any yet).
+    final_label
+        Where the final gains come from (``"final gains"``, ``"best gains so far"``).
+    """
+
+    study: str
+    axes: tuple[str, ...]
+    start: tuple[TraceRun, ...]
+    final: tuple[TraceRun, ...]
+    final_label: str
+
+
+@dataclass(frozen=True)
 class Problem:
     """A failed or tripped experiment and the reason its backend gave."""
 
@@ -196,6 +220,10 @@ class ReportModel:
         Measurement stages that are not confirmations, tuning stages, failed/tripped runs.
     stopped_in, next_step, best_gains_so_far
         For an unfinished campaign: the stage it stopped in and what ``resume`` does next.
+    traces
+        Which stored trace is which (the backend's ``describe()``, docs/backends.md).
+    final_traces
+        Per study, the runs of its starting and of its final gains at each noise level.
     """
 
     store_path: str
@@ -232,4 +260,5 @@ class ReportModel:
     stopped_in: str | None
     next_step: str | None
     best_gains_so_far: Mapping[str, Mapping[str, float]] | None
-
+    traces: TraceNames = field(default_factory=lambda: TraceNames.of(None))
+    final_traces: tuple[FinalTraces, ...] = ()

@@ -35,6 +35,10 @@ def test_own_mode_runs_experiments_and_unloads(tmp_path: Path) -> None:
         description = b.describe()
         assert description["units"]["feedrate"] == "mm/min"
         assert ["pid instances", "X: pid.x"] in description["details"]
+        # describe() names every trace stored, and the servo period the report's time axis uses.
+        named = {n.replace("{axis}", "X") for n in description["traces"]}
+        assert set(outcomes[0].traces) <= named
+        assert description["trace_period_s"] == pytest.approx(b.ts_s)
     finally:
         b.close()
     assert not rtapi_running(), "closing an own-mode backend unloads HAL"

@@ -1,4 +1,5 @@
-"""A LinuxCNC campaign whose starting gains trip at one feedrate, on real HAL (own mode).
+"""A LinuxCNC campaign whose starting gains trip at one feedrate, on real HAL (own mode), and
+its report's trace figures (command against feedback, following error, from the sampler).
 
 The simulated axis of ``examples/linuxcnc/axis.hal`` with Pgain 20 and FF1 0.5 follows within
 about 1.2 mm at 3000 mm/min and 1.6 mm at 6000 mm/min, so a 1.4 mm following-error limit
@@ -74,4 +75,15 @@ def test_a_start_that_trips_at_one_feedrate_is_penalised_and_named(tmp_path: Pat
     assert main(["report", str(store), "-o", str(tmp_path / "r.html")]) == 0
     html = (tmp_path / "r.html").read_text()
     assert "(penalised)" in html and "following-error latch tripped" in html
+    # The traces LinuxCNC stores (X.command/feedback/velocity/output, every servo period) are
+    # plotted: the starting gains, each stage's chosen gains, start against final gains.
+    assert "No traces stored" not in html and "hold no command" not in html
+    for figure in ('id="fig-m0-doe-i-x-initial-gains-errors"',
+                   'id="fig-start-final-0-doe-i-x"', '-confirm-errors"'):
+        assert figure in html
+    assert "command (dashed) and feedback (mm)" in html and "following error (mm)" in html
+    assert "time (s)" in html and "feedrate 6000 mm/min" in html
+    assert main(["report", str(store), "-o", str(tmp_path / "r.md")]) == 0
+    pngs = {p.name for p in (tmp_path / "r_files").iterdir()}
+    assert {"m0-doe-i-x-initial-gains-errors.png", "start-final-0-doe-i-x.png"} <= pngs
     assert tt.resume(store).axes["X"].sn_initial == x.sn_initial

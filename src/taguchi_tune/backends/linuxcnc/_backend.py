@@ -26,6 +26,7 @@ from taguchi_tune.backends.linuxcnc._motion import Motion, axis_metrics, plan_mo
 from taguchi_tune.backends.linuxcnc._options import ZERO_MEANS_NO_LIMIT, LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._session import AgentError, HalSession
 from taguchi_tune.backends.registry import BackendContext
+from taguchi_tune.backends.traces import describe_traces
 from taguchi_tune.errors import InputError, RuntimeFailure
 
 __all__ = ["LinuxCNCBackend", "build_linuxcnc"]
@@ -154,7 +155,8 @@ class LinuxCNCBackend(ExperimentBackend):
             yield index, outcome
 
     def describe(self) -> dict[str, Any]:
-        """Name, plant line, units and details (HAL files, pid instances, mode) for the report."""
+        """Name, plant line, units, details (HAL files, pid instances, mode) and the traces
+        (docs/backends.md) for the report."""
         o = self.options
         pids = ", ".join(f"{a}: {ax.pid}" for a, ax in o.axes.items())
         details = [*self.session.describe_hal(), ["pid instances", pids]]
@@ -177,6 +179,10 @@ class LinuxCNCBackend(ExperimentBackend):
             "units": {"position": o.position_unit, "velocity": o.velocity_unit,
                       o.feedrate_noise: o.feedrate_unit, "following_error": o.position_unit},
             "details": details,
+            # Every servo period of a run, from the sampler (no time column: the period).
+            **describe_traces({"{axis}.command": "command", "{axis}.feedback": "feedback",
+                               "{axis}.velocity": "velocity", "{axis}.output": "output"},
+                              period_s=self.ts_s),
         }
 
     def close(self) -> None:
