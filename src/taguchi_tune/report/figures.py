@@ -14,6 +14,7 @@ import io
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -270,7 +271,32 @@ def _third(runs: Sequence[TraceRun], axes: Sequence[str], names: TraceNames) -> 
     return None
 
 
+@dataclass(frozen=True)
+class _LargestError:
+    """The largest |following error| over a machine's axes at each sample."""
+
+    names: TraceNames
+    axes: tuple[str, ...]
+
+    def signal(self, arrays: Mapping[str, np.ndarray]) -> np.ndarray | None:
+        errors = [e for a in self.axes
+                  if (e := self.names.signal(arrays, a, "following_error")) is not None]
+        if not errors:
+            return None
+        n = min(len(e) for e in errors)
+        return np.max(np.abs(np.stack([e[:n] for e in errors])), axis=0)
+
+
+def _points(role: str, n_axes: int) -> int:
+    """Points per line: a command or feedback is a smooth move (a third of the points draw it);
+    the errors keep their peaks, halved when every axis of a machine has its own panel."""
+    if role in ("command", "feedback"):
+        return MAX_POINTS // 3
+    return MAX_POINTS if n_axes == 1 else MAX_POINTS // 2
+
+
 _TITLES = {"following_error": ("following error", "position"),
+           "largest_error": ("largest |following error|", "position"),
            "velocity_error": ("velocity error", "velocity"), "output": ("output", "output"),
            "command": ("command and feedback", "position")}
 
@@ -320,7 +346,8 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
                             continue
                         t, in_s = names.time(run.arrays, len(data))
                         seconds = seconds and in_s
-                        ax.plot(*decimate(t, data), color=colour, linestyle=style, alpha=alpha,
+                        ax.plot(*decimate(t, data, _points(part, len(axes))), color=colour,
+                                linestyle=style, alpha=alpha,
                                 linewidth=0.8, label=name if i == 0 or len(axes) > 1 else None)
         xlabel = "time (s)" if seconds else "sample"
         for i, role in enumerate(signals):
@@ -353,13 +380,16 @@ def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[Tr
     """The starting gains (grey) against the final ones (colour), one column per noise level.
 
     One axis: command and feedback (command dashed) above, the following error below. Several
-    axes (a machine study): the following error of each axis, one row per axis.
+    axes (a machine study): the largest following error of any axis at each sample, one row
+    (each axis's own error is in the stages' figures; eight rows of two lines each were most
+    of a demo report's size).
     """
     names = names or TraceNames.of(None)
     units = units or {}
     levels = list(dict.fromkeys(tuple(sorted(r.noise.items())) for r in (*start, *final)))
     rows: list[tuple[str, str]] = ([(axes[0], "command"), (axes[0], "following_error")]
-                                   if len(axes) == 1 else [(a, "following_error") for a in axes])
+                                   if len(axes) == 1 else [("", "largest_error")])
+    machine = _LargestError(names, tuple(axes))
     seconds = True
     with _style():
         height = 0.8 + 1.6 * len(rows)
@@ -381,22 +411,23 @@ def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[Tr
                     parts = ([("command", "--", 0.7, None), ("feedback", "-", 1.0, label)]
                              if role == "command" else [(role, "-", 1.0, label)])
                     for part, style, alpha, name in parts:
-                        data = names.signal(run.arrays, axis, part)
+                        data = (machine.signal(run.arrays) if part == "largest_error"
+                                else names.signal(run.arrays, axis, part))
                         if data is None or len(data) == 0:
                             continue
                         t, in_s = names.time(run.arrays, len(data))
                         seconds = seconds and in_s
-                        panels[i, j].plot(*decimate(t, data), color=colour, linestyle=style,
+                        panels[i, j].plot(*decimate(t, data, _points(part, len(axes))),
+                                          color=colour, linestyle=style,
                                           alpha=alpha, linewidth=0.8,
                                           label=name if name and i == 0 else None)
             panels[0, j].set_title(_label(dict(level), units)
                                    + (f"\n({'; '.join(notes)})" if notes else ""))
             panels[-1, j].set_xlabel("time (s)" if seconds else "sample")
-        for i, (axis, role) in enumerate(rows):
+        for i, (_, role) in enumerate(rows):
             head, quantity = _TITLES[role]
             head = ("command (dashed) and feedback" if role == "command" else head)
-            prefix = f"{text(axis)} " if len(axes) > 1 else ""
-            panels[i, 0].set_ylabel(_unit(units, quantity, prefix + head).replace(" (", "\n("))
+            panels[i, 0].set_ylabel(_unit(units, quantity, head).replace(" (", "\n("))
         handles: dict[str, Any] = {}
         for ax in panels[0]:
             for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
