@@ -12,6 +12,7 @@ import json
 import math
 from pathlib import Path
 
+import pytest
 from hal_helpers import EXAMPLES
 
 import taguchi_tune as tt
@@ -49,8 +50,8 @@ following_error_limit = 1.4
 """
 
 
-def test_a_start_that_trips_at_one_feedrate_is_penalised_and_named(tmp_path: Path,
-                                                                   capsys) -> None:
+def test_a_start_that_trips_at_one_feedrate_is_penalised_and_named(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     campaign = tmp_path / "campaign.toml"
     campaign.write_text(CAMPAIGN.format(hal=EXAMPLES / "axis.hal", lock=tmp_path / "hal.lock"))
     store = tmp_path / "c.sqlite"
@@ -87,3 +88,22 @@ def test_a_start_that_trips_at_one_feedrate_is_penalised_and_named(tmp_path: Pat
     pngs = {p.name for p in (tmp_path / "r_files").iterdir()}
     assert {"m0-doe-i-x-initial-gains-errors.png", "start-final-0-doe-i-x.png"} <= pngs
     assert tt.resume(store).axes["X"].sn_initial == x.sn_initial
+
+
+def test_a_start_that_trips_at_every_feedrate_stops_naming_both_runs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    campaign = tmp_path / "campaign.toml"
+    campaign.write_text(CAMPAIGN.format(hal=EXAMPLES / "axis.hal", lock=tmp_path / "hal.lock")
+                        .replace("initial = {Pgain = 20.0, FF1 = 0.5}",
+                                 "initial = {Pgain = 5.0, FF1 = 0.0}"))
+    store = tmp_path / "c.sqlite"
+    assert main(["run", str(campaign), "--store", str(store)]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "DOE-I X initial gains: every experiment tripped" in line
+    assert "feedrate 3000 mm/min (axis X: following-error latch" in line
+    assert "feedrate 6000 mm/min (axis X: following-error latch" in line
+    assert main(["status", str(store)]) == 0
+    out = capsys.readouterr().out
+    assert "2 of 2 tripped" in out and "nothing to retry" in out and "None" not in out
+    assert main(["report", str(store), "-o", str(tmp_path / "r.html")]) == 0
+    assert "every experiment tripped" in (tmp_path / "r.html").read_text()
