@@ -98,3 +98,24 @@ def test_external_rig_report_plots_its_traces(tmp_path: Path):
     assert 'class="traces" id="fig-start-final-0-doe-i-x"' in html
     assert "command (dashed) and feedback (mm)" in html and "following error (mm)" in html
     assert "No traces stored" not in html
+
+
+def test_a_peer_strategy_store_plots_its_final_gains_from_the_summary(tmp_path: Path):
+    """Peers store no decisions with gains: the final gains come from the summary."""
+    campaign = {
+        "name": "rig, random search",
+        "backend": {"kind": "external", "command": f"{sys.executable} {RIG}"},
+        "factors": {"Pgain": {"integer": False, "bounds": [10, 80], "resolution": 0.5},
+                    "FF1": {"integer": False, "bounds": [0, 1.2], "resolution": 0.01}},
+        "axes": {"X": {"initial": {"Pgain": 30, "FF1": 0},
+                       "windows": {"Pgain": [20, 40, 60], "FF1": [0.0, 0.5, 1.0]}}},
+        "doe1": {"noise": {"feedrate": [1000, 4000]}, "strategy": "random",
+                 "options": {"budget": 8}},
+    }
+    store = tmp_path / "peer.sqlite"
+    result = tt.tune(campaign, store=store)
+    (study,) = load_report_model(store).final_traces
+    # Any feed-forward beats the start's none on this rig, so the search moved.
+    assert result.axes["X"].final_gains != result.axes["X"].initial_gains
+    assert len(study.final) == 2 and study.final_label == "final gains"
+    assert all(run.arrays for run in study.final)

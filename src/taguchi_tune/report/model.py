@@ -149,11 +149,27 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
                      confirmation, best_traces, tuple(trips_in(records)))
 
 
+def _summary_gains(summary: Mapping[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """Study key -> final gains from a complete campaign's summary (for strategies that store
+    no decision with gains, e.g. the peers)."""
+    out: dict[str, dict[str, Any]] = {}
+    for axis, row in ((summary or {}).get("doe1") or {}).items():
+        if isinstance(row, Mapping) and row.get("final_gains"):
+            out[f"doe1/{axis}"] = {axis: row["final_gains"]}
+    for mode, doc in (((summary or {}).get("doe2") or {}).get("modes") or {}).items():
+        rows = doc.get("axes") if isinstance(doc, Mapping) else None
+        if rows:
+            out[f"doe2/{mode}"] = {a: r["final_gains"] for a, r in rows.items()}
+    return out
+
+
 def _final_traces(store: CampaignStore, stages: list[StageRecord],
-                  by_stage: Mapping[int, list[ExperimentRecord]], complete: bool
-                  ) -> tuple[FinalTraces, ...]:
+                  by_stage: Mapping[int, list[ExperimentRecord]],
+                  summary: Mapping[str, Any] | None) -> tuple[FinalTraces, ...]:
     """Per study: the runs of its starting gains and of the gains it adopted last (for the
     start-against-final trace figures), one run with traces per noise level each."""
+    complete = summary is not None
+    from_summary = _summary_gains(summary)
     studies: dict[str, list[StageRecord]] = {}
     for s in stages:
         studies.setdefault(s.study, []).append(s)
@@ -172,7 +188,7 @@ def _final_traces(store: CampaignStore, stages: list[StageRecord],
         decided = [m.decision["gains"] for m in members
                    if isinstance(m.decision, Mapping) and m.decision.get("gains")]
         start_gains = (start_stage.plan or {}).get("gains") or {}
-        final_gains = decided[-1] if decided else None
+        final_gains = decided[-1] if decided else from_summary.get(s.study)
         final: list[ExperimentRecord] = []
         if final_gains and final_gains != start_gains:
             pool = [r for m in members for r in by_stage[m.id]]
@@ -257,7 +273,8 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
                               measured.get(follow_ups.get(s.index, -1)), sn_kind)
                        for s in stage_records if s.kind not in _MEASUREMENTS)
         finals = _final_traces(store, stage_records, by_stage,
-                               record.status == "complete" and record.summary is not None)
+                               record.summary if record.status == "complete"
+                               and isinstance(record.summary, Mapping) else None)
     measurements = tuple(m for index, m in measured.items()
                          if index not in follow_ups.values())
     config = record.config or {}
