@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from taguchi_tune.campaign.trips import Trip, describe_trips, noise_text
 from taguchi_tune.report import figures
 from taguchi_tune.report._format import anchor, duration, gain, gains_text, num, ordered, sig
 from taguchi_tune.report.blocks import (
@@ -32,7 +33,7 @@ from taguchi_tune.report.blocks import (
     cell,
 )
 from taguchi_tune.report.model import MeasurementView, ReportModel, StageView, TraceRun
-from taguchi_tune.tuning.taguchi import PENALTY_FACTOR
+from taguchi_tune.tuning.penalty import PENALTY_FACTOR
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -97,7 +98,8 @@ def _final(m: ReportModel) -> list[Block]:
             (Cell(""),) if with_paper else ())
 
     rows = [(cell(r.axis), cell(gains_text(r.initial_gains)), cell(gains_text(r.final_gains)),
-             cell(num(r.sn_initial)), cell(num(r.sn_final)), cell(num(r.sn_increase_db)),
+             cell(_penalised(num(r.sn_initial), r.initial_penalised)),
+             cell(_penalised(num(r.sn_final), r.final_penalised)), cell(num(r.sn_increase_db)),
              *paper(r.axis, "sn_increase_db"), cell(num(r.mean_reduction_pct, 1)),
              *paper(r.axis, "mean_reduction_pct")) for r in m.axis_results]
     rows.append((Cell("average", True), Cell(""), Cell(""), Cell(""), Cell(""),
@@ -112,6 +114,18 @@ def _final(m: ReportModel) -> list[Block]:
                       "S/N final (dB)", "S/N increase (dB)", *ref,
                       "mean reduction (%)", *ref_pct),
                      tuple(rows), "final"))
+    notes = [f"{r.axis} {label} gains: "
+             f"{describe_trips(trips, max(len(trips), len(r.noise_levels)), m.units)}"
+             for r in m.axis_results
+             for label, trips in (("initial", r.initial_trips), ("final", r.final_trips))
+             if trips]
+    if notes:
+        out.append(Notice("warning", "Penalised S/N (marked): some experiments of these gains "
+                          f"tripped or failed; each counts as {PENALTY_FACTOR:g} times the worst "
+                          "response measured beside it (the other noise levels of the starting "
+                          "gains, the stage of gains chosen from a stage: the trip penalty, "
+                          "docs/campaigns.md), so the S/N and the mean are defined but the "
+                          "increase is mostly the penalty. " + "; ".join(notes) + "."))
     caption = ("S/N increase and mean reduction per axis (bars)" + (
         f", the published values of {m.reference} (grey) and averages (dashed)"
         if with_paper else ""))
@@ -136,26 +150,30 @@ def _problems(m: ReportModel) -> list[Block]:
         return [*out, Paragraph("None: every experiment that ran gave a measurement.")]
     n = len(m.problems)
     out.append(Paragraph(f"{n} experiment{'s' if n != 1 else ''} gave no measurement. The "
-                         "analysis "
-                         f"counts such a run as {PENALTY_FACTOR:g} times the worst y of its "
-                         "stage, so that the "
-                         "S/N steers away from the gains that caused it. Grouped by stage and "
-                         "reason here; every one is listed at the end of the report."))
-    groups: dict[tuple[str, str, str], int] = {}
+                         f"analysis counts such a run as {PENALTY_FACTOR:g} times the worst "
+                         "response measured in its reference (a stage: the stage; a "
+                         "confirmation: the stage it confirms; the starting gains: their other "
+                         "noise levels; docs/campaigns.md, \u201cTrips\u201d), so that the S/N "
+                         "is defined and steers away from the gains that caused it. Grouped "
+                         "by stage and reason here; every one is listed at the end of the "
+                         "report."))
+    groups: dict[tuple[str, str, str], list[str]] = {}
     for p in m.problems:
         key = (p.stage, p.status, p.message or "\u2014")
-        groups[key] = groups.get(key, 0) + 1
-    rows = tuple((cell(stage), Cell(status, status == "failed"), cell(reason), cell(n))
-                 for (stage, status, reason), n in groups.items())
+        groups.setdefault(key, []).append(noise_text(p.noise, m.units))
+    rows = tuple((cell(stage), Cell(status, status == "failed"),
+                  cell(", ".join(dict.fromkeys(where))), cell(reason), cell(len(where)))
+                 for (stage, status, reason), where in groups.items())
     return [*out, Table("Experiments without a measurement, by stage and reason",
-                        ("stage", "status", "reason", "experiments"), rows, "problem-groups")]
+                        ("stage", "status", "noise level", "reason", "experiments"), rows,
+                        "problem-groups")]
 
 
 def _problem_list(m: ReportModel) -> list[Block]:
     if not m.problems:
         return []
     rows = tuple((cell(p.stage), cell(p.key), Cell(p.status, p.status == "failed"),
-                  cell(", ".join(f"{k} {v:g}" for k, v in p.noise.items())),
+                  cell(noise_text(p.noise, m.units)),
                   cell(p.message or "\u2014"), cell(p.attempts)) for p in m.problems)
     return [Heading(2, "Appendix: every failed and tripped experiment", "problem-list"),
             Table(f"{len(m.problems)} experiments without a measurement",
@@ -193,11 +211,18 @@ def _windows(m: ReportModel) -> list[Block]:
 
 
 def _trace_blocks(name: str, title: str, runs: Sequence[TraceRun], axes: Sequence[str],
-                  units: Mapping[str, str]) -> list[Block]:
+                  m: ReportModel) -> list[Block]:
     out: list[Block] = []
-    if figures.has_errors(runs, axes):
-        out.append(FigureBlock(f"{name}-errors", f"{title}: position and velocity errors",
-                               partial(figures.trace_figure, title, runs, axes, units), "traces"))
+    if figures.has_errors(runs, axes, m.traces):
+        caption = (f"{title}: command and feedback, following error" if len(axes) == 1 else
+                   f"{title}: following error of every axis")
+        out.append(FigureBlock(f"{name}-errors", caption,
+                               partial(figures.trace_figure, title, runs, axes, m.units,
+                                       m.traces), "traces"))
+    elif runs:
+        out.append(Paragraph("The stored traces of these runs hold no command, feedback or "
+                             "following error the report can read (docs/backends.md, "
+                             "\u201cTraces\u201d), so there is no error plot."))
     else:
         out.append(Paragraph("No traces stored for these runs (this backend logs none), so "
                              "there is no error plot."))
@@ -208,11 +233,25 @@ def _measurement_table(mv: MeasurementView, caption: str) -> Table:
     header = ("axis", "gains", *(f"y @ {mv.noise_name} {v:g}" for v in mv.noise_levels),
               "S/N (dB)")
     statuses = mv.statuses or ("done",) * len(mv.noise_levels)
+    missing = sum(st in ("tripped", "failed") for st in statuses)
     rows = tuple((cell(a), cell(gains_text(mv.gains.get(a))),
                   *(cell(sig(v)) if st == "done" else Cell(st)
                     for v, st in zip(mv.y[a], statuses, strict=False)),
-                  cell(num(mv.sn.get(a)))) for a in mv.axes)
+                  cell(_penalised(num(mv.sn.get(a)), missing))) for a in mv.axes)
     return Table(caption, header, rows, "measurement")
+
+
+def _penalised(text: str | None, missing: int) -> str | None:
+    """``31.20 (penalised)`` for an S/N that counts tripped or failed experiments."""
+    return f"{text} (penalised)" if text and missing else text
+
+
+def _trip_note(trips: Sequence[Trip], total: int, units: Mapping[str, str]) -> list[Block]:
+    """Which experiments of a measurement or stage tripped, where and why (one paragraph)."""
+    if not trips:
+        return []
+    return [Paragraph(f"Without a measurement, penalised in the S/N: "
+                      f"{describe_trips(trips, total, units)}.")]
 
 
 def _measurements(m: ReportModel) -> list[Block]:
@@ -222,7 +261,34 @@ def _measurements(m: ReportModel) -> list[Block]:
     for mv in m.measurements:
         name = f"m{mv.index}-{anchor(mv.name)}"
         out += [Heading(3, mv.name, name), _measurement_table(mv, mv.name),
-                *_trace_blocks(name, mv.name, mv.traces, mv.axes, m.units)]
+                *_trip_note(mv.trips, len(mv.statuses), m.units),
+                *_trace_blocks(name, mv.name, mv.traces, mv.axes, m)]
+    return out
+
+
+def _start_final(m: ReportModel) -> list[Block]:
+    """Each study's starting gains against its final ones, at every noise level."""
+    shown = [f for f in m.final_traces if any(
+        figures.has_errors(runs, f.axes, m.traces) for runs in (f.start, f.final))]
+    if not shown:
+        if any(f.start or f.final for f in m.final_traces):
+            return [Heading(2, "Traces: starting against final gains", "start-final"),
+                    Paragraph("The stored traces hold no command, feedback or following error "
+                              "the report can read (docs/backends.md, \u201cTraces\u201d).")]
+        return []
+    out: list[Block] = [Heading(2, "Traces: starting against final gains", "start-final"),
+                        Paragraph("For each study, the runs of its starting gains (grey) and of "
+                                  "the gains it ended with (colour) at every noise level, from "
+                                  "the backend's own log, in the campaign's units: command "
+                                  "against feedback and the following error over time "
+                                  "(a tripped run ends where its drive was disabled).")]
+    for k, f in enumerate(shown):
+        label = f.final_label if f.final else f"{f.final_label}: the starting gains were kept"
+        out.append(FigureBlock(f"start-final-{k}-{anchor(f.study)}",
+                               f"{f.study}: starting gains against {label}",
+                               partial(figures.start_final_figure, f"{f.study}: starting "
+                                       f"against {f.final_label}", f.start, f.final, f.axes,
+                                       m.units, m.traces, f.final_label), "traces"))
     return out
 
 
@@ -265,7 +331,8 @@ def _run_table(s: StageView, axis: str) -> Table:
                                                                           strict=False)]
         body.append((Cell(str(r.run), r.run == best_run),
                      *(cell(gain(r.values[f]) if f in r.values else None) for f in factors),
-                     *ys, cell(num(r.sn))))
+                     *ys, cell(_penalised(num(r.sn), sum(st in ("tripped", "failed")
+                                                         for st in r.status)))))
     return Table(f"{s.name}: runs of {axis} ({s.array})", header, tuple(body), "runs")
 
 
@@ -323,7 +390,8 @@ def _prediction_table(s: StageView) -> Table | None:
                  tuple(rows), "prediction")
 
 
-def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
+def _stage(s: StageView, m: ReportModel) -> list[Block]:
+    units = m.units
     name = f"s{s.index}-{anchor(s.name)}"
     out: list[Block] = [Heading(3, s.name, name)]
     d = s.decision
@@ -336,6 +404,8 @@ def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
         out.append(Notice("warning", f"Stage {s.status}: not analysed yet."))
     for axis in s.axes:
         out.append(_run_table(s, axis))
+    out += _trip_note(s.trips, sum(len(r.status) for r in next(iter(s.runs.values()), ())),
+                      units)
     if s.analysis:
         out.append(FigureBlock(f"{name}-response", f"{s.name}: S/N response graphs",
                                partial(_response, s), "response"))
@@ -358,11 +428,12 @@ def _stage(s: StageView, units: Mapping[str, str]) -> list[Block]:
                                   for w in d["window_decisions"])))
     if s.best_run_traces:
         out += _trace_blocks(f"{name}-best", f"{s.name}: best run {(d or {}).get('best_run')} "
-                             "(chosen gains)", s.best_run_traces, s.axes, units)
+                             "(chosen gains)", s.best_run_traces, s.axes, m)
     if s.confirmation is not None:
         c = s.confirmation
         out.append(_measurement_table(c, f"{c.name} (the additive optimum)"))
-        out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes, units)
+        out += _trip_note(c.trips, len(c.statuses), units)
+        out += _trace_blocks(f"{name}-confirm", c.name, c.traces, c.axes, m)
     return out
 
 
@@ -376,10 +447,11 @@ def build_document(m: ReportModel) -> list[Block]:
     """The report of ``m`` as blocks, ready for :func:`~taguchi_tune.report.html.render_html`
     or :func:`~taguchi_tune.report.markdown.render_markdown`."""
     out: list[Block] = [Heading(1, f"Tuning report: {m.name}", "top")]
-    out += _overview(m) + _final(m) + _problems(m) + _windows(m) + _measurements(m)
+    out += _overview(m) + _final(m) + _problems(m) + _windows(m) + _start_final(m)
+    out += _measurements(m)
     out += _contour(m)
     if m.stages:
         out.append(Heading(2, "Stages", "stages"))
         for s in m.stages:
-            out += _stage(s, m.units)
+            out += _stage(s, m)
     return out + _problem_list(m)

@@ -4,15 +4,18 @@ returns): a campaign, its stages, measurements, traces and failures, as the repo
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign.results import AxisOutcome
+from taguchi_tune.campaign.trips import Trip
 
 __all__ = [
     "AxisResult",
+    "FinalTraces",
     "MeasurementView",
     "Problem",
     "ReportModel",
@@ -60,6 +63,9 @@ class MeasurementView:
         The traces of the experiments that stored some (empty for backends that log none).
     statuses
         The status of the experiment at each level (``done``, ``failed``, ``pending``, ...).
+    trips
+        The experiments that tripped or failed, with their noise level and reason (their
+        responses are penalised in ``sn``, docs/campaigns.md).
     """
 
     index: int
@@ -73,6 +79,7 @@ class MeasurementView:
     sn: Mapping[str, float | None]
     traces: tuple[TraceRun, ...]
     statuses: tuple[str, ...] = ()
+    trips: tuple[Trip, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -81,7 +88,7 @@ class RunRow:
 
     ``y`` holds the measured index at each noise level (``None`` when the experiment tripped,
     failed or has not run; ``status`` says which) and ``sn`` the S/N the analysis used, with
-    the penalty for missing values of :func:`taguchi_tune.campaign.study.penalised_y`.
+    the penalty for missing values (:func:`taguchi_tune.tuning.penalty.penalise`).
     """
 
     run: int
@@ -115,6 +122,8 @@ class StageView:
         The confirmation measurement at the chosen gains, when it exists.
     best_run_traces
         Traces of the best row, when the engine adopted the best run rather than the optimum.
+    trips
+        The stage's tripped and failed experiments (noise level, reason).
     """
 
     index: int
@@ -133,6 +142,29 @@ class StageView:
     decision: Mapping[str, Any] | None
     confirmation: MeasurementView | None
     best_run_traces: tuple[TraceRun, ...]
+    trips: tuple[Trip, ...] = ()
+
+
+@dataclass(frozen=True)
+class FinalTraces:
+    """One study's runs at its starting gains and at the gains it ended with.
+
+    Attributes
+    ----------
+    study, axes
+        The study's name (``"DOE-I X"``) and axes.
+    start, final
+        The runs with traces at each noise level (the final ones empty when the study kept
+        its starting gains or has not adopted any yet).
+    final_label
+        Where the final gains come from (``"final gains"``, ``"best gains so far"``).
+    """
+
+    study: str
+    axes: tuple[str, ...]
+    start: tuple[TraceRun, ...]
+    final: tuple[TraceRun, ...]
+    final_label: str
 
 
 @dataclass(frozen=True)
@@ -188,6 +220,10 @@ class ReportModel:
         Measurement stages that are not confirmations, tuning stages, failed/tripped runs.
     stopped_in, next_step, best_gains_so_far
         For an unfinished campaign: the stage it stopped in and what ``resume`` does next.
+    traces
+        Which stored trace is which (the backend's ``describe()``, docs/backends.md).
+    final_traces
+        Per study, the runs of its starting and of its final gains at each noise level.
     """
 
     store_path: str
@@ -224,3 +260,5 @@ class ReportModel:
     stopped_in: str | None
     next_step: str | None
     best_gains_so_far: Mapping[str, Mapping[str, float]] | None
+    traces: TraceNames = field(default_factory=lambda: TraceNames.of(None))
+    final_traces: tuple[FinalTraces, ...] = ()

@@ -18,7 +18,9 @@ from taguchi_tune.report.figures import decimate, figure_style, text
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["SnPoint", "following_error", "sn_history_figure", "trace_signals",
+    from taguchi_tune.backends.traces import TraceNames
+
+__all__ = ["SnPoint", "sn_history_figure",
            "latest_trace_figure"]
 
 _COLOURS = ("#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860", "#DA8BC3",
@@ -80,58 +82,27 @@ def sn_history_figure(points: Sequence[SnPoint], axes: Sequence[str], budget: in
     return fig
 
 
-def following_error(arrays: Mapping[str, np.ndarray], axis: str) -> np.ndarray | None:
-    """The following error of ``axis``: the logged one, else command minus feedback."""
-    if f"{axis}.position_error" in arrays:
-        return np.asarray(arrays[f"{axis}.position_error"], float)
-    if f"{axis}.command" in arrays and f"{axis}.feedback" in arrays:
-        cmd = np.asarray(arrays[f"{axis}.command"], float)
-        fb = np.asarray(arrays[f"{axis}.feedback"], float)
-        n = min(len(cmd), len(fb))
-        return cmd[:n] - fb[:n]
-    return None
-
-
-def trace_signals(arrays: Mapping[str, np.ndarray], axis: str
-                  ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-    """Command, feedback and following error of ``axis`` (each ``None`` when not stored).
-
-    The simulator logs the command and the error (feedback = command - error), LinuxCNC the
-    command and the feedback (docs/backends.md).
-    """
-    cmd = arrays.get(f"{axis}.command")
-    err = following_error(arrays, axis)
-    fb = arrays.get(f"{axis}.feedback")
-    if fb is None and cmd is not None and err is not None:
-        n = min(len(cmd), len(err))
-        fb = np.asarray(cmd, float)[:n] - err[:n]
-    return (None if cmd is None else np.asarray(cmd, float),
-            None if fb is None else np.asarray(fb, float), err)
-
-
 def latest_trace_figure(title: str, arrays: Mapping[str, np.ndarray], axes: Sequence[str],
-                        units: Mapping[str, str], period_s: float | None = None) -> Figure:
+                        units: Mapping[str, str], names: TraceNames) -> Figure:
     """Command and feedback (top) and following error (bottom) of one experiment's axes.
 
-    The time axis is the logged ``t`` (s); without one, ``period_s`` per sample, else the
-    sample number.
+    ``names`` (the backend's :class:`~taguchi_tune.backends.traces.TraceNames`, as the report
+    reads them) says which stored trace is which and gives the time axis: the logged time in
+    seconds, else the backend's sample period, else the sample number.
     """
     unit = units.get("position", "")
     suffix = f" ({unit})" if unit else ""
     with figure_style():
         fig = _figure(7.5, 3.6)
         top, bottom = fig.subplots(2, 1, sharex=True)
+        seconds = True
         for i, axis in enumerate(axes[:8]):
-            cmd, fb, err = trace_signals(arrays, axis)
+            cmd, fb, err = (names.signal(arrays, axis, role)
+                            for role in ("command", "feedback", "following_error"))
             colour = _COLOURS[i % len(_COLOURS)]
-            n = max(len(v) for v in (cmd, fb, err) if v is not None) if any(
-                v is not None for v in (cmd, fb, err)) else 0
-            if "t" in arrays:
-                t = np.asarray(arrays["t"], float)
-            elif period_s:
-                t = np.arange(n) * period_s
-            else:
-                t = np.arange(n, dtype=float)
+            n = max((len(v) for v in (cmd, fb, err) if v is not None), default=0)
+            t, in_s = names.time(arrays, n)
+            seconds = seconds and in_s
             if cmd is not None:
                 top.plot(*decimate(t, cmd), color=colour, linewidth=0.9)
             if fb is not None:
@@ -140,7 +111,7 @@ def latest_trace_figure(title: str, arrays: Mapping[str, np.ndarray], axes: Sequ
                 bottom.plot(*decimate(t, err), color=colour, linewidth=0.8, label=text(axis))
         top.set_ylabel(f"position{suffix}")
         bottom.set_ylabel(f"following error{suffix}")
-        bottom.set_xlabel("time (s)" if "t" in arrays or period_s else "sample")
+        bottom.set_xlabel("time (s)" if seconds else "sample")
         top.set_title("command (solid) and feedback (dashed)", loc="left")
         bottom.legend(loc="upper right", ncols=min(len(axes), 8), frameon=False)
         for ax in (top, bottom):

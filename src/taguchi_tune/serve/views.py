@@ -22,6 +22,7 @@ from datetime import UTC, datetime
 from html import escape
 from typing import Any
 
+from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign.engine import response_of
 from taguchi_tune.campaign.eta import Estimate
 from taguchi_tune.doe.sn import sn_ratio
@@ -319,18 +320,18 @@ def _latest(look: Look, cache: SvgCache) -> list[Block]:
     traced = look.latest
     arrays = look.latest_traces
     axes = list(traced.request.axes) if traced is not None else []
-    if traced is None or not any(any(v is not None for v in figures.trace_signals(arrays, a))
-                                 for a in axes):
+    names = TraceNames.of(look.campaign.backend if look.campaign is not None
+                          and isinstance(look.campaign.backend, dict) else None)
+    if traced is None or not any(names.signal(arrays, a, role) is not None for a in axes
+                                 for role in ("command", "feedback", "following_error")):
         out.append(Paragraph("No traces stored for the latest experiments (this backend logs "
                              "none, or not the command and feedback)."))
         return out
     noise = ", ".join(f"{k} {v:g}" for k, v in traced.request.noise.items())
     title = f"{traced.key} ({traced.status}{', ' + noise if noise else ''})"
-    period = (traced.metrics or {}).get("log_period_s")
     block = FigureBlock("latest-traces", f"Command, feedback and following error of {title}",
                         lambda: figures.latest_trace_figure(
-                            title, arrays, axes, units_of(look),
-                            float(period) if isinstance(period, int | float) else None),
+                            title, arrays, axes, units_of(look), names),
                         "latest-traces")
     out.append(block)
     return out
