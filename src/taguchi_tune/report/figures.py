@@ -318,7 +318,7 @@ def _layout(key: tuple[Any, ...], make: Callable[[], tuple[Figure, np.ndarray]]
 
 def _unit(units: Mapping[str, str], quantity: str, label: str) -> str:
     unit = units.get(quantity)
-    return f"{label} ({unit})" if unit else label
+    return f"{label} ({text(unit)})" if unit else label
 
 
 def _third(runs: Sequence[TraceRun], axes: Sequence[str], names: TraceNames) -> str | None:
