@@ -70,7 +70,7 @@ def test_report_files_and_terminal_escape_a_stored_unit(tmp_path: Path,
         text = (tmp_path / name).read_text()
         assert "\x1b" not in text
         if name.endswith(".html"):  # in the SVG's labels (Markdown's figures are images)
-            assert "position error (m\\x1b[31mm)" in text
+            assert "following error (m\\x1b[31mm)" in text
     captured = capsys.readouterr()
     assert "\x1b" not in captured.err + captured.out
     assert "Warning" not in captured.err, captured.err
