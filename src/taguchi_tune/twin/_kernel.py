@@ -1,0 +1,186 @@
+"""The twin's compiled kernel: law + model closed loop, batched over lanes (docs/twin.md §3).
+
+One call simulates ``L`` lanes, each a gain set (law parameters) and a model parameter set on
+one of ``T`` command tables (the logged commands of the campaign's noise levels), the way
+``plant/_lanes.py`` batches the simulator. Timeline of period ``k`` of a lane:
+
+1. the law reads the command ``c[k]`` and the feedback measured at the start of the period and
+   computes its output (:func:`taguchi_tune.twin.laws.law_step`), limited to ``out_max``;
+2. the model advances ``n_sub`` sub-steps (:mod:`taguchi_tune.twin.model`), the first
+   ``delay·n_sub`` of them still on the previous output;
+3. the feedback is measured at the end of the period.
+
+The following error ``e[k] = c[k] − f[k]`` uses the feedback the backend logs with period
+``k``: the one the law read (``align = 0``: the simulator's encoder at the sample) or the one
+measured after it (``align = 1``: LinuxCNC's sampler, last in the servo thread). The kernel
+accumulates max |e| and Σe² over every period, and the paper's index y (docs/design.md §3.3)
+on every ``log_every``-th period, in the form :func:`taguchi_tune.control.metrics.index_y`
+computes it: ``(Σ|e_i − e_0| / L + Σ|e_i − e_{i−1}| / v_max) / n``. A lane whose |e| exceeds
+``fe_limit`` (0: none) or whose state is not finite trips and stops there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from taguchi_tune.twin.laws import N_LAW_STATE, law_reset, law_step
+
+__all__ = ["run_twin_kernel"]
+
+
+@numba.njit(cache=True, inline="always")
+def _measure(x: float, q: float) -> float:
+    return math.floor(x / q) * q if q > 0.0 else x
+
+
+@numba.njit(cache=True, nogil=True)
+def run_twin_kernel(
+    law_code: int,
+    law_par: np.ndarray,  # [L, N_LAW_PARAMS]
+    model_par: np.ndarray,  # [L, N_MODEL_PARAMS]
+    tables: np.ndarray,  # [L] command table of each lane
+    commands: np.ndarray,  # [T, N] command per period
+    n_steps: np.ndarray,  # [T] periods of each table
+    fb0: np.ndarray,  # [T] feedback at rest before the run
+    dist: np.ndarray,  # [T] L of the index y
+    vmax: np.ndarray,  # [T] commanded peak per log period
+    integ0: np.ndarray,  # [L] the law's integrator state before the run
+    fe_limit: float,
+    ts: float,
+    n_sub: int,
+    log_every: int,
+    align: int,
+    stats: np.ndarray,  # out [L, 5]: max|e|, sum e^2, periods run, y, tripped (0/1)
+    trace: np.ndarray,  # out [L, N, 2] feedback as logged, law output; [L, 0, 2] for none
+) -> None:
+    """Simulate every lane; results in ``stats`` and (when it has room) ``trace``."""
+    dt = ts / n_sub
+    keep = trace.shape[1] > 0
+    st = np.zeros(N_LAW_STATE)
+    for lane in range(tables.shape[0]):
+        t = tables[lane]
+        mp = model_par[lane]
+        lp = law_par[lane]
+        mode = int(mp[0])
+        gain, offset, tau1, tau2, db = mp[1], mp[2], mp[3], mp[4], mp[5]
+        kpv, kiv, amax, coul, visc = mp[6], mp[7], mp[8], mp[9], mp[10]
+        omax, res_hz, zeta, q, delay = mp[11], mp[12], mp[13], mp[14], mp[15]
+        a1 = 1.0 - math.exp(-dt / tau1) if tau1 > 0.0 else 1.0
+        a2 = 1.0 - math.exp(-dt / tau2) if tau2 > 0.0 else 1.0
+        w = 2.0 * math.pi * res_hz
+        d_sub = delay * n_sub
+        c0 = commands[t, 0]
+        p = fb0[t]
+        xl = p
+        vl = 0.0
+        v1 = 0.0
+        v = 0.0
+        xi = 0.0
+        acc = 0.0
+        u_old = 0.0
+        meas = _measure(p, q)
+        law_reset(law_code, st, c0, meas)
+        st[2] = integ0[lane]
+        # The output that held the axis at rest before the run: the law's output at rest.
+        u_old = law_step(law_code, lp, st.copy(), c0, meas, ts)
+        e_max = 0.0
+        e_sq = 0.0
+        y_pos = 0.0
+        y_vel = 0.0
+        e_first = 0.0
+        e_last = 0.0
+        n_log = 0
+        tripped = 0.0
+        n_run = 0
+        for k in range(n_steps[t]):
+            c = commands[t, k]
+            fb_in = meas
+            u = law_step(law_code, lp, st, c, fb_in, ts)
+            u_out = u
+            if omax > 0.0:
+                u = min(max(u, -omax), omax)
+            for j in range(n_sub):
+                if j + 1 <= d_sub:
+                    ub = u_old
+                elif j < d_sub:
+                    frac = d_sub - j
+                    ub = frac * u_old + (1.0 - frac) * u
+                else:
+                    ub = u
+                if mode == 2:
+                    acmd = gain * ub + offset
+                else:
+                    r = gain * ub + offset
+                    if r > db:
+                        r -= db
+                    elif r < -db:
+                        r += db
+                    else:
+                        r = 0.0
+                    if mode == 0:
+                        v1 += a1 * (r - v1)
+                        v += a2 * (v1 - v)
+                        p += v * dt
+                        acmd = 0.0
+                    else:
+                        ev = r - v
+                        xi += kiv * ev * dt
+                        if amax > 0.0:
+                            xi = min(max(xi, -amax), amax)
+                        acmd = kpv * ev + xi
+                if mode != 0:
+                    if amax > 0.0:
+                        acmd = min(max(acmd, -amax), amax)
+                    acc += a1 * (acmd - acc)
+                    v += (acc - visc * v) * dt
+                    fdt = coul * dt
+                    if v > fdt:
+                        v -= fdt
+                    elif v < -fdt:
+                        v += fdt
+                    else:
+                        v = 0.0
+                    p += v * dt
+                if w > 0.0:
+                    vl += (w * w * (p - xl) + 2.0 * zeta * w * (v - vl)) * dt
+                    xl += vl * dt
+                else:
+                    xl = p
+            u_old = u
+            meas = _measure(xl, q)
+            f = meas if align == 1 else fb_in
+            e = c - f
+            n_run = k + 1
+            if keep:
+                trace[lane, k, 0] = f
+                trace[lane, k, 1] = u_out
+            if not math.isfinite(e):
+                tripped = 1.0
+                break
+            ae = abs(e)
+            if ae > e_max:
+                e_max = ae
+            e_sq += e * e
+            if k % log_every == 0:
+                if n_log == 0:
+                    e_first = e
+                else:
+                    y_vel += abs(e - e_last)
+                y_pos += abs(e - e_first)
+                e_last = e
+                n_log += 1
+            if fe_limit > 0.0 and ae > fe_limit:
+                tripped = 1.0
+                break
+        stats[lane, 0] = e_max
+        stats[lane, 1] = e_sq
+        stats[lane, 2] = n_run
+        stats[lane, 3] = (y_pos / dist[t] + y_vel / vmax[t]) / max(n_log, 1)
+        stats[lane, 4] = tripped
+        if keep:
+            for k in range(n_run, trace.shape[1]):
+                trace[lane, k, 0] = np.nan
+                trace[lane, k, 1] = np.nan
