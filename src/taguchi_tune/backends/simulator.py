@@ -61,6 +61,11 @@ class SimulatorBackend(ExperimentBackend):
     keep_traces
         Store the 50 ms traces of every experiment (position and velocity error per axis;
         tool-tip contour error for machine runs).
+    servo_traces
+        Also store, for axis runs, what a real backend logs every servo period, under
+        LinuxCNC's names: ``AXIS.command``, ``AXIS.feedback`` (the encoder), ``AXIS.output``
+        (the DAC word), with the metrics ``servo_periods_logged`` and ``motion_s`` (the
+        traces the twin is fitted on, docs/twin.md).
     """
 
     name = "simulator"
@@ -72,11 +77,13 @@ class SimulatorBackend(ExperimentBackend):
     SAFETY = ("following_error_limit",)
 
     def __init__(self, seed: int = 0, unit_variation: bool = True,
-                 motors: Mapping[str, str] | None = None, keep_traces: bool = True) -> None:
+                 motors: Mapping[str, str] | None = None, keep_traces: bool = True,
+                 servo_traces: bool = False) -> None:
         from taguchi_tune.plant.eclipse import ACTUATED_AXES, MachineModel
 
         self.seed = int(seed)
         self.keep_traces = keep_traces
+        self.servo_traces = servo_traces
         variation = 0.03 if unit_variation else 0.0
         self.model = MachineModel(unit_seed=self.seed, unit_variation=variation)
         self._axes = dict(zip(ACTUATED_AXES, self.model.axis_models(), strict=True))
@@ -217,6 +224,14 @@ class SimulatorBackend(ExperimentBackend):
                     f"{axis}.velocity_error": _f32(res.log_velocity_command
                                                    - res.log_velocity_actual),
                 }
+            if self.servo_traces:
+                # As LinuxCNC's backend logs them: every servo period, the command replaces
+                # the 50 ms one (the report reads only the errors and "t").
+                traces = (traces or {}) | {f"{axis}.command": res.command,
+                                           f"{axis}.feedback": res.position,
+                                           f"{axis}.output": res.dac}
+                metrics |= {"servo_periods_logged": int(res.command.size),
+                            "motion_s": float(res.command.size * res.request.ts_s)}
             if res.status == "ok":
                 outcomes.append(ExperimentOutcome(status="done", y=res.y, metrics=metrics,
                                                   traces=traces))
@@ -305,12 +320,14 @@ class SimulatorOptions(BaseModel):
     machine: Literal["eclipse"] = "eclipse"
     #: Identical motors differ unit to unit (the paper's Table 5).
     unit_variation: bool = True
+    #: Store every servo period's command, feedback and output (what the twin fits on).
+    servo_traces: bool = False
 
 
 def _build(options: SimulatorOptions, context: BackendContext) -> SimulatorBackend:
     motors = {a: str(o["motor"]) for a, o in context.axes.items() if o.get("motor")}
     return SimulatorBackend(seed=context.seed, unit_variation=options.unit_variation,
-                            motors=motors)
+                            motors=motors, servo_traces=options.servo_traces)
 
 
 register("simulator", SimulatorOptions, _build,

@@ -1,0 +1,366 @@
+"""Fit the twin's model to logged traces by least squares (docs/twin.md §4).
+
+1. **Law check.** The backend's law, replayed on each move's logged command and feedback with
+   the move's gains, must reproduce the logged output (both feedback alignments are tried; the
+   one that reproduces it is the backend's). A LinuxCNC output that plateaus at one value is a
+   ``maxoutput`` set in the HAL, and is taken as such. A law that does not reproduce the output
+   means a fixed controller setting the twin does not know: the twin says so (``ok`` false).
+2. **Hold-out.** One finished move in three (in store order, the position rotating so that
+   every noise level is held out) is held out; of the others at most ``max_fit_moves``,
+   spread over the store, are fitted.
+3. **Least squares** (:func:`scipy.optimize.least_squares`, trust-region reflective, inside the
+   parameters' physical bounds, from several starts): the residual is the closed-loop twin's
+   following error minus the measured one, per move over the measured RMS, every few periods.
+   The first guess of the drive gain is a regression of the feedback's speed on the output.
+4. **Quality**: NRMSE of the following error (RMS of twin minus measured over RMS of measured)
+   on every move, the median over the held-out ones against ``max_nrmse``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from taguchi_tune.errors import InputError
+from taguchi_tune.twin.laws import N_LAW_STATE, Law, apply_law
+from taguchi_tune.twin.model import PARAMS, TwinModel
+from taguchi_tune.twin.simulate import Stroke, run_lanes
+from taguchi_tune.twin.traces import AxisTraces, Move
+from taguchi_tune.twin.twin import FitQuality, MoveFit, Twin
+
+__all__ = ["fit_traces", "fit_twin", "law_check", "nrmse", "refit"]
+
+#: Relative deviation of the replayed law from the logged output that still counts as the
+#: same law (LinuxCNC's sampler prints 6 decimals; the stores keep float64).
+LAW_TOLERANCE = 1e-3
+_SPEC = {p.name: p for p in PARAMS}
+
+
+def nrmse(model_error: np.ndarray, measured_error: np.ndarray) -> float:
+    """RMS(twin − measured) / RMS(measured) of two following-error traces."""
+    d = np.asarray(model_error) - np.asarray(measured_error)
+    scale = math.sqrt(float(np.mean(np.square(measured_error))))
+    return math.sqrt(float(np.mean(d * d))) / max(scale, 1e-300)
+
+
+def _law_input(move: Move, align: int) -> np.ndarray:
+    """The feedback the law read each period, from the logged one."""
+    if align == 0:
+        return move.feedback
+    return np.concatenate([move.feedback[:1], move.feedback[:-1]])
+
+
+def _integral_unit(law: Law) -> float:
+    """Output per unit of the law's integrator state (0: the law integrates nothing)."""
+    p = law.full()
+    if law.name == "linuxcnc_pid":
+        return p["Igain"]
+    if law.name == "mmc":
+        return p["KI"] / 2.0 ** p["shift"]
+    return 1.0 if p["Ki"] != 0.0 else 0.0
+
+
+def _replay(traces: AxisTraces, law: Law, m: Move, align: int,
+            integ0: float) -> np.ndarray:
+    fb = _law_input(m, align)
+    st = np.zeros(N_LAW_STATE)
+    st[0], st[1], st[7] = m.command[0], fb[0], m.command[0] - fb[0]
+    if law.name == "pidf":
+        st[1] = st[7]
+    st[2] = integ0
+    return apply_law(law, m.command, fb, traces.ts_s, state=st)
+
+
+#: Periods at the start of a move the law check skips: its state before them is not logged.
+_SKIP = 3
+
+
+def law_check(traces: AxisTraces, law: Law, align: int) -> tuple[float | None, list[float]]:
+    """Replay the law on every move's logged command and feedback.
+
+    Returns
+    -------
+    deviation, integ0
+        The largest deviation from the logged output over the output's range (``None`` when
+        no move logs its output), and per move the law's integrator state before the move
+        (not logged, it carries over from the previous one): estimated from the output's
+        constant offset, 0 without an output or an integral gain.
+    """
+    worst: float | None = None
+    integ0 = []
+    for m in traces.moves:
+        lm = law.with_params(**traces.law_params(m.gains))
+        unit = _integral_unit(lm)
+        if m.output is None:
+            integ0.append(0.0)
+            continue
+        i0 = 0.0
+        if unit != 0.0:
+            d = m.output - _replay(traces, lm, m, align, 0.0)
+            i0 = float(np.median(d[_SKIP:_SKIP + 20])) / unit
+        mine = _replay(traces, lm, m, align, i0)
+        scale = max(float(np.ptp(m.output)), 1e-12)
+        dev = float(np.max(np.abs(mine[_SKIP:] - m.output[_SKIP:]))) / scale
+        worst = dev if worst is None else max(worst, dev)
+        integ0.append(i0)
+    return worst, integ0
+
+
+def _resolve_law(traces: AxisTraces) -> tuple[Law, int, float | None, list[float]]:
+    """The law's fixed parameters and the feedback alignment that reproduce the output."""
+    law = traces.law
+    candidates = [law]
+    outputs = [m.output for m in traces.moves if m.output is not None]
+    if law.name == "linuxcnc_pid" and outputs:
+        peak = max(float(np.max(np.abs(o))) for o in outputs)
+        at_peak = sum(int(np.sum(np.abs(np.abs(o) - peak) <= 1e-9 * peak)) for o in outputs)
+        if at_peak >= 3:  # a plateau: the HAL's maxoutput
+            candidates.append(law.with_params(maxoutput=peak))
+    best: tuple[Law, int, float | None, list[float]] | None = None
+    for cand in candidates:
+        for align in (traces.align, 1 - traces.align):
+            dev, integ0 = law_check(traces, cand, align)
+            if dev is None:
+                return cand, traces.align, None, integ0
+            if best is None or (best[2] is not None and dev < best[2]):
+                best = (cand, align, dev, integ0)
+    assert best is not None
+    return best
+
+
+def _split(moves: Sequence[Move], max_fit: int) -> tuple[list[int], list[int]]:
+    done = [i for i, m in enumerate(moves) if m.status == "done"]
+    # One move in three, the held-out position rotating (rows of a campaign run the noise
+    # levels in order: every level is held out, none is only ever extrapolated to).
+    held = [i for j, i in enumerate(done) if j % 3 == (2 + j // 3) % 3]
+    rest = [i for i in done if i not in held]
+    if len(rest) > max_fit:
+        pick = np.linspace(0, len(rest) - 1, max_fit).round().astype(int)
+        rest = [rest[i] for i in sorted(set(pick.tolist()))]
+    return rest, held
+
+
+def _quantum(moves: Sequence[Move]) -> float:
+    """1 when every logged feedback is a whole number (encoder counts), else 0."""
+    fb = np.concatenate([m.feedback for m in moves])
+    return 1.0 if np.all(fb == np.round(fb)) else 0.0
+
+
+def _gain_guess(moves: Sequence[Move], ts: float) -> tuple[float, float]:
+    """Drive gain and offset from a regression of the feedback's speed on the output a few
+    periods before (the lag); the output is the law replayed where it is not logged."""
+    xs, ys = [], []
+    for m in moves:
+        if m.output is None:
+            continue
+        v = np.diff(m.feedback) / ts
+        lag = 3
+        xs.append(m.output[: v.size - lag])
+        ys.append(v[lag:])
+    if not xs:
+        return 1.0, 0.0
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    a = np.vstack([x, np.ones_like(x)]).T
+    (k, c), *_ = np.linalg.lstsq(a, y, rcond=None)
+    return (float(k), float(c)) if k > 0 else (1.0, 0.0)
+
+
+def _strokes(traces: AxisTraces, moves: Sequence[Move]) -> list[Stroke]:
+    return [Stroke(noise=m.noise, command=m.command, fb0=float(m.feedback[0]), ts_s=traces.ts_s,
+                   log_every=traces.log_every) for m in moves]
+
+
+def _errors(law: Law, traces: AxisTraces, model: TwinModel, moves: Sequence[Move],
+            strokes: Sequence[Stroke], align: int, n_sub: int,
+            integ0: Sequence[float]) -> list[np.ndarray]:
+    res = run_lanes(law, [traces.law_params(m.gains) for m in moves], model, strokes,
+                    list(range(len(moves))), align=align, n_sub=n_sub, traces=True,
+                    integ0=integ0)
+    assert res.feedback is not None
+    return [m.command - res.feedback[i, : m.command.size] for i, m in enumerate(moves)]
+
+
+def fit_traces(traces: AxisTraces, *, mode: str = "velocity",
+               free: Sequence[str] = ("gain", "offset", "tau1", "tau2", "deadband", "delay"),
+               max_fit_moves: int = 9, max_nrmse: float = 0.10, starts: int = 2,
+               n_sub: int = 4, max_points: int = 800, max_nfev: int = 40) -> Twin:
+    """Fit the model family to one axis's traces; the twin says whether it fits.
+
+    Parameters
+    ----------
+    traces
+        From :func:`taguchi_tune.twin.traces.read_traces`.
+    mode, free
+        The model's mode and the parameters fitted (the others stay at their defaults).
+    max_fit_moves, max_nrmse, starts, n_sub, max_points, max_nfev
+        Moves fitted at most; the held-out median NRMSE a twin must reach to be ``ok``; the
+        starts of the least squares (the best of four times as many screened); model
+        sub-steps per period; residual points per move; evaluations per least squares.
+    """
+    t0 = time.perf_counter()
+    unknown = sorted(set(free) - set(_SPEC))
+    if unknown:
+        raise InputError(f"unknown twin parameter {unknown[0]!r}")
+    law, align, dev, integ0 = _resolve_law(traces)
+    fit_idx, held_idx = _split(traces.moves, max_fit_moves)
+    if not fit_idx or not held_idx:
+        raise InputError(f"{traces.store}: axis {traces.axis} has "
+                         f"{sum(m.status == 'done' for m in traces.moves)} finished moves; the "
+                         "twin needs at least 3 (two to fit, one held out)")
+    moves = traces.moves
+    fit_moves = [moves[i] for i in fit_idx]
+    fit_i0 = [integ0[i] for i in fit_idx]
+    strokes = _strokes(traces, fit_moves)
+    measured = [m.command - m.feedback for m in fit_moves]
+    scales = [max(math.sqrt(float(np.mean(e * e))), 1e-300) for e in measured]
+    steps = [max(1, e.size // max_points) for e in measured]
+    k0, c0 = _gain_guess(fit_moves, traces.ts_s)
+    vmax = max(float(np.max(np.abs(np.diff(m.command)))) for m in fit_moves) / traces.ts_s
+    base = TwinModel(mode=mode, gain=max(k0, 1e-12), quantum=_quantum(moves),
+                     kpv=100.0 if mode == "speed_pi" else 0.0)
+    bounds = {"gain": (k0 / 4, k0 * 4), "offset": (-0.05 * vmax, 0.05 * vmax),
+              "tau1": (0.0, 0.2), "tau2": (0.0, 0.05), "deadband": (0.0, 0.05 * vmax),
+              "delay": (0.0, 1.0), "kpv": (1.0, 5000.0), "kiv": (0.0, 1e6),
+              "coulomb": (0.0, 10.0 * vmax), "viscous": (0.0, 100.0),
+              "res_hz": (1.0, 0.45 / traces.ts_s), "res_zeta": (0.0, 1.0),
+              "accel_max": (0.0, 1e3 * vmax), "out_max": (0.0, 1e9), "quantum": (0.0, 1e3)}
+
+    def residuals_of(model: TwinModel) -> np.ndarray:
+        errs = _errors(law, traces, model, fit_moves, strokes, align, n_sub, fit_i0)
+        parts = []
+        for e, m, s, st in zip(errs, measured, scales, steps, strict=True):
+            r = (e[::st] - m[::st]) / s
+            parts.append(np.where(np.isfinite(r), r, 10.0) / math.sqrt(r.size))
+        return np.concatenate(parts)
+
+    # Nested: first without the parameters that make local minima (a dead band trades
+    # against the drive gain), then with them, started from the first optimum, so the
+    # richer model never fits worse than the simpler one.
+    first_free = tuple(n for n in free if n not in _NESTED) or tuple(free)
+    model = _least_squares(residuals_of, base, first_free, bounds, k0, starts, max_nfev, None)
+    if first_free != tuple(free):
+        model = _least_squares(residuals_of, model, tuple(free), bounds, k0, 1, max_nfev,
+                               model)
+    if model.mode == "velocity" and model.tau2 > model.tau1:  # lags in series commute
+        model = model.with_values({"tau1": model.tau2, "tau2": model.tau1})
+    all_strokes = _strokes(traces, [moves[i] for i in fit_idx + held_idx])
+    errs = _errors(law, traces, model, [moves[i] for i in fit_idx + held_idx], all_strokes,
+                   align, n_sub, [integ0[i] for i in fit_idx + held_idx])
+    fits = []
+    for e, i in zip(errs, fit_idx + held_idx, strict=True):
+        m = moves[i]
+        fits.append(MoveFit(key=m.key, noise=m.noise, in_fit=i in fit_idx,
+                            nrmse=nrmse(e, m.command - m.feedback)))
+    fits.sort(key=lambda f: [m.key for m in moves].index(f.key))
+    quality = _judge(fits, dev, max_nrmse, law, time.perf_counter() - t0)
+    levels: dict[tuple[tuple[str, float], ...], Stroke] = {}
+    for m in moves:
+        key = tuple(sorted(m.noise.items()))
+        if m.status == "done" and key not in levels:
+            levels[key] = Stroke(noise=m.noise, command=m.command, fb0=float(m.feedback[0]),
+                                 ts_s=traces.ts_s, log_every=traces.log_every)
+    ordered = tuple(levels[k] for k in sorted(levels))
+    factors = tuple(traces.factor_map)
+    return Twin(axis=traces.axis, backend=traces.backend, law=law,
+                factor_map=traces.factor_map, factors=factors, model=model, strokes=ordered,
+                align=align, fe_limit=traces.fe_limit, position_unit=traces.position_unit,
+                output_unit=traces.output_unit, free=tuple(free), quality=quality,
+                n_sub=n_sub)
+
+
+#: Parameters fitted in a second pass, from the optimum without them.
+_NESTED = ("deadband", "coulomb")
+
+
+def _least_squares(residuals_of: Any, base: TwinModel, free: tuple[str, ...],
+                   bounds: dict[str, tuple[float, float]], k0: float, starts: int,
+                   max_nfev: int, warm: TwinModel | None) -> TwinModel:
+    """Least squares over ``free`` in coordinates scaled to their bounds, from ``warm`` or
+    from the guess and random points screened by one evaluation each (each least squares
+    costs about a hundred evaluations, a screen one)."""
+    lo = np.array([bounds[n][0] for n in free])
+    hi = np.array([bounds[n][1] for n in free])
+
+    def model_of(x: np.ndarray) -> TwinModel:
+        values = dict(zip(free, lo + np.clip(x, 0.0, 1.0) * (hi - lo), strict=True))
+        return base.with_values(values)
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        return np.asarray(residuals_of(model_of(x)))
+
+    span = np.where(hi > lo, hi - lo, 1.0)
+    if warm is not None:
+        pool = [np.clip((np.array([getattr(warm, n) for n in free]) - lo) / span, 0.0, 1.0)]
+    else:
+        rng = np.random.default_rng(0)
+        guess = {"gain": k0, "tau1": 0.01, "delay": 0.5}
+        first = np.array([(guess[n] - lo[i]) / span[i] if n in guess else 0.02
+                          for i, n in enumerate(free)])
+        pool = [first] + [rng.uniform(0.0, 1.0, first.size) for _ in range(4 * max(1, starts))]
+        if "gain" in free:  # the regression's drive gain is a good guess: random starts keep it
+            g = free.index("gain")
+            for x in pool[1:]:
+                x[g] = first[g]
+    costs = [float(np.sum(residuals(x) ** 2)) for x in pool]
+    best = None
+    for i in np.argsort(costs)[: max(1, starts)]:
+        sol = least_squares(residuals, np.clip(pool[int(i)], 0.0, 1.0), bounds=(0.0, 1.0),
+                            method="trf", x_scale=1.0, diff_step=1e-3, max_nfev=max_nfev)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    assert best is not None
+    return model_of(best.x)
+
+
+def _judge(fits: list[MoveFit], dev: float | None, max_nrmse: float, law: Law,
+           cost_s: float) -> FitQuality:
+    held = [f.nrmse for f in fits if not f.in_fit]
+    median = float(np.median(held))
+    if dev is not None and dev > LAW_TOLERANCE:
+        reason = (f"the {law.name} law with the logged gains does not reproduce the logged "
+                  f"output (off by {dev:.1%} of its range): a fixed controller setting differs "
+                  "from the twin's")
+        return FitQuality(False, reason, tuple(fits), dev, max_nrmse, cost_s)
+    if not math.isfinite(median) or median > max_nrmse:
+        reason = (f"held-out following-error NRMSE {median:.1%} (median of {len(held)} moves) "
+                  f"exceeds {max_nrmse:.0%}: the model family does not fit this axis")
+        return FitQuality(False, reason, tuple(fits), dev, max_nrmse, cost_s)
+    reason = (f"held-out following-error NRMSE {median:.1%} median, {max(held):.1%} worst "
+              f"({len(held)} moves) within {max_nrmse:.0%}")
+    return FitQuality(True, reason, tuple(fits), dev, max_nrmse, cost_s)
+
+
+def refit(twin: Twin, **changes: float) -> Twin:
+    """The same twin with model parameters replaced (what-if studies; the quality is kept)."""
+    return replace(twin, model=twin.model.with_values(changes))
+
+
+def fit_twin(store: str | os.PathLike[str], axis: str | None = None,
+             **options: Any) -> Twin:
+    """Fit the twin of one axis of a campaign store (the front door's ``tt.fit_twin``).
+
+    Parameters
+    ----------
+    store
+        A campaign store whose backend logged servo-period traces (LinuxCNC; the simulator
+        with ``[backend] servo_traces = true``).
+    axis
+        The axis (default: the store's only one).
+    options
+        Passed to :func:`fit_traces` (``mode``, ``free``, ``max_nrmse`` ...).
+
+    Returns
+    -------
+    Twin
+        Check ``twin.ok`` / ``twin.quality.reason`` before tuning on it.
+    """
+    from taguchi_tune.twin.traces import read_traces
+
+    return fit_traces(read_traces(store, axis), **options)

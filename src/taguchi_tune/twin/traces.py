@@ -1,0 +1,215 @@
+"""What the twin reads from a campaign store: the traces a backend logged, nothing else.
+
+Per axis experiment (docs/twin.md §4): the gains and noise level of its request and, every
+servo period, ``AXIS.command``, ``AXIS.feedback`` and (where logged) ``AXIS.output``; the
+period is the logged motion time over the logged periods (``motion_s`` /
+``servo_periods_logged``, as the LinuxCNC backend and the simulator with ``servo_traces`` record
+them). Which controller law the factors feed comes from the backend kind: LinuxCNC's ``pid``
+(the factor -> pid parameter map of ``[backend.axes.X] parameters``), the paper's MMC filter on
+the simulator. Anything missing or damaged is one :class:`InputError` naming the store, the
+experiment and the trace.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from taguchi_tune.errors import InputError
+from taguchi_tune.twin.laws import LAWS, Law
+
+__all__ = ["Move", "AxisTraces", "read_traces"]
+
+Array = NDArray[np.float64]
+
+#: Backend kind -> (law, default alignment of the logged feedback, output unit template).
+#: Alignment 1: the feedback logged with period k is measured after the law ran (LinuxCNC's
+#: sampler runs last in the thread); 0: it is the one the law read (the simulator's encoder).
+_BACKENDS = {"linuxcnc": ("linuxcnc_pid", 1, "{pos}/s"), "simulator": ("mmc", 0, "DAC word")}
+
+
+@dataclass(frozen=True)
+class Move:
+    """One logged experiment of one axis."""
+
+    key: str
+    status: str
+    gains: Mapping[str, float]
+    noise: Mapping[str, float]
+    command: Array
+    feedback: Array
+    output: Array | None
+
+
+@dataclass(frozen=True)
+class AxisTraces:
+    """Everything the twin of one axis is fitted on.
+
+    Attributes
+    ----------
+    law
+        The controller law with its fixed parameters (the factors' values come per move).
+    factor_map
+        Campaign factor -> law parameter.
+    align
+        The backend's feedback alignment (see :mod:`taguchi_tune.twin._kernel`).
+    fe_limit
+        The campaign's following-error limit (0: none).
+    """
+
+    store: str
+    axis: str
+    backend: str
+    law: Law
+    factor_map: Mapping[str, str]
+    moves: tuple[Move, ...]
+    ts_s: float
+    log_every: int
+    align: int
+    fe_limit: float
+    position_unit: str
+    output_unit: str
+
+    def law_params(self, gains: Mapping[str, float]) -> dict[str, float]:
+        """Campaign gains -> the law's parameters (factors the law does not know are kept out
+        by :func:`read_traces`)."""
+        return {self.factor_map[k]: float(v) for k, v in gains.items()}
+
+
+def _axes_of(records: list[Any]) -> list[str]:
+    axes: list[str] = []
+    for r in records:
+        if r.request.mode == "axis" and len(r.request.axes) == 1 and r.request.axes[0] not in axes:
+            axes.append(r.request.axes[0])
+    return axes
+
+
+def read_traces(store_path: str | os.PathLike[str], axis: str | None = None) -> AxisTraces:
+    """Read one axis's servo-period traces from a campaign store.
+
+    Parameters
+    ----------
+    store_path
+        The campaign store (read only).
+    axis
+        The axis; default: the only axis with single-axis experiments (several: an error
+        naming them).
+
+    Raises
+    ------
+    InputError
+        No such store, axis or traces; a trace with a NaN, a gap or a length that differs from
+        the logged periods; a factor the backend's law does not know.
+    """
+    from taguchi_tune.campaign.store import CampaignStore
+
+    path = os.fspath(store_path)
+    with CampaignStore.open(path, readonly=True) as store:
+        config = store.campaign().config
+        records = [r for r in store.experiments() if r.status in ("done", "tripped")]
+        axes = _axes_of(records)
+        if axis is None:
+            if len(axes) != 1:
+                raise InputError(f"{path}: the store has single-axis experiments on "
+                                 f"{', '.join(axes) or 'no axis'}; name one with --axis")
+            axis = axes[0]
+        elif axis not in axes:
+            raise InputError(f"{path}: unknown axis {axis!r} (axes with experiments: "
+                             f"{', '.join(axes) or 'none'})")
+        backend = dict(config.get("backend", {}))
+        kind = str(backend.get("kind", ""))
+        if kind not in _BACKENDS:
+            raise InputError(f"{path}: the twin reads stores of the {' and '.join(_BACKENDS)} "
+                             f"backends, not {kind!r}")
+        law_name, align, out_unit = _BACKENDS[kind]
+        mapping = _factor_map(path, kind, backend, axis, config.get("factors", {}), law_name)
+        moves, periods = [], []
+        for r in records:
+            if r.request.mode != "axis" or r.request.axes != (axis,):
+                continue
+            traces = store.traces(r.id)
+            moves.append(_move(path, r, axis, traces))
+            if r.status == "done":
+                periods.append(_period(path, r))
+    if not moves or not periods:
+        raise InputError(f"{path}: axis {axis} has no experiments with traces")
+    ts = float(np.median(periods))
+    if any(abs(p - ts) > 1e-6 * ts for p in periods):
+        raise InputError(f"{path}: axis {axis}: the servo period differs between experiments")
+    pos_unit = str(backend.get("position_unit", "counts")) if kind == "linuxcnc" else "counts"
+    log_period = float(backend.get("log_period_s", 0.05))
+    safety = config.get("safety") or {}
+    fe_limit = float(safety.get("following_error_limit") or 0.0)
+    return AxisTraces(store=path, axis=axis, backend=kind, law=Law(law_name), factor_map=mapping,
+                      moves=tuple(moves), ts_s=ts, log_every=max(1, round(log_period / ts)),
+                      align=align, fe_limit=fe_limit, position_unit=pos_unit,
+                      output_unit=out_unit.replace("{pos}", pos_unit))
+
+
+def _factor_map(path: str, kind: str, backend: Mapping[str, Any], axis: str,
+                factors: Mapping[str, Any], law_name: str) -> dict[str, str]:
+    known = LAWS[law_name]
+    mapping: dict[str, str] = {}
+    explicit: Mapping[str, str] = {}
+    if kind == "linuxcnc":
+        explicit = (backend.get("axes", {}).get(axis) or {}).get("parameters") or {}
+    for name in factors:
+        target = explicit.get(name, name)
+        if target not in known:
+            raise InputError(f"{path}: factor {name!r} sets {target!r}, which the {law_name} "
+                             "law does not know")
+        mapping[name] = target
+    return mapping
+
+
+def _period(path: str, record: Any) -> float:
+    """The servo period of a finished experiment (a tripped one logged fewer periods than its
+    planned motion time, so only ``done`` ones tell)."""
+    m = record.metrics
+    n, motion = m.get("servo_periods_logged"), m.get("motion_s")
+    if not n or not motion or not math.isfinite(float(motion)):
+        raise InputError(f"{path}: experiment {record.key} logs no servo period (motion_s, "
+                         "servo_periods_logged): a store without servo-period traces; on the "
+                         "simulator set [backend] servo_traces = true")
+    return float(motion) / float(n)
+
+
+def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray]) -> Move:
+    where = f"{path}: experiment {record.key}"
+    arrays: dict[str, Array] = {}
+    for name in ("command", "feedback", "output"):
+        values = traces.get(f"{axis}.{name}")
+        if values is None:
+            if name == "output":
+                continue
+            raise InputError(f"{where}: no trace {axis}.{name} (the twin needs the command and "
+                             "feedback of every servo period; on the simulator set [backend] "
+                             "servo_traces = true)")
+        arr = np.asarray(values, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(arr)):
+            bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise InputError(f"{where}: trace {axis}.{name} holds a NaN or infinity at period "
+                             f"{bad}")
+        arrays[name] = arr
+    n = arrays["command"].size
+    if any(a.size != n for a in arrays.values()):
+        raise InputError(f"{where}: the traces of {axis} differ in length")
+    logged = record.metrics.get("servo_periods_logged")
+    if record.status == "done" and logged is not None and int(logged) != n:
+        raise InputError(f"{where}: {n} periods in the traces but {int(logged)} logged (a gap)")
+    lost = record.metrics.get("sampler_overruns", 0) or 0
+    if lost:
+        raise InputError(f"{where}: the sampler lost {int(lost)} periods (a gap in the traces)")
+    if n < 10:
+        raise InputError(f"{where}: only {n} periods logged")
+    gains = {k: float(v) for k, v in record.request.gains[axis].items()}
+    return Move(key=record.key, status=record.status, gains=gains,
+                noise={k: float(v) for k, v in record.request.noise.items()},
+                command=arrays["command"], feedback=arrays["feedback"],
+                output=arrays.get("output"))
