@@ -9,6 +9,7 @@ The front door (docs/api.md)::
     result = tt.tune("campaign.toml", store="x.sqlite")   # or a dict, or a CampaignConfig
     result.final_gains, result.to_pandas(), result.plot(), result.report("x.html")
     result = tt.resume("x.sqlite")
+    twin = tt.fit_twin("x.sqlite")                         # docs/twin.md
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ if TYPE_CHECKING:
     from taguchi_tune.campaign.config import CampaignConfig
     from taguchi_tune.campaign.progress import Progress
     from taguchi_tune.campaign.results import CampaignResult
+    from taguchi_tune.twin import Twin
 
-__all__ = ["__version__", "tune", "resume", "load_campaign", "CampaignResult"]
+__all__ = ["__version__", "tune", "resume", "load_campaign", "fit_twin", "CampaignResult"]
 
 
 def load_campaign(campaign: str | os.PathLike[str] | Mapping[str, Any]) -> CampaignConfig:
@@ -100,6 +102,35 @@ def resume(store: str | os.PathLike[str], *, backend: ExperimentBackend | None =
 
     resume_campaign(os.fspath(store), progress, backend, retry_failed=retry_failed)
     return CampaignResult.from_store(store)
+
+
+def fit_twin(store: str | os.PathLike[str], axis: str | None = None, **options: Any) -> Twin:
+    """Fit a calibrated twin of one axis to a campaign store's logged traces (docs/twin.md).
+
+    Parameters
+    ----------
+    store
+        A campaign store with servo-period traces (LinuxCNC; the simulator with ``[backend]
+        servo_traces = true``).
+    axis
+        The axis (default: the store's only one).
+    options
+        Fit options (:func:`taguchi_tune.twin.fit.fit_traces`).
+
+    Returns
+    -------
+    Twin
+        Its fitted parameters with units (``twin.parameters()``), its quality on held-out
+        moves (``twin.ok``, ``twin.quality``) and ``twin.simulate(gains, noise)``.
+
+    Raises
+    ------
+    InputError
+        No such store or axis, no traces, traces with NaN or gaps.
+    """
+    from taguchi_tune.twin.fit import fit_twin as _fit
+
+    return _fit(os.fspath(store), axis, **options)
 
 
 def __getattr__(name: str) -> Any:
