@@ -68,6 +68,7 @@ def run_twin_kernel(
         gain, offset, tau1, tau2, db = mp[1], mp[2], mp[3], mp[4], mp[5]
         kpv, kiv, amax, coul, visc = mp[6], mp[7], mp[8], mp[9], mp[10]
         omax, res_hz, zeta, q, delay = mp[11], mp[12], mp[13], mp[14], mp[15]
+        load = mp[16]
         a1 = 1.0 - math.exp(-dt / tau1) if tau1 > 0.0 else 1.0
         a2 = 1.0 - math.exp(-dt / tau2) if tau2 > 0.0 else 1.0
         w = 2.0 * math.pi * res_hz
@@ -135,7 +136,7 @@ def run_twin_kernel(
                     if amax > 0.0:
                         acmd = min(max(acmd, -amax), amax)
                     acc += a1 * (acmd - acc)
-                    v += (acc - visc * v) * dt
+                    v += (acc + load - visc * v) * dt
                     fdt = coul * dt
                     if v > fdt:
                         v -= fdt

@@ -22,7 +22,7 @@ import math
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -35,7 +35,7 @@ from taguchi_tune.twin.simulate import Stroke, run_lanes
 from taguchi_tune.twin.traces import AxisTraces, Move
 from taguchi_tune.twin.twin import FitQuality, MoveFit, Twin
 
-__all__ = ["fit_traces", "fit_twin", "law_check", "nrmse", "refit"]
+__all__ = ["STRUCTURES", "Structure", "fit_traces", "fit_twin", "law_check", "nrmse", "refit"]
 
 #: Relative deviation of the replayed law from the logged output that still counts as the
 #: same law (LinuxCNC's sampler prints 6 decimals; the stores keep float64).
@@ -187,27 +187,55 @@ def _errors(law: Law, traces: AxisTraces, model: TwinModel, moves: Sequence[Move
     return [m.command - res.feedback[i, : m.command.size] for i, m in enumerate(moves)]
 
 
-def fit_traces(traces: AxisTraces, *, mode: str = "velocity",
-               free: Sequence[str] = ("gain", "offset", "tau1", "tau2", "deadband", "delay"),
-               max_fit_moves: int = 9, max_nrmse: float = 0.10, starts: int = 2,
-               n_sub: int = 4, max_points: int = 800, max_nfev: int = 40) -> Twin:
+@dataclass(frozen=True)
+class Structure:
+    """One member of the model family to fit: its mode, fitted parameters, sub-steps."""
+
+    mode: str
+    free: tuple[str, ...]
+    n_sub: int
+
+
+#: What :func:`fit_traces` tries by default; the one with the lower fit residual is kept.
+STRUCTURES = (
+    Structure("velocity", ("gain", "offset", "tau1", "tau2", "deadband", "delay"), 4),
+    Structure("speed_pi", ("gain", "kpv", "kiv", "tau1", "load", "coulomb", "delay"), 8),
+)
+
+
+def fit_traces(traces: AxisTraces, *, mode: str | None = None,
+               free: Sequence[str] | None = None, n_sub: int | None = None,
+               max_fit_moves: int = 12, max_nrmse: float = 0.10, starts: int = 2,
+               max_points: int = 800, max_nfev: int = 40) -> Twin:
     """Fit the model family to one axis's traces; the twin says whether it fits.
 
     Parameters
     ----------
     traces
         From :func:`taguchi_tune.twin.traces.read_traces`.
-    mode, free
-        The model's mode and the parameters fitted (the others stay at their defaults).
-    max_fit_moves, max_nrmse, starts, n_sub, max_points, max_nfev
+    mode, free, n_sub
+        One structure to fit: the model's mode, the parameters fitted (the others stay at
+        their defaults) and the model's sub-steps per period. Default: every one of
+        :data:`STRUCTURES`, keeping the one that fits the fitted moves best.
+    max_fit_moves, max_nrmse, starts, max_points, max_nfev
         Moves fitted at most; the held-out median NRMSE a twin must reach to be ``ok``; the
-        starts of the least squares (the best of four times as many screened); model
-        sub-steps per period; residual points per move; evaluations per least squares.
+        starts of the least squares (the best of four times as many screened); residual
+        points per move; evaluations per least squares.
     """
     t0 = time.perf_counter()
-    unknown = sorted(set(free) - set(_SPEC))
-    if unknown:
-        raise InputError(f"unknown twin parameter {unknown[0]!r}")
+    structures: tuple[Structure, ...]
+    if mode is None and free is None and n_sub is None:
+        structures = STRUCTURES
+    else:
+        default = next((s for s in STRUCTURES if s.mode == (mode or "velocity")), None)
+        structures = (Structure(mode or "velocity",
+                                tuple(free) if free is not None else
+                                (default.free if default else ("gain", "delay")),
+                                n_sub or (default.n_sub if default else 8)),)
+    for st in structures:
+        unknown = sorted(set(st.free) - set(_SPEC))
+        if unknown:
+            raise InputError(f"unknown twin parameter {unknown[0]!r}")
     law, align, dev, integ0 = _resolve_law(traces)
     fit_idx, held_idx = _split(traces.moves, max_fit_moves)
     if not fit_idx or not held_idx:
@@ -223,16 +251,15 @@ def fit_traces(traces: AxisTraces, *, mode: str = "velocity",
     steps = [max(1, e.size // max_points) for e in measured]
     k0, c0 = _gain_guess(fit_moves, traces.ts_s)
     vmax = max(float(np.max(np.abs(np.diff(m.command)))) for m in fit_moves) / traces.ts_s
-    base = TwinModel(mode=mode, gain=max(k0, 1e-12), quantum=_quantum(moves),
-                     kpv=100.0 if mode == "speed_pi" else 0.0)
     bounds = {"gain": (k0 / 4, k0 * 4), "offset": (-0.05 * vmax, 0.05 * vmax),
               "tau1": (0.0, 0.2), "tau2": (0.0, 0.05), "deadband": (0.0, 0.05 * vmax),
               "delay": (0.0, 1.0), "kpv": (1.0, 5000.0), "kiv": (0.0, 1e6),
               "coulomb": (0.0, 10.0 * vmax), "viscous": (0.0, 100.0),
               "res_hz": (1.0, 0.45 / traces.ts_s), "res_zeta": (0.0, 1.0),
-              "accel_max": (0.0, 1e3 * vmax), "out_max": (0.0, 1e9), "quantum": (0.0, 1e3)}
+              "accel_max": (0.0, 1e3 * vmax), "out_max": (0.0, 1e9), "quantum": (0.0, 1e3),
+              "load": (-10.0 * vmax, 10.0 * vmax)}
 
-    def residuals_of(model: TwinModel) -> np.ndarray:
+    def residuals_of(model: TwinModel, n_sub: int) -> np.ndarray:
         errs = _errors(law, traces, model, fit_moves, strokes, align, n_sub, fit_i0)
         parts = []
         for e, m, s, st in zip(errs, measured, scales, steps, strict=True):
@@ -240,16 +267,26 @@ def fit_traces(traces: AxisTraces, *, mode: str = "velocity",
             parts.append(np.where(np.isfinite(r), r, 10.0) / math.sqrt(r.size))
         return np.concatenate(parts)
 
-    # Nested: first without the parameters that make local minima (a dead band trades
-    # against the drive gain), then with them, started from the first optimum, so the
-    # richer model never fits worse than the simpler one.
-    first_free = tuple(n for n in free if n not in _NESTED) or tuple(free)
-    model = _least_squares(residuals_of, base, first_free, bounds, k0, starts, max_nfev, None)
-    if first_free != tuple(free):
-        model = _least_squares(residuals_of, model, tuple(free), bounds, k0, 1, max_nfev,
-                               model)
-    if model.mode == "velocity" and model.tau2 > model.tau1:  # lags in series commute
-        model = model.with_values({"tau1": model.tau2, "tau2": model.tau1})
+    tried = []
+    for st in structures:
+        base = TwinModel(mode=st.mode, gain=max(k0, 1e-12), quantum=_quantum(moves),
+                         kpv=300.0 if st.mode == "speed_pi" else 0.0)
+        # Nested: first without the parameters that make local minima (a dead band trades
+        # against the drive gain), then with them, started from the first optimum, so the
+        # richer model never fits worse than the simpler one.
+        def res(model: TwinModel, n: int = st.n_sub) -> np.ndarray:
+            return residuals_of(model, n)
+
+        first_free = tuple(n for n in st.free if n not in _NESTED) or st.free
+        model, cost = _least_squares(res, base, first_free, bounds, k0, starts, max_nfev,
+                                     None)
+        if first_free != st.free:
+            model, cost = _least_squares(res, model, st.free, bounds, k0, 1, max_nfev, model)
+        if model.mode == "velocity" and model.tau2 > model.tau1:  # lags in series commute
+            model = model.with_values({"tau1": model.tau2, "tau2": model.tau1})
+        tried.append((cost, st, model))
+    cost, chosen, model = min(tried, key=lambda t: t[0])
+    n_sub, free = chosen.n_sub, chosen.free
     all_strokes = _strokes(traces, [moves[i] for i in fit_idx + held_idx])
     errs = _errors(law, traces, model, [moves[i] for i in fit_idx + held_idx], all_strokes,
                    align, n_sub, [integ0[i] for i in fit_idx + held_idx])
@@ -259,7 +296,8 @@ def fit_traces(traces: AxisTraces, *, mode: str = "velocity",
         fits.append(MoveFit(key=m.key, noise=m.noise, in_fit=i in fit_idx,
                             nrmse=nrmse(e, m.command - m.feedback)))
     fits.sort(key=lambda f: [m.key for m in moves].index(f.key))
-    quality = _judge(fits, dev, max_nrmse, law, time.perf_counter() - t0)
+    quality = replace(_judge(fits, dev, max_nrmse, law, time.perf_counter() - t0),
+                      structures=tuple((st.mode, c) for c, st, _ in tried))
     levels: dict[tuple[tuple[str, float], ...], Stroke] = {}
     for m in moves:
         key = tuple(sorted(m.noise.items()))
@@ -281,7 +319,7 @@ _NESTED = ("deadband", "coulomb")
 
 def _least_squares(residuals_of: Any, base: TwinModel, free: tuple[str, ...],
                    bounds: dict[str, tuple[float, float]], k0: float, starts: int,
-                   max_nfev: int, warm: TwinModel | None) -> TwinModel:
+                   max_nfev: int, warm: TwinModel | None) -> tuple[TwinModel, float]:
     """Least squares over ``free`` in coordinates scaled to their bounds, from ``warm`` or
     from the guess and random points screened by one evaluation each (each least squares
     costs about a hundred evaluations, a screen one)."""
@@ -300,7 +338,8 @@ def _least_squares(residuals_of: Any, base: TwinModel, free: tuple[str, ...],
         pool = [np.clip((np.array([getattr(warm, n) for n in free]) - lo) / span, 0.0, 1.0)]
     else:
         rng = np.random.default_rng(0)
-        guess = {"gain": k0, "tau1": 0.01, "delay": 0.5}
+        guess = {"gain": k0, "tau1": 0.01, "delay": 0.5, "kpv": 300.0, "kiv": 2e4,
+                 "offset": 0.0, "load": 0.0}
         first = np.array([(guess[n] - lo[i]) / span[i] if n in guess else 0.02
                           for i, n in enumerate(free)])
         pool = [first] + [rng.uniform(0.0, 1.0, first.size) for _ in range(4 * max(1, starts))]
@@ -316,7 +355,7 @@ def _least_squares(residuals_of: Any, base: TwinModel, free: tuple[str, ...],
         if best is None or sol.cost < best.cost:
             best = sol
     assert best is not None
-    return model_of(best.x)
+    return model_of(best.x), float(best.cost)
 
 
 def _judge(fits: list[MoveFit], dev: float | None, max_nrmse: float, law: Law,

@@ -11,7 +11,8 @@ over ``n_sub`` sub-steps, the first ``delay`` periods of it still the previous o
   through one or two first-order lags ``tau1``, ``tau2`` (0: none) to the motor speed;
 - ``"speed_pi"``: the same reference into a speed PI loop (``kpv``, ``kiv``) whose acceleration
   command, limited to ``accel_max`` and lagged by ``tau1``, drives a mass with Coulomb
-  (``coulomb``, with sticking at rest) and viscous (``viscous``) friction;
+  (``coulomb``, with sticking at rest) and viscous (``viscous``) friction and a constant
+  load (``load``, gravity);
 - ``"torque"``: ``a = gain·u + offset`` (acceleration per output unit) on that same mass.
 
 Optionally the feedback sees the load through a two-mass resonance (``res_hz``, ``res_zeta``:
@@ -72,6 +73,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("res_zeta", "1", 0.0, 2.0, "damping ratio of that resonance"),
     ParamSpec("quantum", "{pos}", 0.0, math.inf, "feedback quantisation step (0: none)"),
     ParamSpec("delay", "periods", 0.0, 1.0, "delay of the output, in control periods"),
+    ParamSpec("load", "{pos}/s^2", -math.inf, math.inf,
+              "constant load (gravity) as an acceleration (speed_pi and torque modes)"),
 )
 N_MODEL_PARAMS = 1 + len(PARAMS)
 _INDEX = {p.name: i + 1 for i, p in enumerate(PARAMS)}
@@ -103,6 +106,7 @@ class TwinModel:
     res_zeta: float = 0.0
     quantum: float = 0.0
     delay: float = 0.0
+    load: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

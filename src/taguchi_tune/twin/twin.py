@@ -46,6 +46,8 @@ class FitQuality:
     law_check
         Largest deviation of the law replayed on the logged command and feedback from the
         logged output, relative to the output's range (``None``: no output logged).
+    structures
+        ``(mode, fit cost)`` of every model structure tried (the lowest cost is the twin's).
     """
 
     ok: bool
@@ -54,6 +56,7 @@ class FitQuality:
     law_check: float | None
     max_nrmse: float
     cost_s: float
+    structures: tuple[tuple[str, float], ...] = ()
 
     @property
     def held_out(self) -> tuple[MoveFit, ...]:
@@ -78,6 +81,7 @@ class FitQuality:
                 "nrmse_median_held_out": self.nrmse_median,
                 "nrmse_max_held_out": self.nrmse_max, "law_check": self.law_check,
                 "fit_s": self.cost_s,
+                "structures": [{"mode": m, "cost": c} for m, c in self.structures],
                 "moves": [{"key": m.key, "noise": dict(m.noise), "in_fit": m.in_fit,
                            "nrmse": m.nrmse} for m in self.moves]}
 
