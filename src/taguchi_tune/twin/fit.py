@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -203,7 +204,17 @@ STRUCTURES = (
 )
 
 
-def fit_traces(traces: AxisTraces, *, mode: str | None = None,
+def fit_traces(traces: AxisTraces, **options: Any) -> Twin:
+    """Fit the model family to one axis's traces; the twin says whether it fits.
+
+    See :func:`_fit_traces` for the options (``mode``, ``free``, ``n_sub``, ``max_fit_moves``,
+    ``max_nrmse``, ``starts``, ``max_points``, ``max_nfev``).
+    """
+    with _one_blas_thread():
+        return _fit_traces(traces, **options)
+
+
+def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                free: Sequence[str] | None = None, n_sub: int | None = None,
                max_fit_moves: int = 12, max_nrmse: float = 0.10, starts: int = 2,
                max_points: int = 800, max_nfev: int = 40) -> Twin:
@@ -379,6 +390,17 @@ def _judge(fits: list[MoveFit], dev: float | None, max_nrmse: float, law: Law,
 def refit(twin: Twin, **changes: float) -> Twin:
     """The same twin with model parameters replaced (what-if studies; the quality is kept)."""
     return replace(twin, model=twin.model.with_values(changes))
+
+
+def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """One BLAS thread for the fit: its linear algebra is small (a Jacobian of a few thousand
+    rows), and on a busy machine OpenBLAS's spinning threads made it four times slower
+    (measured: 11.7 s against 3.2 s for the LinuxCNC example). threadpoolctl when installed."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def fit_twin(store: str | os.PathLike[str], axis: str | None = None,
