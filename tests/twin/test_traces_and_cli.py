@@ -102,3 +102,12 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(store: Path, tmp_path: Pat
     assert not figure.exists()
     assert main(["twin", str(tmp_path / "missing.sqlite")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_a_tripped_move_is_neither_fitted_nor_law_checked(tmp_path: Path) -> None:
+    from taguchi_tune.twin import fit_twin
+
+    key = "doe1/X/s1/r2/n2"
+    twin = fit_twin(write_store(tmp_path / "trip.sqlite", tripped=frozenset({key})))
+    assert twin.ok, twin.quality.reason
+    assert key not in {m.key for m in twin.quality.moves}

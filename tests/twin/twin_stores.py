@@ -46,8 +46,10 @@ def strokes() -> list[Stroke]:
 
 def write_store(path: Path, *, model: TwinModel = TRUE_MODEL, noise_mm: float = 2e-4,
                 edit: Callable[[str, dict[str, np.ndarray]], None] | None = None,
-                config: Mapping[str, Any] | None = None) -> Path:
-    """A finished store of 27 experiments (9 gain sets x 3 feedrates) on ``model``."""
+                config: Mapping[str, Any] | None = None,
+                tripped: frozenset[str] = frozenset()) -> Path:
+    """A finished store of 27 experiments (9 gain sets x 3 feedrates) on ``model``; the keys in
+    ``tripped`` are recorded tripped, their output cut to 0 halfway (the drive disabled)."""
     law = Law("linuxcnc_pid")
     sk = strokes()
     lanes = [(g, i) for g in GAINS for i in range(len(sk))]
@@ -73,8 +75,12 @@ def write_store(path: Path, *, model: TwinModel = TRUE_MODEL, noise_mm: float = 
                       "X.velocity": np.diff(fb, prepend=fb[:1]) / 1e-3}
             if edit is not None:
                 edit(rec.key, traces)
+            trip = rec.key in tripped
+            if trip:
+                out[out.size // 2:] = 0.0
             store.record(rec.id, ExperimentOutcome(
-                status="done", y=float(res.y[lane]), traces=traces,
+                status="tripped" if trip else "done", y=None if trip else float(res.y[lane]),
+                traces=traces,
                 metrics={"servo_periods_logged": int(cmd.size),
                          "motion_s": cmd.size * 1e-3, "sampler_overruns": 0}))
     finally:

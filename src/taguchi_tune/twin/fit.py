@@ -99,7 +99,8 @@ def law_check(traces: AxisTraces, law: Law, align: int) -> tuple[float | None, l
     for m in traces.moves:
         lm = law.with_params(**traces.law_params(m.gains))
         unit = _integral_unit(lm)
-        if m.output is None:
+        if m.output is None or m.status != "done":
+            # A tripped move's output is cut to 0 when the drive is disabled: not the law.
             integ0.append(0.0)
             continue
         i0 = 0.0
