@@ -102,12 +102,16 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
     sweep = twin.sweep(gains)
     sweep_s = time.perf_counter() - t1
     q = twin.quality
+    y_err, y_rank = _y_errors(store, axis, twin)
     doc: dict[str, Any] = {
         "axis": axis, "ok": q.ok, "reason": q.reason, "law": twin.law.name,
         "mode": twin.model.mode, "structures": [list(s) for s in q.structures],
         "nrmse_median_held_out": q.nrmse_median, "nrmse_max_held_out": q.nrmse_max,
         "held_out_moves": len(q.held_out), "fitted_moves": len(q.moves) - len(q.held_out),
         "law_check": q.law_check, "fit_s": fit_s, "sweep_gain_sets": n_sweep,
+        "y_twin_over_measured_minus_1_median": float(np.median(y_err)),
+        "y_twin_over_measured_minus_1_max_abs": float(np.max(np.abs(y_err))),
+        "y_rank_correlation_held_out": y_rank,
         "sweep_lanes": n_sweep * len(twin.strokes), "sweep_s": sweep_s,
         "fit_plus_sweep_s": fit_s + sweep_s,
         "sweep_tripped_fraction": float(np.mean(sweep.tripped.any(axis=1))),
@@ -119,6 +123,22 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
         twin_figure(twin, read_traces(store, axis), path)
         doc["figure"] = str(path)
     return doc
+
+
+def _y_errors(store: Path, axis: str, twin: Any) -> tuple[np.ndarray, float]:
+    """On every held-out move: the twin's index y over the measured one, minus 1; and the
+    Spearman rank correlation of the two (does the twin order gain sets as the axis does?)."""
+    from scipy.stats import spearmanr
+
+    from taguchi_tune.campaign.store import CampaignStore
+
+    held = {m.key for m in twin.quality.held_out}
+    with CampaignStore.open(store, readonly=True) as s:
+        records = [r for r in s.experiments() if r.key in held]
+    measured = np.array([r.y for r in records])
+    predicted = np.array([twin.simulate(r.request.gains[axis], r.request.noise).y
+                          for r in records])
+    return predicted / measured - 1.0, float(spearmanr(predicted, measured).statistic)
 
 
 def main() -> int:
