@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_laws_hal import CASES, _stream  # the HAL test's stream and cases
 
 from taguchi_tune.control.gains import Gains
 from taguchi_tune.errors import InputError
@@ -96,3 +97,12 @@ def test_unknown_law_or_parameter() -> None:
         Law("pi")
     with pytest.raises(InputError, match="unknown parameter 'Kp'"):
         Law("linuxcnc_pid", {"Kp": 1.0})
+
+
+def test_limits_that_bind_in_the_stream() -> None:
+    """The HAL test's cases exercise what they claim: its output limit binds."""
+    cmd, fb = _stream()
+    limited = apply_law(Law("linuxcnc_pid", CASES[1]), cmd, fb, 1e-3)
+    assert np.max(np.abs(limited)) == pytest.approx(3.0)
+    free = apply_law(Law("linuxcnc_pid", {**CASES[1], "maxoutput": 0.0}), cmd, fb, 1e-3)
+    assert np.max(np.abs(free)) > 10.0

@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from taguchi_tune.backends.linuxcnc._rtapi import drop_fifo_folder, rtapi_env
 from taguchi_tune.twin.laws import Law, apply_law
@@ -94,11 +93,3 @@ def test_pid_law_matches_the_real_hal_pid(tmp_path: Path) -> None:
             np.abs(mine - hal)))
         assert np.ptp(hal) > 0.1  # each case moves its output (no vacuous match at 0)
 
-
-def test_limits_that_bind_in_the_stream() -> None:
-    """The cases above exercise what they claim: the limits and the dead band bind."""
-    cmd, fb = _stream()
-    limited = apply_law(Law("linuxcnc_pid", CASES[1]), cmd, fb, 1e-3)
-    assert np.max(np.abs(limited)) == pytest.approx(3.0)
-    free = apply_law(Law("linuxcnc_pid", {**CASES[1], "maxoutput": 0.0}), cmd, fb, 1e-3)
-    assert np.max(np.abs(free)) > 10.0
