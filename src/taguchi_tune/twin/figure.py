@@ -1,4 +1,4 @@
-"""The twin's figure: measured against twin following error on held-out moves (docs/twin.md §5)."""
+"""The twin's figure: measured against twin following error on held-out moves (docs/twin.md)."""
 
 from __future__ import annotations
 

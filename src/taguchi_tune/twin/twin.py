@@ -1,4 +1,4 @@
-"""A fitted twin: simulate any gains at the campaign's noise levels (docs/twin.md §5)."""
+"""A fitted twin: simulate any gains at the campaign's noise levels (docs/twin.md, the API)."""
 
 from __future__ import annotations
 
