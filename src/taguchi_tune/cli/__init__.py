@@ -41,6 +41,7 @@ _COMMAND_MODULES = [
     "demo",
     "compare",
     "serve",
+    "twin",
 ]
 
 
