@@ -260,3 +260,28 @@ def test_status_after_ctrl_c_names_the_starting_gains_as_best_so_far(
     assert best == {first.representative: {k: float(v) for k, v in first.initial.items()}}
     assert line == "best gains so far: " + "; ".join(
         f"{a} " + " ".join(f"{k}={v:g}" for k, v in g.items()) for a, g in best.items())
+
+
+def test_a_store_written_before_trips_were_penalised_still_reads(
+        analytic_campaign: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Earlier releases stored null for the S/N of a tripping start (and the averages)."""
+    from taguchi_tune.campaign.store import CampaignStore
+
+    store = tmp_path / "old.sqlite"
+    tt.tune(analytic_campaign, store=store)
+    with CampaignStore.open(store) as writer:
+        doc = dict(writer.campaign().summary)
+        axis = next(iter(doc["axes"]))
+        new = {"initial_penalised", "final_penalised", "initial_trips", "final_trips", "noise"}
+        doc["axes"] = {**doc["axes"], axis: {
+            k: v for k, v in doc["axes"][axis].items() if k not in new}
+            | {"sn_initial": None, "sn_increase_db": None, "mean_reduction_pct": None}}
+        doc["average_sn_increase_db"] = None
+        writer.set_summary(doc)
+    code, out, err = _cli(capsys, "status", str(store))
+    assert code == 0, err
+    row = next(line for line in out.splitlines() if line.startswith(axis + " ")).split()
+    assert row.count("-") == 3 and "None" not in out  # S/N initial, increase, mean -%
+    assert _cli(capsys, "report", str(store), "-o", str(tmp_path / "r.html"))[0] == 0
+    result = tt.resume(store)
+    assert math.isnan(result.axes[axis].sn_initial) and result.axes[axis].initial_trips == ()
