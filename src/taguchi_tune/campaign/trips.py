@@ -114,7 +114,8 @@ def describe_trips(trips: Sequence[Trip], total: int,
     """One line: ``1 of 3 tripped: feedrate 4000 mm/min (following error 3.1 mm > 3 mm)``.
 
     Experiments at the same noise level with the same status are counted together (``x4``)
-    with the first one's reason; empty when ``trips`` is empty.
+    with the first one's reason (``first: ...`` when theirs differ); empty when ``trips`` is
+    empty.
     """
     if not trips:
         return ""
@@ -129,6 +130,8 @@ def describe_trips(trips: Sequence[Trip], total: int,
     for (status, where), members in groups.items():
         count = f" x{len(members)}" if len(members) > 1 else ""
         reason = _short(members[0].message)
+        if reason and len({m.message for m in members}) > 1:
+            reason = f"first: {reason}"  # the others' reasons differ: the report lists them
         label = f"{status} at " if len(statuses) > 1 else ""
         parts.append(f"{label}{where or 'its run'}{count}" + (f" ({reason})" if reason else ""))
     return head + ": " + "; ".join(parts)
