@@ -91,7 +91,8 @@ def test_the_pid_rig_example_speaks_its_own_names_and_units(tmp_path):
     page = report.read_text()
     for word in ("Eclipse", "paper", "pulse/50", "(counts)", "Lee &amp; Kim"):
         assert word not in page, word
-    for word in ("Pgain", "maxerrorI", "position error (mm)", "mm/min", "1/s"):
+    for word in ("Pgain", "maxerrorI", "following error (mm)", "command (dashed) and feedback (mm)",
+                 "mm/min", "1/s"):
         assert word in page, word
 
 
