@@ -58,6 +58,10 @@ class BackendKind:
     options: type[BaseModel]
     build: Callable[[Any, BackendContext], ExperimentBackend]
     summary: str = ""
+    #: ``initial(options, base_dir, axis, factors) -> {factor: value}``: the starting gains an
+    #: axis has on the rig (``[axes.X] initial = "ini"``, docs/campaigns.md); ``None`` where
+    #: the backend cannot read them.
+    initial: Callable[[Any, Path, str, Sequence[str]], dict[str, float]] | None = None
 
 
 #: Built-in kinds, imported on first use (the simulator pulls in the compiled plant).
@@ -71,7 +75,9 @@ _KINDS: Registry[BackendKind] = Registry("backend kind", "taguchi_tune.backends"
 
 
 def register(kind: str, options: type[BaseModel],
-             build: Callable[[Any, BackendContext], ExperimentBackend], summary: str = "") -> None:
+             build: Callable[[Any, BackendContext], ExperimentBackend], summary: str = "",
+             initial: Callable[[Any, Path, str, Sequence[str]], dict[str, float]] | None = None
+             ) -> None:
     """Register a backend kind.
 
     Parameters
@@ -84,8 +90,10 @@ def register(kind: str, options: type[BaseModel],
         ``build(options, context) -> ExperimentBackend``.
     summary
         One line for ``--help`` and docs.
+    initial
+        Reads an axis's starting gains from the rig (``initial = "ini"``); optional.
     """
-    _KINDS.register(kind, BackendKind(kind, options, build, summary))
+    _KINDS.register(kind, BackendKind(kind, options, build, summary, initial))
 
 
 def kinds() -> list[str]:

@@ -41,6 +41,7 @@ __all__ = [
     "load_campaign",
     "campaign_from_dict",
     "check_campaign",
+    "resolve_initial",
 ]
 
 
@@ -98,7 +99,9 @@ class AxisConfig(_Strict):
     """One axis: its own initial gains and first windows, or only options of a grouped axis."""
 
     motor: str | None = None
-    initial: dict[str, float] | None = None
+    #: The starting gains, or ``"ini"``: read from the rig by the backend (the LinuxCNC
+    #: backend reads them from the INI through the HAL's ``setp`` lines, docs/linuxcnc.md).
+    initial: dict[str, float] | Literal["ini"] | None = None
     windows: dict[str, list[float]] | None = None
 
 
@@ -280,7 +283,8 @@ class CampaignConfig(_Strict):
         for axis, a in self.axes.items():
             if axis in grouped:
                 continue
-            out[axis] = Group(axis, (axis,), axis, a.motor, dict(a.initial or {}),
+            initial = a.initial if isinstance(a.initial, dict) else {}
+            out[axis] = Group(axis, (axis,), axis, a.motor, initial,
                               {k: list(v) for k, v in (a.windows or {}).items()})
         return out
 
@@ -431,8 +435,41 @@ def load_campaign(path: str | Path) -> tuple[CampaignConfig, TomlDocument]:
     """
     doc = load_toml(str(path))
     config = validate_model(CampaignConfig, doc)
+    base = Path(config.base_dir) if config.base_dir else Path(path).resolve().parent
+    config = resolve_initial(config, base, doc)
     check_campaign(config, doc)
     return config, doc
+
+
+def resolve_initial(config: CampaignConfig, base_dir: Path,
+                    doc: TomlDocument | None = None) -> CampaignConfig:
+    """The campaign with every ``initial = "ini"`` replaced by the gains the backend reads.
+
+    The values are read once, when the campaign is loaded, and stored with it: a ``resume``
+    starts from the same gains even if the INI changed since.
+
+    Raises
+    ------
+    InputError
+        When the backend cannot read initial gains, or cannot find one (naming the key).
+    """
+    asking = [a for a, ax in config.axes.items() if ax.initial == "ini"]
+    if not asking:
+        return config
+    options = lookup_backend_options(config, doc)
+    kind = lookup(config.backend.kind)
+    axes = dict(config.axes)
+    for axis in asking:
+        where = _where(doc, ("axes", axis, "initial"))
+        if kind.initial is None:
+            raise InputError(f"the {kind.kind} backend cannot read initial gains; give them",
+                             where)
+        try:
+            values = kind.initial(options, base_dir, axis, list(config.factors))
+        except InputError as exc:
+            raise InputError(exc.detail, exc.where or where) from None
+        axes[axis] = config.axes[axis].model_copy(update={"initial": values})
+    return config.model_copy(update={"axes": axes})
 
 
 def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign") -> CampaignConfig:
@@ -445,5 +482,6 @@ def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign") -> Camp
     """
     doc = TomlDocument(path=where, data=dict(data))
     config = validate_model(CampaignConfig, doc)
+    config = resolve_initial(config, Path(config.base_dir or "."), doc)
     check_campaign(config, doc)
     return config

@@ -40,6 +40,7 @@ _COMMAND_MODULES = [
     "report",
     "demo",
     "compare",
+    "linuxcnc",
 ]
 
 

@@ -5,6 +5,7 @@
 """
 
 from taguchi_tune.backends.linuxcnc._backend import LinuxCNCBackend, build_linuxcnc
+from taguchi_tune.backends.linuxcnc._machine import initial_gains
 from taguchi_tune.backends.linuxcnc._options import (
     PID_PARAMETERS,
     ZERO_MEANS_NO_LIMIT,
@@ -23,4 +24,5 @@ __all__ = [
 ]
 
 register("linuxcnc", LinuxCNCOptions, build_linuxcnc,
-         "LinuxCNC's HAL pid on a real HAL (own: start it; attach: a running one)")
+         "LinuxCNC's HAL pid on a real HAL (own: start it; attach: a running one)",
+         initial=initial_gains)

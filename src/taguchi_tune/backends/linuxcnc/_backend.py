@@ -14,6 +14,7 @@ import secrets
 import signal
 import threading
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from types import FrameType
 from typing import Any
@@ -22,11 +23,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.linuxcnc._machine import MachineIni, check_motion
 from taguchi_tune.backends.linuxcnc._motion import Motion, axis_metrics, plan_motion
 from taguchi_tune.backends.linuxcnc._options import ZERO_MEANS_NO_LIMIT, LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._session import AgentError, HalSession
 from taguchi_tune.backends.registry import BackendContext
-from taguchi_tune.errors import InputError, RuntimeFailure
+from taguchi_tune.errors import ExtremeValueWarning, InputError, RuntimeFailure
 
 __all__ = ["LinuxCNCBackend", "build_linuxcnc"]
 
@@ -56,6 +58,8 @@ class LinuxCNCBackend(ExperimentBackend):
         for axis, ax in options.axes.items():
             params = [p for f in self.factors if (p := ax.parameter(f)) is not None]
             parameters[axis] = list(dict.fromkeys(params))
+        self.machine = MachineIni.load(options, context.base_dir)
+        self._warned = False
         self._old_term: Any = None
         self._install_sigterm()
         try:
@@ -64,6 +68,9 @@ class LinuxCNCBackend(ExperimentBackend):
             self._restore_sigterm()
             raise
         self.ts_s = self.session.layout.period_ns * 1e-9
+        # Where each axis is commanded when the campaign starts: every stroke starts here, and
+        # an axis a trip left elsewhere is brought back here first.
+        self._start = self._commanded()
         self._tripped: set[str] = set()
         self._hold: dict[str, float] = {}
         self._closed = False
@@ -133,6 +140,53 @@ class LinuxCNCBackend(ExperimentBackend):
                 if set(r.axes) != set(self.options.axes):
                     raise InputError(f"{where}: the machine path moves every mapped axis "
                                      f"({', '.join(self.options.axes)})")
+            self._check_motion(r, where)
+        self._warn_unlimited(requests)
+
+    def _check_motion(self, r: ExperimentRequest, where: str) -> None:
+        # The peak speed is at most the feedrate (tangential on a path): checked against the
+        # INI's MAX_VELOCITY as if reached, and the travel from where each axis starts.
+        speed = r.noise[self.options.feedrate_noise] / 60.0
+        if r.mode == "machine":
+            columns = list(zip(*self._path(r), strict=True))
+        else:
+            columns = [(0.0, self.options.axes[a].stroke) for a in r.axes]
+        for axis, column in zip(r.axes, columns, strict=True):
+            start = self._start.get(axis, 0.0)
+            check_motion(self.machine, axis, speed, self.options.acceleration,
+                         start + min(column), start + max(column), where)
+
+    def _warn_unlimited(self, requests: Sequence[ExperimentRequest]) -> None:
+        if self._warned or not requests:
+            return
+        self._warned = True
+        if any("following_error_limit" in r.safety for r in requests):
+            return
+        if all(self.machine.limit_at(a, 0.0) is not None for a in self.options.axes):
+            return
+        warnings.warn(ExtremeValueWarning(
+            "no following-error limit: set [safety] following_error_limit (or FERROR in the "
+            "INI) or nothing stops an axis whose gains do not hold it"), stacklevel=2)
+
+    def _commanded(self) -> dict[str, float]:
+        pins = {a: self.options.axes[a].pin("command") for a in self.session.layout.axes}
+        now = self.session.get(list(pins.values()))
+        return {a: float(now[p]) for a, p in pins.items()}
+
+    def _limits(self, request: ExperimentRequest, axes: list[str],
+                motion: Motion) -> dict[str, tuple[float, str] | None]:
+        """Each axis's following-error limit and where it comes from: the campaign's
+        ``[safety]``, else the INI's ``FERROR`` / ``MIN_FERROR`` at the move's peak speed
+        (``MIN_FERROR`` for an axis that holds still)."""
+        given = request.safety.get("following_error_limit")
+        out: dict[str, tuple[float, str] | None] = {}
+        for axis in self.session.layout.axes:
+            if given is not None:
+                out[axis] = (float(given), "")
+                continue
+            speed = float(motion.peak_speed[axes.index(axis)]) if axis in axes else 0.0
+            out[axis] = self.machine.limit_at(axis, speed)
+        return out
 
     def _check_bounds(self, where: str, axis: str, factor: str, value: float) -> None:
         f = self.factors.get(factor)
@@ -193,12 +247,11 @@ class LinuxCNCBackend(ExperimentBackend):
     def _run(self, request: ExperimentRequest) -> ExperimentOutcome:
         self.check([request])
         feedrate = request.noise[self.options.feedrate_noise]
-        limit = request.safety.get("following_error_limit")
         if request.mode == "machine":
-            return self._move(request, list(request.axes), feedrate, limit, self._path(request))
+            return self._move(request, list(request.axes), feedrate, self._path(request))
         # Design of Experiment I: axes run alone, one after the other.
-        results = [self._move(request, [a], feedrate, limit,
-                              [[0.0], [self.options.axes[a].stroke]]) for a in request.axes]
+        results = [self._move(request, [a], feedrate, [[0.0], [self.options.axes[a].stroke]])
+                   for a in request.axes]
         if len(results) == 1:
             return results[0]
         return _combine(results, request.axes)
@@ -212,16 +265,17 @@ class LinuxCNCBackend(ExperimentBackend):
                 [self.options.axes[a].stroke for a in request.axes]]
 
     def _move(self, request: ExperimentRequest, axes: list[str], feedrate: float,
-              limit: float | None, path: list[list[float]]) -> ExperimentOutcome:
+              path: list[list[float]]) -> ExperimentOutcome:
         o = self.options
         motion = plan_motion(feedrate, path, self.ts_s, o.acceleration, o.jerk, o.profile,
                              o.dwell_s)
+        limits = self._limits(request, axes, motion)
         values: dict[str, float] = {}
         for axis in request.axes:
             ax = o.axes[axis]
             for factor, value in request.gains[axis].items():
                 values[f"{ax.pid}.{ax.parameter(factor)}"] = float(value)
-        self._arm(limit)
+        self._arm(limits)
         try:
             self.session.set(values)
         except AgentError as exc:
@@ -241,9 +295,9 @@ class LinuxCNCBackend(ExperimentBackend):
             full[:, col] = rows[:, 1 + j]
         timeout = o.timeout_s or 2.0 * motion.duration_s + 5.0
         started = time.monotonic()
-        reply, logged = self.session.run(full, timeout, self._trips(axes, limit))
+        reply, logged = self.session.run(full, timeout, self._trips(limits))
         wall = time.monotonic() - started
-        return self._outcome(reply, logged, base, n, motion, axes, wall, limit, settle_s)
+        return self._outcome(reply, logged, base, n, motion, axes, wall, limits, settle_s)
 
     def _settle(self) -> float:
         """Wait, at most ``settle_s``, until every axis has stopped (the previous move may still
@@ -269,7 +323,7 @@ class LinuxCNCBackend(ExperimentBackend):
             last = now
         return time.monotonic() - started
 
-    def _arm(self, limit: float | None) -> None:
+    def _arm(self, limits: dict[str, tuple[float, str] | None]) -> None:
         """Re-arm after a trip, set the trip limit, note where each axis is commanded."""
         layout = self.session.layout
         names = [self.options.axes[a].pin(r) for a in layout.axes for r in ("command",
@@ -300,15 +354,18 @@ class LinuxCNCBackend(ExperimentBackend):
             self._tripped.clear()
         for axis, cols in layout.axes.items():
             if cols.latch_prefix:
-                lim = limit if limit is not None else _NO_LIMIT
+                given = limits.get(axis)
+                lim = given[0] if given is not None else _NO_LIMIT
                 self.session.set({f"tt-fe-{axis}.min": -lim, f"tt-fe-{axis}.max": lim})
 
-    def _trips(self, axes: list[str], limit: float | None) -> list[list[Any]]:
+    def _trips(self, limits: dict[str, tuple[float, str] | None]) -> list[list[Any]]:
         trips: list[list[Any]] = []
         for axis, cols in self.session.layout.axes.items():
+            given = limits.get(axis)
             if cols.latch is not None:
                 trips.append(["latch", cols.latch, axis])
-            elif limit is not None:
+            elif given is not None:
+                limit = given[0]
                 # Clear enable only where the HAL lets us (check() refused the moving axes
                 # that it does not); elsewhere the trip stops the feed of commands.
                 pin = self.options.axes[axis].pin("enable") \
@@ -318,7 +375,8 @@ class LinuxCNCBackend(ExperimentBackend):
 
     def _outcome(self, reply: dict[str, Any], logged: NDArray[np.float64], base: float, n: int,
                  motion: Motion, axes: list[str], wall_s: float,
-                 limit: float | None, settle_s: float) -> ExperimentOutcome:
+                 limits: dict[str, tuple[float, str] | None],
+                 settle_s: float) -> ExperimentOutcome:
         layout = self.session.layout
         idx = logged[:, layout.index] if logged.size else np.empty(0)
         in_run = (idx >= base + 1) & (idx <= base + n)
@@ -382,9 +440,7 @@ class LinuxCNCBackend(ExperimentBackend):
                           for a in axes]
                 metrics["max_following_error"] = float(max(np.max(np.abs(e)) for e in cmd_fb))
             return ExperimentOutcome(status="tripped", metrics=metrics, traces=traces,
-                                     message=f"{reply['why']} (limit {limit:g} "
-                                     f"{self.options.position_unit}); output disabled"
-                                     if limit is not None else reply["why"])
+                                     message=self._trip_message(reply["why"], limits))
         if status != "done":
             return ExperimentOutcome(status="failed", metrics=metrics, traces=traces,
                                      message=f"timed out: {reply['why']}"
@@ -402,6 +458,15 @@ class LinuxCNCBackend(ExperimentBackend):
         return ExperimentOutcome(status="done", y=None if len(axes) > 1 else y_axes[axes[0]],
                                  y_axes=y_axes if len(axes) > 1 else None, metrics=metrics,
                                  traces=traces, message=message)
+
+
+    def _trip_message(self, why: str, limits: dict[str, tuple[float, str] | None]) -> str:
+        axis = why.split(":", 1)[0].removeprefix("axis ").strip()
+        given = limits.get(axis)
+        if given is None:
+            return why
+        source = f", {given[1]}" if given[1] else ""
+        return f"{why} (limit {given[0]:g} {self.options.position_unit}{source}); output disabled"
 
 
 def _combine(results: list[ExperimentOutcome], axes: Sequence[str]) -> ExperimentOutcome:

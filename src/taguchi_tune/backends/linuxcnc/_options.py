@@ -20,6 +20,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from taguchi_tune.backends.linuxcnc._ini import parse_ref
+
 __all__ = [
     "PID_PARAMETERS",
     "ZERO_MEANS_NO_LIMIT",
@@ -60,6 +62,16 @@ class AxisOptions(BaseModel):
         velocity is the feedback's difference per servo period.
     stroke
         Length of the Design of Experiment I stroke (up, dwell, back), position units.
+    ini_keys
+        pid parameter -> INI key (``{Pgain = "[JOINT_0]P"}``), where the HAL's ``setp`` lines
+        do not say it (docs/linuxcnc.md).
+    ini_section
+        The INI section of this axis's joint (``"JOINT_0"``) for ``FERROR``, ``MIN_FERROR``,
+        ``MAX_VELOCITY``, ``MAX_ACCELERATION``, ``MIN_LIMIT``, ``MAX_LIMIT``; default: the
+        section its gains are read from.
+    travel
+        ``[min, max]`` absolute positions no move may leave (default: the INI's
+        ``MIN_LIMIT`` / ``MAX_LIMIT`` when there is an INI, else unchecked).
     """
 
     model_config = _FROZEN
@@ -73,6 +85,27 @@ class AxisOptions(BaseModel):
     enable_pin: str | None = None
     velocity_pin: str | None = None
     stroke: float = Field(default=20.0, gt=0)
+    ini_keys: dict[str, str] = Field(default_factory=dict)
+    ini_section: str | None = None
+    travel: tuple[float, float] | None = None
+
+    @field_validator("ini_keys")
+    @classmethod
+    def _known_keys(cls, value: dict[str, str]) -> dict[str, str]:
+        for param, ref in value.items():
+            if param not in PID_PARAMETERS:
+                raise ValueError(f"ini_keys: {param!r} is not a pid parameter")
+            if parse_ref(ref) is None:
+                raise ValueError(f"ini_keys.{param} = {ref!r}: write it as halcmd does, "
+                                 "\"[JOINT_0]P\"")
+        return value
+
+    @field_validator("travel")
+    @classmethod
+    def _ordered_travel(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        if value is not None and not value[0] < value[1]:
+            raise ValueError("travel must be [min, max] with min < max")
+        return value
 
     @field_validator("parameters")
     @classmethod
@@ -106,6 +139,12 @@ class LinuxCNCOptions(BaseModel):
         ``"own"`` (start HAL from ``hal_files``) or ``"attach"`` (a running HAL).
     hal_files
         Own mode: the user's HAL files, loaded in order (relative to the campaign file).
+    ini
+        The machine's INI file (relative to the campaign file): own mode loads the HAL files
+        with ``halcmd -i INI`` so ``[JOINT_0]P`` references resolve; its ``FERROR`` /
+        ``MIN_FERROR``, ``MAX_VELOCITY``, ``MAX_ACCELERATION`` and ``MIN_LIMIT`` /
+        ``MAX_LIMIT`` bound every experiment; ``initial = "ini"`` and ``apply --ini`` read
+        and write its gains (docs/linuxcnc.md).
     axes
         Campaign axis -> :class:`AxisOptions`.
     thread
@@ -149,6 +188,7 @@ class LinuxCNCOptions(BaseModel):
     kind: Literal["linuxcnc"]
     mode: Literal["own", "attach"] = "own"
     hal_files: list[str] = Field(default_factory=list)
+    ini: str | None = None
     axes: dict[str, AxisOptions]
     thread: str = "servo-thread"
     streamer: int = Field(default=0, ge=0, le=7)

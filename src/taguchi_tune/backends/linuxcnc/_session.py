@@ -175,6 +175,7 @@ class HalSession:
         self.agent: AgentProcess | None = None
         self.recovered: list[str] = []
         self.hal_files = [str((Path(base_dir) / f).resolve()) for f in options.hal_files]
+        self.ini_file = str((Path(base_dir) / options.ini).resolve()) if options.ini else None
         self.restore: dict[str, float] = {}
         self.restore_enable: dict[str, float] = {}
         self._started_hal = False
@@ -204,12 +205,17 @@ class HalSession:
         for f in self.hal_files:
             if not Path(f).is_file():
                 raise InputError(f"HAL file {f} not found")
+        if self.ini_file is not None and not Path(self.ini_file).is_file():
+            raise InputError(f"INI file {self.ini_file} not found")
+        # halcmd -i: the HAL's [SECTION]KEY references read the machine's INI, as LinuxCNC's
+        # own start-up runs them.
+        ini = ["-i", self.ini_file] if self.ini_file else []
         self.journal.write({"mode": "own", "env": self._env_record(), "pid": os.getpid(),
                             "hal_files": self.hal_files})
         self._started_hal = True
         for f in self.hal_files:
             try:
-                halcmd(["-f", f], self.env, what=f"loading {f}")
+                halcmd([*ini, "-f", f], self.env, what=f"loading {f}")
             except RuntimeFailure as exc:
                 raise InputError(str(exc)) from None
         added = self.state_dir / "linuxcnc-added.hal"
@@ -378,6 +384,8 @@ class HalSession:
         rows = [["HAL mode", self.options.mode]]
         if self.hal_files:
             rows.append(["HAL files", ", ".join(self.hal_files)])
+        if self.ini_file:
+            rows.append(["INI file", self.ini_file])
         rows.append(["servo thread", f"{self.options.thread} ({self.layout.period_ns} ns)"])
         rows.append(["streams", f"streamer.{self.layout.streamer} (cfg "
                      f"{self.layout.streamer_cfg}), sampler.{self.layout.sampler} (cfg "
