@@ -25,6 +25,7 @@ from taguchi_tune.campaign.config import (
 from taguchi_tune.campaign.engine import CampaignEngine
 from taguchi_tune.campaign.procedure import planned_requests
 from taguchi_tune.campaign.progress import Progress
+from taguchi_tune.campaign.settling import settling
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.errors import InputError
 
@@ -190,13 +191,15 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
                        "windows": (s.plan or {}).get("windows"),
                        "gain_db": (s.decision or {}).get("gain_db"),
                        "gains": (s.decision or {}).get("gains")} for s in stages]
+        records = store.experiments()
+        waits = settling(r.metrics for r in records)
+        extra = {"settling": waits} if waits else {}
         if record.status == "complete" and record.summary is not None:
             return {**record.summary, "complete": True, "stages": stage_docs,
-                    "counts": counts}
+                    "counts": counts, **extra}
         unfinished = [s for s in stages if s.status != "done"]
         stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
         best = next((d["gains"] for d in reversed(stage_docs) if d["gains"]), None)
-        records = store.experiments()
         failed = record.status == "failed"
         if failed:
             advice = ("fix the cause, then resume with retry_failed: the failed experiments "
@@ -217,4 +220,5 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
             "machine_runs": len(records),
             "experiments": sum(len(r.request.axes) for r in records),
             "elapsed_s": record.elapsed_s,
+            **extra,
         }

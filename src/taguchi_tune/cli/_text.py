@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from taguchi_tune.campaign.settling import settling_line
+
 __all__ = ["format_summary", "format_status"]
 
 
@@ -65,6 +67,8 @@ def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
         lines.append(f"failed: {doc['failure']}")
     counts = doc.get("counts", {})
     lines.append("experiments: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    if doc.get("settling"):
+        lines.append("waits for rest before each move: " + settling_line(doc["settling"]))
     lines.append("")
     for s in doc.get("stages", []):
         line = f"[{s['status']:<7}] {s['name']}"

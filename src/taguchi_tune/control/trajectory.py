@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from taguchi_tune.control.units import pulse50_to_counts_per_s
 from taguchi_tune.errors import InputError
 
-__all__ = ["Trajectory", "stroke_up_down", "from_samples", "PROFILES"]
+__all__ = ["Trajectory", "stroke_up_down", "point_to_point", "from_samples", "PROFILES"]
 
 PROFILES = ("trapezoid", "scurve")
 
@@ -76,6 +76,13 @@ def _move_increments(distance: float, v: float, a: float, ts: float) -> NDArray[
                  distance - 0.5 * a * (t_total - t) ** 2))
     pos[-1] = distance
     return np.diff(pos)
+
+
+def point_to_point(distance: float, speed: float, acceleration: float,
+                   ts_s: float) -> NDArray[np.float64]:
+    """Positions of a trapezoidal move from 0 to ``distance`` (> 0), one per control period
+    after the start (the last one is ``distance``)."""
+    return np.cumsum(_move_increments(distance, speed, acceleration, ts_s))
 
 
 def stroke_up_down(

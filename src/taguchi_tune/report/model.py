@@ -18,6 +18,7 @@ from typing import Any
 
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
 from taguchi_tune.campaign.results import axis_outcomes
+from taguchi_tune.campaign.settling import settling, settling_line
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.report._format import ordered
@@ -225,7 +226,10 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         units=units,
         factors=tuple({"name": n, **dict(f)} for n, f in (config.get("factors") or {}).items()
                       if isinstance(f, Mapping)),
-        details=tuple((str(k), str(v)) for k, v in described.get("details") or ()),
+        details=(*((str(k), str(v)) for k, v in described.get("details") or ()),
+                 *((("Waiting for rest", line),)
+                   if (line := settling_line(settling(e.metrics for e in experiments)))
+                   else ())),
         failure=record.failure, reference=str(paper.get("citation", "")),
         config=config, axes=_axes_of(config, experiments), noise=noise, arrays=arrays,
         experiments=sum(len(e.request.axes) for e in experiments),

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hal_helpers import backend, request
 
 MACHINE_AXES = {"X": {"pid": "pid.x", "stroke": 6.0}, "Y": {"pid": "pid.y", "stroke": 3.0},
@@ -62,9 +63,18 @@ def test_following_error_trip_disables_the_output_then_rearms(tmp_path: Path) ->
         state = b.session.get(["pid.x.enable", "pid.x.output", "tt-trip-X.out"])
         assert state == {"pid.x.enable": 0, "pid.x.output": 0.0, "tt-trip-X.out": 1}
         # Less than 50 periods after the trip, not the whole stroke.
-        assert tripped.metrics["servo_periods_logged"] < 0.9 * tripped.metrics["motion_s"] / b.ts_s
+        planned = tripped.metrics["planned_motion_s"] / b.ts_s
+        assert tripped.metrics["servo_periods_logged"] < 0.9 * planned
+        # What moved is what was logged; the rest of the wall time is overhead, never negative.
+        assert tripped.metrics["motion_s"] == tripped.metrics["servo_periods_logged"] * b.ts_s
+        assert 0.0 <= tripped.metrics["overhead_s"] < tripped.metrics["wall_s"]
+        stopped = b.session.get(["pid.x.feedback"])["pid.x.feedback"]
         after = b.run_batch([good])[0]
         assert after.status == "done", (after.message, after.metrics)
+        # The axis was brought back to where the campaign started it before the next stroke.
+        assert after.metrics["return_distance"] == pytest.approx(abs(stopped), abs=0.05)
+        assert after.traces["X.command"][0] == 0.0
+        assert after.traces["X.command"].max() == 5.0
         assert after.metrics["max_following_error"] < 1.0
         assert b.session.get(["pid.x.enable"])["pid.x.enable"] == 1
     finally:

@@ -9,35 +9,33 @@ session stays up for the whole campaign (:class:`~._session.HalSession`).
 
 from __future__ import annotations
 
-import math
 import secrets
 import signal
 import threading
 import time
-import warnings
 from collections.abc import Iterator, Sequence
 from types import FrameType
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.linuxcnc._checks import RequestChecks
 from taguchi_tune.backends.linuxcnc._machine import MachineIni, check_motion
-from taguchi_tune.backends.linuxcnc._motion import Motion, axis_metrics, plan_motion
+from taguchi_tune.backends.linuxcnc._motion import plan_motion, plan_return
 from taguchi_tune.backends.linuxcnc._options import ZERO_MEANS_NO_LIMIT, LinuxCNCOptions
+from taguchi_tune.backends.linuxcnc._outcome import Limits, measure, settle_metrics, trip_message
+from taguchi_tune.backends.linuxcnc._rest import settle
 from taguchi_tune.backends.linuxcnc._session import AgentError, HalSession
 from taguchi_tune.backends.registry import BackendContext
-from taguchi_tune.errors import ExtremeValueWarning, InputError, RuntimeFailure
+from taguchi_tune.errors import RuntimeFailure
 
 __all__ = ["LinuxCNCBackend", "build_linuxcnc"]
 
-#: Safety limits this backend enforces (in position units).
-SAFETY_KEYS = ("following_error_limit",)
 _NO_LIMIT = 1e30
 
 
-class LinuxCNCBackend(ExperimentBackend):
+class LinuxCNCBackend(RequestChecks, ExperimentBackend):
     """Experiments on LinuxCNC's ``pid`` component in a real HAL.
 
     Parameters
@@ -71,6 +69,10 @@ class LinuxCNCBackend(ExperimentBackend):
         # Where each axis is commanded when the campaign starts: every stroke starts here, and
         # an axis a trip left elsewhere is brought back here first.
         self._start = self._commanded()
+        # The HAL's own values of the tuned parameters: after a trip they bring the axis home.
+        self._home = self.session.get([f"{ax.pid}.{p}" for a, ax in options.axes.items()
+                                       for p in parameters[a]])
+        self._returned = 0.0
         self._tripped: set[str] = set()
         self._hold: dict[str, float] = {}
         self._closed = False
@@ -90,110 +92,6 @@ class LinuxCNCBackend(ExperimentBackend):
             self._old_term = None
 
     # --- the interface --------------------------------------------------------------------
-    def check(self, requests: Sequence[ExperimentRequest]) -> None:
-        """Refuse what cannot run here: unknown axes, factors or noise, limits, bounds.
-
-        Raises
-        ------
-        InputError
-            One line naming the first problem.
-        """
-        for r in requests:
-            where = f"experiment {r.key}"
-            unknown = [a for a in r.axes if a not in self.options.axes]
-            if unknown:
-                raise InputError(f"{where}: axis {unknown[0]} is not mapped to a pid instance "
-                                 f"(mapped: {', '.join(self.options.axes)})")
-            for axis in r.axes:
-                ax = self.options.axes[axis]
-                for factor, value in r.gains[axis].items():
-                    param = ax.parameter(factor)
-                    if param is None:
-                        raise InputError(f"{where}: factor {factor} maps to no pid parameter "
-                                         f"of {ax.pid} (add it to axes.{axis}.parameters)")
-                    self._check_bounds(where, axis, factor, value)
-                    if param in ZERO_MEANS_NO_LIMIT and value < 0:
-                        raise InputError(f"{where}: {axis}.{factor} = {value:g}: {param} is a "
-                                         "limit (0 = no limit), it cannot be negative")
-            extra_noise = set(r.noise) - {self.options.feedrate_noise}
-            if extra_noise:
-                raise InputError(f"{where}: unknown noise factor {sorted(extra_noise)[0]} (this "
-                                 f"backend varies only {self.options.feedrate_noise!r}, "
-                                 f"{self.options.feedrate_unit})")
-            if self.options.feedrate_noise not in r.noise:
-                raise InputError(f"{where}: no {self.options.feedrate_noise!r} level")
-            if not r.noise[self.options.feedrate_noise] > 0:
-                raise InputError(f"{where}: the feedrate must be positive")
-            for key, limit in r.safety.items():
-                if key not in SAFETY_KEYS:
-                    raise InputError(f"{where}: safety limit {key!r} cannot be enforced by the "
-                                     f"linuxcnc backend (it enforces {', '.join(SAFETY_KEYS)})")
-                if not limit > 0:
-                    raise InputError(f"{where}: safety {key} must be positive")
-            if self.options.mode == "attach" and "following_error_limit" in r.safety:
-                for axis in r.axes:
-                    if axis not in self.session.restore_enable:
-                        raise InputError(
-                            f"{where}: attach mode cannot disable {self.options.axes[axis].pid}"
-                            f" on a following-error trip: its enable pin is driven by the HAL")
-            if r.mode == "machine" and self.options.path is not None:
-                if set(r.axes) != set(self.options.axes):
-                    raise InputError(f"{where}: the machine path moves every mapped axis "
-                                     f"({', '.join(self.options.axes)})")
-            self._check_motion(r, where)
-        self._warn_unlimited(requests)
-
-    def _check_motion(self, r: ExperimentRequest, where: str) -> None:
-        # The peak speed is at most the feedrate (tangential on a path): checked against the
-        # INI's MAX_VELOCITY as if reached, and the travel from where each axis starts.
-        speed = r.noise[self.options.feedrate_noise] / 60.0
-        if r.mode == "machine":
-            columns = list(zip(*self._path(r), strict=True))
-        else:
-            columns = [(0.0, self.options.axes[a].stroke) for a in r.axes]
-        for axis, column in zip(r.axes, columns, strict=True):
-            start = self._start.get(axis, 0.0)
-            check_motion(self.machine, axis, speed, self.options.acceleration,
-                         start + min(column), start + max(column), where)
-
-    def _warn_unlimited(self, requests: Sequence[ExperimentRequest]) -> None:
-        if self._warned or not requests:
-            return
-        self._warned = True
-        if any("following_error_limit" in r.safety for r in requests):
-            return
-        if all(self.machine.limit_at(a, 0.0) is not None for a in self.options.axes):
-            return
-        warnings.warn(ExtremeValueWarning(
-            "no following-error limit: set [safety] following_error_limit (or FERROR in the "
-            "INI) or nothing stops an axis whose gains do not hold it"), stacklevel=2)
-
-    def _commanded(self) -> dict[str, float]:
-        pins = {a: self.options.axes[a].pin("command") for a in self.session.layout.axes}
-        now = self.session.get(list(pins.values()))
-        return {a: float(now[p]) for a, p in pins.items()}
-
-    def _limits(self, request: ExperimentRequest, axes: list[str],
-                motion: Motion) -> dict[str, tuple[float, str] | None]:
-        """Each axis's following-error limit and where it comes from: the campaign's
-        ``[safety]``, else the INI's ``FERROR`` / ``MIN_FERROR`` at the move's peak speed
-        (``MIN_FERROR`` for an axis that holds still)."""
-        given = request.safety.get("following_error_limit")
-        out: dict[str, tuple[float, str] | None] = {}
-        for axis in self.session.layout.axes:
-            if given is not None:
-                out[axis] = (float(given), "")
-                continue
-            speed = float(motion.peak_speed[axes.index(axis)]) if axis in axes else 0.0
-            out[axis] = self.machine.limit_at(axis, speed)
-        return out
-
-    def _check_bounds(self, where: str, axis: str, factor: str, value: float) -> None:
-        f = self.factors.get(factor)
-        if f is not None and not f.contains(value):
-            raise InputError(f"{where}: {axis}.{factor} = {value:g} is outside the campaign "
-                             f"bounds [{f.lower:g}, {f.upper:g}]")
-
     def iter_results(
         self, requests: Sequence[ExperimentRequest]
     ) -> Iterator[tuple[int, ExperimentOutcome]]:
@@ -275,13 +173,30 @@ class LinuxCNCBackend(ExperimentBackend):
             ax = o.axes[axis]
             for factor, value in request.gains[axis].items():
                 values[f"{ax.pid}.{ax.parameter(factor)}"] = float(value)
-        self._arm(limits)
+        self._arm(limits, feedrate)
         try:
             self.session.set(values)
         except AgentError as exc:
             return ExperimentOutcome.failed(f"setting the pid parameters failed: {exc}")
-        settle_s = self._settle()
+        layout = self.session.layout
+        settled = settle(self.session, o, layout,
+                         {a: (lim[0] if lim else None) for a, lim in limits.items()},
+                         self.session.restore_enable)
+        extra = {"return_distance": self._returned} if self._returned else {}
+        self._returned = 0.0
+        if settled.tripped:
+            # The new gains tripped the axis at rest, before the move: nothing is streamed.
+            self._tripped = set(layout.axes)
+            metrics = {"max_following_error": settled.max_error, "motion_s": 0.0,
+                       "wall_s": settled.waited_s, "overhead_s": settled.waited_s,
+                       **settle_metrics(settled), **extra}
+            why = f"{settled.tripped} while waiting for rest, before the move"
+            return ExperimentOutcome(status="tripped", metrics=metrics,
+                                     message=trip_message(why, limits, o.position_unit))
         start = np.array([self._hold[a] for a in axes])
+        for j, axis in enumerate(axes):  # where the axes really stand now
+            check_motion(self.machine, axis, 0.0, 0.0, float(start[j] + motion.low[j]),
+                         float(start[j] + motion.high[j]), f"experiment {request.key}")
         base = float(secrets.randbelow(2**28) * 2**24)
         n = motion.commands.shape[0]
         rows = np.column_stack([base + np.arange(1, n + 1, dtype=np.float64),
@@ -297,34 +212,16 @@ class LinuxCNCBackend(ExperimentBackend):
         started = time.monotonic()
         reply, logged = self.session.run(full, timeout, self._trips(limits))
         wall = time.monotonic() - started
-        return self._outcome(reply, logged, base, n, motion, axes, wall, limits, settle_s)
+        if reply["status"] == "tripped":
+            # Re-arm every axis before the next run: latches are reset and disabled pids
+            # re-enabled together, after each command has been brought to its feedback.
+            self._tripped = set(layout.axes)
+        return measure(reply, logged, layout, o, base, n, motion, axes, wall, limits, settled,
+                       extra)
 
-    def _settle(self) -> float:
-        """Wait, at most ``settle_s``, until every axis has stopped (the previous move may still
-        be settling with weak gains); return the time waited.
-
-        Every experiment must start from rest: the index y measures from the first logged
-        point, so motion left over from the previous experiment would count against this one.
-        A steady following error (friction against a loop without integral action) is rest:
-        y takes positions relative to the first point.
-        """
-        o = self.options
-        pins = [o.axes[a].pin("feedback") for a in self.session.layout.axes]
-        started = time.monotonic()
-        calm = 0
-        last = self.session.get(pins)
-        while time.monotonic() - started < o.settle_s:
-            time.sleep(0.005)
-            now = self.session.get(pins)
-            still = all(abs(now[p] - last[p]) <= o.settle_tolerance for p in pins)
-            calm = calm + 1 if still else 0
-            if calm >= 2:
-                break
-            last = now
-        return time.monotonic() - started
-
-    def _arm(self, limits: dict[str, tuple[float, str] | None]) -> None:
-        """Re-arm after a trip, set the trip limit, note where each axis is commanded."""
+    def _arm(self, limits: Limits, feedrate: float) -> None:
+        """Re-arm after a trip (and bring the axes back to their start), set the trip limits,
+        note where each axis is commanded."""
         layout = self.session.layout
         names = [self.options.axes[a].pin(r) for a in layout.axes for r in ("command",
                                                                               "feedback")]
@@ -333,13 +230,8 @@ class LinuxCNCBackend(ExperimentBackend):
         if self._tripped:
             # Bring the command to where the axis stopped, then release the latch, so the
             # re-enabled pid starts with no error instead of a jump.
-            hold = np.empty((1, 1 + len(layout.axes)))
-            hold[0, 0] = float(secrets.randbelow(2**28) * 2**24)
-            for axis, cols in layout.axes.items():
-                fb = now[self.options.axes[axis].pin("feedback")]
-                hold[0, cols.stream] = fb
-                self._hold[axis] = fb
-            self.session.run(hold, 5.0, [])
+            self._hold = {a: now[self.options.axes[a].pin("feedback")] for a in layout.axes}
+            self._hold_at(self._hold)
             resets: dict[str, float] = {}
             for axis in self._tripped:
                 cols = layout.axes[axis]
@@ -348,17 +240,69 @@ class LinuxCNCBackend(ExperimentBackend):
                 elif axis in self.session.restore_enable:
                     resets[self.options.axes[axis].pin("enable")] = \
                         self.session.restore_enable[axis]
+            # The gains that tripped may not hold the axis: the HAL's own take it home. The
+            # new limits come first: under the old ones the latch could set again at once.
+            self.session.set(self._home)
+            self._set_limits(limits)
             self.session.set(resets)
             time.sleep(3 * self.ts_s)
             self.session.set({k: 0 for k in resets if k.endswith(".reset")})
             self._tripped.clear()
-        for axis, cols in layout.axes.items():
+            self._go_home(limits, feedrate)
+        self._set_limits(limits)
+
+    def _set_limits(self, limits: Limits) -> None:
+        for axis, cols in self.session.layout.axes.items():
             if cols.latch_prefix:
                 given = limits.get(axis)
                 lim = given[0] if given is not None else _NO_LIMIT
                 self.session.set({f"tt-fe-{axis}.min": -lim, f"tt-fe-{axis}.max": lim})
 
-    def _trips(self, limits: dict[str, tuple[float, str] | None]) -> list[list[Any]]:
+    def _go_home(self, limits: Limits, feedrate: float) -> None:
+        """After a trip: move every axis from where it stopped back to where the campaign
+        started it, at the experiment's feedrate, with the HAL's own gains.
+
+        Raises
+        ------
+        RuntimeFailure
+            When that move trips or does not finish: the axis stays where it is.
+        """
+        layout = self.session.layout
+        axes = list(layout.axes)
+        here = np.array([self._hold[a] for a in axes])
+        home = np.array([self._start[a] for a in axes])
+        if float(np.max(np.abs(here - home))) <= self.options.settle_tolerance:
+            return
+        settle(self.session, self.options, layout, {}, {})  # let it stop coasting first
+        now = self.session.get([self.options.axes[a].pin("feedback") for a in axes])
+        here = np.array([now[self.options.axes[a].pin("feedback")] for a in axes])
+        self._hold_at(dict(zip(axes, here, strict=True)))
+        path = plan_return(here, home, feedrate / 60.0, self.options.acceleration, self.ts_s)
+        base = float(secrets.randbelow(2**28) * 2**24)
+        rows = np.empty((path.shape[0], 1 + len(axes)))
+        rows[:, 0] = base + np.arange(1, path.shape[0] + 1)
+        for j, cols in enumerate(layout.axes.values()):
+            rows[:, cols.stream] = path[:, j]
+        timeout = path.shape[0] * self.ts_s * 2.0 + 5.0
+        reply, _ = self.session.run(rows, timeout, self._trips(limits))
+        if reply["status"] != "done":
+            self._tripped = set(axes)
+            raise RuntimeFailure(f"after a trip, the move back to the start position "
+                                 f"({', '.join(f'{a} {v:g}' for a, v in self._start.items())})"
+                                 f" did not finish with the HAL's own gains: {reply['why']}")
+        self._returned = float(np.linalg.norm(here - home))
+        self._hold = dict(self._start)
+
+    def _hold_at(self, where: dict[str, float]) -> None:
+        """Command each axis to stay at ``where`` (one streamed row)."""
+        layout = self.session.layout
+        hold = np.empty((1, 1 + len(layout.axes)))
+        hold[0, 0] = float(secrets.randbelow(2**28) * 2**24)
+        for axis, cols in layout.axes.items():
+            hold[0, cols.stream] = where[axis]
+        self.session.run(hold, 5.0, [])
+
+    def _trips(self, limits: Limits) -> list[list[Any]]:
         trips: list[list[Any]] = []
         for axis, cols in self.session.layout.axes.items():
             given = limits.get(axis)
@@ -372,101 +316,6 @@ class LinuxCNCBackend(ExperimentBackend):
                     if axis in self.session.restore_enable else ""
                 trips.append(["soft", cols.command, cols.feedback, limit, pin, axis])
         return trips
-
-    def _outcome(self, reply: dict[str, Any], logged: NDArray[np.float64], base: float, n: int,
-                 motion: Motion, axes: list[str], wall_s: float,
-                 limits: dict[str, tuple[float, str] | None],
-                 settle_s: float) -> ExperimentOutcome:
-        layout = self.session.layout
-        idx = logged[:, layout.index] if logged.size else np.empty(0)
-        in_run = (idx >= base + 1) & (idx <= base + n)
-        run_rows = logged[in_run]
-        last = np.flatnonzero(run_rows[:, layout.index] == base + n)
-        if last.size:  # the streamer holds its last sample: what follows is no underrun
-            run_rows = run_rows[:last[0] + 1]
-        keep = np.concatenate([[True], np.diff(run_rows[:, layout.index]) != 0]) \
-            if run_rows.shape[0] else np.empty(0, dtype=bool)
-        rows = run_rows[keep]
-        underruns = int(run_rows.shape[0] - rows.shape[0])
-        steps = np.diff(rows[:, layout.index]) if rows.shape[0] else np.empty(0)
-        gaps = int(np.sum(steps[steps > 1] - 1))  # index jumps: the log lost those periods
-        metrics: dict[str, Any] = {
-            "sampler_overruns": max(int(reply.get("missing", 0)), gaps),
-            "stream_underruns": underruns,
-            "servo_periods_logged": int(rows.shape[0]),
-            "motion_s": motion.duration_s,
-            "wall_s": wall_s,
-            "overhead_s": wall_s - motion.duration_s,
-            "settle_s": settle_s,
-        }
-        if layout.period_col is not None and logged.size:
-            periods = run_rows[:, layout.period_col]
-            late = int(np.count_nonzero(periods > 1.5 * layout.period_ns))
-            metrics["late_servo_periods"] = late
-            metrics["max_servo_period_s"] = float(periods.max() * 1e-9) if periods.size else 0.0
-        traces: dict[str, NDArray[np.float64]] = {}
-        y_axes: dict[str, float] = {}
-        for j, axis in enumerate(axes):
-            cols = layout.axes[axis]
-            cmd, fb = rows[:, cols.command], rows[:, cols.feedback]
-            traces[f"{axis}.command"] = cmd
-            traces[f"{axis}.feedback"] = fb
-            velocity = rows[:, cols.velocity] if cols.velocity is not None else \
-                np.diff(fb, prepend=fb[:1]) / self.ts_s
-            traces[f"{axis}.velocity"] = velocity
-            if cols.output is not None:
-                traces[f"{axis}.output"] = rows[:, cols.output]
-            if reply["status"] != "done" or rows.shape[0] != n:
-                continue
-            sat = rows[:, cols.saturated] if cols.saturated is not None else None
-            m = axis_metrics(cmd, fb, self.ts_s, float(motion.distance[j]),
-                             float(motion.peak_speed[j]), self.options.log_period_s, sat)
-            y_axes[axis] = m.pop("y")
-            for key, value in m.items():
-                metrics[f"{axis}.{key}" if len(axes) > 1 else key] = value
-        if len(axes) > 1 and y_axes:
-            for key in ("max_following_error", "rms_following_error", "saturation_count"):
-                values = [metrics[f"{a}.{key}"] for a in axes]
-                metrics[key] = max(values) if key.startswith("max") else (
-                    math.sqrt(sum(v * v for v in values) / len(values))
-                    if key.startswith("rms") else sum(values))
-        status = reply["status"]
-        if status == "tripped":
-            # Re-arm every axis before the next run: latches are reset and disabled pids
-            # re-enabled together, after each command has been brought to its feedback.
-            self._tripped = set(layout.axes)
-            if run_rows.size:
-                cmd_fb = [run_rows[:, layout.axes[a].command] - run_rows[:, layout.axes[a].feedback]
-                          for a in axes]
-                metrics["max_following_error"] = float(max(np.max(np.abs(e)) for e in cmd_fb))
-            return ExperimentOutcome(status="tripped", metrics=metrics, traces=traces,
-                                     message=self._trip_message(reply["why"], limits))
-        if status != "done":
-            return ExperimentOutcome(status="failed", metrics=metrics, traces=traces,
-                                     message=f"timed out: {reply['why']}"
-                                     if status == "timeout" else reply["why"])
-        if metrics["sampler_overruns"] > self.options.max_lost_samples:
-            return ExperimentOutcome(status="failed", metrics=metrics, traces=traces,
-                                     message=f"sampler lost {metrics['sampler_overruns']} log "
-                                     "rows (overruns)")
-        if rows.shape[0] != n:
-            return ExperimentOutcome.failed(
-                f"logged {rows.shape[0]} of {n} servo periods", **metrics)
-        message = ""
-        if underruns:
-            message = f"{underruns} servo periods without a new command (streamer underruns)"
-        return ExperimentOutcome(status="done", y=None if len(axes) > 1 else y_axes[axes[0]],
-                                 y_axes=y_axes if len(axes) > 1 else None, metrics=metrics,
-                                 traces=traces, message=message)
-
-
-    def _trip_message(self, why: str, limits: dict[str, tuple[float, str] | None]) -> str:
-        axis = why.split(":", 1)[0].removeprefix("axis ").strip()
-        given = limits.get(axis)
-        if given is None:
-            return why
-        source = f", {given[1]}" if given[1] else ""
-        return f"{why} (limit {given[0]:g} {self.options.position_unit}{source}); output disabled"
 
 
 def _combine(results: list[ExperimentOutcome], axes: Sequence[str]) -> ExperimentOutcome:

@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from taguchi_tune.control.metrics import following_error_stats, index_y
-from taguchi_tune.control.trajectory import stroke_up_down
+from taguchi_tune.control.trajectory import point_to_point, stroke_up_down
 from taguchi_tune.errors import InputError
 
-__all__ = ["Motion", "plan_motion", "axis_metrics"]
+__all__ = ["Motion", "plan_motion", "plan_return", "axis_metrics"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,16 @@ class Motion:
     ts_s: float
     distance: NDArray[np.float64]
     peak_speed: NDArray[np.float64]
+
+    @property
+    def low(self) -> NDArray[np.float64]:
+        """Per axis, the lowest relative position commanded."""
+        return np.asarray(self.commands.min(axis=0))
+
+    @property
+    def high(self) -> NDArray[np.float64]:
+        """Per axis, the highest relative position commanded."""
+        return np.asarray(self.commands.max(axis=0))
 
     @property
     def duration_s(self) -> float:
@@ -131,3 +141,19 @@ def axis_metrics(command: NDArray[np.float64], feedback: NDArray[np.float64], ts
         "saturation_count": float(np.count_nonzero(saturated)) if saturated is not None
         else 0.0,
     }
+
+
+def plan_return(start: NDArray[np.float64], target: NDArray[np.float64], speed: float,
+                acceleration: float, ts_s: float) -> NDArray[np.float64]:
+    """Absolute commands, one row per servo period, of a straight move from ``start`` to
+    ``target`` (one column per axis) at ``speed`` along the line; empty when already there.
+
+    After a trip the backend brings the axes back to where the campaign started them with
+    this move (docs/backends.md, "One experiment").
+    """
+    delta = np.asarray(target, dtype=np.float64) - np.asarray(start, dtype=np.float64)
+    length = float(np.linalg.norm(delta))
+    if length <= 0:
+        return np.empty((0, delta.shape[0]))
+    along = point_to_point(length, speed, acceleration, ts_s) / length
+    return np.asarray(start, dtype=np.float64) + along[:, None] * delta[None, :]
