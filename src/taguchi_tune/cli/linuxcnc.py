@@ -34,6 +34,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="another HAL file whose setp lines map gains to INI keys")
     p.set_defaults(handler=_apply)
 
+    p = sub.add_parser("linuxcnc", help="LinuxCNC tools: check a HAL and INI against a campaign")
+    tools = p.add_subparsers(dest="tool", metavar="TOOL", required=True)
+    c = tools.add_parser("check", help="check a HAL (and INI) against a campaign, moving "
+                         "nothing", description="Own mode: load the HAL files as run would, "
+                         "without starting a thread, then unload; attach mode: read the "
+                         "running HAL. Every named pid instance, pin and tuned parameter must "
+                         "exist, and every planned experiment must pass the backend's check.")
+    c.add_argument("campaign", help="campaign file (TOML) with [backend] kind = \"linuxcnc\"")
+    c.add_argument("--ini", help="the INI to use instead of [backend] ini")
+    c.add_argument("--hal", action="append", metavar="FILE",
+                   help="own mode: HAL file(s) to load instead of [backend] hal_files")
+    c.set_defaults(handler=_check)
+
 
 def _final(store_path: str) -> tuple[Any, Path, dict[str, dict[str, float]]]:
     """The campaign's LinuxCNC options, base folder and final gains per axis."""
@@ -56,6 +69,33 @@ def _final(store_path: str) -> tuple[Any, Path, dict[str, dict[str, float]]]:
     gains = {a: dict(v["final_gains"]) for a, v in doc["axes"].items()}
     base = Path(config.base_dir) if config.base_dir else Path(store_path).resolve().parent
     return options, base, gains
+
+
+def _check(args: argparse.Namespace) -> int:
+    from taguchi_tune.backends.linuxcnc import LinuxCNCOptions
+    from taguchi_tune.backends.linuxcnc._check_hal import check_hal
+    from taguchi_tune.campaign.config import load_campaign, lookup_backend_options
+    from taguchi_tune.campaign.procedure import planned_requests
+    from taguchi_tune.errors import InputError
+
+    config, _ = load_campaign(args.campaign)
+    options = lookup_backend_options(config)
+    if not isinstance(options, LinuxCNCOptions):
+        raise InputError(f"{args.campaign}: [backend] kind is {config.backend.kind}, not "
+                         "linuxcnc")
+    table = options.model_dump()
+    if args.ini:
+        table["ini"] = str(Path(args.ini).resolve())
+    if args.hal:
+        table["hal_files"] = [str(Path(f).resolve()) for f in args.hal]
+    try:
+        options = LinuxCNCOptions.model_validate(table)
+    except ValueError as exc:
+        raise InputError(f"{args.campaign}: {exc}".splitlines()[0]) from None
+    base = Path(config.base_dir) if config.base_dir else Path(args.campaign).resolve().parent
+    for line in check_hal(options, base, config.factor_list, planned_requests(config)):
+        print(line)
+    return 0
 
 
 def _apply(args: argparse.Namespace) -> int:

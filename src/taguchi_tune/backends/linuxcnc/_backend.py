@@ -154,14 +154,6 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
             return results[0]
         return _combine(results, request.axes)
 
-    def _path(self, request: ExperimentRequest) -> list[list[float]]:
-        if self.options.path is not None:
-            # The path's columns follow [backend.axes]; the run's axes may come in another order.
-            order = [list(self.options.axes).index(a) for a in request.axes]
-            return [[point[j] for j in order] for point in self.options.path]
-        return [[0.0] * len(request.axes),
-                [self.options.axes[a].stroke for a in request.axes]]
-
     def _move(self, request: ExperimentRequest, axes: list[str], feedrate: float,
               path: list[list[float]]) -> ExperimentOutcome:
         o = self.options

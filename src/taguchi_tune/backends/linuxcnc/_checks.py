@@ -40,7 +40,12 @@ class RequestChecks:
     _warned: bool
 
     def _path(self, request: ExperimentRequest) -> list[list[float]]:
-        raise NotImplementedError
+        if self.options.path is not None:
+            # The path's columns follow [backend.axes]; the run's axes may come in another order.
+            order = [list(self.options.axes).index(a) for a in request.axes]
+            return [[point[j] for j in order] for point in self.options.path]
+        return [[0.0] * len(request.axes),
+                [self.options.axes[a].stroke for a in request.axes]]
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse what cannot run here: unknown axes, factors or noise, limits, bounds.

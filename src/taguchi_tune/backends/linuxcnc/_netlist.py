@@ -27,6 +27,8 @@ class Netlist:
     pin_owner: dict[str, str] = field(default_factory=dict)
     pin_dir: dict[str, str] = field(default_factory=dict)
     pin_signal: dict[str, str] = field(default_factory=dict)
+    #: Values as ``halcmd show`` prints them (text, 7 digits): for a check, never a measurement.
+    pin_value: dict[str, str] = field(default_factory=dict)
     signal_pins: dict[str, list[str]] = field(default_factory=dict)
     functions: list[str] = field(default_factory=list)
     threads: dict[str, tuple[int, list[str]]] = field(default_factory=dict)
@@ -81,6 +83,7 @@ def parse(pins_text: str, signals_text: str, functs_text: str = "",
             continue
         name = parts[4]
         net.pin_type[name] = parts[1]
+        net.pin_value[name] = parts[3]
         net.pin_owner[name] = parts[0]
         net.pin_dir[name] = parts[2]
         if len(parts) >= 7 and parts[5] in ("<==", "==>", "<=>"):

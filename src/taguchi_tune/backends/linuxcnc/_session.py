@@ -165,8 +165,12 @@ class HalSession:
     """
 
     def __init__(self, options: LinuxCNCOptions, base_dir: Path, state_dir: Path,
-                 parameters: dict[str, list[str]]) -> None:
+                 parameters: dict[str, list[str]], dry: bool = False) -> None:
         self.options = options
+        #: Check only (``taguchi-tune linuxcnc check``): own mode loads and wires the HAL but
+        #: never starts its threads; neither mode starts the agent or changes a value.
+        self.dry = dry
+        self.net: Netlist | None = None
         self.state_dir = Path(state_dir)
         self.state_dir.mkdir(parents=True, exist_ok=True)
         self.env = rtapi_env(self.state_dir, options.rtapi_uid, options.rtapi_fifo_path)
@@ -185,7 +189,7 @@ class HalSession:
                 if path and Path(path).exists():
                     self.recovered.append(self._replay(Path(path)))
             if options.mode == "own":
-                self.layout = self._start_own()
+                self.layout = self._start_own(parameters)
             else:
                 self.layout = self._start_attach(parameters)
         except BaseException:
@@ -196,7 +200,7 @@ class HalSession:
     def _env_record(self) -> dict[str, str]:
         return {k: self.env[k] for k in _ENV_KEYS if k in self.env}
 
-    def _start_own(self) -> Layout:
+    def _start_own(self, parameters: dict[str, list[str]]) -> Layout:
         running = rtapi_running()
         if running:
             raise RuntimeFailure(f"a HAL is already running (rtapi_app pid {running[0]}) that "
@@ -221,19 +225,27 @@ class HalSession:
         added = self.state_dir / "linuxcnc-added.hal"
         added.write_text(own_additions(read_netlist(self.env), self.options))
         halcmd(["-f", str(added)], self.env, what=f"loading {added}")
-        halcmd(["start"], self.env)
-        net = read_netlist(self.env)
+        if not self.dry:
+            halcmd(["start"], self.env)
+        net = self.net = read_netlist(self.env)
         layout = discover(net, self.options, 0, 0)
-        self._start_agent(layout, {}, unload=unload_command())
+        self._attach_pins(net, parameters)  # every tuned parameter exists and is settable
+        if not self.dry:
+            self._start_agent(layout, {}, unload=unload_command())
         return layout
 
     def _start_attach(self, parameters: dict[str, list[str]]) -> Layout:
         if not rtapi_running():
             raise InputError("attach mode: no HAL is running; start your HAL first (or use "
                              "mode = \"own\")")
-        net = read_netlist(self.env)
+        net = self.net = read_netlist(self.env)
         layout = discover(net, self.options, self.options.streamer, self.options.sampler)
         names = self._attach_pins(net, parameters)
+        if self.dry:
+            for axis, ax in self.options.axes.items():
+                if ax.pin("enable") in names:
+                    self.restore_enable[axis] = 1.0
+            return layout
         self.agent = self._spawn()
         originals = self.agent.request({"op": "get", "names": names})["values"]
         # The journal holds the originals before anything is changed: a crash from here on

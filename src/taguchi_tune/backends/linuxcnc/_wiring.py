@@ -24,7 +24,8 @@ from taguchi_tune.backends.linuxcnc._netlist import Netlist
 from taguchi_tune.backends.linuxcnc._options import LinuxCNCOptions
 from taguchi_tune.errors import InputError
 
-__all__ = ["AxisColumns", "Layout", "own_additions", "discover", "ADDED_COMPONENTS"]
+__all__ = ["AxisColumns", "Layout", "own_additions", "discover", "check_axes",
+           "ADDED_COMPONENTS"]
 
 #: Realtime components own mode loads itself (one ``loadrt`` each, so the user's HAL must not).
 ADDED_COMPONENTS = ("streamer", "sampler", "timedelta", "wcomp", "not", "flipflop")
@@ -63,6 +64,52 @@ class Layout:
     period_col: int | None = None
 
 
+def pid_instances(net: Netlist) -> list[str]:
+    """The ``pid`` instances of the HAL (``pid.x``, ``pid.0``, ...), by their ``command`` pin."""
+    return sorted(p.removesuffix(".command") for p, owner in net.pin_owner.items()
+                  if owner == "pid" and p.endswith(".command"))
+
+
+def check_axes(net: Netlist, options: LinuxCNCOptions) -> None:
+    """Refuse, in both modes alike, an axis whose pid instance or named pins do not exist.
+
+    Raises
+    ------
+    InputError
+        ``axis X: no pid pid.y in the HAL (pid instances: pid.x)``, or the missing pin.
+    """
+    pids = pid_instances(net)
+    for axis, ax in options.axes.items():
+        if ax.pid not in pids:
+            raise InputError(f"axis {axis}: no pid {ax.pid} in the HAL (pid instances: "
+                             f"{', '.join(pids) or 'none'})")
+        for role in ("command", "feedback", "output", "error", "enable"):
+            if not net.has_pin(ax.pin(role)):
+                raise InputError(f"axis {axis}: pin {ax.pin(role)} not found in your HAL")
+        if ax.velocity_pin and not net.has_pin(ax.velocity_pin):
+            raise InputError(f"axis {axis}: velocity pin {ax.velocity_pin} not found")
+
+
+def _command_source(net: Netlist, pin: str) -> tuple[str | None, str]:
+    """The pin that really drives ``pin``, following ``mux2`` switches by their ``sel``.
+
+    On a machine, motion normally commands the pid; a tuning HAL switches the command to the
+    streamer with a ``mux2`` (``in1`` the streamer, ``sel`` 1). Returns the driving pin and the
+    last mux2 ``sel`` pin passed through ("" when none).
+    """
+    through = ""
+    source = net.writer(pin)
+    for _ in range(8):  # a chain of switches, never a loop
+        if source is None or net.pin_owner.get(source) != "mux2" or \
+                not source.endswith(".out"):
+            break
+        inst = source.removesuffix(".out")
+        through = f"{inst}.sel"
+        sel = net.pin_value.get(through, "FALSE") in ("TRUE", "1")
+        source = net.writer(f"{inst}.in{1 if sel else 0}")
+    return source, through
+
+
 def _latch(axis: str) -> tuple[str, str, str]:
     return f"tt-fe-{axis}", f"tt-fe-out-{axis}", f"tt-trip-{axis}"
 
@@ -91,17 +138,13 @@ def own_additions(net: Netlist, options: LinuxCNCOptions) -> str:
         raise InputError(f"thread {options.thread!r} not found in your HAL (threads: "
                          f"{', '.join(net.threads) or 'none'})")
     axes = list(options.axes)
+    check_axes(net, options)
     for axis, ax in options.axes.items():
-        for role in ("command", "feedback", "output", "error", "enable"):
-            if not net.has_pin(ax.pin(role)):
-                raise InputError(f"axis {axis}: pin {ax.pin(role)} not found in your HAL")
         for role in ("command", "enable"):
             if net.writer(ax.pin(role)):
                 raise InputError(f"axis {axis}: {ax.pin(role)} is driven by "
                                  f"{net.writer(ax.pin(role))}; own mode drives it (command from "
                                  "its streamer, enable from its following-error latch)")
-        if ax.velocity_pin and not net.has_pin(ax.velocity_pin):
-            raise InputError(f"axis {axis}: velocity pin {ax.velocity_pin} not found")
     thread = options.thread
     fe, fe_out, trip = zip(*(_latch(a) for a in axes), strict=True)
     sampler_cfg = "f"
@@ -169,6 +212,7 @@ def discover(net: Netlist, options: LinuxCNCOptions, streamer: int, sampler: int
     InputError
         When the streamer or sampler is missing, or an axis cannot be commanded or logged.
     """
+    check_axes(net, options)
     s_prefix, l_prefix = f"streamer.{streamer}", f"sampler.{sampler}"
     s_pins, l_pins = net.stream_pins(s_prefix), net.stream_pins(l_prefix)
     if not s_pins:
@@ -197,7 +241,12 @@ def discover(net: Netlist, options: LinuxCNCOptions, streamer: int, sampler: int
         raise InputError(f"{s_prefix} must stream floats only (cfg=" + "f" * len(s_pins) + ")")
     axes = {}
     for axis, ax in options.axes.items():
-        stream = column_of(ax.pin("command"), s_pins)
+        source, through = _command_source(net, ax.pin("command"))
+        stream = next((k for k, p in enumerate(s_pins) if p == source), None)
+        if stream is None and through:
+            raise InputError(f"axis {axis}: {ax.pin('command')} comes through {through} from "
+                             f"{source or 'nothing'}, not from a column of {s_prefix} (set "
+                             f"{through.rsplit('.', 1)[0]}.sel to the streamer's input)")
         if stream is None or stream == 0:
             raise InputError(f"axis {axis}: {ax.pin('command')} is not fed by a column of "
                              f"{s_prefix} (column 0 is the sample index)")
@@ -206,6 +255,10 @@ def discover(net: Netlist, options: LinuxCNCOptions, streamer: int, sampler: int
         if command is None or feedback is None:
             raise InputError(f"axis {axis}: {l_prefix} must log {ax.pin('command')} and "
                              f"{ax.pin('feedback')}")
+        if ax.velocity_pin and column_of(ax.velocity_pin, l_pins) is None:
+            raise InputError(f"axis {axis}: velocity pin {ax.velocity_pin} is not logged by "
+                             f"{l_prefix} (connect it to one of its columns, or leave "
+                             "velocity_pin out)")
         a_trip = _latch(axis)[2]
         latch = column_of(f"{a_trip}.out", l_pins) if net.has_pin(f"{a_trip}.out") else None
         axes[axis] = AxisColumns(
