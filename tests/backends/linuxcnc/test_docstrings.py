@@ -7,14 +7,29 @@ import inspect
 import pytest
 
 import taguchi_tune.backends.linuxcnc as linuxcnc
-from taguchi_tune.backends.linuxcnc import _motion, _recovery, _session, _wiring
+from taguchi_tune.backends.linuxcnc import (
+    _apply,
+    _check_hal,
+    _ini,
+    _machine,
+    _motion,
+    _outcome,
+    _recovery,
+    _rest,
+    _session,
+    _wiring,
+)
 
 
 def _cases() -> list[tuple[str, object, str]]:
     objects = [getattr(linuxcnc, n) for n in linuxcnc.__all__ if not n.isupper()]
     objects += [_session.HalSession, _session.AgentProcess, _recovery.HalLock,
                 _recovery.Journal, _motion.plan_motion, _motion.axis_metrics,
-                _wiring.own_additions, _wiring.discover]
+                _wiring.own_additions, _wiring.discover, _wiring.check_axes,
+                _motion.plan_return, _rest.settle, _outcome.measure, _check_hal.check_hal,
+                _machine.MachineIni, _machine.check_motion, _machine.initial_gains,
+                _ini.IniFile, _ini.write_ini, _ini.hal_references, _apply.plan_ini_update,
+                _apply.apply_ini_update, _apply.hal_setp_lines]
     out = []
     for obj in objects:
         if inspect.isclass(obj):

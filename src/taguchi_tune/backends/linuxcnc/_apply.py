@@ -139,6 +139,14 @@ def apply_ini_update(update: IniUpdate) -> Path | None:
 
 
 def hal_setp_lines(options: LinuxCNCOptions, gains: Mapping[str, Mapping[str, float]]) -> str:
-    """``setp pid.x.Pgain 23.5`` lines of the final gains, for a HAL without an INI."""
+    """``setp pid.x.Pgain 23.5`` lines of the final gains, for a HAL without an INI.
+
+    Parameters
+    ----------
+    options
+        The campaign's ``[backend]`` table (factor -> pid parameter).
+    gains
+        ``{axis: {factor: value}}``.
+    """
     lines = [f"setp {pin} {format_value(value)}" for _, pin, value in _pins(options, gains)]
     return "\n".join(lines) + "\n"

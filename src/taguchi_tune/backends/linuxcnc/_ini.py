@@ -97,7 +97,13 @@ class IniFile:
         return self._value_of(at[0]) if at else None
 
     def get_all(self, section: str, key: str) -> list[str]:
-        """Every value of a repeated key, in file order (``[HAL] HALFILE``)."""
+        """Every value of a repeated key, in file order (``[HAL] HALFILE``).
+
+        Parameters
+        ----------
+        section, key
+            Where to look.
+        """
         return [self._value_of(i) for i in self._at.get((section, key), [])]
 
     def line_of(self, section: str, key: str) -> int | None:
@@ -107,6 +113,11 @@ class IniFile:
 
     def number(self, section: str, key: str) -> float | None:
         """The value as a number; ``None`` when absent.
+
+        Parameters
+        ----------
+        section, key
+            Where to look (the first occurrence).
 
         Raises
         ------

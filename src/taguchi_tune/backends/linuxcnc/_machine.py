@@ -109,7 +109,13 @@ class MachineIni:
         return sections[0] if sections else None
 
     def number(self, axis: str, key: str) -> tuple[float, str] | None:
-        """``(value, "[JOINT_0]KEY in mill.ini")`` of the joint's ``key``, or ``None``."""
+        """``(value, "[JOINT_0]KEY in mill.ini")`` of the joint's ``key``, or ``None``.
+
+        Parameters
+        ----------
+        axis, key
+            The campaign axis (its joint's section) and the INI key.
+        """
         section = self.section(axis)
         if self.ini is None or section is None:
             return None
@@ -178,6 +184,15 @@ class MachineIni:
 def initial_gains(options: LinuxCNCOptions, base_dir: Path, axis: str,
                   factors: Sequence[str]) -> dict[str, float]:
     """Registry hook for ``[axes.X] initial = "ini"``: ``axis``'s gains as its HAL sets them.
+
+    Parameters
+    ----------
+    options, base_dir
+        The ``[backend]`` table and the folder its paths are relative to.
+    axis
+        The campaign axis.
+    factors
+        The campaign's factor names.
 
     Raises
     ------

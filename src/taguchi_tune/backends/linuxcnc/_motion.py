@@ -148,6 +148,15 @@ def plan_return(start: NDArray[np.float64], target: NDArray[np.float64], speed: 
     """Absolute commands, one row per servo period, of a straight move from ``start`` to
     ``target`` (one column per axis) at ``speed`` along the line; empty when already there.
 
+    Parameters
+    ----------
+    start, target
+        Absolute positions, one per axis.
+    speed, acceleration
+        Along the line (position units/s and /s^2), trapezoidal.
+    ts_s
+        Servo period.
+
     After a trip the backend brings the axes back to where the campaign started them with
     this move (docs/backends.md, "One experiment").
     """

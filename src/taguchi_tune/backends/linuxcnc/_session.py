@@ -155,6 +155,9 @@ class HalSession:
     parameters
         ``{axis: [pid parameter, ...]}`` the campaign will set (attach mode saves and restores
         them).
+    dry
+        Check only (``taguchi-tune linuxcnc check``): own mode loads and wires the HAL but
+        starts no thread; neither mode starts the agent or changes a value.
 
     Raises
     ------

@@ -73,6 +73,13 @@ def pid_instances(net: Netlist) -> list[str]:
 def check_axes(net: Netlist, options: LinuxCNCOptions) -> None:
     """Refuse, in both modes alike, an axis whose pid instance or named pins do not exist.
 
+    Parameters
+    ----------
+    net
+        The HAL's netlist.
+    options
+        The axes, their pid instances and pins.
+
     Raises
     ------
     InputError
