@@ -30,6 +30,7 @@ from taguchi_tune.campaign.config import (
 from taguchi_tune.campaign.engine import CampaignEngine
 from taguchi_tune.campaign.procedure import planned_requests
 from taguchi_tune.campaign.progress import Progress
+from taguchi_tune.campaign.settling import settling
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.campaign.trips import describe_trips, stage_trips
 from taguchi_tune.errors import InputError
@@ -252,6 +253,8 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
         counts = store.counts()
         records = store.experiments()
     units = _units(record)
+    waits = settling(r.metrics for r in records)
+    extra = {"settling": waits} if waits else {}
     trips = stage_trips(stages, records)
     problems = [t.to_dict() for s in stages for t in trips[s.id][1]]
     stage_docs = [{"index": s.index, "name": s.name, "role": s.kind, "study": s.study,
@@ -263,7 +266,7 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
                   for s in stages]
     if record.status == "complete" and record.summary is not None:
         return {**record.summary, "complete": True, "stages": stage_docs,
-                "counts": counts, "problems": problems}
+                "counts": counts, "problems": problems, **extra}
     unfinished = [s for s in stages if s.status != "done"]
     stopped = unfinished[0].name if unfinished else (stages[-1].name if stages else None)
     failed = record.status == "failed"
@@ -293,6 +296,7 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
         "experiments": sum(len(r.request.axes) for r in records),
         "elapsed_s": record.elapsed_s,
         "eta": _eta(record.config, records, False),
+        **extra,
     }
 
 

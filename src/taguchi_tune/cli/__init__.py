@@ -42,6 +42,7 @@ _COMMAND_MODULES = [
     "compare",
     "serve",
     "twin",
+    "linuxcnc",
 ]
 
 

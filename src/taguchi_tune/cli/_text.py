@@ -6,6 +6,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from taguchi_tune.campaign.settling import settling_line
 from taguchi_tune.campaign.trips import Trip, describe_trips
 
 __all__ = ["format_summary", "format_status"]
@@ -107,6 +108,8 @@ def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
                      f"{eta['motion_s_per_experiment']:.2f} s + overhead "
                      f"{eta['overhead_s_per_experiment']:.2f} s per experiment)")
         lines.append(line)
+    if doc.get("settling"):
+        lines.append("waits for rest before each move: " + settling_line(doc["settling"]))
     lines.append("")
     for s in doc.get("stages", []):
         line = f"[{s['status']:<7}] {s['name']}"
