@@ -74,6 +74,8 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
         self._home = self.session.get([f"{ax.pid}.{p}" for a, ax in options.axes.items()
                                        for p in parameters[a]])
         self._returned = 0.0
+        # The gentlest feedrate asked for so far: the default speed of the move back home.
+        self._gentlest = float("inf")
         self._tripped: set[str] = set()
         self._hold: dict[str, float] = {}
         self._closed = False
@@ -93,6 +95,13 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
             self._old_term = None
 
     # --- the interface --------------------------------------------------------------------
+    def check(self, requests: Sequence[ExperimentRequest]) -> None:
+        """Refuse what cannot run here (:meth:`RequestChecks.check`); remember the gentlest
+        feedrate asked for, the default speed of the move back to the start after a trip."""
+        super().check(requests)
+        feeds = [r.noise[self.options.feedrate_noise] for r in requests]
+        self._gentlest = min([self._gentlest, *feeds])
+
     def iter_results(
         self, requests: Sequence[ExperimentRequest]
     ) -> Iterator[tuple[int, ExperimentOutcome]]:
@@ -258,7 +267,8 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
 
     def _go_home(self, limits: Limits, feedrate: float) -> None:
         """After a trip: move every axis from where it stopped back to where the campaign
-        started it, at the experiment's feedrate, with the HAL's own gains.
+        started it with the HAL's own gains, at ``return_feedrate`` (default: the gentlest
+        feedrate asked for so far), never faster than the experiment.
 
         Raises
         ------
@@ -275,7 +285,8 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
         now = self.session.get([self.options.axes[a].pin("feedback") for a in axes])
         here = np.array([now[self.options.axes[a].pin("feedback")] for a in axes])
         self._hold_at(dict(zip(axes, here, strict=True)))
-        path = plan_return(here, home, feedrate / 60.0, self.options.acceleration, self.ts_s)
+        feed = min(feedrate, self.options.return_feedrate or self._gentlest)
+        path = plan_return(here, home, feed / 60.0, self.options.acceleration, self.ts_s)
         base = float(secrets.randbelow(2**28) * 2**24)
         rows = np.empty((path.shape[0], 1 + len(axes)))
         rows[:, 0] = base + np.arange(1, path.shape[0] + 1)
@@ -287,7 +298,8 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
             self._tripped = set(axes)
             raise RuntimeFailure(f"after a trip, the move back to the start position "
                                  f"({', '.join(f'{a} {v:g}' for a, v in self._start.items())})"
-                                 f" did not finish with the HAL's own gains: {reply['why']}")
+                                 f" at {feed:g} did not finish with the HAL's own gains "
+                                 f"(a lower [backend] return_feedrate may hold): {reply['why']}")
         self._returned = float(np.linalg.norm(here - home))
         self._hold = dict(self._start)
 

@@ -181,6 +181,11 @@ class LinuxCNCOptions(BaseModel):
         Before each move the backend waits, at most ``settle_s``, until no axis's feedback has
         moved more than ``settle_tolerance`` (position units) in 5 ms, twice in a row (0.0005
         mm in 5 ms: 0.1 mm/s).
+    return_feedrate
+        Feed (the feedrate's unit) of the move back to the start after a trip, made with the
+        HAL's own gains. Default: the gentlest feedrate the campaign has asked for so far (the
+        starting gains are often the ones that tripped, and they hold best there); never above
+        the experiment's own feedrate.
     """
 
     model_config = _FROZEN
@@ -209,6 +214,7 @@ class LinuxCNCOptions(BaseModel):
     max_lost_samples: int = Field(default=0, ge=0)
     settle_tolerance: float = Field(default=0.0005, gt=0)
     settle_s: float = Field(default=1.0, ge=0)
+    return_feedrate: float | None = Field(default=None, gt=0)
 
     @model_validator(mode="after")
     def _consistent(self) -> LinuxCNCOptions:
