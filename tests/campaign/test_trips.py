@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from paper_campaign import PAPER_FACTORS
 
 import taguchi_tune as tt
 from taguchi_tune.campaign import CampaignFailed
@@ -31,15 +32,7 @@ name = "tripping start, simulator"
 seed = 3
 [backend]
 kind = "simulator"
-[factors.KP]
-bounds = [1, 2000]
-[factors.KI]
-bounds = [0, 100]
-[factors.KL]
-bounds = [0, 32767]
-[factors.KF]
-bounds = [0, 4000]
-[axes.Z]
+""" + PAPER_FACTORS + """[axes.Z]
 motor = "CSMG-04"
 initial = {{KP = {start}, KI = 4, KL = 800, KF = 100}}
 windows = {{KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300]}}
