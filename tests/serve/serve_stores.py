@@ -14,8 +14,12 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
 
 #: A name with every kind of trouble: markup, both quotes, an ampersand, control characters.
 EVIL = "<script>alert(\"x\")</script> 'q' & \x1b[31m\x07\x00end"
@@ -139,6 +143,29 @@ def run_paced(campaign: str, store: str, pace: float) -> None:
     start_campaign(campaign, store, backend=_paced_backend(pace))  # type: ignore[arg-type]
 
 
+def run_cli_paced(pace: float, argv: Sequence[str]) -> int:
+    """The real command line, ``taguchi-tune ARGV``, each simulated experiment ``pace`` s longer.
+
+    A fast machine finishes :data:`PACED_CAMPAIGN` in a second or two; the pace keeps it running
+    long enough for a test to stop it in the middle, whatever the machine.
+    """
+    from taguchi_tune.backends.simulator import SimulatorBackend
+    from taguchi_tune.cli import main
+
+    unpaced = SimulatorBackend.iter_results
+
+    def paced(self: SimulatorBackend, requests: Sequence[ExperimentRequest]
+              ) -> Iterator[tuple[int, ExperimentOutcome]]:
+        for i, outcome in unpaced(self, requests):
+            time.sleep(pace)
+            yield i, outcome
+
+    SimulatorBackend.iter_results = paced  # type: ignore[method-assign]
+    return main(argv)
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "run":
         run_paced(sys.argv[2], sys.argv[3], float(sys.argv[4]))
+    elif sys.argv[1] == "cli":
+        raise SystemExit(run_cli_paced(float(sys.argv[2]), sys.argv[3:]))

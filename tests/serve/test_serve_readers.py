@@ -78,7 +78,11 @@ def test_a_cli_campaign_killed_and_resumed_by_another_process(tmp_path: Path) ->
     campaign = tmp_path / "m5.toml"
     campaign.write_text(PACED_CAMPAIGN)
     store = tmp_path / "m5.sqlite"
-    run = subprocess.Popen([*CLI, "run", str(campaign), "--store", str(store), "--quiet"],
+    # The command line itself, each experiment paced to 20 ms so that the stop lands mid-run
+    # on a fast machine too (about 2 s for the 93 experiments).
+    run = subprocess.Popen([sys.executable, str(Path(__file__).with_name("serve_stores.py")),
+                            "cli", "0.02", "run", str(campaign), "--store", str(store),
+                            "--quiet"],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     with live_server(tmp_path, poll_s=0.05, duty=0.5) as addr:
         deadline = time.monotonic() + 120
