@@ -111,7 +111,7 @@ def make_evil_store(folder: Path) -> Path:
 
 
 def _paced_backend(pace: float) -> object:
-    from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+    from taguchi_tune.backends.base import ExperimentBackend
     from taguchi_tune.backends.simulator import SimulatorBackend
 
     class Paced(ExperimentBackend):
