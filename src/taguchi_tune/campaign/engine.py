@@ -232,7 +232,8 @@ class CampaignEngine:
                 self.store.update_stage(stage_id, status="done")
             raise CampaignFailed(self._nothing_measured(batch, records, tripped, failed,
                                                         messages))
-        measured = Measured(batch, y, tripped=tripped, failed=failed, messages=messages)
+        measured = Measured(batch, y, tripped=tripped, failed=failed, messages=messages,
+                            keys=tuple(r.key for r in records))
         if len(batch.candidates) == 1:
             m = spec.measurement(batch.candidates[0].gains, {a: y[a][0] for a in spec.axes},
                                  penalised=tripped + failed, reference=reference)
@@ -278,7 +279,8 @@ class CampaignEngine:
         start = spec.measurement(study.baseline, {a: measured.y[a][0] for a in spec.axes},
                                  penalised=measured.missing)
         self.progress.finish(self._scored("S/N", start, records))
-        history = History(spec, start)
+        history = History(spec, start, start_keys=tuple(r.key for r in records),
+                          traces=self._traces)
         stage_index: list[int] = []
         runs = 0
         strategy = study.strategy
@@ -311,6 +313,11 @@ class CampaignEngine:
                             stages=list(summary.get("stages", [])),
                             finest_steps=dict(finest(history)) if callable(finest) else {},
                             machine_runs=runs, stop_reason=stop_reason)
+
+    def _traces(self, key: str) -> Mapping[str, np.ndarray] | None:
+        """The stored traces of experiment ``key`` (``None`` when the backend logged none)."""
+        traces = self.store.traces(self.store.experiment(key).id)
+        return traces or None
 
     def _store_decision(self, stage_index: Sequence[int], history: History, batch: int,
                         record: Mapping[str, Any], analysis: Mapping[str, Any] | None) -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -38,7 +38,18 @@ __all__ = [
     "Proposal",
     "Strategy",
     "StudySpec",
+    "TraceSource",
 ]
+
+#: ``key -> traces`` of one measured experiment (``{"t": ..., "X.command": ...}``, the names of
+#: :mod:`taguchi_tune.backends.traces`), or ``None`` when the backend logged none. A strategy
+#: that learns from the axis's response (the twin) reads the traces of the experiments of its
+#: history through it; the traces are stored, so the strategy stays a function of the history.
+TraceSource = Callable[[str], Mapping[str, np.ndarray] | None]
+
+
+def _no_traces(key: str) -> None:
+    return None
 
 #: ``axis -> {factor: value}``.
 Gains = dict[str, dict[str, float]]
@@ -123,7 +134,9 @@ class Measured:
     """A batch and what it measured.
 
     ``y[axis]`` is ``candidates x noise levels``; NaN where an experiment gave no measurement
-    (tripped or failed). ``messages`` keeps the failures' own words.
+    (tripped or failed). ``messages`` keeps the failures' own words; ``keys`` the experiments'
+    keys in the same order as ``y`` flattened (candidate-major; empty where the runner keeps
+    none), for :attr:`History.traces`.
     """
 
     batch: Batch
@@ -131,6 +144,7 @@ class Measured:
     tripped: int = 0
     failed: int = 0
     messages: tuple[str, ...] = ()
+    keys: tuple[str, ...] = ()
 
     @property
     def missing(self) -> int:
@@ -196,15 +210,26 @@ class StudySpec:
 
 @dataclass(frozen=True)
 class History:
-    """One study so far: its spec, where it started, and every measured batch in order."""
+    """One study so far: its spec, where it started, and every measured batch in order.
+
+    ``start_keys`` are the baseline's experiment keys (one per noise level) and ``traces``
+    reads any experiment's stored traces by key (:data:`TraceSource`; none by default).
+    """
 
     spec: StudySpec
     start: Measurement
     batches: tuple[Measured, ...] = ()
+    start_keys: tuple[str, ...] = ()
+    traces: TraceSource = field(default=_no_traces, compare=False, repr=False)
 
     def then(self, measured: Measured) -> History:
         """This history with one more measured batch."""
-        return History(self.spec, self.start, (*self.batches, measured))
+        return History(self.spec, self.start, (*self.batches, measured), self.start_keys,
+                       self.traces)
+
+    def upto(self, n: int) -> History:
+        """The history of the first ``n`` batches (what a strategy saw ``n`` batches in)."""
+        return History(self.spec, self.start, self.batches[:n], self.start_keys, self.traces)
 
 
 @dataclass(frozen=True)

@@ -569,7 +569,7 @@ class TaguchiStrategy(Strategy):
 
     def _analysis_json(self, history: History, stage_index: int) -> dict[str, Any]:
         # Re-derived for storage; the analysis is deterministic in the stage's data.
-        sub = History(history.spec, history.start, history.batches[:stage_index + 1])
+        sub = history.upto(stage_index + 1)
         state, pending = self._replay(sub)
         assert pending is not None
         return {a: an.to_dict() for a, an in pending.items()}
