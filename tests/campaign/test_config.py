@@ -1,11 +1,13 @@
 """Campaign files: validation errors name the file, the line and the key; exit code 2."""
 
+import re
 import subprocess
 import sys
 
 import pytest
+from pydantic import ValidationError
 
-from taguchi_tune.campaign.config import load_campaign
+from taguchi_tune.campaign.config import CampaignConfig, load_campaign
 from taguchi_tune.errors import InputError
 
 CLI = [sys.executable, "-m", "taguchi_tune"]
@@ -99,3 +101,20 @@ def test_campaigns_the_simulator_cannot_run_are_refused_before_anything_is_writt
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]
+
+
+@pytest.mark.parametrize(("kwargs", "says"), [
+    ({"seed": "7"}, "seed: text where a number is expected"),
+    ({"retries": 2.0}, "retries: a decimal number where a whole number is expected"),
+    ({"factors": {"KP": {"integer": "yes"}}}, "integer: text where true or false is expected"),
+    ({"factors": {"KP": {"bounds": [0, "5"]}}}, "bounds.1: text where a number is expected"),
+    ({"doe1": {"min_gain_db": True}}, "min_gain_db: a boolean where a number is expected"),
+])
+def test_a_campaign_built_in_python_is_as_strict_as_the_file(kwargs: dict[str, object],
+                                                              says: str) -> None:
+    # The same coercions the file refuses with their line (test_bad_inputs) are refused when
+    # the models are built directly: "7" is not the seed 7 from Python either.
+    base: dict[str, object] = {"factors": {"KP": {"bounds": [0, 10]}}, "axes": {"X": {}}}
+    with pytest.raises(ValidationError, match=re.escape(says)):
+        CampaignConfig(**(base | kwargs))  # type: ignore[arg-type]
+    assert CampaignConfig(**base).factors["KP"].bounds == (0.0, 10.0)  # type: ignore[arg-type]

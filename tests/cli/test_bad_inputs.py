@@ -117,10 +117,12 @@ CASES = [
          r"d\.toml: is an input"),
     Case("design-missing-folder", _design(), ("design", "d.toml", "-o", "nope/x.csv"),
          r"nope/x\.csv: the output folder nope does not exist"),
-    Case("design-over-foreign-file", _both(_design(), _file("other.toml", "a = 1\n")),
-         ("design", "d.toml", "-o", "other.toml"), r"other\.toml: exists .*--force"),
+    Case("design-over-foreign-file", _both(_design(), _file("other.csv", "a = 1\n")),
+         ("design", "d.toml", "-o", "other.csv"), r"other\.csv: exists .*--force"),
     Case("design-over-store", _both(_design(), _sqlite("s.sqlite")),
          ("design", "d.toml", "-o", "s.sqlite", "--force"), r"s\.sqlite: is a SQLite database"),
+    Case("design-output-not-csv", _design(), ("design", "d.toml", "-o", "sheet.txt"),
+         r"sheet\.txt: the output must end in \.csv"),
     Case("design-output-folder", _both(_design(), _dir("out")),
          ("design", "d.toml", "-o", "out"), r"out: is a folder"),
     Case("design-nan-level", _design("[40, 70, 100]", "[40, nan, 100]"), ("design", "d.toml"),
@@ -350,6 +352,8 @@ CASES = [
     # ------------------------------------------------------------------ simulate
     Case("simulate-csv-missing-folder", lambda d: None,
          ("simulate", "--csv", "no/t.csv"), r"no/t\.csv: the output folder"),
+    Case("simulate-csv-not-csv", lambda d: None, ("simulate", "--csv", "t.dat"),
+         r"t\.dat: the output must end in \.csv"),
     Case("simulate-csv-over-store", _sqlite("t.csv"),
          ("simulate", "--csv", "t.csv", "--force"), r"t\.csv: is a SQLite"),
     Case("simulate-plot-over-foreign", _file("p.pdf", "text"),
@@ -436,13 +440,15 @@ def test_force_replaces_a_foreign_file_but_never_an_input(tmp_path: Path,
                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "d.toml").write_text(DESIGN)
-    (tmp_path / "other.toml").write_text("a = 1\n")
-    assert main(["design", "d.toml", "-o", "other.toml", "--force"]) == 0
-    assert (tmp_path / "other.toml").read_text().startswith("run,")
+    (tmp_path / "other.csv").write_text("a = 1\n")
+    assert main(["design", "d.toml", "-o", "other.csv"]) == 2  # not a sheet: kept
+    assert (tmp_path / "other.csv").read_text() == "a = 1\n"
+    assert main(["design", "d.toml", "-o", "other.csv", "--force"]) == 0
+    assert (tmp_path / "other.csv").read_text().startswith("run,")
     assert main(["design", "d.toml", "-o", "d.toml", "--force"]) == 2
     assert (tmp_path / "d.toml").read_text() == DESIGN
-    # a CSV written under another extension is still refused without --force ...
-    assert main(["design", "d.toml", "-o", "other.toml", "--layout", "wide"]) == 2
+    # the sheet is CSV: another extension is refused, with --force too
+    assert main(["design", "d.toml", "-o", "other.toml", "--force"]) == 2
     # ... and a .csv of its own kind is replaced
     assert main(["design", "d.toml", "-o", "runs.csv"]) == 0
     assert main(["design", "d.toml", "-o", "runs.csv", "--layout", "wide"]) == 0

@@ -30,7 +30,7 @@ from pydantic import (
 from taguchi_tune.backends.registry import lookup
 from taguchi_tune.control.factors import Factor, check_factor_name
 from taguchi_tune.errors import InputError, location
-from taguchi_tune.io.tomlfile import TomlDocument, load_toml, validate_model
+from taguchi_tune.io.tomlfile import StrictModel, TomlDocument, load_toml, validate_model
 
 __all__ = [
     "CampaignConfig",
@@ -82,7 +82,7 @@ FactorName = Annotated[str, AfterValidator(check_factor_name)]
 AxisName = Annotated[str, AfterValidator(_axis_name)]
 
 
-class _Strict(BaseModel):
+class _Strict(StrictModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 

@@ -36,11 +36,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from taguchi_tune.doe.design import DesignSpec, design_from_spec
     from taguchi_tune.errors import InputError
-    from taguchi_tune.io.output import check_output, write_text
+    from taguchi_tune.io.output import guard_output, write_text
     from taguchi_tune.io.tomlfile import load_toml, validate_model
 
     if args.output:  # refused before any work, and nothing written
-        check_output(args.output, "csv", inputs=[args.file], force=args.force)
+        guard_output(args.output, (".csv",), inputs=[args.file], force=args.force)
     doc = load_toml(args.file)
     spec = validate_model(DesignSpec, doc)
     try:

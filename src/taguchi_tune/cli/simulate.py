@@ -53,11 +53,11 @@ def register(subparsers: Any) -> None:
 def _check_outputs(args: argparse.Namespace) -> None:
     # Before simulating: a refused output costs nothing and writes nothing.
     from taguchi_tune.doe.plots import check_plot_path
-    from taguchi_tune.io.output import check_output, kind_of_suffix
+    from taguchi_tune.io.output import check_output, guard_output, kind_of_suffix
 
     inputs = [f for f in (args.gains_file, args.path_file) if f]
     if args.csv:
-        check_output(args.csv, "csv", inputs=inputs, force=args.force)
+        guard_output(args.csv, (".csv",), inputs=inputs, force=args.force)
     if args.plot:
         check_output(check_plot_path(args.plot), kind_of_suffix(args.plot, "png"),
                      inputs=inputs, force=args.force)

@@ -13,7 +13,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import (
+    BaseModel,
+    ModelWrapValidatorHandler,
+    ValidationError,
+    ValidationInfo,
+    model_validator,
+)
 
 from taguchi_tune.errors import InputError, location
 from taguchi_tune.io.values import LARGEST_VALUE, warn_if_extreme
@@ -167,7 +173,8 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
     for part in section:
         data = data.get(part, {}) if isinstance(data, dict) else {}
     try:
-        validated = model.model_validate(data)
+        # The door checks lax coercions itself, naming the key and its line (below).
+        validated = model.model_validate(data, context={_AT_DOOR: True})
     except ValidationError as exc:
         err = exc.errors()[0]
         loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function")))
@@ -190,6 +197,34 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
     if bad is not None:
         raise InputError(bad[1], doc.where(bad[0]))
     return validated
+
+
+#: Set in the validation context by :func:`validate_model`, which reports a lax coercion with
+#: its key and line itself.
+_AT_DOOR = "taguchi_tune.checked_at_door"
+
+
+class StrictModel(BaseModel):
+    """A pydantic model that refuses pydantic's lax coercions however it is built.
+
+    Read from a file, :func:`validate_model` refuses ``"7"`` for a number, ``true`` for 1 or
+    ``2.0`` for a whole number, naming the key and its line. Built directly in Python
+    (``CampaignConfig(seed="7")``), the model refuses the same with a ``ValidationError`` that
+    names the key, so that the Python door is as strict as the file's (docs/errors.md); lists
+    still stand for tuples, as in TOML.
+    """
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _no_lax_coercion(cls, data: Any, handler: ModelWrapValidatorHandler[Any],
+                         info: ValidationInfo) -> Any:
+        model = handler(data)
+        if isinstance(data, dict) and not (info.context or {}).get(_AT_DOOR):
+            bad = _coerced(data, model.model_dump(by_alias=True), ())
+            if bad is not None:
+                key = ".".join(map(str, bad[0]))
+                raise ValueError(f"{key}: {bad[1]}" if key else bad[1])
+        return model
 
 
 def _toml_value(value: Any) -> str:
