@@ -1,10 +1,12 @@
-"""Every parameter of the public backend and store API is documented (python-control's habit)."""
+"""Every parameter of the public backend and store API is in its docstring's Parameters section
+(python-control's habit; parsed by numpydoc, ``tests/docstrings.py``)."""
 
 from __future__ import annotations
 
 import inspect
 
 import pytest
+from docstrings import check_documented
 
 import taguchi_tune.backends as backends
 from taguchi_tune.campaign import store
@@ -35,8 +37,4 @@ CASES = list(public_callables())
 
 @pytest.mark.parametrize(("name", "func", "doc"), CASES, ids=[c[0] for c in CASES])
 def test_documented(name, func, doc):
-    assert doc.strip(), f"{name} has no docstring"
-    params = [p for p in inspect.signature(func).parameters if p not in ("self", "cls")]
-    if len(params) > 1 or name.endswith("__init__"):
-        missing = [p for p in params if p not in doc]
-        assert not missing, f"{name}: parameters not documented: {missing}"
+    check_documented(name, func, doc)

@@ -370,6 +370,17 @@ def iter_parallel(
     ``max_workers == 1`` the requests run one after the other in order, in the calling thread.
     If the caller stops iterating, experiments not yet started are cancelled. ``on_start(index)``
     is called as each experiment begins (in the thread that runs it).
+
+    Parameters
+    ----------
+    run_one
+        Runs one experiment.
+    requests
+        The experiments, in order.
+    max_workers
+        Threads; 1 runs them in the calling thread.
+    on_start
+        Called with a request's index as it starts.
     """
     if max_workers < 1:
         raise ValueError("max_workers must be at least 1")

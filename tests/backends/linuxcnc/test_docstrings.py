@@ -1,10 +1,12 @@
-"""Every public callable of the LinuxCNC backend is documented, with its parameters."""
+"""Every public callable of the LinuxCNC backend is documented, its parameters in the Parameters
+section (parsed by numpydoc, ``tests/docstrings.py``)."""
 
 from __future__ import annotations
 
 import inspect
 
 import pytest
+from docstrings import check_documented
 
 import taguchi_tune.backends.linuxcnc as linuxcnc
 from taguchi_tune.backends.linuxcnc import (
@@ -48,9 +50,4 @@ CASES = _cases()
 
 @pytest.mark.parametrize(("name", "func", "doc"), CASES, ids=[c[0] for c in CASES])
 def test_documented(name: str, func: object, doc: str) -> None:
-    assert doc.strip(), f"{name} has no docstring"
-    params = [p for p in inspect.signature(func).parameters  # type: ignore[arg-type]
-              if p not in ("self", "cls")]
-    if len(params) > 1 or name.endswith("__init__"):
-        missing = [p for p in params if p not in doc]
-        assert not missing, f"{name}: parameters not documented: {missing}"
+    check_documented(name, func, doc)

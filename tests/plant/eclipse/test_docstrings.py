@@ -1,8 +1,11 @@
-"""Every parameter of the public Eclipse API is documented (python-control's habit)."""
+"""Every parameter of the public Eclipse API is in its Parameters section, every field of its
+dataclasses in Parameters or Attributes (python-control's habit; parsed by numpydoc,
+``tests/docstrings.py``)."""
 
 import inspect
 
 import pytest
+from docstrings import check_documented
 
 import taguchi_tune.plant.eclipse as eclipse
 
@@ -24,15 +27,4 @@ CASES = list(_cases())
 
 @pytest.mark.parametrize(("name", "obj", "doc"), CASES, ids=[c[0] for c in CASES])
 def test_documented(name, obj, doc):
-    assert doc.strip(), f"{name} has no docstring"
-    if inspect.isclass(obj):
-        import dataclasses
-
-        if dataclasses.is_dataclass(obj):
-            missing = [f.name for f in dataclasses.fields(obj) if f.name not in doc]
-            assert not missing, f"{name}: fields not documented: {missing}"
-        return
-    params = [p for p in inspect.signature(obj).parameters if p not in ("self", "cls")]
-    if len(params) > 1:
-        missing = [p for p in params if p not in doc]
-        assert not missing, f"{name}: parameters not documented: {missing}"
+    check_documented(name, obj, doc)

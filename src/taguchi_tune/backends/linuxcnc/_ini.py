@@ -92,7 +92,13 @@ class IniFile:
         return e.group(4)
 
     def get(self, section: str, key: str) -> str | None:
-        """The first value of ``key`` in ``section`` (as ``halcmd`` substitutes), or ``None``."""
+        """The first value of ``key`` in ``section`` (as ``halcmd`` substitutes), or ``None``.
+
+        Parameters
+        ----------
+        section, key
+            Where to look.
+        """
         at = self._at.get((section, key))
         return self._value_of(at[0]) if at else None
 
@@ -107,7 +113,13 @@ class IniFile:
         return [self._value_of(i) for i in self._at.get((section, key), [])]
 
     def line_of(self, section: str, key: str) -> int | None:
-        """1-based line of the first ``key`` in ``section``."""
+        """1-based line of the first ``key`` in ``section``.
+
+        Parameters
+        ----------
+        section, key
+            Where to look.
+        """
         at = self._at.get((section, key))
         return at[0] + 1 if at else None
 
@@ -248,6 +260,13 @@ def write_ini(path: str | Path, text: str) -> Path:
     The new text is written to a temporary file in the same folder, flushed to disk and moved
     over the original with :func:`os.replace`, so a reader sees the old file or the new one,
     never a part; the original's permissions are kept.
+
+    Parameters
+    ----------
+    path
+        The INI file to replace.
+    text
+        Its new contents.
     """
     target = Path(path)
     backup = backup_path(target)

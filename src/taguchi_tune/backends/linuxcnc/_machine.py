@@ -90,7 +90,15 @@ class MachineIni:
 
     # --- where the gains live ----------------------------------------------------------------
     def ref(self, axis: str, param: str) -> IniRef | None:
-        """The INI key of ``axis``'s pid parameter ``param`` (``ini_keys`` first)."""
+        """The INI key of ``axis``'s pid parameter ``param`` (``ini_keys`` first).
+
+        Parameters
+        ----------
+        axis
+            The campaign's axis.
+        param
+            The pid component's parameter (a factor's name, ``Pgain``).
+        """
         ax = self.options.axes[axis]
         if param in ax.ini_keys:
             ref = parse_ref(ax.ini_keys[param])
@@ -159,7 +167,15 @@ class MachineIni:
 
     # --- the joint's limits ------------------------------------------------------------------
     def limit_at(self, axis: str, speed: float) -> tuple[float, str] | None:
-        """The following-error limit of ``axis`` at ``speed`` from ``FERROR`` / ``MIN_FERROR``."""
+        """The following-error limit of ``axis`` at ``speed`` from ``FERROR`` / ``MIN_FERROR``.
+
+        Parameters
+        ----------
+        axis
+            The campaign's axis.
+        speed
+            The commanded speed, position units/s.
+        """
         ferror = self.number(axis, "FERROR")
         if ferror is None:
             return None

@@ -148,6 +148,9 @@ def plan_return(start: NDArray[np.float64], target: NDArray[np.float64], speed: 
     """Absolute commands, one row per servo period, of a straight move from ``start`` to
     ``target`` (one column per axis) at ``speed`` along the line; empty when already there.
 
+    After a trip the backend brings the axes back to where the campaign started them with
+    this move (docs/backends.md, "One experiment").
+
     Parameters
     ----------
     start, target
@@ -156,9 +159,6 @@ def plan_return(start: NDArray[np.float64], target: NDArray[np.float64], speed: 
         Along the line (position units/s and /s^2), trapezoidal.
     ts_s
         Servo period.
-
-    After a trip the backend brings the axes back to where the campaign started them with
-    this move (docs/backends.md, "One experiment").
     """
     delta = np.asarray(target, dtype=np.float64) - np.asarray(start, dtype=np.float64)
     length = float(np.linalg.norm(delta))

@@ -116,6 +116,13 @@ class AgentProcess:
     def request(self, msg: dict[str, Any] | None, timeout_s: float = 30.0) -> dict[str, Any]:
         """Send ``msg`` (``None``: just read) and return the agent's reply.
 
+        Parameters
+        ----------
+        msg
+            The request to the agent, or ``None`` to read the next reply only.
+        timeout_s
+            How long to wait for the reply.
+
         Raises
         ------
         AgentError
@@ -328,6 +335,9 @@ class HalSession:
             trips: list[list[Any]]) -> tuple[dict[str, Any], NDArray[np.float64]]:
         """Stream ``rows`` (index, commands) and return the agent's reply and the logged rows.
 
+        A ``KeyboardInterrupt`` (SIGINT, or SIGTERM turned into one by the backend) during the
+        run aborts the motion before it propagates.
+
         Parameters
         ----------
         rows
@@ -336,9 +346,6 @@ class HalSession:
             The agent gives up (status ``"timeout"``) after this long.
         trips
             Trip checks for the agent (see ``_agent.py``).
-
-        A ``KeyboardInterrupt`` (SIGINT, or SIGTERM turned into one by the backend) during the
-        run aborts the motion before it propagates.
         """
         agent = self._agent()
         data = base64.b64encode(np.ascontiguousarray(rows, dtype="<f8").tobytes()).decode()

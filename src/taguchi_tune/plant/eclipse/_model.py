@@ -178,6 +178,13 @@ def path_loads(path: JointPath, model: MachineModel) -> MachineLoads:
     axes track their commands to a small fraction, so this is the coupling torque to first
     order). Velocity-product (Coriolis) terms are neglected: at 2.4 m/min they are below 1 %
     of the gravity load (docs/eclipse-model.md).
+
+    Parameters
+    ----------
+    path
+        The timed nose path and its joint commands.
+    model
+        The machine (geometry, masses, segment length of the kernel).
     """
     seg = model.segment_steps
     n = path.time_s.size
