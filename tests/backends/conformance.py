@@ -4,12 +4,16 @@
 :class:`taguchi_tune.backends.ExperimentBackend`: outcomes come back in request order and one
 per request, ``iter_results`` yields each index exactly once, the progress callback sees every
 result as it completes, failing experiments never raise, statuses are valid and a done outcome
-has a finite y (per-axis y for every axis of a multi-axis request). ``test_conformance.py`` runs
-it for every entry of ``BACKEND_MODES``.
+has a finite y (per-axis y for every axis of a multi-axis request), ``describe()`` is a JSON
+document naming the backend, and a request run again measures the same (exactly, for a backend
+that says it is ``deterministic`` or a plant program that is; the same status on a real-time
+rig). ``test_conformance.py`` runs it for every registered backend kind and for every entry of
+``BACKEND_MODES``.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 
@@ -58,12 +62,17 @@ def check_outcome(request: ExperimentRequest, outcome: ExperimentOutcome) -> Non
 
 
 def assert_conforms(
-    backend: ExperimentBackend, requests: Sequence[ExperimentRequest]
+    backend: ExperimentBackend, requests: Sequence[ExperimentRequest], repeatable: bool = True
 ) -> list[ExperimentOutcome]:
-    """Run the whole contract against ``backend``; return the batch outcomes."""
+    """Run the whole contract against ``backend``; return the batch outcomes.
+
+    ``repeatable=False`` (a real-time rig) compares a rerun's status only; a backend that
+    declares itself ``deterministic`` is always held to the same y.
+    """
     assert isinstance(backend.name, str) and backend.name
     description = backend.describe()
     assert isinstance(description, dict) and description["name"] == backend.name
+    json.dumps(description)  # a JSON document: the report stores it as it is
 
     seen: list[tuple[int, ExperimentOutcome]] = []
     outcomes = backend.run_batch(requests, on_result=lambda i, o: seen.append((i, o)))
@@ -80,8 +89,9 @@ def assert_conforms(
     # Same order as the requests: each outcome is the one its request gets when run alone.
     for request, outcome in zip(requests, outcomes, strict=True):
         (alone,) = backend.run_batch([request])
-        assert alone.status == outcome.status
-        assert alone.y == outcome.y
+        assert alone.status == outcome.status, (request.key, alone.message, outcome.message)
+        if repeatable or backend.deterministic:
+            assert alone.y == outcome.y, request.key
 
     assert backend.run_batch([]) == []
     backend.close()
