@@ -14,7 +14,8 @@ from taguchi_tune.study.compare import (
     study_tasks,
     summarise,
 )
-from taguchi_tune.study.runner import Task, run_task
+from taguchi_tune.study.runner import Task, heldout_sn, paper_campaign, run_task
+from taguchi_tune.tuning.base import StudySpec
 
 STUDY = {"plants": ["M5"], "budgets": [33], "repetitions": 2, "heldout": 1,
          "methods": {"taguchi": {"strategy": "taguchi"},
@@ -51,7 +52,26 @@ def test_equal_budgets_and_trips_counted(local):
             assert r.experiments <= 33
     # Taguchi's one stage: 3 baseline + 9 rows x 3 + confirmation x 3 = 33.
     assert {r.experiments for r in local if r.task.method == "taguchi"} == {33}
-    assert all(r.tripped >= 0 and r.heldout_tripped >= 0 for r in local)
+    assert all(r.tripped + r.failed <= r.experiments for r in local)
+
+
+def test_trips_are_counted_not_dropped():
+    # A box where every gain set trips the simulated drive (gains far past stability): all 30
+    # of random's trials trip, none fails, and it keeps the measured start (Table 1's M5).
+    wild = {"KP": [1500, 2000], "KI": [60, 100], "KL": [20000, 32767], "KF": [0, 100]}
+    r = run_task(Task("w", "random", {"options": {"batch": 5, "bounds": wild}}, "M5", 33, 0, 1))
+    assert (r.experiments, r.tripped, r.failed) == (33, 30, 0)
+    assert r.gains == {"M5": {"KP": 80.0, "KI": 4.0, "KL": 800.0, "KF": 100.0}}
+    assert r.heldout_tripped == 0  # the start holds at every held-out repeat
+    # A box of calm gains near the start: nothing trips.
+    calm = {"KP": [60, 90], "KI": [1, 3], "KL": [500, 900], "KF": [100, 250]}
+    r = run_task(Task("c", "random", {"options": {"batch": 5, "bounds": calm}}, "M5", 33, 0, 1))
+    assert (r.experiments, r.tripped, r.failed) == (33, 0, 0)
+    # The held-out count: the wild corner trips at every noise level of every repeat.
+    spec = StudySpec("t", "t", ("M5",), paper_campaign().factor_list, "feedrate",
+                     (1350.0, 4000.0, 6800.0), "axis")
+    _, bad = heldout_sn(spec, {"M5": {"KP": 2000.0, "KI": 100.0, "KL": 32767.0, "KF": 0.0}}, 2)
+    assert bad == 6
 
 
 def test_repetitions_see_other_noise_but_the_same_plant():

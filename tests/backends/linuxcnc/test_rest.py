@@ -80,7 +80,8 @@ def test_trip_before_the_move_then_back_to_the_start(tmp_path: Path) -> None:
         assert "before the move" in tripped.message and "limit 0.001 mm" in tripped.message
         # The error at the trip, not what a disabled, stopped axis shows afterwards.
         assert tripped.metrics["max_following_error"] == pytest.approx(resting, rel=0.2)
-        assert tripped.metrics["motion_s"] == 0.0 and tripped.metrics["overhead_s"] >= 0.0
+        # Setting the gains and arming the latch took time, though no motion ran.
+        assert tripped.metrics["motion_s"] == 0.0 and tripped.metrics["overhead_s"] > 0.0
         after = b.run_batch([request("c", 3000.0, Pgain=40.0, FF1=0.8)])[0]
         assert after.status == "done", after.message
         assert after.metrics["return_distance"] > 0.0
