@@ -32,7 +32,7 @@ class BowlBackend(SingleRunBackend):
     def run_one(self, request):  # where a real backend drives its hardware and logs
         y, feed = {}, 1 + sum(request.noise.values()) / 1e4  # worse at higher feedrates
         for axis, gains in request.gains.items():
-            d = sum(((v - self.target.get(g, v)) / (1 + abs(v))) ** 2 for g, v in gains.items())
+            d = sum(((gains.get(g, t) - t) / (1 + abs(t))) ** 2 for g, t in self.target.items())
             y[axis] = 0.01 * (1 + d) * feed
         return ExperimentOutcome(status="done", y_axes=y)
 
