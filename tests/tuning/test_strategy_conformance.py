@@ -58,6 +58,21 @@ def canon(value: Any) -> Any:
     return value
 
 
+def assert_on_grid(key: str, gains_by_axis: Any) -> None:
+    """Every factor of every axis given, inside its bounds, on its integer or resolution grid."""
+    factors = {f.name: f for f in sc.FACTORS}
+    for axis, gains in gains_by_axis.items():
+        assert list(gains) == list(factors), key
+        for g, v in gains.items():
+            f = factors[g]
+            assert f.lower <= v <= f.upper, f"{key}: {axis}.{g} = {v} out of bounds"
+            if f.integer:
+                assert v == int(v), f"{key}: {axis}.{g} = {v} not an integer"
+            elif f.resolution:
+                steps = v / f.resolution
+                assert abs(steps - round(steps)) < 1e-9, f"{key}: {axis}.{g} = {v} off grid"
+
+
 @cache
 def _tuned(name: str, folder: str) -> tuple[tt.CampaignResult, sc.Recording]:
     backend = sc.Recording()
@@ -92,24 +107,18 @@ def test_pure(name):
         assert canon(fresh.propose(part)) == canon(said), f"batch {n + 1}: a fresh one differs"
     assert canon(build_strategy(name, sc.context(options)).result(history)) == canon(
         strategy.result(history))
+    # What it proposes is already inside the bounds and on the grid (not left to the engine).
+    for proposal in proposals:
+        for candidate in getattr(proposal.next, "candidates", ()):
+            assert_on_grid(f"{proposal.next.key}/{candidate.label}", candidate.gains)
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_bounds_grid_and_measured_result(name, tuned):
     result, backend = tuned(name)
     assert result.complete and backend.ran
-    factors = {f.name: f for f in sc.FACTORS}
-    for request in backend.checked:
-        for axis, gains in request.gains.items():
-            assert list(gains) == list(factors), request.key
-            for g, v in gains.items():
-                f = factors[g]
-                assert f.lower <= v <= f.upper, f"{request.key}: {axis}.{g} = {v} out of bounds"
-                if f.integer:
-                    assert v == int(v), f"{request.key}: {axis}.{g} = {v} not an integer"
-                elif f.resolution:
-                    steps = v / f.resolution
-                    assert abs(steps - round(steps)) < 1e-9, f"{request.key}: {g} = {v} off grid"
+    for request in [*backend.checked, *backend.ran]:
+        assert_on_grid(request.key, request.gains)
     # The adopted gains are a measured gain set, never an unmeasured prediction.
     measured = [dict(r.gains["X"]) for r in backend.ran]
     assert dict(result.final_gains["X"]) in measured
