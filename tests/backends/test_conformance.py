@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import shutil
 import sys
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,8 +119,16 @@ def _linuxcnc(tmp: Path) -> Setup:
 
         with hal_helpers._hal_turn():
             assert not rtapi_running(), "a HAL was already running"
-            yield
-            assert not rtapi_running(), "the backend left HAL running after close()"
+            try:
+                yield
+            finally:
+                deadline = time.monotonic() + 5  # rtapi_app takes a moment to exit
+                while rtapi_running() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                left = rtapi_running()
+                if left:
+                    hal_helpers._unload_all()  # leave none for the next HAL test
+            assert not left, "the backend left HAL running after close()"
 
     table = hal_helpers.options(tmp).model_dump(mode="json", exclude_defaults=True)
     limit = {"following_error_limit": 5.0}  # mm: the trip the agent arms on every move
