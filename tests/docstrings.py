@@ -76,7 +76,10 @@ def check_documented(name: str, obj: object, doc: str) -> None:
         return
     assert callable(obj), name
     params, open_kwargs = _parameters(obj)
-    listed = documented(doc)
+    # A class docstring documents its __init__: under Parameters, or, for a dataclass whose
+    # fields are its parameters, under Attributes.
+    listed = documented(doc, ("Parameters", "Other Parameters", "Attributes")
+                        if name.endswith("__init__") else ("Parameters", "Other Parameters"))
     if len(params) > 1 or name.endswith("__init__"):
         missing = [p for p in params if p not in listed]
         assert not missing, f"{name}: parameters not in its Parameters section: {missing}"

@@ -9,11 +9,13 @@ import pytest
 from docstrings import check_documented
 
 import taguchi_tune.backends as backends
+from taguchi_tune.backends import registry
 from taguchi_tune.campaign import store
 
 OBJECTS = [getattr(backends, name) for name in backends.__all__ if name[0].isupper()
            or callable(getattr(backends, name))]
 OBJECTS += [store.CampaignStore, store.StoreReader]
+OBJECTS += [getattr(registry, name) for name in registry.__all__]
 
 
 def public_callables():

@@ -52,7 +52,21 @@ class BackendContext:
 
 @dataclass(frozen=True)
 class BackendKind:
-    """One registered backend kind."""
+    """One registered backend kind (:func:`register`'s arguments).
+
+    Attributes
+    ----------
+    kind
+        The name used in ``[backend] kind``.
+    options
+        Pydantic model of the ``[backend]`` table.
+    build
+        ``build(options, context) -> ExperimentBackend``.
+    summary
+        One line for ``--help`` and docs.
+    initial
+        Reads an axis's starting gains from the rig, or ``None``.
+    """
 
     kind: str
     options: type[BaseModel]
@@ -113,6 +127,14 @@ def lookup(kind: str) -> BackendKind:
 
 
 def build_backend(options: BaseModel, context: BackendContext) -> ExperimentBackend:
-    """Make the backend that ``options`` (a validated ``[backend]`` table) describes."""
+    """Make the backend that ``options`` (a validated ``[backend]`` table) describes.
+
+    Parameters
+    ----------
+    options
+        The kind's options model, validated (its ``kind`` picks the factory).
+    context
+        What the backend needs to know about the campaign it serves.
+    """
     kind = options.model_dump().get("kind")
     return lookup(str(kind)).build(options, context)
