@@ -48,3 +48,18 @@ def test_the_campaign_on_the_page_runs(tmp_path: Path, monkeypatch: pytest.Monke
     # The bowl's best is its target (Pgain 42, FF1 0.9): the Taguchi strategy ends next to it.
     gains = taguchi.final_gains["X"]
     assert abs(gains["Pgain"] - 42.0) <= 0.5 and abs(gains["FF1"] - 0.9) <= 0.05
+
+
+def test_an_unknown_option_of_the_example_is_refused_before_anything_is_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import taguchi_tune as tt
+    from taguchi_tune.errors import InputError
+
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    scope: dict[str, object] = {"__name__": "page"}
+    exec(compile(BLOCKS[2].split("result = ")[0], "docs/extending.md", "exec"), scope)  # noqa: S102
+    campaign = dict(scope["campaign"])  # type: ignore[call-overload]
+    campaign["doe1"] = {**campaign["doe1"], "options": {"budget": 30, "step": 2}}
+    with pytest.raises(InputError, match="strategy coordinate: unknown option.s. step"):
+        tt.tune(campaign, store=tmp_path / "refused.sqlite")
+    assert list(tmp_path.iterdir()) == []

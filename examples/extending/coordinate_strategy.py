@@ -11,8 +11,8 @@ class CoordinateSearch(Strategy):
     name = "coordinate"
     def __init__(self, context):
         own = dict(context.options.get("options") or {})
-        if set(own) - {"budget"}:
-            raise InputError(f"strategy coordinate: unknown option(s) {sorted(own)}")
+        if unknown := sorted(set(own) - {"budget"}):
+            raise InputError(f"strategy coordinate: unknown option(s) {', '.join(unknown)}")
         self.budget = int(own.get("budget", 60))
         self.steps = {slot: w.levels[1] - w.levels[0] for slot, w in context.windows.items()}
 
