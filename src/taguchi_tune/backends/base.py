@@ -255,8 +255,9 @@ class ExperimentBackend(ABC):
     def check(self, requests: Sequence[ExperimentRequest]) -> None:  # noqa: B027 - optional
         """Refuse, before anything runs or is written, requests this backend cannot run.
 
-        Called by the engine on every planned batch before the first experiment (docs/
-        backends.md, "check before run"). Implementations raise
+        Called once before the campaign's store is created, with the first experiments of
+        every study (docs/backends.md, "check before run"): a study's later experiments have
+        the same factors, axes, noise names, mode and safety limits. Implementations raise
         :class:`~taguchi_tune.errors.InputError` with one line naming the problem: an unknown
         axis, factor or noise name, a mode the backend cannot run, a safety limit it cannot
         enforce; its ``about`` names the campaign key (``("factors", "FF2")``), so that the
