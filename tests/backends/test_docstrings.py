@@ -1,17 +1,21 @@
-"""Every parameter of the public backend and store API is documented (python-control's habit)."""
+"""Every parameter of the public backend and store API is in its docstring's Parameters section
+(python-control's habit; parsed by numpydoc, ``tests/docstrings.py``)."""
 
 from __future__ import annotations
 
 import inspect
 
 import pytest
+from docstrings import check_documented
 
 import taguchi_tune.backends as backends
+from taguchi_tune.backends import registry
 from taguchi_tune.campaign import store
 
 OBJECTS = [getattr(backends, name) for name in backends.__all__ if name[0].isupper()
            or callable(getattr(backends, name))]
 OBJECTS += [store.CampaignStore, store.StoreReader]
+OBJECTS += [getattr(registry, name) for name in registry.__all__]
 
 
 def public_callables():
@@ -35,8 +39,4 @@ CASES = list(public_callables())
 
 @pytest.mark.parametrize(("name", "func", "doc"), CASES, ids=[c[0] for c in CASES])
 def test_documented(name, func, doc):
-    assert doc.strip(), f"{name} has no docstring"
-    params = [p for p in inspect.signature(func).parameters if p not in ("self", "cls")]
-    if len(params) > 1 or name.endswith("__init__"):
-        missing = [p for p in params if p not in doc]
-        assert not missing, f"{name}: parameters not documented: {missing}"
+    check_documented(name, func, doc)

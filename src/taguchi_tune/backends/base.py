@@ -255,8 +255,9 @@ class ExperimentBackend(ABC):
     def check(self, requests: Sequence[ExperimentRequest]) -> None:  # noqa: B027 - optional
         """Refuse, before anything runs or is written, requests this backend cannot run.
 
-        Called by the engine on every planned batch before the first experiment (docs/
-        backends.md, "check before run"). Implementations raise
+        Called once before the campaign's store is created, with the first experiments of
+        every study (docs/backends.md, "check before run"): a study's later experiments have
+        the same factors, axes, noise names, mode and safety limits. Implementations raise
         :class:`~taguchi_tune.errors.InputError` with one line naming the problem: an unknown
         axis, factor or noise name, a mode the backend cannot run, a safety limit it cannot
         enforce; its ``about`` names the campaign key (``("factors", "FF2")``), so that the
@@ -370,6 +371,17 @@ def iter_parallel(
     ``max_workers == 1`` the requests run one after the other in order, in the calling thread.
     If the caller stops iterating, experiments not yet started are cancelled. ``on_start(index)``
     is called as each experiment begins (in the thread that runs it).
+
+    Parameters
+    ----------
+    run_one
+        Runs one experiment.
+    requests
+        The experiments, in order.
+    max_workers
+        Threads; 1 runs them in the calling thread.
+    on_start
+        Called with a request's index as it starts.
     """
     if max_workers < 1:
         raise ValueError("max_workers must be at least 1")
