@@ -17,8 +17,8 @@ Design of Experiment I gains, from which its strategy starts.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from dataclasses import dataclass, field
+from typing import Any, Literal
 
 from taguchi_tune.backends.base import ExperimentRequest
 from taguchi_tune.campaign.config import (
@@ -30,8 +30,10 @@ from taguchi_tune.campaign.config import (
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import (
+    Decision,
     Gains,
     History,
+    Measured,
     Measurement,
     Proposal,
     Stop,
@@ -41,10 +43,8 @@ from taguchi_tune.tuning.base import (
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window, window_around
 
-if TYPE_CHECKING:
-    from taguchi_tune.campaign.engine import StudyOutcome
-
-__all__ = ["Study", "doe1_studies", "doe2_studies", "planned_requests", "doe2_baseline"]
+__all__ = ["Study", "StudyOutcome", "doe1_studies", "doe2_studies", "planned_requests",
+           "doe2_baseline"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,28 @@ class Study:
     strategy: Strategy
     group: str = ""
     mode_label: str = ""
+
+
+@dataclass
+class StudyOutcome:
+    """Where a study ended (:meth:`taguchi_tune.campaign.loop.StudyLoop.run_study`).
+
+    Its start, the adopted measurement, the strategy's stage facts and finest steps, the
+    machine runs after the baseline, why it stopped, and — for callers that go on from it (a
+    comparison study's curve, the strategies' tests) — the whole history, every decision and
+    the baseline's measured batch.
+    """
+
+    study: Study
+    start: Measurement
+    result: Measurement
+    stages: list[dict[str, Any]] = field(default_factory=list)
+    finest_steps: dict[tuple[str, str], float] = field(default_factory=dict)
+    machine_runs: int = 0
+    stop_reason: str = ""
+    history: History | None = None
+    decisions: tuple[Decision, ...] = ()
+    baseline: Measured | None = None
 
 
 def _noise(section: Doe1Config | Doe2Config) -> tuple[str, tuple[float, ...]]:

@@ -30,7 +30,7 @@ from taguchi_tune.tuning.base import Measurement
 
 if TYPE_CHECKING:
     from taguchi_tune.campaign.engine import StudyOutcome
-    from taguchi_tune.campaign.store import CampaignStore
+    from taguchi_tune.campaign.storage import Store
 
 __all__ = ["build_summary", "axis_rows"]
 
@@ -91,7 +91,7 @@ def build_summary(
     config: CampaignConfig,
     doe1: Mapping[str, StudyOutcome],
     doe2: Mapping[str, StudyOutcome],
-    store: CampaignStore,
+    store: Store,
     backend: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assemble the summary document from the studies' outcomes."""

@@ -1,21 +1,24 @@
 """One task of a comparison study: a strategy tunes one plant once, then held-out re-evaluation.
 
-A task is what one Dask worker runs (docs/results.md, "Strategies compared"). It drives a
-registered strategy (:mod:`taguchi_tune.tuning`) through the same protocol the campaign engine
-uses — baseline, then ``propose -> measure`` until the strategy stops — on the built-in
-simulator backend (:class:`taguchi_tune.backends.simulator.SimulatorBackend`, the campaign's
-unit seed, so every repetition tunes the same plant), without a store: the study only needs the
-measurements. Experiment keys carry the repetition (``rep3/doe1/M5/s2/r7/n1``), so each
-repetition sees other measurement noise; the re-evaluation keys (``heldout/k/n1``) are never
-used while tuning and are the same for every method (common random numbers).
+A task is what one Dask worker runs (docs/results.md, "Strategies compared"). It runs a
+registered strategy (:mod:`taguchi_tune.tuning`) through the campaign's own study loop
+(:class:`taguchi_tune.campaign.loop.StudyLoop`: baseline, then ``propose -> measure`` until the
+strategy stops or the budget is reached, with the campaign's keys, safety limits, retries,
+reading of the response and trip penalty) on an in-memory store
+(:class:`taguchi_tune.campaign.memory_store.InMemoryStore`) with the campaign's backend: the
+packaged paper campaign's simulated Eclipse by default, or the user's own campaign file
+(``campaign = "my.toml"`` in the study file; its representative axes, noise levels, windows,
+initial gains, bounds and response). Experiment keys carry the repetition
+(``rep3/doe1/M5/s2/r7/n1``), so each repetition sees other measurement noise on a simulated
+backend; the re-evaluation keys (``heldout/k/n1``) are never used while tuning and are the same
+for every method (common random numbers).
 
 A task is a pure function of its :class:`Task`: same task, same result, on any worker.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import cache
 from importlib import resources
@@ -23,18 +26,26 @@ from typing import Any
 
 import numpy as np
 
-from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.base import ExperimentBackend
+from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import (
     DOE2_TAGUCHI_OPTIONS,
     CampaignConfig,
     Doe2Config,
     campaign_from_dict,
 )
-from taguchi_tune.tuning.base import Batch, Candidate, Gains, History, Measured, Stop, StudySpec
+from taguchi_tune.campaign.engine import loop_settings
+from taguchi_tune.campaign.loop import StudyLoop, response_of
+from taguchi_tune.campaign.memory_store import InMemoryStore
+from taguchi_tune.campaign.procedure import Study, StudyOutcome
+from taguchi_tune.doe.sn import sn_ratio
+from taguchi_tune.tuning.base import Batch, Candidate, Gains, Strategy, StudySpec
+from taguchi_tune.tuning.penalty import penalise
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window
 
-__all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "heldout_sn", "BASELINE_RUNS"]
+__all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "task_campaign", "heldout_sn",
+           "BASELINE_RUNS"]
 
 #: Experiments of a study's baseline (the starting gains at the three feedrates, Section 4).
 BASELINE_RUNS = 3
@@ -69,6 +80,8 @@ class Task:
         ``"axis"``: ``plant`` alone (Design of Experiment I); ``"paper"`` or ``"joint"``:
         Design of Experiment II on the connected machine (``plant = "machine"``), all eight
         axes from the Design of Experiment I gains, in the paper's layout or the joint L81.
+    campaign
+        The campaign file the task runs on (absolute path); empty: the packaged paper campaign.
     """
 
     method: str
@@ -80,10 +93,14 @@ class Task:
     heldout: int = 5
     checkpoints: tuple[int, ...] = ()
     design: str = "axis"
+    campaign: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form."""
-        return asdict(self) | {"options": dict(self.options)}
+        """JSON form (``campaign`` only where the study names one)."""
+        out = asdict(self) | {"options": dict(self.options)}
+        if not self.campaign:
+            del out["campaign"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -120,53 +137,64 @@ def paper_campaign() -> CampaignConfig:
 
 
 @cache
-def _backend(seed: int) -> Any:
-    from taguchi_tune.backends.simulator import SimulatorBackend
+def task_campaign(path: str) -> CampaignConfig:
+    """The campaign of a task: the file at ``path``, or the packaged one when ``path`` is empty."""
+    if not path:
+        return paper_campaign()
+    from taguchi_tune.campaign.config import load_campaign
 
-    return SimulatorBackend(seed=seed, unit_variation=True)
-
-
-def _y(outcome: ExperimentOutcome, axis: str, partial: bool = False) -> float:
-    if outcome.status == "done":
-        if outcome.y_axes:
-            return float(outcome.y_axes[axis])
-        return math.nan if outcome.y is None else float(outcome.y)
-    if partial:
-        value = outcome.metrics.get("y_partial")
-        return max(float(value), 1.0) if isinstance(value, int | float) else 1.0
-    return math.nan
+    return load_campaign(path)[0]
 
 
-def _measure(spec: StudySpec, batch: Batch, prefix: str) -> Measured:
-    backend = _backend(paper_campaign().seed)
-    requests = []
-    for c in batch.candidates:
-        for j, level in enumerate(spec.noise_levels):
-            key = f"{batch.key}/{c.label}/n{j + 1}" if c.label else f"{batch.key}/n{j + 1}"
-            requests.append(ExperimentRequest(key=f"{prefix}{key}", axes=spec.axes, gains=c.gains,
-                                              noise={spec.noise_name: float(level)},
-                                              mode=spec.mode))
-    outcomes = backend.run_batch(requests)
-    n = len(spec.noise_levels)
-    y = {a: np.array([_y(o, a) for o in outcomes], dtype=float).reshape(-1, n)
-         for a in spec.axes}
-    return Measured(batch, y, tripped=sum(o.status == "tripped" for o in outcomes),
-                    failed=sum(o.status == "failed" for o in outcomes))
+@cache
+def _backend(path: str) -> ExperimentBackend:
+    """The campaign's own backend, one per worker process (a simulated one is stateless)."""
+    from pathlib import Path
+
+    from taguchi_tune.campaign.session import make_backend
+
+    config = task_campaign(path)
+    # Relative paths in [backend] are the campaign file's (the store path only places them).
+    folder = Path(path).resolve().parent if path else Path.cwd()
+    return make_backend(config, folder / ".compare.sqlite")
 
 
-def heldout_sn(spec: StudySpec, gains: Gains, seeds: int) -> tuple[float, int]:
+def _loop(path: str, **settings: Any) -> StudyLoop:
+    config = task_campaign(path)
+    return StudyLoop(InMemoryStore(config.name, path=f"<{config.name}: comparison task>"),
+                     _backend(path), loop_settings(config, **settings))
+
+
+def _partial(record: ExperimentRecord) -> float:
+    """A run of the index without a measurement: its partial index, at least 1.0 (an error as
+    large as the move), and 1.0 where the backend reports none."""
+    value = record.metrics.get("y_partial")
+    return max(float(value), 1.0) if isinstance(value, int | float) else 1.0
+
+
+def heldout_sn(spec: StudySpec, gains: Gains, seeds: int, campaign: str = "",
+               reference: Mapping[str, Sequence[float]] | None = None) -> tuple[float, int]:
     """Mean-over-axes S/N of ``gains`` over ``seeds`` held-out repeats of every noise level.
 
-    A tripped run counts with its partial index (at least 1.0, an error as large as the move):
-    the re-evaluation never drops a bad run.
+    The re-evaluation never drops a bad run: a tripped run of the index (``response = "y"``)
+    counts with its partial index (at least 1.0), any other missing response with the trip
+    penalty (:func:`taguchi_tune.tuning.penalty.penalise`) against ``reference`` (per axis,
+    what the task measured while tuning) and the re-evaluation's own responses.
     """
-    backend = _backend(paper_campaign().seed)
-    requests = [ExperimentRequest(key=f"heldout/{k}/n{j + 1}", axes=spec.axes, gains=gains,
-                                  noise={spec.noise_name: float(level)}, mode=spec.mode)
-                for k in range(seeds) for j, level in enumerate(spec.noise_levels)]
-    outcomes = backend.run_batch(requests)
-    sn = [spec.sn_of([_y(o, a, partial=True) for o in outcomes]) for a in spec.axes]
-    return float(np.mean(sn)), sum(o.status != "done" for o in outcomes)
+    config = task_campaign(campaign)
+    loop = _loop(campaign)
+    batch = Batch("stage", "held-out", "heldout",
+                  tuple(Candidate(gains, str(k)) for k in range(seeds)))
+    records = loop.run(spec, batch)[1]
+    sn = []
+    for a in spec.axes:
+        y = [response_of(r, a, config.quality.response) for r in records]
+        if config.quality.response == "y":
+            y = [v if r.status == "done" else _partial(r) for v, r in zip(y, records,
+                                                                         strict=True)]
+        ref = [*(reference or {}).get(a, ()), *y]
+        sn.append(float(sn_ratio(penalise(y, spec.sn, ref)[0], spec.sn)))
+    return float(np.mean(sn)), sum(r.status != "done" for r in records)
 
 
 def _study(config: CampaignConfig, plant: str) -> tuple[StudySpec, Gains, dict[Any, Window]]:
@@ -197,24 +225,20 @@ def strategy_options(strategy: str, options: Mapping[str, Any], budget: int,
 
 
 @cache
-def _doe1_start(axis: str) -> tuple[Gains, dict[Any, float]]:
+def _doe1_start(campaign: str, axis: str) -> tuple[Gains, dict[Any, float]]:
     """The Design of Experiment I result that opens Design of Experiment II for ``axis``'s group:
     the default Taguchi strategy at the paper's 123 experiments, repetition 0 (the same start
     for every method), with the finest step each gain ran with."""
-    config = paper_campaign()
+    config = task_campaign(campaign)
     rep_axis = config.group_of(axis).representative
     spec, start, windows = _study(config, rep_axis)
     strategy = build_strategy("taguchi", StudyContext(
         windows, strategy_options("taguchi", {}, 123), spec.name, "per-axis", 0))
-    from taguchi_tune.tuning.taguchi import TaguchiStrategy
-
-    assert isinstance(strategy, TaguchiStrategy)
-    history, *_ = _tune(spec, start, strategy, 123, "rep0/")
-    steps = strategy.finest_steps(history)
-    return strategy.result(history).gains, {g: v for (_, g), v in steps.items()}
+    outcome = _tune(campaign, spec, start, strategy, 123, "rep0/")
+    return outcome.result.gains, {g: v for (_, g), v in outcome.finest_steps.items()}
 
 
-def _doe2(config: CampaignConfig, design: str
+def _doe2(config: CampaignConfig, campaign: str, design: str
           ) -> tuple[StudySpec, Gains, dict[Any, Window], dict[str, Any]]:
     """Spec, start, first windows and peer box of a Design of Experiment II study (Section 5,
     windows as :func:`taguchi_tune.campaign.procedure.doe2_studies` opens them)."""
@@ -230,7 +254,7 @@ def _doe2(config: CampaignConfig, design: str
     factors = {f.name: f for f in config.factor_list}
     for a in axes:
         group = config.group_of(a)
-        gains, steps = _doe1_start(a)
+        gains, steps = _doe1_start(campaign, a)
         start[a] = dict(gains[group.representative])
         for g, value in start[a].items():
             f, lv = factors[g], group.windows[g]
@@ -245,43 +269,39 @@ def _doe2(config: CampaignConfig, design: str
     return spec, start, windows, box
 
 
-def _tune(spec: StudySpec, start_gains: Gains, strategy: Any, budget: int, prefix: str
-          ) -> tuple[History, int, int, int, list[tuple[int, Gains]], str]:
-    base = _measure(spec, Batch("baseline", "baseline", f"{spec.key}/initial",
-                                (Candidate(start_gains, ""),)), prefix)
-    start = spec.measurement(start_gains, {a: base.y[a][0] for a in spec.axes})
-    history = History(spec, start)
-    runs, tripped, failed = BASELINE_RUNS, base.tripped, base.failed
-    choices: list[tuple[int, Gains]] = [(runs, start_gains)]
-    stop = ""
-    while True:
-        step = strategy.propose(history).next
-        if isinstance(step, Stop):
-            stop = step.reason
-            break
-        cost = len(step.candidates) * len(spec.noise_levels)
-        if runs + cost > budget:
-            stop = "study budget reached"
-            break
-        measured = _measure(spec, step, prefix)
-        history = history.then(measured)
-        runs += cost
-        tripped += measured.tripped
-        failed += measured.failed
-        choices.append((runs, strategy.result(history).gains))
-    return history, runs, tripped, failed, choices, stop
+def _tune(campaign: str, spec: StudySpec, start_gains: Gains, strategy: Strategy, budget: int,
+          prefix: str) -> StudyOutcome:
+    """One study through the campaign's loop, on a store of its own, within ``budget``."""
+    study = Study(spec, start_gains, "baseline", f"{spec.key}/initial", strategy)
+    return _loop(campaign, key_prefix=prefix, budget=budget).run_study(study)
+
+
+def _choices(outcome: StudyOutcome, strategy: Strategy) -> list[tuple[int, Gains]]:
+    """The strategy's choice after each batch and the experiments spent by then (the curve).
+
+    The strategy is a function of its history, so its choice ``k`` batches in is its result on
+    the first ``k`` batches.
+    """
+    history = outcome.history
+    assert history is not None and outcome.baseline is not None
+    runs = outcome.baseline.y[history.spec.axes[0]].size
+    out = [(runs, outcome.start.gains)]
+    for k, m in enumerate(history.batches, start=1):
+        runs += next(iter(m.y.values())).size
+        out.append((runs, strategy.result(history.upto(k)).gains))
+    return out
 
 
 def run_task(task: Task) -> TaskResult:
     """Tune ``task.plant`` with ``task.strategy`` once and re-evaluate its choice."""
-    config = paper_campaign()
+    config = task_campaign(task.campaign)
     seed = int(config.seed) * 1009 + 7919 * task.rep + 1
     if task.design == "axis":
         spec, start_gains, windows = _study(config, task.plant)
         options = strategy_options(task.strategy, task.options, task.budget)
         layout = "per-axis"
     else:
-        spec, start_gains, windows, box = _doe2(config, task.design)
+        spec, start_gains, windows, box = _doe2(config, task.campaign, task.design)
         rows = 81 if task.design == "joint" else 9
         options = strategy_options(task.strategy, task.options, task.budget,
                                    stage_runs=(rows + 1) * len(spec.noise_levels))
@@ -296,25 +316,30 @@ def run_task(task: Task) -> TaskResult:
         layout = "joint" if task.design == "joint" else "per-axis"
     strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
                                                           layout, seed))  # type: ignore[arg-type]
-    prefix = f"rep{task.rep}/"
-    history, runs, tripped, failed, choices, stop = _tune(spec, start_gains, strategy,
-                                                          task.budget, prefix)
-    final = strategy.result(history)
+    outcome = _tune(task.campaign, spec, start_gains, strategy, task.budget, f"rep{task.rep}/")
+    assert outcome.history is not None and outcome.baseline is not None
+    measured = [outcome.baseline, *outcome.history.batches]
+    tripped = sum(m.tripped for m in measured)
+    failed = sum(m.failed for m in measured)
+    runs = sum(next(iter(m.y.values())).size for m in measured)
+    reference = {a: [float(v) for m in measured for v in np.ravel(m.y[a])] for a in spec.axes}
+    final = outcome.result
     evaluated: dict[str, tuple[float, int]] = {}
 
     def score(gains: Gains) -> tuple[float, int]:
         k = repr(sorted((a, sorted(g.items())) for a, g in gains.items()))
         if k not in evaluated:
-            evaluated[k] = heldout_sn(spec, gains, task.heldout)
+            evaluated[k] = heldout_sn(spec, gains, task.heldout, task.campaign, reference)
         return evaluated[k]
 
+    choices = _choices(outcome, strategy)
     curve = []
     for point in task.checkpoints:
         at = [g for n, g in choices if n <= point]
         curve.append((point, score(at[-1])[0]))
     sn, bad = score(final.gains)
     return TaskResult(task, final.gains, final.mean_sn(), sn, bad, runs, tripped, failed,
-                      tuple(curve), stop)
+                      tuple(curve), outcome.stop_reason)
 
 
 def checkpoints(budget: int, every: int = TAGUCHI_STAGE_RUNS) -> tuple[int, ...]:
