@@ -1,12 +1,20 @@
-"""A four-factor study for the Taguchi strategy's own tests: factors, first windows, a smooth
-plant, and a tiny runner that measures each proposed batch without an engine or store."""
+"""A four-factor study for the strategies' own tests: factors, first windows, a smooth plant, and
+a runner that drives a strategy through the campaign's own study loop
+(:class:`taguchi_tune.campaign.loop.StudyLoop`: the same keys, bounds and grid check, reading of
+the response and trip penalty as a campaign) on an in-memory store, with the plant as backend.
+
+A plant is ``y_of(gains, feedrate) -> y``; NaN means the run tripped."""
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
+from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome
+from taguchi_tune.campaign.loop import StudyLoop
+from taguchi_tune.campaign.memory_store import InMemoryStore
+from taguchi_tune.campaign.procedure import Study
 from taguchi_tune.control.factors import Factor
-from taguchi_tune.tuning.base import Batch, History, Measured, Stop, StudySpec
+from taguchi_tune.tuning.base import Batch, History, Measured, Proposal, Stop, Strategy, StudySpec
 from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import Window
 
@@ -24,6 +32,37 @@ def plant(g, feed):
             + 1e-5 * g["Igain"] + g["FF2"])
 
 
+class PlantBackend(ExperimentBackend):
+    """``y_of`` as an experiment backend: a NaN response is a trip; ``limit`` batches at most."""
+
+    name = "plant"
+    deterministic = True
+
+    def __init__(self, y_of=plant, limit: int | None = None) -> None:
+        self.y_of = y_of
+        self.limit = limit
+        self.batches = 0
+
+    def iter_results(self, requests):
+        self.batches += 1
+        if self.limit is not None and self.batches > self.limit:
+            raise AssertionError("the strategy never stopped")
+        for i, r in enumerate(requests):
+            y = self.y_of(r.gains["X"], r.noise["feedrate"])
+            yield i, (ExperimentOutcome("done", y=y) if math.isfinite(y)
+                      else ExperimentOutcome("tripped", message="X tripped"))
+
+
+class _StartOnly(Strategy):
+    """Measures the start and stops (the history a test then extends by hand)."""
+
+    def propose(self, history: History) -> Proposal:
+        return Proposal(Stop("start only"))
+
+    def result(self, history: History):
+        return history.start
+
+
 def windows():
     return {slot: Window.of(next(f for f in FACTORS if f.name == slot[1]), levels)
             for slot, levels in FIRST.items()}
@@ -33,23 +72,28 @@ def strategy(**kw):
     return TaguchiStrategy(windows(), **kw)
 
 
+def _loop(y_of, limit: int | None = None) -> StudyLoop:
+    return StudyLoop(InMemoryStore("strategy study"), PlantBackend(y_of, limit))
+
+
+def _study(s: Strategy) -> Study:
+    return Study(SPEC, START, "S start", f"{SPEC.key}/initial", s)
+
+
 def measure(batch: Batch, y_of=plant) -> Measured:
-    y = np.array([[y_of(c.gains["X"], f) for f in SPEC.noise_levels] for c in batch.candidates])
-    return Measured(batch, {"X": y})
+    """One batch measured by the loop (keys filled, trips as NaN)."""
+    return _loop(y_of).measure(SPEC, batch)[1]
 
 
-def start(y_of=plant):
-    return History(SPEC, SPEC.measurement(START, {"X": [y_of(START["X"], f)
-                                                        for f in SPEC.noise_levels]}))
+def start(y_of=plant) -> History:
+    """The history of a study that has measured its start."""
+    history = _loop(y_of).run_study(_study(_StartOnly())).history
+    assert history is not None
+    return history
 
 
-def run(s: TaguchiStrategy, y_of=plant, limit=40):
-    history = start(y_of)
-    decisions = []
-    for _ in range(limit):
-        p = s.propose(history)
-        decisions += p.decisions
-        if isinstance(p.next, Stop):
-            return history, p.next, decisions
-        history = history.then(measure(p.next, y_of))
-    raise AssertionError("the strategy never stopped")
+def run(s: Strategy, y_of=plant, limit=40):
+    """Run ``s`` to its stop through the loop: (history, stop, decisions)."""
+    outcome = _loop(y_of, limit + 1).run_study(_study(s))
+    assert outcome.history is not None
+    return outcome.history, Stop(outcome.stop_reason), list(outcome.decisions)

@@ -327,12 +327,12 @@ class StudyLoop:
         if shared is None:
             base_batch = Batch("baseline", study.baseline_name, study.baseline_key,
                                (Candidate(study.baseline, ""),), {"gains": study.baseline})
-            _, measured, records = self.measure(spec, base_batch, None)
-            self._baselines[study.baseline_key] = (measured, records)
+            _, base, records = self.measure(spec, base_batch, None)
+            self._baselines[study.baseline_key] = (base, records)
         else:
-            measured, records = shared
-        start = spec.measurement(study.baseline, {a: measured.y[a][0] for a in spec.axes},
-                                 penalised=measured.missing)
+            base, records = shared
+        start = spec.measurement(study.baseline, {a: base.y[a][0] for a in spec.axes},
+                                 penalised=base.missing)
         self.progress.finish(self.scored("S/N", start, records))
         history = History(spec, start, start_keys=tuple(r.key for r in records),
                           traces=self._traces)
@@ -375,7 +375,7 @@ class StudyLoop:
                             stages=list(summary.get("stages", [])),
                             finest_steps=dict(finest(history)) if callable(finest) else {},
                             machine_runs=runs, stop_reason=stop_reason, history=history,
-                            decisions=tuple(decisions), baseline=measured)
+                            decisions=tuple(decisions), baseline=base)
 
     def _traces(self, key: str) -> Mapping[str, np.ndarray] | None:
         """The stored traces of experiment ``key`` (``None`` when the backend logged none)."""

@@ -56,7 +56,8 @@ def study_tasks(study: StudyFile) -> list[Task]:
             for m in study.methods:
                 for rep in range(study.repetitions):
                     tasks.append(Task(m.name, m.strategy, m.options, plant, budget, rep,
-                                      study.heldout, checkpoints(budget)))
+                                      study.heldout, checkpoints(budget),
+                                      campaign=study.campaign))
     for design in study.doe2_designs:
         budget = study.doe2_budgets[design]
         for m in study.methods:
@@ -64,14 +65,15 @@ def study_tasks(study: StudyFile) -> list[Task]:
                 continue
             for rep in range(study.doe2_repetitions):
                 tasks.append(Task(m.name, m.strategy, m.options, f"machine ({design})", budget,
-                                  rep, study.heldout, checkpoints(budget), design=design))
+                                  rep, study.heldout, checkpoints(budget), design=design,
+                                  campaign=study.campaign))
     by_name = {m.name: m for m in study.methods}
     for plant in study.plants:
         for name in study.best_methods:
             m = by_name[name]
             for rep in range(study.best_repetitions):
                 tasks.append(Task(m.name, m.strategy, m.options, plant, study.best_budget,
-                                  1000 + rep, study.heldout, ()))
+                                  1000 + rep, study.heldout, (), campaign=study.campaign))
     return tasks
 
 

@@ -44,7 +44,8 @@ from taguchi_tune.tuning.penalty import penalise
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window
 
-__all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "task_campaign", "heldout_sn",
+__all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "task_campaign", "task_backend",
+           "heldout_sn",
            "BASELINE_RUNS"]
 
 #: Experiments of a study's baseline (the starting gains at the three feedrates, Section 4).
@@ -147,7 +148,7 @@ def task_campaign(path: str) -> CampaignConfig:
 
 
 @cache
-def _backend(path: str) -> ExperimentBackend:
+def task_backend(path: str) -> ExperimentBackend:
     """The campaign's own backend, one per worker process (a simulated one is stateless)."""
     from pathlib import Path
 
@@ -162,7 +163,7 @@ def _backend(path: str) -> ExperimentBackend:
 def _loop(path: str, **settings: Any) -> StudyLoop:
     config = task_campaign(path)
     return StudyLoop(InMemoryStore(config.name, path=f"<{config.name}: comparison task>"),
-                     _backend(path), loop_settings(config, **settings))
+                     task_backend(path), loop_settings(config, **settings))
 
 
 def _partial(record: ExperimentRecord) -> float:
@@ -207,15 +208,18 @@ def _study(config: CampaignConfig, plant: str) -> tuple[StudySpec, Gains, dict[A
 
 
 def strategy_options(strategy: str, options: Mapping[str, Any], budget: int,
-                     stage_runs: int = TAGUCHI_STAGE_RUNS) -> dict[str, Any]:
+                     stage_runs: int = TAGUCHI_STAGE_RUNS,
+                     baseline_runs: int = BASELINE_RUNS) -> dict[str, Any]:
     """The study section for a strategy at ``budget`` experiments (baseline included).
 
-    Taguchi stages cost ``stage_runs`` each (:data:`TAGUCHI_STAGE_RUNS` on an L9), so
-    ``max_stages`` is what the budget allows; the peers get the budget after the baseline.
+    Taguchi stages cost ``stage_runs`` each (:data:`TAGUCHI_STAGE_RUNS` on an L9 at three
+    noise levels), so ``max_stages`` is what the budget allows; the peers get the budget after
+    the baseline (``baseline_runs``: one per noise level). The loop holds every strategy to the
+    budget in any case (:class:`~taguchi_tune.campaign.loop.LoopSettings`).
     """
     out = {k: v for k, v in options.items() if k != "options"}
     own = dict(options.get("options") or {})
-    room = budget - BASELINE_RUNS
+    room = budget - baseline_runs
     if strategy == "taguchi":
         out["max_stages"] = max(1, room // stage_runs)
     else:
@@ -233,7 +237,8 @@ def _doe1_start(campaign: str, axis: str) -> tuple[Gains, dict[Any, float]]:
     rep_axis = config.group_of(axis).representative
     spec, start, windows = _study(config, rep_axis)
     strategy = build_strategy("taguchi", StudyContext(
-        windows, strategy_options("taguchi", {}, 123), spec.name, "per-axis", 0))
+        windows, strategy_options("taguchi", {}, 123, 10 * len(spec.noise_levels),
+                                  len(spec.noise_levels)), spec.name, "per-axis", 0))
     outcome = _tune(campaign, spec, start, strategy, 123, "rep0/")
     return outcome.result.gains, {g: v for (_, g), v in outcome.finest_steps.items()}
 
@@ -298,13 +303,17 @@ def run_task(task: Task) -> TaskResult:
     seed = int(config.seed) * 1009 + 7919 * task.rep + 1
     if task.design == "axis":
         spec, start_gains, windows = _study(config, task.plant)
-        options = strategy_options(task.strategy, task.options, task.budget)
+        n = len(spec.noise_levels)
+        # An L9 stage and its confirmation at every noise level (the paper's 30 at three).
+        options = strategy_options(task.strategy, task.options, task.budget,
+                                   stage_runs=10 * n, baseline_runs=n)
         layout = "per-axis"
     else:
         spec, start_gains, windows, box = _doe2(config, task.campaign, task.design)
         rows = 81 if task.design == "joint" else 9
         options = strategy_options(task.strategy, task.options, task.budget,
-                                   stage_runs=(rows + 1) * len(spec.noise_levels))
+                                   stage_runs=(rows + 1) * len(spec.noise_levels),
+                                   baseline_runs=len(spec.noise_levels))
         if task.strategy == "taguchi":
             # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
             # paper's own moves for the demo; the study compares the default, as in DOE I).

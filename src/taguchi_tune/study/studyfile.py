@@ -3,8 +3,13 @@
 One pydantic model (:class:`StudyModel`: strict types, unknown keys refused, no NaN or
 infinity), read through :mod:`taguchi_tune.io.tomlfile`, so that every error names the file,
 the line and the key (``study.toml, line 3, key 'budgets.0'``) and nothing runs. The cross
-checks the model cannot make alone (plants of the Eclipse, registered strategies, methods
-named by ``[best_known]`` and ``[doe2]``) name their key the same way.
+checks the model cannot make alone (the campaign file and its backend, plants that are axes of
+the campaign, registered strategies, methods named by ``[best_known]`` and ``[doe2]``) name
+their key the same way; an error inside the named campaign file names that file's line and key.
+
+``campaign = "my.toml"`` (relative to the study file) runs the study on the user's own campaign:
+its representative axes are the default plants, and every task runs its backend with its noise
+levels, windows, initial gains, bounds and response. Without it, the packaged paper campaign.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from taguchi_tune.campaign.config import RuleConfig
+from taguchi_tune.campaign.config import CampaignConfig, RuleConfig
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.tomlfile import TomlDocument, load_toml, validate_model
 from taguchi_tune.io.values import Name
@@ -71,7 +76,11 @@ class Doe2Table(_Strict):
 class StudyModel(_Strict):
     """The whole study file."""
 
-    plants: list[Name] = Field(default_factory=lambda: ["M2", "M5", "M7"], min_length=1)
+    #: The campaign file the study runs on (relative to the study file); default the packaged
+    #: paper campaign.
+    campaign: str | None = Field(default=None, min_length=1)
+    #: Axes tuned alone; default the campaign's representative axes.
+    plants: list[Name] | None = Field(default=None, min_length=1)
     budgets: list[Budget] = Field(default_factory=lambda: [123], min_length=1)
     repetitions: int = Field(default=10, ge=1, le=1000)
     heldout: int = Field(default=5, ge=1, le=1000)
@@ -91,7 +100,8 @@ class Method:
 
 @dataclass(frozen=True)
 class StudyFile:
-    """A validated study file."""
+    """A validated study file (``campaign``: the campaign file's absolute path, or empty for the
+    packaged paper campaign)."""
 
     plants: tuple[str, ...]
     budgets: tuple[int, ...]
@@ -105,17 +115,49 @@ class StudyFile:
     doe2_budgets: Mapping[str, int] = field(default_factory=dict)
     doe2_repetitions: int = 0
     doe2_methods: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    campaign: str = ""
+
+
+def _campaign(model: StudyModel, doc: TomlDocument) -> tuple[str, CampaignConfig]:
+    """The campaign file the study names (absolute path) and its configuration, checked: it
+    must exist, be a valid campaign, and run on a simulated (deterministic) backend."""
+    from taguchi_tune.study.runner import paper_campaign, task_campaign
+
+    if model.campaign is None:
+        return "", paper_campaign()
+    at = doc.where(("campaign",))
+    path = (Path(doc.path).parent / model.campaign).resolve()
+    if not path.is_file():
+        raise InputError(f"campaign file {model.campaign!r} not found (looked for {path})", at)
+    config = task_campaign(str(path))  # a bad campaign names its own file, line and key
+    from taguchi_tune.study.runner import task_backend
+
+    backend = task_backend(str(path))
+    if not backend.deterministic:
+        raise InputError(f"campaign {model.campaign!r} runs on the {backend.name} backend: a "
+                         "comparison study runs every task many times, on a simulated backend "
+                         "only (simulator, analytic)", at)
+    return str(path), config
 
 
 def _study(model: StudyModel, doc: TomlDocument) -> StudyFile:
-    from taguchi_tune.study.runner import paper_campaign
     from taguchi_tune.tuning.registry import strategies
 
-    axes = set(paper_campaign().axis_names)
-    for i, p in enumerate(model.plants):
+    campaign, config = _campaign(model, doc)
+    axes = set(config.axis_names)
+    named = f"the campaign {model.campaign!r}" if model.campaign else "the Eclipse"
+    plants = (list(model.plants) if model.plants is not None
+              else [g.representative for g in config.all_groups.values()])
+    for i, p in enumerate(plants):
         if p not in axes:
-            raise InputError(f"plant {p!r} is not an axis of the Eclipse "
+            raise InputError(f"plant {p!r} is not an axis of {named} "
                              f"({', '.join(sorted(axes))})", doc.where(("plants", i)))
+    if not config.doe1.enabled:
+        raise InputError(f"{named} has no Design of Experiment I ([doe1] enabled = false): "
+                         "nothing to compare on", doc.where(("campaign",)))
+    if model.doe2.designs and not config.doe2.enabled:
+        raise InputError(f"{named} has no Design of Experiment II ([doe2] enabled = false)",
+                         doc.where(("doe2", "designs")))
     known = set(strategies())
     methods = []
     for name, table in model.methods.items():
@@ -146,13 +188,13 @@ def _study(model: StudyModel, doc: TomlDocument) -> StudyFile:
                       else ("doe2", "methods"))
         per[d] = tuple(chosen)
     budgets2 = DOE2_BUDGETS | dict(doe2.budgets)
-    return StudyFile(tuple(model.plants), tuple(model.budgets), model.repetitions, model.heldout,
+    return StudyFile(tuple(plants), tuple(model.budgets), model.repetitions, model.heldout,
                      tuple(methods), tuple(best.methods),
                      best.budget if best.budget is not None else 10 * max(model.budgets),
                      best.repetitions, tuple(doe2.designs),
                      {d: budgets2[d] for d in doe2.designs},
                      doe2.repetitions if doe2.repetitions is not None else model.repetitions,
-                     per)
+                     per, campaign)
 
 
 def study_from_dict(data: Mapping[str, Any], where: str = "study") -> StudyFile:
