@@ -51,7 +51,9 @@ def test_equal_budgets_and_trips_counted(local):
             assert r.experiments <= 33
     # Taguchi's one stage: 3 baseline + 9 rows x 3 + confirmation x 3 = 33.
     assert {r.experiments for r in local if r.task.method == "taguchi"} == {33}
-    assert all(r.tripped >= 0 and r.heldout_tripped >= 0 for r in local)
+    # Counts of experiments, within what ran (exact counts: tests/study/test_own_campaign.py).
+    assert all(0 <= r.tripped + r.failed <= r.experiments for r in local)
+    assert all(0 <= r.heldout_tripped <= 3 * r.task.heldout for r in local)
 
 
 def test_repetitions_see_other_noise_but_the_same_plant():

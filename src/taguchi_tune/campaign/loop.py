@@ -1,4 +1,4 @@
-"""The study loop: baseline -> propose -> measure until the strategy stops (docs/design.md).
+"""The study loop: baseline -> propose -> measure until the strategy stops (docs/campaigns.md).
 
 The one loop every study runs through — a campaign's (:class:`~taguchi_tune.campaign.engine.
 CampaignEngine`), each task of a comparison study (:mod:`taguchi_tune.study.runner`) and the
