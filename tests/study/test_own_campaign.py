@@ -136,6 +136,8 @@ def compare(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
      "study.toml, line 2, key 'campaign': campaign 'rig.toml' runs on the manual backend"),
     ("[doe1]\nnoise = { feedrate = [2000, 6000] }\nmax_stages = \"x\"\n", "",
      "rig.toml, line"),
+    ("[backend]\nkind = \"simulator\"\n", "",  # the backend's own check of the campaign
+     "rig.toml, line 15, key 'axes.X': axis X is not an Eclipse axis"),
     ("", "plants = [\"Y\"]\n",
      "study.toml, line 3, key 'plants.0': plant 'Y' is not an axis of the campaign 'rig.toml'"),
     ("", "[doe2]\ndesigns = [\"paper\"]\n",

@@ -1,6 +1,8 @@
 """``taguchi-tune compare STUDY.toml``: strategies x plants x repetitions on Dask.
 
-Runs the comparison study (:mod:`taguchi_tune.study.compare`, docs/results.md) on a
+The study runs on the packaged paper campaign, or on the user's own campaign file named by the
+study file (``campaign = "my.toml"``, docs/results.md "Your own campaign"). Runs the comparison
+study (:mod:`taguchi_tune.study.compare`, docs/results.md) on a
 ``dask.distributed`` client: a LocalCluster on all cores by default, ``--scheduler ADDRESS`` for
 a running cluster, ``--workers N`` to size the local one, ``--no-dask`` in this process. Prints
 the Markdown table (``--json``: the whole summary), writes ``--out`` (JSON) and ``--figure``
@@ -29,7 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Tune each plant with each method, repeatedly, at equal "
                        "budgets; re-evaluate the final gains on held-out seeds; report median, "
                        "spread, gap to the best-known S/N and trips.")
-    p.add_argument("study", help="the study file (TOML, docs/results.md)")
+    p.add_argument("study", help="the study file (TOML, docs/results.md); its `campaign` key "
+                   "names your own campaign file (default: the packaged paper campaign)")
     p.add_argument("--scheduler", help="address of a running Dask scheduler")
     p.add_argument("--workers", type=int, default=None,
                    help="workers of the local cluster (default: all cores)")

@@ -2,7 +2,8 @@
 
 The study file (TOML, docs/results.md "Strategies compared")::
 
-    plants = ["M2", "M5", "M7"]      # axes tuned alone (Design of Experiment I, Section 4)
+    campaign = "my_rig.toml"         # optional: your campaign file (default: the paper's)
+    plants = ["M2", "M5", "M7"]      # axes tuned alone (default: the representative axes)
     budgets = [123]                  # experiments per axis, baseline included
     repetitions = 10
     heldout = 5                      # held-out noise seeds of the re-evaluation

@@ -119,9 +119,13 @@ class StudyFile:
 
 
 def _campaign(model: StudyModel, doc: TomlDocument) -> tuple[str, CampaignConfig]:
-    """The campaign file the study names (absolute path) and its configuration, checked: it
-    must exist, be a valid campaign, and run on a simulated (deterministic) backend."""
-    from taguchi_tune.study.runner import paper_campaign, task_campaign
+    """The campaign file the study names (absolute path) and its configuration, checked as a
+    campaign run checks it (:func:`taguchi_tune.campaign.session.prepare`: the file, then its
+    backend's own check of the planned experiments), and refused unless its backend is a
+    simulation (deterministic)."""
+    from taguchi_tune.campaign.config import load_campaign
+    from taguchi_tune.campaign.session import prepare
+    from taguchi_tune.study.runner import paper_campaign
 
     if model.campaign is None:
         return "", paper_campaign()
@@ -129,14 +133,16 @@ def _campaign(model: StudyModel, doc: TomlDocument) -> tuple[str, CampaignConfig
     path = (Path(doc.path).parent / model.campaign).resolve()
     if not path.is_file():
         raise InputError(f"campaign file {model.campaign!r} not found (looked for {path})", at)
-    config = task_campaign(str(path))  # a bad campaign names its own file, line and key
-    from taguchi_tune.study.runner import task_backend
-
-    backend = task_backend(str(path))
-    if not backend.deterministic:
-        raise InputError(f"campaign {model.campaign!r} runs on the {backend.name} backend: a "
-                         "comparison study runs every task many times, on a simulated backend "
-                         "only (simulator, analytic)", at)
+    # A bad campaign names its own file, line and key.
+    config, campaign_doc = load_campaign(path)
+    backend = prepare(config, path.parent / ".compare.sqlite", None, campaign_doc)
+    try:
+        if not backend.deterministic:
+            raise InputError(f"campaign {model.campaign!r} runs on the {backend.name} backend: "
+                             "a comparison study runs every task many times, on a simulated "
+                             "backend only (simulator, analytic)", at)
+    finally:
+        backend.close()
     return str(path), config
 
 
