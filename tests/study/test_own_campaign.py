@@ -130,7 +130,7 @@ def compare(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
                           text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize(("campaign", "extra", "message"), [
+BAD = pytest.mark.parametrize(("campaign", "extra", "message"), [
     (None, "", "study.toml, line 2, key 'campaign': campaign file 'missing.toml' not found"),
     ("[backend]\nkind = \"manual\"\n", "",
      "study.toml, line 2, key 'campaign': campaign 'rig.toml' runs on the manual backend"),
@@ -144,30 +144,45 @@ def compare(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
      "study.toml, line 9, key 'doe2.designs': the campaign 'rig.toml' has no Design of "
      "Experiment II"),
 ])
-def test_a_bad_campaign_in_a_study_is_one_line_exit_2_nothing_written(tmp_path, campaign, extra,
-                                                                      message):
+def bad_study(folder: Path, campaign: str | None, extra: str) -> Path:
+    """A study whose campaign is ``ANALYTIC`` with a section replaced (``None``: no file)."""
     if campaign is not None:
         text = ANALYTIC
         if campaign.startswith("[backend]"):
             text = text.replace('[backend]\nkind = "analytic"\n', campaign)
         elif campaign.startswith("[doe1]"):
             text = text.replace("[doe1]\nnoise = { feedrate = [2000, 6000] }\n", campaign)
-        write(tmp_path, "rig.toml", text)
+        write(folder, "rig.toml", text)
     name = "rig.toml" if campaign is not None else "missing.toml"
     body = STUDY.format(campaign=name).replace("budgets = [42]", extra + "budgets = [42]")
     if extra.startswith("[doe2]"):
         body = STUDY.format(campaign=name) + extra
-    write(tmp_path, "study.toml", body)
+    return write(folder, "study.toml", body)
+
+
+@BAD
+def test_a_bad_campaign_in_a_study_names_file_line_and_key(tmp_path, campaign, extra, message):
+    path = bad_study(tmp_path, campaign, extra)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    with pytest.raises(InputError) as err:
+        load_study(path)
+    assert message in str(err.value).splitlines()[0]
+    assert "\n" not in str(err.value).strip()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+
+
+def test_at_the_command_line_one_line_exit_2_nothing_written(tmp_path):
+    bad_study(tmp_path, "[backend]\nkind = \"manual\"\n", "")
     before = sorted(p.name for p in tmp_path.iterdir())
     proc = compare("study.toml", "--out", "out.json", cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert message in lines[0], lines[0]
+    assert "study.toml, line 2, key 'campaign': campaign 'rig.toml' runs on the manual" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
-def test_a_campaign_error_is_a_python_input_error_too(tmp_path):
+def test_a_missing_campaign_folder_is_named_too(tmp_path):
     write(tmp_path, "study.toml", STUDY.format(campaign="nowhere/rig.toml"))
     with pytest.raises(InputError, match="campaign file 'nowhere/rig.toml' not found"):
         load_study(tmp_path / "study.toml")

@@ -36,6 +36,7 @@ from taguchi_tune.campaign.loop import (
 from taguchi_tune.campaign.procedure import Study, StudyOutcome, doe1_studies, doe2_studies
 from taguchi_tune.campaign.progress import Progress, QuietProgress
 from taguchi_tune.campaign.storage import Store
+from taguchi_tune.campaign.summary import build_summary
 from taguchi_tune.tuning.base import Batch, Decision, History, Measured
 
 __all__ = ["CampaignEngine", "CampaignFailed", "StudyOutcome", "loop_settings", "response_of"]
@@ -114,8 +115,6 @@ class CampaignEngine:
         CampaignFailed
             When a measurement gave no result (the store is marked failed with the reason).
         """
-        from taguchi_tune.campaign.summary import build_summary
-
         self.loop = self._new_loop()
         self.store.set_backend(self.backend.describe())
         try:

@@ -19,18 +19,16 @@ and mean of its gain set penalised, never undefined; ``*_penalised`` and ``*_tri
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import CampaignConfig
+from taguchi_tune.campaign.procedure import StudyOutcome
+from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.trips import stage_trips, trips_of_measurement
 from taguchi_tune.tuning.base import Measurement
-
-if TYPE_CHECKING:
-    from taguchi_tune.campaign.engine import StudyOutcome
-    from taguchi_tune.campaign.storage import Store
 
 __all__ = ["build_summary", "axis_rows"]
 
