@@ -75,6 +75,7 @@ class InMemoryStore:
         self._experiments: dict[int, ExperimentRecord] = {}
         self._by_key: dict[str, int] = {}
         self._requests: dict[int, str] = {}  # id -> the request's JSON text (the planning key)
+        self._plans: dict[int, str] = {}  # stage id -> its plan's JSON text
         self._traces: dict[int, bytes] = {}
 
     def _now(self) -> str:
@@ -128,7 +129,7 @@ class InMemoryStore:
         plan_json = dump_json(plan)
         for stage in self._stages.values():
             if stage.index == index:
-                if (stage.name, stage.kind, dump_json(stage.plan)) != (name, kind, plan_json):
+                if (stage.name, stage.kind, self._plans[stage.id]) != (name, kind, plan_json):
                     raise InputError(
                         f"store {self.path}: stage {index} was planned as {stage.name!r} with "
                         "another plan; the campaign changed since the store was written, start "
@@ -136,6 +137,7 @@ class InMemoryStore:
                 return stage.id
         now = self._now()
         stage_id = len(self._stages) + 1
+        self._plans[stage_id] = plan_json
         self._stages[stage_id] = StageRecord(
             id=stage_id, index=index, name=name, kind=kind, plan=load_json(plan_json),
             study=study, parent=parent, analysis=None, decision=None, confirmation=None,
