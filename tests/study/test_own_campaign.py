@@ -186,3 +186,18 @@ def test_a_missing_campaign_folder_is_named_too(tmp_path):
     write(tmp_path, "study.toml", STUDY.format(campaign="nowhere/rig.toml"))
     with pytest.raises(InputError, match="campaign file 'nowhere/rig.toml' not found"):
         load_study(tmp_path / "study.toml")
+
+
+def test_design_of_experiment_two_on_the_users_campaign(tmp_path):
+    # The paper's procedure on the analytic backend: Design of Experiment II starts from this
+    # campaign's own Design of Experiment I result, on all eight axes.
+    from paper_campaign import analytic_paper_text
+
+    campaign = write(tmp_path, "ap.toml", analytic_paper_text())
+    r = run_task(Task("t", "taguchi", {}, "machine (paper)", 33, 0, 1, (), design="paper",
+                      campaign=str(campaign)))
+    assert sorted(r.gains) == [f"M{i}" for i in range(1, 9)] and r.experiments == 33
+    # DOE II's noise is not the analytic backend's feedrate: m = 1, and no gain set can score
+    # above y0 = 0.02 at the optimum: -20 log10(0.02).
+    best = -20 * math.log10(0.02)
+    assert best - 0.1 < r.heldout_sn <= best + 1e-9
