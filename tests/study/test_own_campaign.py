@@ -66,6 +66,8 @@ def test_a_study_on_an_analytic_campaign_uses_its_axes_noise_and_windows(tmp_pat
     assert study.plants == ("X",)  # the campaign's representative axis
     assert study.campaign == str((tmp_path / "rig.toml").resolve())
     tasks = study_tasks(study)
+    # The curve: after the baseline (2 runs), then after each stage and its confirmation (20).
+    assert {t.checkpoints for t in tasks} == {(2, 22, 42)}
     results = {t.method: run_task(t) for t in tasks}
     taguchi = results["taguchi"]
     # Two noise levels: 2 (baseline) + 2 x (9 rows + confirmation) x 2 = 42 experiments.

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from taguchi_tune.study.runner import Task, TaskResult, checkpoints, run_task
+from taguchi_tune.study.runner import Task, TaskResult, checkpoints, run_task, task_campaign
 from taguchi_tune.study.studyfile import (
     DOE2_BUDGETS,
     Method,
@@ -50,14 +50,19 @@ __all__ = ["DOE2_BUDGETS", "Method", "StudyFile", "load_study", "study_from_dict
 
 
 def study_tasks(study: StudyFile) -> list[Task]:
-    """Every task of the study, in a fixed order (the order results are reported in)."""
+    """Every task of the study, in a fixed order (the order results are reported in).
+
+    The curve's points: the baseline (one experiment per Design-of-Experiment-I noise level of
+    the campaign), then every Taguchi stage with its confirmation (10 experiments per level).
+    """
+    n = len(next(iter(task_campaign(study.campaign).doe1.noise.values())))
     tasks = []
     for budget in study.budgets:
         for plant in study.plants:
             for m in study.methods:
                 for rep in range(study.repetitions):
                     tasks.append(Task(m.name, m.strategy, m.options, plant, budget, rep,
-                                      study.heldout, checkpoints(budget),
+                                      study.heldout, checkpoints(budget, 10 * n, n),
                                       campaign=study.campaign))
     for design in study.doe2_designs:
         budget = study.doe2_budgets[design]

@@ -351,9 +351,11 @@ def run_task(task: Task) -> TaskResult:
                       tuple(curve), outcome.stop_reason)
 
 
-def checkpoints(budget: int, every: int = TAGUCHI_STAGE_RUNS) -> tuple[int, ...]:
-    """The curve's experiment counts: the baseline, then every ``every`` experiments."""
-    points = list(range(BASELINE_RUNS, budget + 1, every))
+def checkpoints(budget: int, every: int = TAGUCHI_STAGE_RUNS,
+                start: int = BASELINE_RUNS) -> tuple[int, ...]:
+    """The curve's experiment counts: the baseline (``start`` experiments), then every
+    ``every`` experiments, and the budget."""
+    points = list(range(start, budget + 1, every))
     if points[-1] != budget:
         points.append(budget)
     return tuple(points)
