@@ -2,7 +2,8 @@
 
 The study file (TOML, docs/results.md "Strategies compared")::
 
-    plants = ["M2", "M5", "M7"]      # axes tuned alone (Design of Experiment I, Section 4)
+    campaign = "my_rig.toml"         # optional: your campaign file (default: the paper's)
+    plants = ["M2", "M5", "M7"]      # axes tuned alone (default: the representative axes)
     budgets = [123]                  # experiments per axis, baseline included
     repetitions = 10
     heldout = 5                      # held-out noise seeds of the re-evaluation
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from taguchi_tune.study.runner import Task, TaskResult, checkpoints, run_task
+from taguchi_tune.study.runner import Task, TaskResult, checkpoints, run_task, task_campaign
 from taguchi_tune.study.studyfile import (
     DOE2_BUDGETS,
     Method,
@@ -49,14 +50,20 @@ __all__ = ["DOE2_BUDGETS", "Method", "StudyFile", "load_study", "study_from_dict
 
 
 def study_tasks(study: StudyFile) -> list[Task]:
-    """Every task of the study, in a fixed order (the order results are reported in)."""
+    """Every task of the study, in a fixed order (the order results are reported in).
+
+    The curve's points: the baseline (one experiment per Design-of-Experiment-I noise level of
+    the campaign), then every Taguchi stage with its confirmation (10 experiments per level).
+    """
+    n = len(next(iter(task_campaign(study.campaign).doe1.noise.values())))
     tasks = []
     for budget in study.budgets:
         for plant in study.plants:
             for m in study.methods:
                 for rep in range(study.repetitions):
                     tasks.append(Task(m.name, m.strategy, m.options, plant, budget, rep,
-                                      study.heldout, checkpoints(budget)))
+                                      study.heldout, checkpoints(budget, 10 * n, n),
+                                      campaign=study.campaign))
     for design in study.doe2_designs:
         budget = study.doe2_budgets[design]
         for m in study.methods:
@@ -64,14 +71,15 @@ def study_tasks(study: StudyFile) -> list[Task]:
                 continue
             for rep in range(study.doe2_repetitions):
                 tasks.append(Task(m.name, m.strategy, m.options, f"machine ({design})", budget,
-                                  rep, study.heldout, checkpoints(budget), design=design))
+                                  rep, study.heldout, checkpoints(budget), design=design,
+                                  campaign=study.campaign))
     by_name = {m.name: m for m in study.methods}
     for plant in study.plants:
         for name in study.best_methods:
             m = by_name[name]
             for rep in range(study.best_repetitions):
                 tasks.append(Task(m.name, m.strategy, m.options, plant, study.best_budget,
-                                  1000 + rep, study.heldout, ()))
+                                  1000 + rep, study.heldout, (), campaign=study.campaign))
     return tasks
 
 
