@@ -25,6 +25,7 @@ initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
 windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
 [doe1]
 max_stages = 1
+noise = { feedrate = [1350, 4000, 6800] }
 [doe2]
 enabled = false
 """

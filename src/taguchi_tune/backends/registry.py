@@ -62,6 +62,10 @@ class BackendKind:
     #: axis has on the rig (``[axes.X] initial = "ini"``, docs/campaigns.md); ``None`` where
     #: the backend cannot read them.
     initial: Callable[[Any, Path, str, Sequence[str]], dict[str, float]] | None = None
+    #: ``{mode: {noise name: levels}}``: the noise levels a design of that request mode
+    #: (``"axis"``, ``"machine"``) runs at when the campaign file gives none (docs/campaigns.md,
+    #: "Noise"); empty where the backend has no defaults, and the file must name them.
+    noise: Mapping[str, Mapping[str, Sequence[float]]] = field(default_factory=dict)
 
 
 #: Built-in kinds, imported on first use (the simulator pulls in the compiled plant).
@@ -76,8 +80,8 @@ _KINDS: Registry[BackendKind] = Registry("backend kind", "taguchi_tune.backends"
 
 def register(kind: str, options: type[BaseModel],
              build: Callable[[Any, BackendContext], ExperimentBackend], summary: str = "",
-             initial: Callable[[Any, Path, str, Sequence[str]], dict[str, float]] | None = None
-             ) -> None:
+             initial: Callable[[Any, Path, str, Sequence[str]], dict[str, float]] | None = None,
+             noise: Mapping[str, Mapping[str, Sequence[float]]] | None = None) -> None:
     """Register a backend kind.
 
     Parameters
@@ -92,8 +96,10 @@ def register(kind: str, options: type[BaseModel],
         One line for ``--help`` and docs.
     initial
         Reads an axis's starting gains from the rig (``initial = "ini"``); optional.
+    noise
+        ``{mode: {name: levels}}``: default noise levels per request mode; optional.
     """
-    _KINDS.register(kind, BackendKind(kind, options, build, summary, initial))
+    _KINDS.register(kind, BackendKind(kind, options, build, summary, initial, dict(noise or {})))
 
 
 def kinds() -> list[str]:

@@ -1,4 +1,10 @@
-"""The built-in backend: the simulated Eclipse (docs/design.md §3) as an experiment backend.
+"""The Eclipse simulator's adapter: the simulated Eclipse (docs/design.md §3) as a backend.
+
+The one backend that knows the machine of Lee & Kim (2000): its eight axes, its motor classes
+and the noise levels the paper ran them at (Section 4, Table 2: 1350 / 4000 / 6800 pulse/50 ms
+per axis; Section 5: 0.6 / 1.2 / 2.4 m/min on the machine path), which it declares as its
+default noise (:data:`DEFAULT_NOISE`, used where a campaign file names none). Its kind is
+``simulator``.
 
 * ``mode="axis"`` requests (Design of Experiment I, fixed rod disconnected) run each axis alone,
   a full stroke up and down at ``noise["feedrate"]`` pulse/50 ms, with that axis's own unit
@@ -26,10 +32,18 @@ from pydantic import BaseModel, ConfigDict
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.backends.traces import describe_traces
-from taguchi_tune.control.factors import PAPER_LOOP
 from taguchi_tune.errors import InputError, warn_extreme
+from taguchi_tune.paper import FEEDRATE_M_PER_MIN, FEEDRATE_PULSE_50MS
 
-__all__ = ["SimulatorBackend", "experiment_seed"]
+__all__ = ["EclipseSimulatorBackend", "SimulatorBackend", "EclipseSimulatorOptions",
+           "SimulatorOptions", "DEFAULT_NOISE", "experiment_seed"]
+
+#: The noise of each request mode unless the campaign file gives its own (docs/campaigns.md,
+#: "Noise"): the paper's feedrates, per axis (pulse/50 ms) and on the machine path (m/min).
+DEFAULT_NOISE: dict[str, dict[str, tuple[float, ...]]] = {
+    "axis": {"feedrate": FEEDRATE_PULSE_50MS},
+    "machine": {"feedrate_m_per_min": FEEDRATE_M_PER_MIN},
+}
 
 
 def experiment_seed(campaign_seed: int, key: str) -> int:
@@ -48,8 +62,8 @@ def _f32(values: Any) -> np.ndarray:
     return np.asarray(values, dtype=np.float32)
 
 
-class SimulatorBackend(ExperimentBackend):
-    """Runs experiments on the built-in Eclipse simulator.
+class EclipseSimulatorBackend(ExperimentBackend):
+    """Runs experiments on the built-in Eclipse simulator (kind ``simulator``).
 
     Parameters
     ----------
@@ -72,8 +86,6 @@ class SimulatorBackend(ExperimentBackend):
     name = "simulator"
     #: Seeded: the same request gives the same outcome (experiment keys seed the noise).
     deterministic = True
-    #: The factors the simulated position loop understands (the paper's Fig. 5).
-    FACTORS = tuple(f.name for f in PAPER_LOOP)
     #: The safety limits it enforces (a following-error trip, docs/plant-model.md).
     SAFETY = ("following_error_limit",)
 
@@ -121,16 +133,18 @@ class SimulatorBackend(ExperimentBackend):
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse factors, axes, motors, noise and modes the simulator cannot run."""
-        from taguchi_tune.plant import MOTOR_NAMES
+        from taguchi_tune.plant import MOTOR_NAMES, POSITION_LOOP
         from taguchi_tune.plant.eclipse import ACTUATED_AXES
 
+        # The factors the simulated position loop understands (docs/plant-model.md).
+        factors = tuple(f.name for f in POSITION_LOOP)
         for r in requests:
             for gains in r.gains.values():
-                unknown = [g for g in gains if g not in self.FACTORS]
+                unknown = [g for g in gains if g not in factors]
                 if unknown:
                     raise InputError(f"the simulator does not know factor(s) "
                                      f"{', '.join(unknown)} (its position loop has "
-                                     f"{', '.join(self.FACTORS)})",
+                                     f"{', '.join(factors)})",
                                      about=("factors", unknown[0]))
                 missing = [g for g in ("KP", "KI", "KL", "KF") if g not in gains]
                 if missing:
@@ -337,7 +351,11 @@ class SimulatorBackend(ExperimentBackend):
             yield from zip(indices, outcomes, strict=True)
 
 
-class SimulatorOptions(BaseModel):
+#: The name stores, tests and programs written before know the adapter by.
+SimulatorBackend = EclipseSimulatorBackend
+
+
+class EclipseSimulatorOptions(BaseModel):
     """``[backend] kind = "simulator"``: the built-in Eclipse (docs/plant-model.md)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -350,11 +368,15 @@ class SimulatorOptions(BaseModel):
     servo_traces: bool = False
 
 
-def _build(options: SimulatorOptions, context: BackendContext) -> SimulatorBackend:
+SimulatorOptions = EclipseSimulatorOptions
+
+
+def _build(options: EclipseSimulatorOptions,
+           context: BackendContext) -> EclipseSimulatorBackend:
     motors = {a: str(o["motor"]) for a, o in context.axes.items() if o.get("motor")}
-    return SimulatorBackend(seed=context.seed, unit_variation=options.unit_variation,
+    return EclipseSimulatorBackend(seed=context.seed, unit_variation=options.unit_variation,
                             motors=motors, servo_traces=options.servo_traces)
 
 
-register("simulator", SimulatorOptions, _build,
-         "the built-in simulated Eclipse machine tool and its servo axes")
+register("simulator", EclipseSimulatorOptions, _build,
+         "the built-in simulated Eclipse machine tool and its servo axes", noise=DEFAULT_NOISE)

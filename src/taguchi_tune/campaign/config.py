@@ -45,6 +45,7 @@ __all__ = [
     "placed",
     "where_in",
     "resolve_initial",
+    "resolve_noise",
 ]
 
 
@@ -183,8 +184,10 @@ class Doe1Config(_Strict):
     """Design of Experiment I: each group's representative axis alone, stage after stage."""
 
     enabled: bool = True
-    noise: dict[str, list[float]] = Field(
-        default_factory=lambda: {"feedrate": [1350.0, 4000.0, 6800.0]})
+    #: ``{name = [level, ...]}``: required, unless the backend declares its default levels for
+    #: axis runs (:func:`resolve_noise`, docs/campaigns.md "Noise"). Empty until then: the
+    #: file cannot leave it empty (exactly one noise factor).
+    noise: dict[str, list[float]] = Field(default_factory=dict)
     strategy: str = "taguchi"
     array: str = "auto"
     max_stages: int = Field(default=4, ge=1, le=20)
@@ -208,9 +211,12 @@ class Doe2Config(_Strict):
     """Design of Experiment II: all axes together on the machine path (Section 5)."""
 
     enabled: bool = False
-    mode: Literal["paper", "joint", "both"] = "paper"
-    noise: dict[str, list[float]] = Field(
-        default_factory=lambda: {"feedrate_m_per_min": [0.6, 1.2, 2.4]})
+    #: ``"per-axis"``: each axis's gains on the same columns of one array per stage (the
+    #: paper's Table 5); ``"joint"``: every axis's gains on columns of their own; ``"both"``.
+    #: ``"paper"``, the name files and stores written before used, reads as ``"per-axis"``.
+    mode: Literal["per-axis", "joint", "both"] = "per-axis"
+    #: As ``[doe1] noise``, for machine runs (the backend's default levels when omitted).
+    noise: dict[str, list[float]] = Field(default_factory=dict)
     strategy: str = "taguchi"
     stages: int = Field(default=2, ge=1, le=10)
     min_gain_db: float = Field(default=0.0, ge=0)
@@ -231,6 +237,12 @@ class Doe2Config(_Strict):
     options: dict[str, Any] = Field(default_factory=dict)
 
     _noise = field_validator("noise")(_one_noise)
+
+    @field_validator("mode", mode="before")
+    @classmethod
+    def _old_mode(cls, value: Any) -> Any:
+        # Files and stores written before name the per-axis layout after the paper.
+        return "per-axis" if value == "paper" else value
 
 
 class SafetyConfig(_Strict):
@@ -339,7 +351,11 @@ class CampaignConfig(_Strict):
 
     def to_document(self) -> dict[str, Any]:
         """JSON form, in the file's key order (stored; :func:`campaign_from_dict` reads it)."""
-        return self.model_dump(mode="json", exclude_none=True)
+        doc = self.model_dump(mode="json", exclude_none=True)
+        for name, _ in _DESIGN_MODES:
+            if not doc[name]["noise"]:  # not given, and no default: a disabled design's
+                del doc[name]["noise"]
+        return doc
 
 
 class Group:
@@ -507,11 +523,52 @@ def load_campaign(path: str | Path) -> tuple[CampaignConfig, TomlDocument]:
         The validated configuration and the parsed document (its text goes into the store).
     """
     doc = load_toml(str(path))
-    config = validate_model(CampaignConfig, doc)
+    config = resolve_noise(validate_model(CampaignConfig, doc), doc)
     base = Path(config.base_dir) if config.base_dir else Path(path).resolve().parent
     config = resolve_initial(config, base, doc)
     check_campaign(config, doc)
     return config, doc
+
+
+#: Each design's section and the mode of its requests (the key of a backend's default noise).
+_DESIGN_MODES: tuple[tuple[Literal["doe1", "doe2"], str], ...] = (("doe1", "axis"),
+                                                                   ("doe2", "machine"))
+
+
+def resolve_noise(config: CampaignConfig, doc: TomlDocument | None = None) -> CampaignConfig:
+    """The campaign with every omitted ``noise`` taken from the backend's declared levels.
+
+    Generic configuration has no noise levels of its own: a design's ``noise`` is the file's,
+    or the default levels the backend kind declares for that design's runs
+    (:attr:`taguchi_tune.backends.registry.BackendKind.noise`, docs/campaigns.md "Noise").
+    The levels are written into the campaign, so the store records the ones that ran.
+
+    Raises
+    ------
+    InputError
+        An enabled design without ``noise`` whose backend declares none (naming the key and
+        its line), or an unknown backend kind.
+    """
+    missing = [(name, mode) for name, mode in _DESIGN_MODES if not getattr(config, name).noise]
+    if not missing:
+        return config
+    try:
+        kind = lookup(config.backend.kind)
+    except KeyError as exc:
+        raise InputError(str(exc.args[0]), _where(doc, ("backend", "kind"))) from None
+    update: dict[str, Any] = {}
+    for name, mode in missing:
+        section: Doe1Config | Doe2Config = getattr(config, name)
+        declared = kind.noise.get(mode)
+        if declared:
+            (noise, levels), = declared.items()
+            update[name] = section.model_copy(
+                update={"noise": {noise: [float(v) for v in levels]}})
+        elif section.enabled:
+            raise InputError(f"missing key noise: the {kind.kind} backend declares no default "
+                             f"noise levels for {mode} runs; give [{name}] noise = "
+                             "{name = [level, level, ...]}", _where(doc, (name, "noise")))
+    return config.model_copy(update=update) if update else config
 
 
 def resolve_initial(config: CampaignConfig, base_dir: Path,
@@ -568,7 +625,7 @@ def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign",
     doc = TomlDocument(path=where, data=dict(data))
     if check_numbers:
         doc.check_numbers()
-    config = validate_model(CampaignConfig, doc)
+    config = resolve_noise(validate_model(CampaignConfig, doc), doc)
     config = resolve_initial(config, Path(config.base_dir or "."), doc)
     check_campaign(config, doc)
     return config

@@ -31,7 +31,7 @@ import numpy as np
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import CampaignConfig
-from taguchi_tune.campaign.procedure import Study, doe1_studies, doe2_studies
+from taguchi_tune.campaign.procedure import Study, run_procedure
 from taguchi_tune.campaign.progress import Progress, QuietProgress
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.campaign.trips import describe_trips, trips_in
@@ -354,9 +354,8 @@ class CampaignEngine:
         self._baselines = {}
         self.store.set_backend(self.backend.describe())
         try:
-            doe1 = {s.group: self.run_study(s) for s in doe1_studies(self.config)}
-            doe2 = {s.mode_label: self.run_study(s)
-                    for s in doe2_studies(self.config, doe1)} if self.config.doe2.enabled else {}
+            done = run_procedure(self.config, self.run_study)
+            doe1, doe2 = done["doe1"], done["doe2"]
         except CampaignFailed as exc:
             self._elapsed()
             self.store.set_failure(str(exc))

@@ -1,22 +1,26 @@
-"""The procedure a campaign file describes, as studies (docs/campaigns.md).
+"""The procedure a campaign file describes, as data: its studies in order (docs/campaigns.md).
+
+:data:`PROCEDURE` is the campaign's phases in the order they run, each naming the studies it
+opens and the earlier phase its studies start from; :func:`run_procedure` walks it, and the
+engine only measures each study it is handed (:mod:`taguchi_tune.campaign.engine`).
 
 * Design of Experiment I (the paper's Section 4): for every group, its representative axis alone
-  (``mode="axis"``), from the group's initial gains (Table 1) and first windows (Table 2), noise
-  = ``[doe1] noise``. An ungrouped axis is a group of its own: a one-axis campaign is just this.
+  (``mode="axis"``), from the group's initial gains and first windows, noise = ``[doe1]
+  noise``. An ungrouped axis is a group of its own: a one-axis campaign is just this.
 * Design of Experiment II (Section 5, when ``[doe2] enabled``): every axis together
-  (``mode="machine"``), from the Design of Experiment I gains (each axis gets its group's
-  result), windows opened around them with ``step_factor`` times the finest step Design of
-  Experiment I reached; the paper's layout (each axis's gains on the same columns, Table 5)
-  and/or the joint one, noise = ``[doe2] noise``.
+  (``mode="machine"``), starting from Design of Experiment I: each axis gets its group's
+  result, windows opened around them with ``step_factor`` times the finest step Design of
+  Experiment I reached; the per-axis layout (each axis's gains on the same columns, the paper's
+  Table 5) and/or the joint one, noise = ``[doe2] noise``.
 
 Every study is measured first at its starting gains: Design of Experiment I at the initial
-gains, Design of Experiment II at the initial gains (the baseline of Fig. 14) and then at the
-Design of Experiment I gains, from which its strategy starts.
+gains, Design of Experiment II at the initial gains (the baseline of the final comparison) and
+then at the Design of Experiment I gains, from which its strategy starts.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -44,7 +48,8 @@ from taguchi_tune.tuning.windows import Window, window_around
 if TYPE_CHECKING:
     from taguchi_tune.campaign.engine import StudyOutcome
 
-__all__ = ["Study", "doe1_studies", "doe2_studies", "planned_requests", "doe2_baseline"]
+__all__ = ["Study", "Phase", "PROCEDURE", "run_procedure", "doe1_studies", "doe2_studies",
+           "planned_requests", "doe2_baseline", "LAYOUTS"]
 
 
 @dataclass(frozen=True)
@@ -52,7 +57,8 @@ class Study:
     """One study: what it tunes, where it starts, and its strategy.
 
     ``group`` names the motor group of a Design of Experiment I study; ``mode_label`` the
-    layout of a Design of Experiment II study (``"paper"`` or ``"joint"``).
+    layout of a Design of Experiment II study as its key names it (:data:`LAYOUTS`:
+    ``"paper"`` for the per-axis layout, ``"joint"``), or ``"initial"``.
     """
 
     spec: StudySpec
@@ -65,6 +71,12 @@ class Study:
 
 
 def _noise(section: Doe1Config | Doe2Config) -> tuple[str, tuple[float, ...]]:
+    if not section.noise:
+        # Only a campaign built around :func:`~taguchi_tune.campaign.config.resolve_noise`
+        # gets here (a model validated alone): the file's loaders fill or refuse it.
+        which = "doe1" if isinstance(section, Doe1Config) else "doe2"
+        raise InputError("missing key noise: name the design's noise levels",
+                         about=(which, "noise"))
     ((name, levels),) = section.noise.items()
     return name, tuple(float(v) for v in levels)
 
@@ -151,8 +163,9 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
             first[(a, g)] = window_around(value, config.doe2.step_factor * step,
                                           integer=f.integer, lower=f.lower, upper=f.upper,
                                           name=g, n=len(levels), resolution=f.resolution)
-    modes: list[Literal["paper", "joint"]] = (["paper", "joint"] if config.doe2.mode == "both"
-                                              else [config.doe2.mode])
+    modes: list[Literal["per-axis", "joint"]] = (["per-axis", "joint"]
+                                                 if config.doe2.mode == "both"
+                                                 else [config.doe2.mode])
     options = _section(config.doe2) | {"max_stages": config.doe2.stages}
     if config.doe2.strategy == "taguchi":
         options["options"] = DOE2_TAGUCHI_OPTIONS | dict(options.get("options") or {})
@@ -160,13 +173,75 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
                  doe2_baseline(config), "DOE-II initial gains", "doe2/initial",
                  _Measured(), mode_label="initial")]
     for mode in modes:
-        label = "DOE-II paper" if mode == "paper" else "DOE-II joint"
-        spec = _doe2_spec(config, label, f"doe2/{mode}")
-        context = StudyContext(dict(first), options, label,
-                               "per-axis" if mode == "paper" else "joint", config.seed)
+        key = LAYOUTS[mode]
+        label = f"DOE-II {key}"
+        spec = _doe2_spec(config, label, f"doe2/{key}")
+        context = StudyContext(dict(first), options, label, mode, config.seed)
         out.append(Study(spec, seeded, "DOE-II start (DOE-I gains)", "doe2/start",
-                         _strategy("doe2", config.doe2.strategy, context), mode_label=mode))
+                         _strategy("doe2", config.doe2.strategy, context), mode_label=key))
     return out
+
+
+#: ``[doe2] mode`` -> the name its study's keys, stage names and summary use. The per-axis
+#: layout keeps ``paper``, the name it had when the mode was called so: experiment keys seed
+#: the simulators' noise and a resumed store replays its stages by name, so a new name would
+#: make every store written before unreadable to ``resume`` and change every result.
+LAYOUTS: dict[str, str] = {"per-axis": "paper", "joint": "joint"}
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One step of the procedure: the studies it opens and what they start from.
+
+    Parameters
+    ----------
+    name
+        The campaign section (``"doe1"``, ``"doe2"``); its outcomes are filed under it.
+    enabled
+        Whether the campaign runs this phase.
+    studies
+        ``studies(config, earlier)``: the phase's studies in order; ``earlier`` is the
+        outcomes of the phase named by ``start_from`` (empty when it did not run).
+    label
+        The name a study's outcome is filed under (its group, its layout).
+    start_from
+        The earlier phase whose results the studies start from, or ``None``.
+    """
+
+    name: str
+    enabled: Callable[[CampaignConfig], bool]
+    studies: Callable[[CampaignConfig, Mapping[str, StudyOutcome]], list[Study]]
+    label: Callable[[Study], str]
+    start_from: str | None = None
+
+
+#: The campaign's procedure: Design of Experiment I on each group's representative, then
+#: Design of Experiment II on every axis, started from Design of Experiment I's gains and finest
+#: steps (docs/campaigns.md).
+PROCEDURE: tuple[Phase, ...] = (
+    Phase("doe1", lambda c: c.doe1.enabled, lambda c, _: doe1_studies(c), lambda s: s.group),
+    Phase("doe2", lambda c: c.doe2.enabled, doe2_studies, lambda s: s.mode_label,
+          start_from="doe1"),
+)
+
+
+def run_procedure(config: CampaignConfig, run: Callable[[Study], StudyOutcome],
+                  procedure: tuple[Phase, ...] = PROCEDURE
+                  ) -> dict[str, dict[str, StudyOutcome]]:
+    """Run every study of ``procedure`` in order with ``run``; its outcomes by phase and label.
+
+    A phase's studies are opened only once the phase it starts from has run, from that
+    phase's outcomes. A phase the campaign does not run has no outcomes (``{}``).
+    """
+    done: dict[str, dict[str, StudyOutcome]] = {}
+    for phase in procedure:
+        done[phase.name] = {}
+        if not phase.enabled(config):
+            continue
+        earlier = done.get(phase.start_from, {}) if phase.start_from else {}
+        for study in phase.studies(config, earlier):
+            done[phase.name][phase.label(study)] = run(study)
+    return done
 
 
 class _Measured(Strategy):

@@ -1,11 +1,11 @@
 """Controllable factors as data: the one definition of a tunable gain (docs/campaigns.md).
 
-A campaign names its own factors — the paper's KP KI KL KF (Lee & Kim 2000, Fig. 5),
-LinuxCNC's Pgain Igain Dgain FF0 FF1 FF2 maxerrorI, a drive's Kv — each integer or real, with
-bounds, an optional resolution real values are rounded to, a unit and a description. Config,
-requests, store, summary and report all read the campaign's :class:`Factor` list, in the
-campaign file's order. A backend declares the names it understands (:data:`PAPER_LOOP` for the
-built-in simulator); an empty vocabulary means "any name".
+A campaign names its own factors — a DSP filter's KP KI KL KF, LinuxCNC's Pgain Igain Dgain FF0
+FF1 FF2 maxerrorI, a drive's Kv — each integer or real, with bounds, an optional resolution real
+values are rounded to, a unit and a description. Config, requests, store, summary and report
+all read the campaign's :class:`Factor` list, in the campaign file's order. Nothing here knows
+a particular controller: a backend declares the names it understands (the Eclipse simulator's
+position loop: :data:`taguchi_tune.plant.loop.POSITION_LOOP`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 __all__ = [
     "Factor",
-    "PAPER_LOOP",
     "FACTOR_NAME",
     "check_factor_name",
     "by_name",
@@ -73,7 +72,7 @@ class Factor:
     name
         As the backend knows it (``KP``, ``Pgain``, ``FF1`` ...).
     integer
-        Integer-valued (the paper's DSP gains) or real (LinuxCNC's pid parameters).
+        Integer-valued (a DSP filter's gains) or real (LinuxCNC's pid parameters).
     lower, upper
         Bounds no experiment may leave, whatever a strategy proposes.
     resolution
@@ -122,17 +121,6 @@ class Factor:
     def label(self) -> str:
         """``"FF1 (s)"`` or ``"KP"``: the name with its unit, for axis labels."""
         return f"{self.name} ({self.unit})" if self.unit else self.name
-
-
-#: The paper's position loop (Fig. 5; docs/plant-model.md): the gains the built-in simulator
-#: understands. KD (derivative) is allowed and defaults to 0.
-PAPER_LOOP: tuple[Factor, ...] = (
-    Factor("KP", True, 0, 32767, description="proportional gain"),
-    Factor("KI", True, 0, 32767, description="integral gain"),
-    Factor("KL", True, 0, 32767, unit="counts", description="integrator-sum limit"),
-    Factor("KF", True, 0, 32767, description="velocity feed-forward gain"),
-    Factor("KD", True, 0, 32767, description="derivative gain"),
-)
 
 
 def factor_order(names: Iterable[str], order: Sequence[str]) -> list[str]:

@@ -92,9 +92,9 @@ class Design:
     def response_columns(self) -> list[str]:
         """Names of the response columns of the wide table, one per noise condition x replicate.
 
-        With one noise factor they are named after its levels (``y_f1350``), as in the paper's
-        Table 3 (y(f_L), y(f_M), y(f_H)); otherwise ``y_n1``, ``y_n2`` ...; replicates add
-        ``_r1``, ``_r2``.
+        With one noise factor they are named after its levels (``y_f500``: factor ``f``, level
+        500), as in the paper's Table 3 (y(f_L), y(f_M), y(f_H)); otherwise ``y_n1``, ``y_n2``
+        ...; replicates add ``_r1``, ``_r2``.
         """
         names = []
         for j, cond in enumerate(self.noise_conditions, start=1):

@@ -1,16 +1,36 @@
 """Lee & Kim (2000): the paper's published numbers, in one place (docs/results.md).
 
-Only the paper's own campaign (``[reference] source = "lee-kim-2000"``) compares with them.
+The noise levels of its two designs (Sections 4 and 5), the vendor's gains it starts from
+(Table 1) and its results (Fig. 14). The Eclipse simulator's adapter declares the first as its
+default noise (:mod:`taguchi_tune.backends.simulator`), the simulated machine starts from the
+second, and only the paper's own campaign (``[reference] source = "lee-kim-2000"``) compares
+with the third. Generic code (tuning, campaign, studies, the Taguchi core) names none of them
+(tests/test_paper_fenced.py).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["CITATION", "PAPER_FIG14", "PAPER_AVERAGES", "reference"]
+__all__ = ["CITATION", "FEEDRATE_PULSE_50MS", "FEEDRATE_M_PER_MIN", "TABLE1_GAINS",
+           "PAPER_FIG14", "PAPER_AVERAGES", "reference"]
 
 CITATION = ("Lee & Kim (2000), Controller gain tuning of a simultaneous multi-axis PID control "
             "system using the Taguchi method, Control Engineering Practice 8, 949-958")
+
+#: Design of Experiment I's noise factor (Section 4, Table 2): the feedrate of an axis's full
+#: stroke up and down, in encoder pulses per 50 ms (the logging period).
+FEEDRATE_PULSE_50MS: tuple[float, ...] = (1350.0, 4000.0, 6800.0)
+#: Design of Experiment II's noise factor (Section 5): the spindle nose's feedrate on the
+#: machining path, m/min.
+FEEDRATE_M_PER_MIN: tuple[float, ...] = (0.6, 1.2, 2.4)
+
+#: Table 1 (the vendor's "Samsung method" gains): KP, KI, KL, KF per motor class.
+TABLE1_GAINS: dict[str, tuple[float, float, float, float]] = {
+    "CSMG-06": (50.0, 3.0, 1000.0, 100.0),
+    "CSMG-04": (80.0, 4.0, 800.0, 100.0),
+    "CSMG-02": (60.0, 2.0, 1000.0, 3.0),
+}
 
 #: Fig. 14 (Section 5): per servomotor S/N increase (dB) and mean-y reduction (%) of the final
 #: Taguchi tuning against the vendor's manual tuning.

@@ -30,16 +30,9 @@ import numpy as np
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant import _layout as P
 
-__all__ = ["AxisModel", "MOTOR_NAMES", "axis_model", "pack_axis", "TABLE1_GAINS"]
+__all__ = ["AxisModel", "MOTOR_NAMES", "axis_model", "pack_axis"]
 
 MOTOR_NAMES = ("CSMG-06", "CSMG-04", "CSMG-02")
-
-#: The paper's Table 1 (vendor "Samsung method" gains): KP, KI, KL, KF per motor class.
-TABLE1_GAINS: dict[str, tuple[float, float, float, float]] = {
-    "CSMG-06": (50.0, 3.0, 1000.0, 100.0),
-    "CSMG-04": (80.0, 4.0, 800.0, 100.0),
-    "CSMG-02": (60.0, 2.0, 1000.0, 3.0),
-}
 
 _G = 9.81
 

@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 
 from taguchi_tune.control import Gains, index_y
 from taguchi_tune.errors import InputError
-from taguchi_tune.plant._catalogue import TABLE1_GAINS, pack_axis
+from taguchi_tune.paper import TABLE1_GAINS
+from taguchi_tune.plant._catalogue import pack_axis
 from taguchi_tune.plant._lanes import LaneTraces, _max_threads, run_lanes
 from taguchi_tune.plant._simulate import TRIPPED_Y_FLOOR
 from taguchi_tune.plant.eclipse._contour import contour_error_mm
