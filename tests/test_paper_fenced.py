@@ -108,3 +108,140 @@ def test_the_adapter_and_paper_hold_the_numbers():
     assert lookup("simulator").noise == {"axis": {"feedrate": (1350.0, 4000.0, 6800.0)},
                                          "machine": {"feedrate_m_per_min": (0.6, 1.2, 2.4)}}
     assert offences((PACKAGE / ECLIPSE_ADAPTER).read_text(encoding="utf-8")) != []
+
+
+# ------------------------------------------------------------------ no paper default in config
+def _campaign(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return path
+
+
+def _without_noise() -> str:
+    """The packaged paper campaign without its two ``noise`` keys."""
+    from paper_campaign import paper_campaign_text
+
+    return paper_campaign_text(**{
+        "noise = { feedrate = [1350, 4000, 6800] }  # pulse / 50 ms (Table 2)\n": "",
+        "noise = { feedrate_m_per_min = [0.6, 1.2, 2.4] }  # spindle-nose feedrate\n": "",
+    })
+
+
+def test_the_simulator_declares_the_noise_a_file_leaves_out(tmp_path):
+    from taguchi_tune.campaign.config import load_campaign
+
+    config, _ = load_campaign(_campaign(tmp_path, _without_noise()))
+    # The levels written out in the stored campaign are the paper's (Table 2; Section 5).
+    assert config.to_document()["doe1"]["noise"] == {"feedrate": [1350.0, 4000.0, 6800.0]}
+    assert config.to_document()["doe2"]["noise"] == {"feedrate_m_per_min": [0.6, 1.2, 2.4]}
+
+
+def test_a_file_s_own_noise_wins_over_the_backend_s(tmp_path):
+    from paper_campaign import paper_campaign_text
+
+    from taguchi_tune.campaign.config import load_campaign
+
+    text = paper_campaign_text(**{"feedrate = [1350, 4000, 6800]": "feedrate = [1000, 2000]"})
+    config, _ = load_campaign(_campaign(tmp_path, text))
+    assert config.doe1.noise == {"feedrate": [1000.0, 2000.0]}
+
+
+def test_a_backend_without_defaults_needs_the_key_one_line_exit_2_nothing_written(tmp_path):
+    import subprocess
+    import sys
+
+    from paper_campaign import SIMULATOR_BACKEND
+
+    text = _without_noise().replace(SIMULATOR_BACKEND, 'kind = "analytic"')
+    path = _campaign(tmp_path, text)
+    store = tmp_path / "c.sqlite"
+    proc = subprocess.run([sys.executable, "-m", "taguchi_tune", "run", str(path), "--store",
+                           str(store), "--quiet"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stdout == "" and len(proc.stderr.strip().splitlines()) == 1
+    line = text.splitlines().index("[doe1]") + 1
+    assert f"{path}, line {line}, key 'doe1.noise'" in proc.stderr
+    assert "analytic" in proc.stderr and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]
+
+
+def test_a_disabled_design_needs_no_noise(tmp_path):
+    from paper_campaign import SIMULATOR_BACKEND
+
+    from taguchi_tune.campaign.config import campaign_from_dict, load_campaign
+
+    text = _without_noise().replace(SIMULATOR_BACKEND, 'kind = "analytic"').replace(
+        "[doe1]\n", "[doe1]\nnoise = { feedrate = [1000, 2000] }\n").replace(
+        "enabled = true\nmode", "enabled = false\nmode")
+    config, _ = load_campaign(_campaign(tmp_path, text))
+    assert "noise" not in config.to_document()["doe2"]
+    # ... and reads back from the store's form as it was written.
+    again = campaign_from_dict(config.to_document(), check_numbers=False)
+    assert again.to_document() == config.to_document()
+
+
+# ---------------------------------------------------------------- DOE II mode, procedure as data
+def test_mode_paper_reads_as_per_axis_with_the_keys_stores_were_written_with(tmp_path):
+    from paper_campaign import analytic_paper_text
+
+    from taguchi_tune.campaign.config import campaign_from_dict, load_campaign
+    from taguchi_tune.campaign.procedure import doe2_studies
+
+    old, _ = load_campaign(_campaign(tmp_path, analytic_paper_text(
+        **{'mode = "both"': 'mode = "paper"'})))
+    new, _ = load_campaign(_campaign(tmp_path, analytic_paper_text(
+        **{'mode = "both"': 'mode = "per-axis"'})))
+    assert old.doe2.mode == new.doe2.mode == "per-axis"
+    # A store written before holds mode "paper" in its campaign: it reads as the same studies.
+    stored = old.to_document()
+    stored["doe2"]["mode"] = "paper"
+    for config in (old, new, campaign_from_dict(stored, check_numbers=False)):
+        studies = doe2_studies(config, {})
+        assert [(s.spec.key, s.spec.name, s.mode_label) for s in studies] == [
+            ("doe2/baseline", "DOE-II initial gains", "initial"),
+            ("doe2/paper", "DOE-II paper", "paper")]
+
+
+def test_the_procedure_runs_doe1_then_doe2_from_doe1_s_results(tmp_path):
+    from types import SimpleNamespace
+
+    from paper_campaign import analytic_paper_text
+
+    from taguchi_tune.campaign.config import load_campaign
+    from taguchi_tune.campaign.procedure import PROCEDURE, run_procedure
+
+    config, _ = load_campaign(_campaign(tmp_path, analytic_paper_text()))
+    ran = []
+    found = {"M2": 111.0, "M5": 222.0, "M7": 333.0}
+
+    def run(study):
+        ran.append((study.spec.key, study.baseline_key))
+        gains = {a: {**g, "KP": found.get(a, g["KP"])} for a, g in study.baseline.items()}
+        return SimpleNamespace(result=SimpleNamespace(gains=gains), finest_steps={},
+                               baseline=study.baseline)
+
+    done = run_procedure(config, run)
+    assert [p.name for p in PROCEDURE] == list(done) == ["doe1", "doe2"]
+    assert ran == [("doe1/M2", "doe1/M2/initial"), ("doe1/M5", "doe1/M5/initial"),
+                   ("doe1/M7", "doe1/M7/initial"), ("doe2/baseline", "doe2/initial"),
+                   ("doe2/paper", "doe2/start"), ("doe2/joint", "doe2/start")]
+    assert list(done["doe1"]) == ["I", "II", "III"]
+    assert list(done["doe2"]) == ["initial", "paper", "joint"]
+    # DOE II starts every axis at its group's DOE I result; its baseline at the initial gains.
+    start = done["doe2"]["paper"].baseline
+    assert {a: g["KP"] for a, g in start.items()} == {
+        "M1": 111, "M2": 111, "M3": 111, "M4": 222, "M5": 222, "M6": 222, "M7": 333, "M8": 333}
+    assert done["doe2"]["initial"].baseline["M5"]["KP"] == 80  # Table 1, CSMG-04
+
+
+def test_a_disabled_phase_runs_nothing(tmp_path):
+    from paper_campaign import analytic_paper_text
+
+    from taguchi_tune.campaign.config import load_campaign
+    from taguchi_tune.campaign.procedure import run_procedure
+
+    config, _ = load_campaign(_campaign(tmp_path, analytic_paper_text(
+        **{"enabled = true\nmode": "enabled = false\nmode"})))
+    keys = []
+    done = run_procedure(config, lambda s: keys.append(s.spec.key))
+    assert done["doe2"] == {} and keys == ["doe1/M2", "doe1/M5", "doe1/M7"]
