@@ -15,9 +15,11 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from taguchi_tune.paper import FEEDRATE_M_PER_MIN
+
 __all__ = ["simulate_cli", "load_machine_gains"]
 
-DEFAULT_FEEDRATES = (0.6, 1.2, 2.4)
+DEFAULT_FEEDRATES = FEEDRATE_M_PER_MIN  # the paper's (Section 5)
 
 
 class _AxisGains(BaseModel):

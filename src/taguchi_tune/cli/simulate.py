@@ -12,10 +12,11 @@ import argparse
 from typing import Any
 
 from taguchi_tune.errors import InputError
+from taguchi_tune.paper import FEEDRATE_PULSE_50MS
 
 __all__ = ["register"]
 
-DEFAULT_FEEDRATES = (1350.0, 4000.0, 6800.0)
+DEFAULT_FEEDRATES = FEEDRATE_PULSE_50MS  # the paper's (Table 2), as the simulator backend's
 
 
 def register(subparsers: Any) -> None:
