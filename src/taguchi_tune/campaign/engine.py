@@ -33,7 +33,7 @@ from taguchi_tune.campaign.loop import (
     StudyLoop,
     response_of,
 )
-from taguchi_tune.campaign.procedure import Study, StudyOutcome, doe1_studies, doe2_studies
+from taguchi_tune.campaign.procedure import Study, StudyOutcome, run_procedure
 from taguchi_tune.campaign.progress import Progress, QuietProgress
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.summary import build_summary
@@ -118,9 +118,8 @@ class CampaignEngine:
         self.loop = self._new_loop()
         self.store.set_backend(self.backend.describe())
         try:
-            doe1 = {s.group: self.run_study(s) for s in doe1_studies(self.config)}
-            doe2 = {s.mode_label: self.run_study(s)
-                    for s in doe2_studies(self.config, doe1)} if self.config.doe2.enabled else {}
+            done = run_procedure(self.config, self.run_study)
+            doe1, doe2 = done["doe1"], done["doe2"]
         except CampaignFailed as exc:
             self.loop.elapsed()
             self.store.set_failure(str(exc))

@@ -6,7 +6,7 @@ registered strategy (:mod:`taguchi_tune.tuning`) through the campaign's own stud
 strategy stops or the budget is reached, with the campaign's keys, safety limits, retries,
 reading of the response and trip penalty) on an in-memory store
 (:class:`taguchi_tune.campaign.memory_store.InMemoryStore`) with the campaign's backend: the
-packaged paper campaign's simulated Eclipse by default, or the user's own campaign file
+packaged paper campaign's simulated machine by default, or the user's own campaign file
 (``campaign = "my.toml"`` in the study file; its representative axes, noise levels, windows,
 initial gains, bounds and response). Experiment keys carry the repetition
 (``rep3/doe1/M5/s2/r7/n1``), so each repetition sees other measurement noise on a simulated

@@ -151,7 +151,7 @@ def _study(model: StudyModel, doc: TomlDocument) -> StudyFile:
 
     campaign, config = _campaign(model, doc)
     axes = set(config.axis_names)
-    named = f"the campaign {model.campaign!r}" if model.campaign else "the Eclipse"
+    named = f"the campaign {model.campaign!r}" if model.campaign else "the packaged campaign"
     plants = (list(model.plants) if model.plants is not None
               else [g.representative for g in config.all_groups.values()])
     for i, p in enumerate(plants):
