@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from taguchi_tune.cli._output import to_jsonable
 from taguchi_tune.doe.analysis import analyze
-from taguchi_tune.doe.anova import AUTO_POOLING_RULE, anova
+from taguchi_tune.doe.anova import AUTO_POOLING_RULE, anova, f_sf
 from taguchi_tune.doe.optimum import interpolate_peak
 from taguchi_tune.errors import InputError
 
@@ -133,6 +133,20 @@ def test_confidence_interval_against_printed_f_table():
     assert res.optimum.ci95_of == "mean"
     assert (hi - lo) / 2 == pytest.approx(half, rel=2e-3)
     assert (hi + lo) / 2 == pytest.approx(res.optimum.predicted_mean)
+
+
+def test_f_sf_is_scipy_stats_f_sf_bit_for_bit():
+    """The p-value without scipy.stats equals scipy.stats.f.sf, edge cases included."""
+    from scipy import stats
+
+    xs = [0.0, -1.0, 1e-300, 1e-8, 0.3, 1.0, 2.5, 7.7, 123.4, 1e6, 1e300, np.inf, np.nan]
+    xs += list(np.random.default_rng(1).exponential(3.0, 40))
+    for x, dfn, dfd in itertools.product(xs, (0, 0.5, 1, 2, 3, 8), (-1, 0, 1, 2, 4, 18, 26)):
+        want = float(stats.f.sf(x, dfn, dfd))
+        got = f_sf(float(x), dfn, dfd)
+        assert got == want or (np.isnan(got) and np.isnan(want)), (x, dfn, dfd)
+    # closed form at dfn = 2: (1 + x dfn / dfd) ** (-dfd / 2)
+    assert f_sf(4.0, 2, 6) == pytest.approx(0.0787172, abs=1e-7)
 
 
 def test_interpolation_cases():

@@ -9,6 +9,7 @@ import sqlite3
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,18 @@ __all__ = [
 
 
 def _plain(value: Any) -> Any:
+    # The exact built-in types first (most of a stored document): an ABC check such as
+    # isinstance(value, Mapping) costs several times a type comparison. Subclasses fall
+    # through to the general rules below, so the result is the same.
+    kind = type(value)
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is float:
+        return value if math.isfinite(value) else None
+    if kind is dict:
+        return {str(k): _plain(v) for k, v in value.items()}
+    if kind is list or kind is tuple:
+        return [_plain(v) for v in value]
     if isinstance(value, Mapping):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -110,6 +123,17 @@ def decode_traces(blob: bytes | None) -> dict[str, np.ndarray]:
     if offset != len(raw):
         raise ValueError("traces document is truncated or has trailing bytes")
     return out
+
+
+@lru_cache(maxsize=8192)
+def _request(text: str) -> ExperimentRequest:
+    """The request of a stored ``request_json`` text, parsed and checked once.
+
+    A campaign reads each experiment row several times (planning, the history of every
+    proposal, the summary); the request is frozen and depends only on its text, so equal texts
+    share one request.
+    """
+    return ExperimentRequest.from_dict(load_json(text))
 
 
 @dataclass(frozen=True)
@@ -281,7 +305,7 @@ class ExperimentRecord:
             stage_id=row["stage_id"],
             seq=row["seq"],
             key=row["key"],
-            request=ExperimentRequest.from_dict(load_json(row["request_json"])),
+            request=_request(row["request_json"]),
             status=row["status"],
             y=row["y"],
             y_axes=load_json(row["y_axes_json"]),

@@ -22,6 +22,7 @@ factors until the error has about half of the total degrees of freedom.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -30,7 +31,25 @@ import numpy.typing as npt
 
 from taguchi_tune.errors import InputError, location
 
-__all__ = ["AUTO_POOLING_RULE", "AnovaRow", "AnovaTable", "anova", "is_orthogonal"]
+__all__ = ["AUTO_POOLING_RULE", "AnovaRow", "AnovaTable", "anova", "f_sf", "is_orthogonal"]
+
+def f_sf(x: float, dfn: float, dfd: float) -> float:
+    """The F distribution's survival function ``P(F(dfn, dfd) > x)``: the ANOVA's p-value.
+
+    The value of ``scipy.stats.f.sf`` (the same ``scipy.special.fdtrc`` inside, with its edge
+    cases: NaN for a non-positive df or a NaN ``x``, 1 at or below 0, 0 at infinity), without
+    importing ``scipy.stats``, which costs about a second at every start of the command line.
+    """
+    from scipy.special import fdtrc  # lazily: only an analysis needs it
+
+    if not (dfn > 0 and dfd > 0) or math.isnan(x):
+        return math.nan
+    if x <= 0:
+        return 1.0
+    if math.isinf(x):
+        return 0.0
+    return float(fdtrc(dfn, dfd, x))
+
 
 #: The automatic pooling rule, as stated in the JSON output (``"pooling_rule"``).
 AUTO_POOLING_RULE = (
@@ -201,8 +220,6 @@ def anova(
     InputError
         If a named factor to pool is unknown or every factor would be pooled.
     """
-    from scipy import stats  # imported here: scipy.stats costs about a second to import
-
     v2 = np.asarray(values, dtype=float)
     if v2.ndim == 1:
         v2 = v2[:, None]
@@ -264,7 +281,7 @@ def anova(
             pure_sum += pure
             if ve > 0:
                 f_val = ms / ve
-                p_val = float(stats.f.sf(f_val, df[name], df_e))
+                p_val = f_sf(f_val, df[name], df_e)
         rows[name] = AnovaRow(df[name], ss[name], ms, f_val, p_val, pct(ss[name]), pure)
     error = AnovaRow(
         df_e, ss_e, ve, None, None, pct(ss_e), (100.0 - pure_sum) if ve is not None else None

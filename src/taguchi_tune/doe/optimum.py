@@ -144,9 +144,10 @@ def confidence_halfwidth(ve: float, df_e: int, n_obs: int, df_in_model: int) -> 
 
     ``sqrt(F(0.05; 1, df_e) * Ve / n_eff)`` with ``n_eff = n_obs / (1 + df_in_model)``.
     """
-    from scipy import stats  # lazily: scipy.stats is slow to import
+    # scipy.stats.f.ppf's own function, without importing scipy.stats (about a second).
+    from scipy.special import fdtri
 
-    f_crit = float(stats.f.ppf(0.95, 1, df_e))
+    f_crit = float(fdtri(1, df_e, 0.95))
     n_eff = n_obs / (1.0 + df_in_model)
     return float(np.sqrt(f_crit * ve / n_eff))
 

@@ -228,6 +228,20 @@ def _contours(
     return out
 
 
+def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
+    """Per axis, the index y's L and |θ̇max| of a commanded path (counts, one column per axis).
+
+    Both depend on the path only, so the lanes on one path compute them once.
+    """
+    out = []
+    for i in range(counts.shape[1]):
+        distance = float(np.sum(np.abs(np.diff(counts[:, i]))))
+        logged = counts[:: _LOG_EVERY, i]
+        peak = float(np.max(np.abs(np.diff(logged)))) if logged.size > 1 else 0.0
+        out.append((max(distance, 1.0), max(peak, 1.0)))
+    return out
+
+
 def simulate_machine(
     requests: Sequence[MachineRequest],
     model: MachineModel | None = None,
@@ -321,19 +335,19 @@ def simulate_machine(
     contours = _contours(raw.log_pos.shape[2], raw, steps, [p for p, _ in inputs], model,
                          n_threads)
     results = []
+    scales: dict[int, list[tuple[float, float]]] = {}  # per path: the lanes of a stage share it
     for lane, (req, (path, _)) in enumerate(zip(requests, inputs, strict=True)):
         tripped = int(raw.status[lane]) != 0
         idx = np.arange(contours[lane].size) * _LOG_EVERY
         n_log = idx.size
         cmd = path.counts[idx].T
         act = raw.log_pos[lane, :, :n_log]
-        full = path.counts
+        if id(path) not in scales:
+            scales[id(path)] = _index_scales(path.counts)
         y, fmax, frms = {}, {}, {}
         for i, axis in enumerate(ACTUATED_AXES):
-            distance = float(np.sum(np.abs(np.diff(full[:, i]))))
-            logged = full[:: _LOG_EVERY, i]
-            peak = float(np.max(np.abs(np.diff(logged)))) if logged.size > 1 else 0.0
-            y[axis] = index_y(act[i], cmd[i], max(distance, 1.0), max(peak, 1.0))
+            distance, peak = scales[id(path)][i]
+            y[axis] = index_y(act[i], cmd[i], distance, peak)
             if tripped:  # as for one axis: a run cut short never looks better than a full one
                 y[axis] = max(y[axis], TRIPPED_Y_FLOOR)
             n_s = max(raw.n_samples[lane, i], 1.0)
