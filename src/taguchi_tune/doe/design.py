@@ -13,14 +13,16 @@ from __future__ import annotations
 import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from taguchi_tune.doe.selection import ArrayAssignment, select_array
 from taguchi_tune.io.values import LevelValue, Name
+
+if TYPE_CHECKING:  # pandas is imported when a table is asked for: it slows the CLI's start
+    import pandas as pd
 
 __all__ = [
     "Factor",
@@ -120,6 +122,8 @@ class Design:
         data: dict[str, object] = {"run": np.arange(1, self.inner_runs + 1)}
         for f in self.factors:
             data[f.name] = [f.levels[c - 1] for c in codes[f.name]]
+        import pandas as pd
+
         frame = pd.DataFrame(data)
         for name in self.response_columns():
             frame[name] = np.nan
@@ -149,6 +153,8 @@ class Design:
                         row[nf.name] = nf.levels[cond[nf.name]]
                     row["y"] = None
                     rows.append(row)
+        import pandas as pd
+
         sheet = pd.DataFrame(rows)
         if randomize:
             order = np.random.default_rng(seed).permutation(len(sheet))
