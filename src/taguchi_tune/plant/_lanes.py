@@ -94,8 +94,33 @@ def _shared_plants(
     seg_phi = np.zeros((max(len(shared), 1), n_axes, n_seg if shared else 1, 5, 5))
     seg_gam = np.zeros((max(len(shared), 1), n_axes, n_seg if shared else 1, 5, 3))
     for i, (t, lane) in enumerate(shared):
-        discretize_segments(par[lane], isc[t], dt, seg_phi[i], seg_gam[i])
+        seg_phi[i], seg_gam[i] = _segment_plants(par[lane], isc[t], dt)
     return coupled, plant, seg_phi, seg_gam
+
+
+#: Plant matrices of recent (axis parameters, inertia schedule, dt): a campaign's machine
+#: stages run the same few paths (one per feedrate) with the same drives, so every stage after
+#: the first finds them here (~0.03 s a stage). A handful of entries of a few MB each.
+_SEGMENT_PLANTS: dict[bytes, tuple[Array, Array]] = {}
+_SEGMENT_PLANTS_MAX = 8
+
+
+def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
+    """:func:`discretize_segments` of one path's axes, reused when the same inputs recur
+    (the key is their exact bytes, so a reused result is the one the call would give)."""
+    key = b"".join((np.float64(dt).tobytes(), np.int64(isc.shape[1]).tobytes(),
+                    np.ascontiguousarray(par).tobytes(), np.ascontiguousarray(isc).tobytes()))
+    hit = _SEGMENT_PLANTS.get(key)
+    if hit is not None:
+        return hit
+    n_axes, n_seg = isc.shape
+    phi = np.zeros((n_axes, n_seg, 5, 5))
+    gam = np.zeros((n_axes, n_seg, 5, 3))
+    discretize_segments(par, isc, dt, phi, gam)
+    if len(_SEGMENT_PLANTS) >= _SEGMENT_PLANTS_MAX:
+        _SEGMENT_PLANTS.pop(next(iter(_SEGMENT_PLANTS)))  # the oldest entry
+    _SEGMENT_PLANTS[key] = (phi, gam)
+    return phi, gam
 
 
 def _deal(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: int

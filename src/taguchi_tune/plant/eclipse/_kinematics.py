@@ -89,7 +89,15 @@ class JointVector:
 
 
 def _skew_cross(d: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.cross(d, u)
+    """``d x u`` of vectors ``(N, 3)``: ``np.cross``'s products and differences, in its order
+    (so the same bits), without its axis handling, which costs more than the arithmetic here."""
+    d0, d1, d2 = d[:, 0], d[:, 1], d[:, 2]
+    u0, u1, u2 = u[:, 0], u[:, 1], u[:, 2]
+    out = np.empty(np.broadcast_shapes(d.shape, u.shape))
+    out[:, 0] = d1 * u2 - d2 * u1
+    out[:, 1] = d2 * u0 - d0 * u2
+    out[:, 2] = d0 * u1 - d1 * u0
+    return out
 
 
 def platform_joint_positions(

@@ -1,0 +1,98 @@
+#!/usr/bin/env python3
+"""Time the comparison study of docs/results.md from a sample of its tasks, and extrapolate.
+
+    python bench/study_time.py --json [--study bench/compare.toml] [--sample K] [--workers W]
+                               [--skip CATEGORY ...]
+
+The study's tasks fall into categories of equal work (Design of Experiment I per method, the
+long best-known runs per method, Design of Experiment II per layout and method); every task of
+a category runs the same strategy at the same budget on the same plant model with other noise
+seeds. This runs the first ``K`` tasks of each category in this process, one at a time
+(``taguchi_tune.study.runner.run_task``, what a Dask worker runs), timing each by wall clock
+and by process CPU time (which the other processes of a shared machine do not inflate), and
+extrapolates the whole study: the CPU seconds of all tasks (each category's mean times its
+count), and the wall time on ``W`` workers of a longest-first schedule of those means (what
+the study's Dask run approaches when nothing else runs; the scheduler's own overhead is not
+counted). Prints one JSON document with ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from taguchi_tune.study.runner import Task
+
+
+def _category(task: Task) -> str:
+    if task.design != "axis":
+        return f"doe2-{task.design}/{task.method}"
+    return f"doe1-long/{task.method}" if task.rep >= 1000 else f"doe1/{task.method}"
+
+
+def _schedule(durations: list[float], workers: int) -> float:
+    """Makespan of a longest-first greedy schedule on ``workers`` workers."""
+    loads = [0.0] * max(workers, 1)
+    heapq.heapify(loads)
+    for d in sorted(durations, reverse=True):
+        heapq.heappush(loads, heapq.heappop(loads) + d)
+    return max(loads)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--study", default=str(Path(__file__).with_name("compare.toml")))
+    parser.add_argument("--sample", type=int, default=1, help="tasks timed per category")
+    parser.add_argument("--workers", type=int, default=2, help="workers of the extrapolation")
+    parser.add_argument("--skip", nargs="*", default=[], help="categories not timed")
+    parser.add_argument("--json", action="store_true", help="print one JSON document")
+    args = parser.parse_args()
+
+    from taguchi_tune.study.compare import load_study, study_tasks
+    from taguchi_tune.study.runner import run_task
+
+    tasks = study_tasks(load_study(args.study))
+    by_cat: dict[str, list[Task]] = {}
+    for task in tasks:
+        by_cat.setdefault(_category(task), []).append(task)
+    rows: dict[str, dict[str, float]] = {}
+    for cat, members in by_cat.items():
+        row: dict[str, float] = {"tasks": len(members)}
+        if cat not in args.skip:
+            walls, cpus = [], []
+            for task in members[: max(args.sample, 1)]:
+                w, c = time.perf_counter(), time.process_time()
+                run_task(task)
+                walls.append(time.perf_counter() - w)
+                cpus.append(time.process_time() - c)
+            row |= {"timed": len(walls), "wall_s": round(sum(walls) / len(walls), 3),
+                    "cpu_s": round(sum(cpus) / len(cpus), 3)}
+        rows[cat] = row
+    timed = {c: r for c, r in rows.items() if "cpu_s" in r}
+    cpu_durations = [r["cpu_s"] for r in timed.values() for _ in range(int(r["tasks"]))]
+    doc = {
+        "study": args.study,
+        "tasks": len(tasks),
+        "categories": rows,
+        "skipped": [c for c in rows if c not in timed],
+        "extrapolated": {
+            "tasks": len(cpu_durations),
+            "cpu_s": round(sum(cpu_durations), 1),
+            "workers": args.workers,
+            "wall_s_on_workers": round(_schedule(cpu_durations, args.workers), 1),
+        },
+    }
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(json.dumps(doc, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
