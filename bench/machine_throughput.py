@@ -8,13 +8,22 @@ the platform loads are computed once per feedrate and cached; a first, untimed s
 caches and the compiled kernel, as in a campaign, where every stage after the first finds them
 warm (``cold_stage_s`` reports the first one).
 
-Prints ``{"stage_s": ..., "axis_steps_per_s": ..., ...}`` with ``--json``.
+Prints ``{"stage_s": ..., "stage_cpu_s": ..., "axis_steps_per_s": ..., ...}`` with ``--json``;
+``stage_cpu_s`` is the best stage's process CPU time (all threads), which other processes of a
+shared machine inflate far less than its wall time.
+
+``--against SRC`` runs this script alternately on this code and on another checkout's ``src``
+folder (``PYTHONPATH``; e.g. one made with ``git archive``), ``--pairs`` times each, and prints
+both codes' best figures and the ratios old / new from the same minutes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import time
 
 
@@ -40,12 +49,16 @@ def _stage_requests() -> list:
     return requests
 
 
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     parser.add_argument("--threads", type=int, default=None, help="cap the kernel's threads")
     parser.add_argument("--repeat", type=int, default=3, help="timed stages (best is reported)")
+    parser.add_argument("--against", help="another checkout's src folder, run alternately")
+    parser.add_argument("--pairs", type=int, default=3, help="alternations with --against")
     args = parser.parse_args()
+    if args.against:
+        return _against(args)
 
     from taguchi_tune.plant.eclipse import simulate_machine
 
@@ -53,11 +66,12 @@ def main() -> None:
     t0 = time.perf_counter()
     results = simulate_machine(requests, threads=args.threads)
     cold = time.perf_counter() - t0
-    best = float("inf")
+    best = best_cpu = float("inf")
     for _ in range(max(args.repeat, 1)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         results = simulate_machine(requests, threads=args.threads)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
     from taguchi_tune.plant.eclipse import MachineModel
 
     model = MachineModel()
@@ -65,6 +79,7 @@ def main() -> None:
                      for r in results)
     doc = {
         "stage_s": round(best, 4),
+        "stage_cpu_s": round(best_cpu, 4),
         "cold_stage_s": round(cold, 4),
         "axis_steps_per_s": round(axis_steps / best),
         "runs": len(requests),
@@ -78,7 +93,29 @@ def main() -> None:
     else:
         for key, value in doc.items():
             print(f"{key:>16}: {value}")
+    return 0
+
+
+def _against(args: argparse.Namespace) -> int:
+    cmd = [sys.executable, __file__, "--json", "--repeat", str(args.repeat)]
+    cmd += ["--threads", str(args.threads)] if args.threads else []
+    runs: dict[str, list[dict]] = {"now": [], "before": []}
+    for _ in range(max(args.pairs, 1)):
+        for label, src in (("now", None), ("before", args.against)):
+            env = dict(os.environ)
+            if src is not None:
+                env["PYTHONPATH"] = os.path.abspath(src)
+            out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+            runs[label].append(json.loads(out.stdout))
+    best = {label: {k: min(r[k] for r in rs) for k in ("stage_s", "stage_cpu_s")}
+            for label, rs in runs.items()}
+    doc = {**best, "speedup": {k: round(best["before"][k] / best["now"][k], 3)
+                               for k in best["now"]},
+           "pairs": args.pairs, "threads": args.threads,
+           "load_average": [round(x, 2) for x in os.getloadavg()]}
+    print(json.dumps(doc) if args.json else json.dumps(doc, indent=1))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -90,6 +90,9 @@ class SimulatorBackend(ExperimentBackend):
         self._axes = dict(zip(ACTUATED_AXES, self.model.axis_models(), strict=True))
         self.motors = dict(motors or {})
         self._speed_checked: set[tuple[str, float]] = set()
+        # Per axis, its unit's parameters that differ from the motor's catalogue model: fixed
+        # with the backend, and a comparison of every field (~1 ms) per request otherwise.
+        self._unit_changes: dict[str, dict[str, float]] = {}
 
     #: The metrics of each mode's outcomes (besides ``y``), see :meth:`responses`.
     RESPONSES = {"axis": ("max_following_error", "rms_following_error", "overshoot",
@@ -212,13 +215,13 @@ class SimulatorBackend(ExperimentBackend):
                 changed["fe_limit"] = float(safety["following_error_limit"])
             return self.motors[axis], changed
         unit = self._axes[axis]
-        base = axis_model(unit.motor)
-        changed = {}
-        for f in dataclasses.fields(unit):
-            value = getattr(unit, f.name)
-            if isinstance(value, int | float) and not isinstance(value, bool) \
-                    and value != getattr(base, f.name):
-                changed[f.name] = float(value)
+        if axis not in self._unit_changes:
+            base = axis_model(unit.motor)
+            self._unit_changes[axis] = {
+                f.name: float(value) for f in dataclasses.fields(unit)
+                if isinstance(value := getattr(unit, f.name), int | float)
+                and not isinstance(value, bool) and value != getattr(base, f.name)}
+        changed = dict(self._unit_changes[axis])
         if "following_error_limit" in safety:
             changed["fe_limit"] = float(safety["following_error_limit"])
         return unit.motor, changed
