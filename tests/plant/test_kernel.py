@@ -191,3 +191,29 @@ def test_a_coupling_too_stiff_for_the_sample_rate_is_refused() -> None:
     run_lanes(cmd, n, par, g, coupling=ok[None, None])
     with pytest.raises(InputError, match="too stiff"):
         run_lanes(cmd, n, par, g, coupling=4.0 * ok[None, None])
+
+
+def test_plant_matrices_reused_across_calls_give_the_kernels_own_bits() -> None:
+    # Lanes on one path with equal parameters share plant matrices computed outside the kernel
+    # and kept for the next call; lanes of their own discretise inside it. Both, and a second
+    # call that finds the kept matrices, give the same bits; another inertia schedule is a miss.
+    from taguchi_tune.plant import _lanes
+
+    cmd, n, par, g = _batch(3, 2)
+    n_seg = (cmd.shape[2] - 1) // 10 + 1
+    inertia = np.ones((1, 2, n_seg))
+    inertia[0, :, n_seg // 3:] = 1.3
+    inertia[0, 1, 2 * n_seg // 3:] = 1.7
+    tables = np.zeros(3, dtype=np.int64)
+    _lanes._SEGMENT_PLANTS.clear()
+    first = run_lanes(cmd[:1], n, par, g, tables=tables, inertia_scale=inertia, seeds=[1, 2, 3])
+    assert len(_lanes._SEGMENT_PLANTS) == 1
+    again = run_lanes(cmd[:1], n, par, g, tables=tables, inertia_scale=inertia, seeds=[1, 2, 3])
+    own = run_lanes(cmd, n, par, g, inertia_scale=np.repeat(inertia, 3, 0), seeds=[1, 2, 3])
+    for other in (again, own):
+        np.testing.assert_array_equal(first.log_pos, other.log_pos)
+        np.testing.assert_array_equal(first.sum_sq_error, other.sum_sq_error)
+    heavier = inertia.copy()
+    heavier[0, 0, -1] = 2.0
+    run_lanes(cmd[:1], n, par, g, tables=tables, inertia_scale=heavier, seeds=[1, 2, 3])
+    assert len(_lanes._SEGMENT_PLANTS) == 2
