@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import heapq
 import json
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -70,6 +71,8 @@ def main() -> int:
                 run_task(task)
                 walls.append(time.perf_counter() - w)
                 cpus.append(time.process_time() - c)
+                print(f"{cat}: {walls[-1]:.1f} s wall, {cpus[-1]:.1f} s CPU", file=sys.stderr,
+                      flush=True)
             row |= {"timed": len(walls), "wall_s": round(sum(walls) / len(walls), 3),
                     "cpu_s": round(sum(cpus) / len(cpus), 3)}
         rows[cat] = row
