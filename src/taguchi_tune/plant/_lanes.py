@@ -81,13 +81,15 @@ def _shared_plants(
     """Per-path precomputations of the kernel: which segments are coupled, and the plant
     matrices of every segment for each path whose lanes all have the same axis parameters
     (e.g. the 27 runs of a machine stage on one feedrate's path: one ``expm`` per inertia
-    change and path instead of per lane). Other lanes discretise in the kernel (``-1``)."""
+    change and path instead of per lane). A path of one lane too: its matrices are kept
+    (:func:`_segment_plants`), so a sequential strategy's one-run calls on the same path
+    discretise once. Other lanes discretise in the kernel (``-1``), with the same bits."""
     coupled = (np.any(ck != 0.0, axis=(2, 3)) | np.any(cc != 0.0, axis=(2, 3))).astype(np.uint8)
     plant = np.full(tab.size, -1, dtype=np.int64)
     shared: list[tuple[int, int]] = []
     for t in np.unique(tab):
         lanes = np.flatnonzero(tab == t)
-        if lanes.size > 1 and isc.shape[2] > 1 and np.all(par[lanes] == par[lanes[0]]):
+        if isc.shape[2] > 1 and np.all(par[lanes] == par[lanes[0]]):
             plant[lanes] = len(shared)
             shared.append((int(t), int(lanes[0])))
     n_axes, n_seg = isc.shape[1], isc.shape[2]
