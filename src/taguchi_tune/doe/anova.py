@@ -33,12 +33,26 @@ from taguchi_tune.errors import InputError, location
 
 __all__ = ["AUTO_POOLING_RULE", "AnovaRow", "AnovaTable", "anova", "f_sf", "is_orthogonal"]
 
+
 def f_sf(x: float, dfn: float, dfd: float) -> float:
     """The F distribution's survival function ``P(F(dfn, dfd) > x)``: the ANOVA's p-value.
 
     The value of ``scipy.stats.f.sf`` (the same ``scipy.special.fdtrc`` inside, with its edge
     cases: NaN for a non-positive df or a NaN ``x``, 1 at or below 0, 0 at infinity), without
-    importing ``scipy.stats``, which costs about a second at every start of the command line.
+    importing ``scipy.stats``, which costs about half a second of CPU at every start of the
+    command line (docs/benchmarks.md, "Outside the kernel").
+
+    Parameters
+    ----------
+    x
+        The F ratio ``MS_factor / Ve``.
+    dfn, dfd
+        Degrees of freedom of the factor and of the error term.
+
+    Returns
+    -------
+    float
+        The p-value (NaN where the F distribution is undefined).
     """
     from scipy.special import fdtrc  # lazily: only an analysis needs it
 

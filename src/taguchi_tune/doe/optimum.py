@@ -144,7 +144,7 @@ def confidence_halfwidth(ve: float, df_e: int, n_obs: int, df_in_model: int) -> 
 
     ``sqrt(F(0.05; 1, df_e) * Ve / n_eff)`` with ``n_eff = n_obs / (1 + df_in_model)``.
     """
-    # scipy.stats.f.ppf's own function, without importing scipy.stats (about a second).
+    # scipy.stats.f.ppf's own function, without importing scipy.stats (~0.5 s of CPU).
     from scipy.special import fdtri
 
     f_crit = float(fdtri(1, df_e, 0.95))

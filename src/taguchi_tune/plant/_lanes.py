@@ -9,6 +9,7 @@ and the timeline of one sample.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,6 +106,7 @@ def _shared_plants(
 #: the first finds them here (~0.03 s a stage). A handful of entries of a few MB each.
 _SEGMENT_PLANTS: dict[bytes, tuple[Array, Array]] = {}
 _SEGMENT_PLANTS_MAX = 8
+_SEGMENT_PLANTS_LOCK = threading.Lock()  # run_lanes may be called from several threads
 
 
 def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
@@ -112,16 +114,20 @@ def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
     (the key is their exact bytes, so a reused result is the one the call would give)."""
     key = b"".join((np.float64(dt).tobytes(), np.int64(isc.shape[1]).tobytes(),
                     np.ascontiguousarray(par).tobytes(), np.ascontiguousarray(isc).tobytes()))
-    hit = _SEGMENT_PLANTS.get(key)
+    with _SEGMENT_PLANTS_LOCK:
+        hit = _SEGMENT_PLANTS.get(key)
     if hit is not None:
         return hit
     n_axes, n_seg = isc.shape
     phi = np.zeros((n_axes, n_seg, 5, 5))
     gam = np.zeros((n_axes, n_seg, 5, 3))
     discretize_segments(par, isc, dt, phi, gam)
-    if len(_SEGMENT_PLANTS) >= _SEGMENT_PLANTS_MAX:
-        _SEGMENT_PLANTS.pop(next(iter(_SEGMENT_PLANTS)))  # the oldest entry
-    _SEGMENT_PLANTS[key] = (phi, gam)
+    phi.setflags(write=False)  # shared by later calls: read only
+    gam.setflags(write=False)
+    with _SEGMENT_PLANTS_LOCK:
+        if len(_SEGMENT_PLANTS) >= _SEGMENT_PLANTS_MAX:
+            _SEGMENT_PLANTS.pop(next(iter(_SEGMENT_PLANTS)))  # the oldest entry
+        _SEGMENT_PLANTS[key] = (phi, gam)
     return phi, gam
 
 
