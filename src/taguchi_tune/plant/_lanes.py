@@ -9,6 +9,7 @@ and the timeline of one sample.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,21 +82,53 @@ def _shared_plants(
     """Per-path precomputations of the kernel: which segments are coupled, and the plant
     matrices of every segment for each path whose lanes all have the same axis parameters
     (e.g. the 27 runs of a machine stage on one feedrate's path: one ``expm`` per inertia
-    change and path instead of per lane). Other lanes discretise in the kernel (``-1``)."""
+    change and path instead of per lane). A path of one lane too: its matrices are kept
+    (:func:`_segment_plants`), so a sequential strategy's one-run calls on the same path
+    discretise once. Other lanes discretise in the kernel (``-1``), with the same bits."""
     coupled = (np.any(ck != 0.0, axis=(2, 3)) | np.any(cc != 0.0, axis=(2, 3))).astype(np.uint8)
     plant = np.full(tab.size, -1, dtype=np.int64)
     shared: list[tuple[int, int]] = []
     for t in np.unique(tab):
         lanes = np.flatnonzero(tab == t)
-        if lanes.size > 1 and isc.shape[2] > 1 and np.all(par[lanes] == par[lanes[0]]):
+        if isc.shape[2] > 1 and np.all(par[lanes] == par[lanes[0]]):
             plant[lanes] = len(shared)
             shared.append((int(t), int(lanes[0])))
     n_axes, n_seg = isc.shape[1], isc.shape[2]
     seg_phi = np.zeros((max(len(shared), 1), n_axes, n_seg if shared else 1, 5, 5))
     seg_gam = np.zeros((max(len(shared), 1), n_axes, n_seg if shared else 1, 5, 3))
     for i, (t, lane) in enumerate(shared):
-        discretize_segments(par[lane], isc[t], dt, seg_phi[i], seg_gam[i])
+        seg_phi[i], seg_gam[i] = _segment_plants(par[lane], isc[t], dt)
     return coupled, plant, seg_phi, seg_gam
+
+
+#: Plant matrices of recent (axis parameters, inertia schedule, dt): a campaign's machine
+#: stages run the same few paths (one per feedrate) with the same drives, so every stage after
+#: the first finds them here (~0.03 s a stage). A handful of entries of a few MB each.
+_SEGMENT_PLANTS: dict[bytes, tuple[Array, Array]] = {}
+_SEGMENT_PLANTS_MAX = 8
+_SEGMENT_PLANTS_LOCK = threading.Lock()  # run_lanes may be called from several threads
+
+
+def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
+    """:func:`discretize_segments` of one path's axes, reused when the same inputs recur
+    (the key is their exact bytes, so a reused result is the one the call would give)."""
+    key = b"".join((np.float64(dt).tobytes(), np.int64(isc.shape[1]).tobytes(),
+                    np.ascontiguousarray(par).tobytes(), np.ascontiguousarray(isc).tobytes()))
+    with _SEGMENT_PLANTS_LOCK:
+        hit = _SEGMENT_PLANTS.get(key)
+    if hit is not None:
+        return hit
+    n_axes, n_seg = isc.shape
+    phi = np.zeros((n_axes, n_seg, 5, 5))
+    gam = np.zeros((n_axes, n_seg, 5, 3))
+    discretize_segments(par, isc, dt, phi, gam)
+    phi.setflags(write=False)  # shared by later calls: read only
+    gam.setflags(write=False)
+    with _SEGMENT_PLANTS_LOCK:
+        if len(_SEGMENT_PLANTS) >= _SEGMENT_PLANTS_MAX:
+            _SEGMENT_PLANTS.pop(next(iter(_SEGMENT_PLANTS)))  # the oldest entry
+        _SEGMENT_PLANTS[key] = (phi, gam)
+    return phi, gam
 
 
 def _deal(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: int
