@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from taguchi_tune.campaign.config import CampaignConfig
     from taguchi_tune.campaign.progress import Progress
     from taguchi_tune.campaign.results import CampaignResult
+    from taguchi_tune.tuning.base import Strategy
     from taguchi_tune.twin import Twin
 
 __all__ = ["__version__", "tune", "resume", "load_campaign", "fit_twin", "CampaignResult"]
@@ -48,7 +49,7 @@ def load_campaign(campaign: str | os.PathLike[str] | Mapping[str, Any]) -> Campa
 
 def tune(campaign: str | os.PathLike[str] | Mapping[str, Any] | CampaignConfig, *,
          store: str | os.PathLike[str] | None = None, backend: ExperimentBackend | None = None,
-         progress: Progress | None = None) -> CampaignResult:
+         strategy: Strategy | None = None, progress: Progress | None = None) -> CampaignResult:
     """Run a campaign to its end in a new store and return its result.
 
     Parameters
@@ -59,13 +60,18 @@ def tune(campaign: str | os.PathLike[str] | Mapping[str, Any] | CampaignConfig, 
         The new store (default for a file: beside it with ``.sqlite``; required otherwise).
     backend
         An experiment backend object to use instead of the one the campaign names.
+    strategy
+        A tuning strategy object (a :class:`taguchi_tune.tuning.Strategy`) to run Design of
+        Experiment I instead of the one the campaign names; the store names it
+        ``object:NAME``, and :func:`resume` takes the same object (docs/api.md).
     progress
         Progress reporter (default: silent).
 
     Raises
     ------
     InputError
-        A bad campaign, one the backend cannot run, or an existing store.
+        A bad campaign, one the backend cannot run, an existing store, or a ``strategy``
+        that is not a Strategy.
     CampaignFailed
         When a measurement gave no result (the store records why).
     """
@@ -77,13 +83,14 @@ def tune(campaign: str | os.PathLike[str] | Mapping[str, Any] | CampaignConfig, 
     path = None if store is None else os.fspath(store)
     if path is None and isinstance(campaign, str):
         path = str(default_store_path(campaign))
-    start_campaign(campaign, path, progress, backend)
+    start_campaign(campaign, path, progress, backend, strategy)
     assert path is not None
     return CampaignResult.from_store(path)
 
 
 def resume(store: str | os.PathLike[str], *, backend: ExperimentBackend | None = None,
-           retry_failed: bool = False, progress: Progress | None = None) -> CampaignResult:
+           strategy: Strategy | None = None, retry_failed: bool = False,
+           progress: Progress | None = None) -> CampaignResult:
     """Continue a campaign from its store (a complete one is just read) and return its result.
 
     Parameters
@@ -92,6 +99,8 @@ def resume(store: str | os.PathLike[str], *, backend: ExperimentBackend | None =
         The campaign's store.
     backend
         An experiment backend object to use instead of the one the campaign names.
+    strategy
+        The strategy object the campaign was started with (:func:`tune`'s ``strategy``).
     retry_failed
         Run failed experiments again first (after the rig was fixed).
     progress
@@ -100,7 +109,8 @@ def resume(store: str | os.PathLike[str], *, backend: ExperimentBackend | None =
     from taguchi_tune.campaign.results import CampaignResult
     from taguchi_tune.campaign.session import resume_campaign
 
-    resume_campaign(os.fspath(store), progress, backend, retry_failed=retry_failed)
+    resume_campaign(os.fspath(store), progress, backend, retry_failed=retry_failed,
+                    strategy=strategy)
     return CampaignResult.from_store(store)
 
 

@@ -27,6 +27,10 @@ def campaign(tmp_path, strategy, options):
         "refine_before_stop = false\nmiss_margin_db = 0.0\nweak_follow = false\n"
         "last_stage_refines = false\nrecentre_best_run = false\n": "",
         "enabled = true": "enabled = false",
+        # The Taguchi strategy's own keys: a peer refuses them (unknown keys fail).
+        **({} if strategy == "taguchi" else {
+            'array = "auto"                  # L9(3^4)\n': "", "max_stages = 4\n": "",
+            "min_gain_db = 0.5               # stop when a stage gains less than this\n": ""}),
     })
     path = tmp_path / f"{strategy}.toml"
     path.write_text(text)

@@ -31,6 +31,7 @@ from taguchi_tune.backends.registry import lookup
 from taguchi_tune.control.factors import Factor, check_factor_name
 from taguchi_tune.errors import InputError, location
 from taguchi_tune.io.tomlfile import TomlDocument, load_toml, validate_model
+from taguchi_tune.tuning.windows import StageRule
 
 __all__ = [
     "CampaignConfig",
@@ -140,33 +141,8 @@ class QualityConfig(_Strict):
     sn: Literal["smaller", "larger", "nominal", "nominal1"] = "smaller"
 
 
-class RuleConfig(_Strict):
-    """Thresholds of the window rule (:class:`taguchi_tune.tuning.windows.StageRule`)."""
-
-    weak_delta_db: float = Field(default=0.5, ge=0)
-    weak_fraction: float = Field(default=0.05, ge=0, le=1)
-    min_step_effect_db: float = Field(default=1.0, ge=0)
-    step_growth: float = Field(default=3.0, ge=1)
-    narrow_factor: float = Field(default=3.0, ge=1)
-    accelerate: float = Field(default=3.0, ge=1)
-    bend_narrows: bool = True
-    memory: bool = True
-    #: Trip-aware growth (docs/campaigns.md, step 6): an accelerated window's top stays within
-    #: ``max_rise`` x the highest value run without a trip (0: no bound).
-    max_rise: float = Field(default=1.75, ge=0)
-    precursor: bool = True
-    trip_ceiling: bool = True
-    refine_before_stop: bool = True
-    #: A confirmation this far below its additive prediction narrows by ``miss_narrow_factor``
-    #: (0: never).
-    miss_margin_db: float = Field(default=1.0, ge=0)
-    miss_narrow_factor: float = Field(default=2.0, ge=1)
-    #: When the best row is adopted, centre the narrowed windows on it (not only after a miss).
-    recentre_best_run: bool = True
-    weak_follow: bool = True
-    last_stage_refines: bool = True
-    #: The joint design's first windows: the spacing divided by this around the start.
-    joint_narrow: float = Field(default=1.0, ge=1)
+#: The window rule's thresholds, defined once (:class:`taguchi_tune.tuning.windows.StageRule`).
+RuleConfig = StageRule
 
 
 def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
@@ -179,58 +155,107 @@ def _one_noise(noise: dict[str, list[float]]) -> dict[str, list[float]]:
     return noise
 
 
+#: Keys of ``[doe1]`` / ``[doe2]`` that are the strategy's, not the study's: left unset they
+#: are absent, and the strategy's options model validates them (docs/campaigns.md,
+#: "Strategies"; :func:`taguchi_tune.tuning.registry.strategy_options`). Typed ``Any`` here on
+#: purpose: a peer refuses them, the Taguchi strategy checks their types and ranges.
+StrategyKey = Any
+
+
+def _legacy_defaults(section: Any, defaults: Mapping[str, Any]) -> Any:
+    """A stored section of an earlier release with its strategy keys' old defaults left out.
+
+    Earlier releases stored every key of the section, the Taguchi strategy's defaults
+    included, whatever the strategy; a peer now refuses those keys. A section that holds all
+    of them at exactly those values was written so (no person writes the whole default rule
+    by hand): they are dropped, which changes nothing for any strategy.
+    """
+    if not isinstance(section, Mapping) or section.get("strategy", "taguchi") == "taguchi":
+        return section
+    if all(k in section and section[k] == v for k, v in defaults.items()):
+        return {k: v for k, v in section.items() if k not in defaults}
+    return section
+
+
 class Doe1Config(_Strict):
-    """Design of Experiment I: each group's representative axis alone, stage after stage."""
+    """Design of Experiment I: each group's representative axis alone, stage after stage.
+
+    ``array``, ``max_stages``, ``min_gain_db``, ``rule`` and the ``options`` table are the
+    strategy's (the Taguchi strategy's defaults: :class:`taguchi_tune.tuning.taguchi.
+    TaguchiOptions`).
+    """
 
     enabled: bool = True
     noise: dict[str, list[float]] = Field(
         default_factory=lambda: {"feedrate": [1350.0, 4000.0, 6800.0]})
     strategy: str = "taguchi"
-    array: str = "auto"
-    max_stages: int = Field(default=4, ge=1, le=20)
-    min_gain_db: float = Field(default=0.5, ge=0)
-    rule: RuleConfig = Field(default_factory=RuleConfig)
-    #: ``[doe1.options]``: the strategy's own settings, validated by the strategy when it is
-    #: built (docs/campaigns.md, "Strategies").
+    array: StrategyKey = None
+    max_stages: StrategyKey = None
+    min_gain_db: StrategyKey = None
+    rule: StrategyKey = None
+    #: ``[doe1.options]``: the strategy's own settings, validated by the strategy when the
+    #: campaign is loaded (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 
     _noise = field_validator("noise")(_one_noise)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _stored(cls, data: Any) -> Any:
+        return _legacy_defaults(data, {"array": "auto", "max_stages": 4, "min_gain_db": 0.5,
+                                       "rule": StageRule().model_dump()})
 
-#: The Taguchi strategy's options in Design of Experiment II unless the file sets them: the
-#: paper's additive optimum at confirmation. Fine-tuning windows are narrow, their level means
-#: differ by little more than the noise, and a parabola's vertex through them extrapolates the
-#: noise (the study: 48.30 against 48.25 dB in the paper's layout, 7 repetitions; docs/results.md).
-DOE2_TAGUCHI_OPTIONS: dict[str, Any] = {"vertex": "off"}
+
+#: Design of Experiment II's fine-tuning (the Taguchi strategy's options there unless the file
+#: sets them, :class:`taguchi_tune.tuning.registry.StudyContext` ``defaults``): two stages, any
+#: gain counts, windows move by their own step and narrow by half, never grow (the paper's
+#: Table 5: KP 160/180/200 -> 170/180/190 or 200/210/220); and the paper's additive optimum at
+#: confirmation. Fine-tuning windows are narrow, their level means differ by little more than
+#: the noise, and a parabola's vertex through them extrapolates the noise (the study: 48.30
+#: against 48.25 dB in the paper's layout, 7 repetitions; docs/results.md). A ``[doe2.rule]``
+#: table replaces this rule as a whole.
+DOE2_TAGUCHI_OPTIONS: dict[str, Any] = {
+    "max_stages": 2,
+    "min_gain_db": 0.0,
+    "rule": StageRule(step_growth=1.0, narrow_factor=2.0, accelerate=1.0, weak_fraction=0.15,
+                      bend_narrows=False, max_rise=0.0, precursor=False, trip_ceiling=False,
+                      refine_before_stop=False, miss_margin_db=0.0, weak_follow=False,
+                      last_stage_refines=False, recentre_best_run=False,
+                      joint_narrow=2.0).model_dump(),
+    "vertex": "off",
+}
 
 
 class Doe2Config(_Strict):
-    """Design of Experiment II: all axes together on the machine path (Section 5)."""
+    """Design of Experiment II: all axes together on the machine path (Section 5).
+
+    ``stages`` (the strategy's ``max_stages``), ``min_gain_db``, ``rule`` and the ``options``
+    table are the strategy's (the Taguchi strategy's defaults here:
+    :data:`DOE2_TAGUCHI_OPTIONS`).
+    """
 
     enabled: bool = False
     mode: Literal["paper", "joint", "both"] = "paper"
     noise: dict[str, list[float]] = Field(
         default_factory=lambda: {"feedrate_m_per_min": [0.6, 1.2, 2.4]})
     strategy: str = "taguchi"
-    stages: int = Field(default=2, ge=1, le=10)
-    min_gain_db: float = Field(default=0.0, ge=0)
+    stages: StrategyKey = None
+    min_gain_db: StrategyKey = None
     #: First windows: the Design of Experiment I gains at the centre, spaced by this many of the
     #: finest Design of Experiment I steps (the paper's Table 5 spaces KP by 20 around 200
     #: after a finest Design of Experiment I step of 10, Table 4).
     step_factor: float = Field(default=2.0, gt=0)
-    #: Fine-tuning: windows move by their own step and narrow by half, never grow (the
-    #: paper's Table 5: KP 160/180/200 -> 170/180/190 or 200/210/220).
-    rule: RuleConfig = Field(
-        default_factory=lambda: RuleConfig(step_growth=1.0, narrow_factor=2.0, accelerate=1.0,
-                                           weak_fraction=0.15, bend_narrows=False,
-                                           max_rise=0.0, precursor=False, trip_ceiling=False,
-                                           refine_before_stop=False, miss_margin_db=0.0,
-                                           weak_follow=False, last_stage_refines=False,
-                                           recentre_best_run=False, joint_narrow=2.0))
+    rule: StrategyKey = None
     #: ``[doe2.options]``: the strategy's own settings (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
 
     _noise = field_validator("noise")(_one_noise)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _stored(cls, data: Any) -> Any:
+        return _legacy_defaults(data, {k: DOE2_TAGUCHI_OPTIONS[k]
+                                       for k in ("min_gain_db", "rule")} | {"stages": 2})
 
 
 class SafetyConfig(_Strict):
@@ -431,7 +456,31 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
             raise InputError(f"unknown unit key {key!r} (the keys are position, velocity and "
                              f"the noise factors: {', '.join(noise)})",
                              _where(doc, ("units", key)))
+    check_strategies(config, doc)
     lookup_backend_options(config, doc)
+
+
+def check_strategies(config: CampaignConfig, doc: TomlDocument | None = None) -> None:
+    """Validate ``[doe1]`` and ``[doe2]``'s strategy keys with each strategy's options model.
+
+    Every strategy refuses the keys it does not know (a peer refuses ``[doe1] max_stages``),
+    here at load, before any study is planned.
+
+    Raises
+    ------
+    InputError
+        An unknown strategy, an unknown key or a bad value, naming the key (and its line).
+    """
+    from taguchi_tune.tuning.registry import strategy_options
+
+    for name, section in (("doe1", config.doe1), ("doe2", config.doe2)):
+        defaults = DOE2_TAGUCHI_OPTIONS if name == "doe2" and section.strategy == "taguchi" \
+            else {}
+        try:
+            strategy_options(section.strategy, section.model_dump(mode="json"), defaults)
+        except InputError as exc:
+            raise InputError(exc.detail, _where(doc, (name, *(exc.about or ()))),
+                             hint=exc.hint) from None
 
 
 def _check_group(g: Group, factors: Mapping[str, Factor], doc: TomlDocument | None,

@@ -36,7 +36,15 @@ from taguchi_tune.campaign.progress import Progress, QuietProgress
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.campaign.trips import describe_trips, trips_in
 from taguchi_tune.errors import RuntimeFailure
-from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Measurement, Stop
+from taguchi_tune.tuning.base import (
+    Batch,
+    Candidate,
+    DecisionRecord,
+    History,
+    Measured,
+    Measurement,
+    Stop,
+)
 
 __all__ = ["CampaignEngine", "CampaignFailed", "StudyOutcome", "response_of"]
 
@@ -308,10 +316,9 @@ class CampaignEngine:
                 self.progress.finish(describe_trips(trips_in(records), len(records),
                                                     self.config.units) or "analysed")
         summary = strategy.summary(history)
-        finest = getattr(strategy, "finest_steps", None)
         return StudyOutcome(study=study, start=start, result=strategy.result(history),
                             stages=list(summary.get("stages", [])),
-                            finest_steps=dict(finest(history)) if callable(finest) else {},
+                            finest_steps=dict(strategy.finest_steps(history)),
                             machine_runs=runs, stop_reason=stop_reason)
 
     def _traces(self, key: str) -> Mapping[str, np.ndarray] | None:
@@ -320,7 +327,7 @@ class CampaignEngine:
         return traces or None
 
     def _store_decision(self, stage_index: Sequence[int], history: History, batch: int,
-                        record: Mapping[str, Any], analysis: Mapping[str, Any] | None) -> None:
+                        record: DecisionRecord, analysis: Mapping[str, Any] | None) -> None:
         stage = self.store.stage_by_index(stage_index[batch])
         confirmation = None
         follow = [i for i, m in enumerate(history.batches) if m.batch.parent == batch]
@@ -329,7 +336,7 @@ class CampaignEngine:
             confirmation = history.spec.measurement(
                 m.batch.candidates[0].gains, {a: m.y[a][0] for a in history.spec.axes},
                 reference=history.batches[batch].y).to_dict()
-        self.store.update_stage(stage.id, analysis=analysis, decision=dict(record),
+        self.store.update_stage(stage.id, analysis=analysis, decision=record.to_json(),
                                 confirmation=confirmation, status="done")
 
     def _scored(self, head: str, m: Measurement, records: Sequence[ExperimentRecord]) -> str:
@@ -389,16 +396,5 @@ def _reference(history: History, step: Batch) -> dict[str, np.ndarray] | None:
     return None
 
 
-def _decision_note(record: Mapping[str, Any]) -> str:
-    gain = record.get("gain_db")
-    head = f"{record.get('chosen', 'decision')}"
-    if isinstance(gain, int | float):
-        head += f": {gain:+.2f} dB, {'adopted' if record.get('adopted') else 'not adopted'}"
-    if record.get("stop"):
-        return head + f"; stop: {record['stop']}"
-    moves = [w for w in record.get("window_decisions", [])][:8]
-    if moves:
-        head += "; next windows " + "; ".join(
-            f"{w['axis']}.{w['name']} {'/'.join(f'{v:g}' for v in w['new_levels'])}"
-            for w in moves) + (" ..." if len(record.get("window_decisions", [])) > 8 else "")
-    return head
+def _decision_note(record: DecisionRecord) -> str:
+    return record.describe()

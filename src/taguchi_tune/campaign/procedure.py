@@ -153,9 +153,8 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
                                           name=g, n=len(levels), resolution=f.resolution)
     modes: list[Literal["paper", "joint"]] = (["paper", "joint"] if config.doe2.mode == "both"
                                               else [config.doe2.mode])
-    options = _section(config.doe2) | {"max_stages": config.doe2.stages}
-    if config.doe2.strategy == "taguchi":
-        options["options"] = DOE2_TAGUCHI_OPTIONS | dict(options.get("options") or {})
+    options = _section(config.doe2)
+    defaults = DOE2_TAGUCHI_OPTIONS if config.doe2.strategy == "taguchi" else {}
     out = [Study(_doe2_spec(config, "DOE-II initial gains", "doe2/baseline"),
                  doe2_baseline(config), "DOE-II initial gains", "doe2/initial",
                  _Measured(), mode_label="initial")]
@@ -163,7 +162,7 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
         label = "DOE-II paper" if mode == "paper" else "DOE-II joint"
         spec = _doe2_spec(config, label, f"doe2/{mode}")
         context = StudyContext(dict(first), options, label,
-                               "per-axis" if mode == "paper" else "joint", config.seed)
+                               "per-axis" if mode == "paper" else "joint", config.seed, defaults)
         out.append(Study(spec, seeded, "DOE-II start (DOE-I gains)", "doe2/start",
                          _strategy("doe2", config.doe2.strategy, context), mode_label=mode))
     return out

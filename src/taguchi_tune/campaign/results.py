@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.campaign.trips import Trip
+from taguchi_tune.tuning.base import DecisionRecord, read_decision
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -72,7 +73,12 @@ def axis_outcomes(summary: Mapping[str, Any] | None) -> dict[str, AxisOutcome]:
 
 @dataclass(frozen=True)
 class StageOutcome:
-    """One stored stage: its role, study, parent and the strategy's decision."""
+    """One stored stage: its role, study, parent and the strategy's decision.
+
+    ``decision`` is the strategy's typed record rebuilt from the store
+    (:class:`~taguchi_tune.tuning.base.DecisionRecord`; the Taguchi strategy's
+    :class:`~taguchi_tune.tuning.taguchi.StageDecision`), ``None`` for a stage without one.
+    """
 
     index: int
     name: str
@@ -81,13 +87,12 @@ class StageOutcome:
     parent: int | None
     status: str
     windows: Mapping[str, list[float]] | None
-    decision: Mapping[str, Any] | None
+    decision: DecisionRecord | None
 
     @property
     def gain_db(self) -> float | None:
         """The S/N the stage gained, when its strategy recorded one."""
-        value = (self.decision or {}).get("gain_db")
-        return None if value is None else float(value)
+        return None if self.decision is None else self.decision.gain_db
 
 
 @dataclass(frozen=True)
@@ -171,7 +176,8 @@ class CampaignResult:
             stages=tuple(StageOutcome(s.index, s.name, s.kind, s.study, s.parent, s.status,
                                       (s.plan or {}).get("windows")
                                       if isinstance(s.plan, Mapping) else None,
-                                      s.decision if isinstance(s.decision, Mapping) else None)
+                                      read_decision(s.decision)
+                                      if isinstance(s.decision, Mapping) else None)
                          for s in stages),
             experiments=tuple(ExperimentRow(r.key, index[r.stage_id], r.request.axes,
                                             r.request.gains, r.request.noise, r.request.mode,

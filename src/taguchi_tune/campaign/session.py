@@ -20,6 +20,7 @@ from taguchi_tune.backends.registry import BackendContext, build_backend
 from taguchi_tune.campaign._records import CampaignRecord, StageRecord
 from taguchi_tune.campaign.config import (
     CampaignConfig,
+    Doe1Config,
     campaign_from_dict,
     check_campaign,
     load_campaign,
@@ -35,6 +36,8 @@ from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.campaign.trips import describe_trips, stage_trips
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.tomlfile import TomlDocument
+from taguchi_tune.tuning.base import Strategy, read_decision
+from taguchi_tune.tuning.registry import STUDY_KEYS, strategy_object
 
 __all__ = ["start_campaign", "resume_campaign", "campaign_status", "default_store_path",
            "make_backend", "prepare"]
@@ -129,9 +132,22 @@ def _run(store: CampaignStore, config: CampaignConfig, backend: ExperimentBacken
             progress.close()
 
 
+def _running(config: CampaignConfig, name: str) -> CampaignConfig:
+    """``config`` with Design of Experiment I run by the strategy registered as ``name``.
+
+    The section's strategy keys were validated for the file's strategy when it was loaded; the
+    strategy object carries its own options, so they are left out (and the store names the
+    object's strategy, ``object:NAME``).
+    """
+    section = {k: v for k, v in config.doe1.model_dump().items() if k in STUDY_KEYS}
+    doe1 = Doe1Config.model_validate(section | {"strategy": name, "options": {}})
+    return config.model_copy(update={"doe1": doe1})
+
+
 def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
                    store_path: str | Path | None = None, progress: Progress | None = None,
-                   backend: ExperimentBackend | None = None) -> dict[str, Any]:
+                   backend: ExperimentBackend | None = None,
+                   strategy: Strategy | None = None) -> dict[str, Any]:
     """Validate a campaign, check it with its backend, create its store and run it to the end.
 
     Parameters
@@ -144,6 +160,9 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
         Progress reporter.
     backend
         A backend object to use instead of the one the campaign names.
+    strategy
+        A strategy object to run Design of Experiment I instead of the one the campaign names
+        (:func:`~taguchi_tune.tuning.registry.strategy_object`).
 
     Raises
     ------
@@ -152,6 +171,15 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
     CampaignFailed
         When a measurement gave no result (the store says so).
     """
+    if strategy is not None:
+        with strategy_object(strategy) as name:
+            return _start(campaign, store_path, progress, backend, name)
+    return _start(campaign, store_path, progress, backend, None)
+
+
+def _start(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
+           store_path: str | Path | None, progress: Progress | None,
+           backend: ExperimentBackend | None, strategy: str | None) -> dict[str, Any]:
     text = ""
     doc: TomlDocument | None = None
     if isinstance(campaign, CampaignConfig):
@@ -166,6 +194,8 @@ def start_campaign(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
         if config.base_dir is None:
             config = config.model_copy(
                 update={"base_dir": str(Path(campaign).resolve().parent)})
+    if strategy is not None:
+        config = _running(config, strategy)
     if store_path is None:
         if isinstance(campaign, CampaignConfig | Mapping):
             raise InputError("a campaign given as data needs a store path")
@@ -213,7 +243,8 @@ def stored_config(store: CampaignStore) -> CampaignConfig:
 
 def resume_campaign(store_path: str | Path, progress: Progress | None = None,
                     backend: ExperimentBackend | None = None,
-                    retry_failed: bool = False) -> dict[str, Any]:
+                    retry_failed: bool = False,
+                    strategy: Strategy | None = None) -> dict[str, Any]:
     """Continue a campaign from its store; a complete one just returns its summary.
 
     Parameters
@@ -226,12 +257,26 @@ def resume_campaign(store_path: str | Path, progress: Progress | None = None,
         A backend object to use instead of the one the campaign names.
     retry_failed
         Put failed experiments back to pending first (after the rig was fixed).
+    strategy
+        The strategy object the campaign was started with (``start_campaign(strategy=...)``).
     """
+    if strategy is not None:
+        with strategy_object(strategy) as name:
+            return _resume(store_path, progress, backend, retry_failed, name)
+    return _resume(store_path, progress, backend, retry_failed, None)
+
+
+def _resume(store_path: str | Path, progress: Progress | None,
+            backend: ExperimentBackend | None, retry_failed: bool,
+            strategy: str | None) -> dict[str, Any]:
     with CampaignStore.open(store_path) as store:
         record = store.campaign()
         if record.status == "complete" and record.summary is not None:
             return dict(record.summary)
         config = stored_config(store)
+        if strategy is not None and config.doe1.strategy != strategy:
+            raise InputError(f"the store's Design of Experiment I runs strategy "
+                             f"{config.doe1.strategy!r}, not the object given ({strategy!r})")
         if retry_failed:
             store.retry_failed()
         elif record.status == "failed":
@@ -257,11 +302,13 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
     extra = {"settling": waits} if waits else {}
     trips = stage_trips(stages, records)
     problems = [t.to_dict() for s in stages for t in trips[s.id][1]]
+    decisions = {s.id: read_decision(s.decision) for s in stages}
     stage_docs = [{"index": s.index, "name": s.name, "role": s.kind, "study": s.study,
                    "parent": s.parent, "status": s.status,
                    "windows": (s.plan or {}).get("windows"),
-                   "gain_db": (s.decision or {}).get("gain_db"),
-                   "gains": (s.decision or {}).get("gains"),
+                   "gain_db": None if (d := decisions[s.id]) is None else d.gain_db,
+                   "gains": None if d is None else d.gains,
+                   "decision": None if d is None else d.describe(),
                    "tripped": describe_trips(trips[s.id][1], trips[s.id][0], units)}
                   for s in stages]
     if record.status == "complete" and record.summary is not None:
@@ -314,7 +361,8 @@ def _best_so_far(stages: list[StageRecord]) -> dict[str, dict[str, float]] | Non
     """
     best: dict[str, dict[str, float]] = {}
     for s in stages:
-        gains = (s.decision or {}).get("gains") if s.decision else None
+        record = read_decision(s.decision)
+        gains = None if record is None else record.gains
         if gains is None and s.kind == "baseline":
             gains = (s.plan or {}).get("gains")
         for axis, values in (gains or {}).items():

@@ -26,7 +26,7 @@ import numpy as np
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import CampaignConfig
 from taguchi_tune.campaign.trips import stage_trips, trips_of_measurement
-from taguchi_tune.tuning.base import Measurement
+from taguchi_tune.tuning.base import Measurement, read_decision
 
 if TYPE_CHECKING:
     from taguchi_tune.campaign.engine import StudyOutcome
@@ -82,9 +82,14 @@ def _where(result: StudyOutcome) -> tuple[str, Sequence[float]]:
     return spec.noise_name, spec.noise_levels
 
 
-def _history(stages: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    keys = ("stage", "gain_db", "sn_after", "chosen", "adopted", "gains", "stop")
-    return [{k: s.get(k) for k in keys} for s in stages]
+def _history(stages: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Each stored decision's row (``DecisionRecord.summary_row``)."""
+    rows = []
+    for s in stages:
+        record = read_decision(s)
+        if record is not None:
+            rows.append(record.summary_row())
+    return rows
 
 
 def build_summary(

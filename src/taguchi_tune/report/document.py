@@ -34,6 +34,7 @@ from taguchi_tune.report.blocks import (
 )
 from taguchi_tune.report.model import MeasurementView, ReportModel, StageView, TraceRun
 from taguchi_tune.tuning.penalty import PENALTY_FACTOR
+from taguchi_tune.tuning.taguchi import StageDecision
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -322,7 +323,8 @@ def _contour(m: ReportModel) -> list[Block]:
 def _run_table(s: StageView, axis: str) -> Table:
     rows = s.runs.get(axis, ())
     factors = list(s.windows.get(axis) or (rows[0].values if rows else {}))
-    best_run = (s.decision or {}).get("best_run")
+    d = _stage_decision(s)
+    best_run = None if d is None else d.best_run
     header = ("run", *factors, *(f"y @ {s.noise_name} {v:g}" for v in s.noise_levels),
               "S/N (dB)")
     body = []
@@ -374,19 +376,22 @@ def _anova_contributions(s: StageView) -> Table | None:
                  ("source", "df", *s.axes), rows, "anova")
 
 
+def _stage_decision(s: StageView) -> StageDecision | None:
+    """The stage's Taguchi decision (the tables below are the Taguchi strategy's)."""
+    return s.decision if isinstance(s.decision, StageDecision) else None
+
+
 def _prediction_table(s: StageView) -> Table | None:
-    d = s.decision
-    if not d:
+    d = _stage_decision(s)
+    if d is None:
         return None
     rows = []
     for a in s.axes:
-        rows.append((cell(a), cell(num((d.get("predicted_sn") or {}).get(a))),
-                     cell(num((d.get("confirmed_sn") or {}).get(a))),
-                     cell(num((d.get("best_run_sn") or {}).get(a))),
-                     cell(gains_text((d.get("gains") or {}).get(a)))))
+        rows.append((cell(a), cell(num(d.predicted_sn.get(a))), cell(num(d.confirmed_sn.get(a))),
+                     cell(num(d.best_run_sn.get(a))), cell(gains_text(d.gains.get(a)))))
     return Table(f"{s.name}: predicted against confirmed S/N",
                  ("axis", "predicted S/N at the optimum (dB)", "confirmed S/N (dB)",
-                  f"best run {d.get('best_run')} S/N (dB)", "gains after the stage"),
+                  f"best run {d.best_run} S/N (dB)", "gains after the stage"),
                  tuple(rows), "prediction")
 
 
@@ -394,12 +399,14 @@ def _stage(s: StageView, m: ReportModel) -> list[Block]:
     units = m.units
     name = f"s{s.index}-{anchor(s.name)}"
     out: list[Block] = [Heading(3, s.name, name)]
-    d = s.decision
-    if d:
-        verdict = "adopted" if d.get("adopted") else "not adopted (no gain)"
-        out.append(Paragraph(f"Chosen: {d.get('chosen')}, {verdict}; mean S/N "
-                             f"{num(d.get('sn_before'))} -> {num(d.get('sn_after'))} dB "
-                             f"({num(d.get('gain_db'))} dB)."))
+    d = _stage_decision(s)
+    if d is not None:
+        verdict = "adopted" if d.adopted else "not adopted (no gain)"
+        out.append(Paragraph(f"Chosen: {d.chosen_label}, {verdict}; mean S/N "
+                             f"{num(d.sn_before)} -> {num(d.sn_after)} dB "
+                             f"({num(d.gain_db)} dB)."))
+    elif s.decision is not None:
+        out.append(Paragraph(f"Decision: {s.decision.describe()}."))
     else:
         out.append(Notice("warning", f"Stage {s.status}: not analysed yet."))
     for axis in s.axes:
@@ -423,11 +430,11 @@ def _stage(s: StageView, m: ReportModel) -> list[Block]:
     pred = _prediction_table(s)
     if pred is not None:
         out.append(pred)
-    if d and d.get("window_decisions"):
-        out.append(ItemList(tuple(f"{w.get('axis')} {w.get('name')}: {w.get('reason')}"
-                                  for w in d["window_decisions"])))
+    if d is not None and d.window_decisions:
+        out.append(ItemList(tuple(f"{a} {w.name}: {w.reason}" for a, w in d.window_decisions)))
     if s.best_run_traces:
-        out += _trace_blocks(f"{name}-best", f"{s.name}: best run {(d or {}).get('best_run')} "
+        out += _trace_blocks(f"{name}-best", f"{s.name}: best run "
+                             f"{None if d is None else d.best_run} "
                              "(chosen gains)", s.best_run_traces, s.axes, m)
     if s.confirmation is not None:
         c = s.confirmation

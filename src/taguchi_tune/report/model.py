@@ -34,6 +34,8 @@ from taguchi_tune.report.views import (
     StageView,
     TraceRun,
 )
+from taguchi_tune.tuning.base import read_decision
+from taguchi_tune.tuning.taguchi import StageDecision
 
 __all__ = [
     "AxisResult",
@@ -137,10 +139,10 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
     preferred = {a: {f: int(v) for f, v in analysis[a]["optimum"]["levels"].items()}
                  for a in axes if analysis and a in analysis}
     runs = _run_rows(stage, records, axes, max(len(levels), 1), sn_kind)
-    decision = stage.decision
+    decision = read_decision(stage.decision)
     best_traces: tuple[TraceRun, ...] = ()
-    if decision and decision.get("choice") == "best-run":
-        row = int(decision.get("best_run", 0)) - 1
+    if isinstance(decision, StageDecision) and decision.chosen == "best-run":
+        row = decision.best_run - 1
         best_traces = _traces(store, [r for r in records
                                       if r.seq // max(len(levels), 1) == row])
     return StageView(stage.index, stage.name, stage.status,
@@ -186,8 +188,8 @@ def _final_traces(store: CampaignStore, stages: list[StageRecord],
         if start_stage is None:
             continue
         start = by_stage[start_stage.id]
-        decided = [m.decision["gains"] for m in members
-                   if isinstance(m.decision, Mapping) and m.decision.get("gains")]
+        decided = [d.gains for m in members
+                   if (d := read_decision(m.decision)) is not None and d.gains]
         start_gains = (start_stage.plan or {}).get("gains") or {}
         final_gains = decided[-1] if decided else from_summary.get(s.study)
         final: list[ExperimentRecord] = []

@@ -12,6 +12,7 @@ import numpy as np
 from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign.results import AxisOutcome
 from taguchi_tune.campaign.trips import Trip
+from taguchi_tune.tuning.base import DecisionRecord
 
 __all__ = [
     "AxisResult",
@@ -116,8 +117,9 @@ class StageView:
     runs
         ``axis -> rows`` of the run table.
     analysis, decision
-        The stored ``TaguchiAnalysis.to_dict()`` per axis and the engine's decision (``None``
-        until the stage is analysed).
+        The stored ``TaguchiAnalysis.to_dict()`` per axis and the strategy's typed decision
+        (:class:`~taguchi_tune.tuning.base.DecisionRecord`; ``None`` until the stage is
+        analysed).
     confirmation
         The confirmation measurement at the chosen gains, when it exists.
     best_run_traces
@@ -139,7 +141,7 @@ class StageView:
     preferred: Mapping[str, Mapping[str, int]]
     runs: Mapping[str, tuple[RunRow, ...]]
     analysis: Mapping[str, Any] | None
-    decision: Mapping[str, Any] | None
+    decision: DecisionRecord | None
     confirmation: MeasurementView | None
     best_run_traces: tuple[TraceRun, ...]
     trips: tuple[Trip, ...] = ()

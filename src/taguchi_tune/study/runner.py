@@ -27,7 +27,6 @@ from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign.config import (
     DOE2_TAGUCHI_OPTIONS,
     CampaignConfig,
-    Doe2Config,
     campaign_from_dict,
 )
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, History, Measured, Stop, StudySpec
@@ -280,6 +279,7 @@ def run_task(task: Task) -> TaskResult:
         spec, start_gains, windows = _study(config, task.plant)
         options = strategy_options(task.strategy, task.options, task.budget)
         layout = "per-axis"
+        defaults: dict[str, Any] = {}
     else:
         spec, start_gains, windows, box = _doe2(config, task.design)
         rows = 81 if task.design == "joint" else 9
@@ -288,14 +288,13 @@ def run_task(task: Task) -> TaskResult:
         if task.strategy == "taguchi":
             # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
             # paper's own moves for the demo; the study compares the default, as in DOE I).
-            defaults: dict[str, Any] = {"rule": Doe2Config().rule.model_dump(), "min_gain_db": 0.0}
-            options = defaults | options
-            options["options"] = DOE2_TAGUCHI_OPTIONS | dict(options["options"])
+            defaults = DOE2_TAGUCHI_OPTIONS
         else:
             options["options"] = {"bounds": box} | dict(options["options"])
         layout = "joint" if task.design == "joint" else "per-axis"
     strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
-                                                          layout, seed))  # type: ignore[arg-type]
+                                                          layout, seed,  # type: ignore[arg-type]
+                                                          defaults))
     prefix = f"rep{task.rep}/"
     history, runs, tripped, failed, choices, stop = _tune(spec, start_gains, strategy,
                                                           task.budget, prefix)

@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
@@ -28,15 +28,13 @@ from taguchi_tune.tuning.base import Candidate, Gains, History, Measured, Measur
 from taguchi_tune.tuning.penalty import penalise
 from taguchi_tune.tuning.windows import Window
 
-__all__ = ["Box", "Evaluated", "PeerOptions", "Slot", "best_measured", "evaluations", "no_unknown",
-           "spent"]
+__all__ = ["Box", "Evaluated", "PeerOptions", "Slot", "best_measured", "evaluations", "spent"]
 
 Slot = tuple[str, str]
 
 
-@dataclass(frozen=True)
-class PeerOptions:
-    """Options every peer understands (``[doe1.options]``).
+class PeerOptions(BaseModel):
+    """Options every peer understands (``[doe1.options]``); each peer adds its own.
 
     Parameters
     ----------
@@ -49,33 +47,19 @@ class PeerOptions:
         ``{"axis.factor": [low, high]}`` for one axis (taken first).
     """
 
-    budget: int = 120
-    bounds: Mapping[str, tuple[float, float]] | None = None
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
+    budget: int = Field(default=120, ge=1)
+    bounds: dict[str, tuple[float, float]] | None = None
+
+    @field_validator("bounds")
     @classmethod
-    def pop(cls, options: dict[str, Any]) -> PeerOptions:
-        """Take the shared keys out of ``options`` (the strategy validates the rest)."""
-        budget = options.pop("budget", 120)
-        if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
-            raise InputError(f"options.budget must be a positive integer, got {budget!r}")
-        raw = options.pop("bounds", None)
-        bounds = None
-        if raw is not None:
-            if not isinstance(raw, Mapping):
-                raise InputError("options.bounds must be a table {factor = [low, high]}")
-            bounds = {}
-            for name, pair in raw.items():
-                if not (isinstance(pair, Sequence) and len(pair) == 2
-                        and float(pair[0]) < float(pair[1])):
-                    raise InputError(f"options.bounds.{name} must be [low, high] with low < high")
-                bounds[str(name)] = (float(pair[0]), float(pair[1]))
-        return cls(budget=budget, bounds=bounds)
-
-
-def no_unknown(options: Mapping[str, Any], strategy: str) -> None:
-    """Refuse option names a strategy does not know (unknown keys fail, docs/campaigns.md)."""
-    if options:
-        raise InputError(f"strategy {strategy}: unknown option(s) {', '.join(sorted(options))}")
+    def _ordered(cls, bounds: dict[str, tuple[float, float]] | None
+                 ) -> dict[str, tuple[float, float]] | None:
+        for name, (low, high) in (bounds or {}).items():
+            if not low < high:
+                raise ValueError(f"bounds.{name} must be [low, high] with low < high")
+        return bounds
 
 
 class Box:

@@ -13,11 +13,12 @@ The engine only plans, claims, runs and records; it never knows which strategy r
 
 from __future__ import annotations
 
+import importlib
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 
@@ -34,6 +35,10 @@ __all__ = [
     "Measured",
     "History",
     "Decision",
+    "DecisionRecord",
+    "OtherDecision",
+    "decision_kind",
+    "read_decision",
     "Stop",
     "Proposal",
     "Strategy",
@@ -232,17 +237,114 @@ class History:
         return History(self.spec, self.start, self.batches[:n], self.start_keys, self.traces)
 
 
+class DecisionRecord(ABC):
+    """A strategy's typed decision about one batch: what it concluded, for people and the store.
+
+    Each strategy's record is its own class (the Taguchi strategy's
+    :class:`~taguchi_tune.tuning.taguchi.StageDecision`), registered by its ``kind`` with
+    :func:`decision_kind`. Its stable JSON form (:meth:`to_json`) carries ``kind`` and
+    ``version``; :func:`read_decision` rebuilds the typed record from the store, also from a
+    store written before decisions had a version. Engine, summary, status, report and the
+    command line read the record, never its JSON keys (docs/campaigns.md, "Strategies").
+    """
+
+    #: The record's name in the store (``"taguchi-stage"``).
+    kind: ClassVar[str] = "decision"
+    #: The version of the JSON form; :meth:`from_json` reads every earlier one.
+    version: ClassVar[int] = 1
+
+    @abstractmethod
+    def describe(self) -> str:
+        """The one line the command line prints when the decision is made."""
+
+    @abstractmethod
+    def fields(self) -> dict[str, Any]:
+        """The record's own JSON fields (:meth:`to_json` adds ``kind`` and ``version``)."""
+
+    @classmethod
+    @abstractmethod
+    def from_json(cls, data: Mapping[str, Any]) -> DecisionRecord:
+        """The record from its JSON form (any version, or none)."""
+
+    def to_json(self) -> dict[str, Any]:
+        """The stable JSON form stored with the batch: ``kind``, ``version`` and the fields."""
+        return {"kind": self.kind, "version": self.version, **self.fields()}
+
+    #: The S/N the decision gained (dB), when the strategy measures one; else ``None``.
+    gain_db: float | None = None
+    #: The gains adopted after the decision, when it names them; else ``None``.
+    gains: Gains | None = None
+
+    def summary_row(self) -> dict[str, Any]:
+        """The facts the campaign summary lists for this decision (``history``)."""
+        return {"describe": self.describe()}
+
+
+@dataclass(frozen=True)
+class OtherDecision(DecisionRecord):
+    """A stored decision of a kind this installation does not know (its strategy is missing)."""
+
+    data: Mapping[str, Any]
+
+    kind: ClassVar[str] = "other"
+
+    def describe(self) -> str:
+        """``decision of kind X``."""
+        return f"decision of kind {self.data.get('kind', 'unknown')}"
+
+    def fields(self) -> dict[str, Any]:
+        """The stored fields, as read."""
+        return {k: v for k, v in self.data.items() if k not in ("kind", "version")}
+
+    def to_json(self) -> dict[str, Any]:
+        """As read (its own kind and version kept)."""
+        return dict(self.data)
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> OtherDecision:
+        """Keeps ``data``."""
+        return cls(dict(data))
+
+
+_DECISION_KINDS: dict[str, type[DecisionRecord]] = {}
+#: Kinds whose module registers them on import (the built-in strategies' records).
+_DECISION_MODULES = {"taguchi-stage": "taguchi_tune.tuning.taguchi"}
+
+R = TypeVar("R", bound=type[DecisionRecord])
+
+
+def decision_kind(cls: R) -> R:
+    """Class decorator: register a :class:`DecisionRecord` under its ``kind``."""
+    _DECISION_KINDS[cls.kind] = cls
+    return cls
+
+
+def read_decision(data: Mapping[str, Any] | DecisionRecord | None) -> DecisionRecord | None:
+    """The typed record of a stored decision (``None`` for none).
+
+    A decision without ``kind`` was written before records were typed: every such store holds
+    the Taguchi strategy's stage decision (the only strategy that stored decisions then).
+    """
+    if data is None or isinstance(data, DecisionRecord):
+        return data
+    kind = str(data.get("kind", "taguchi-stage"))
+    if kind not in _DECISION_KINDS and kind in _DECISION_MODULES:
+        importlib.import_module(_DECISION_MODULES[kind])
+    cls = _DECISION_KINDS.get(kind)
+    return cls.from_json(data) if cls is not None else OtherDecision(dict(data))
+
+
 @dataclass(frozen=True)
 class Decision:
     """A strategy's conclusion about one batch of the history (stored with that batch).
 
-    ``record`` is the typed decision's JSON form (e.g.
-    :meth:`taguchi_tune.tuning.taguchi.StageDecision.to_dict`); ``analysis`` the per-axis
-    analysis behind it, when there is one.
+    ``record`` is the typed decision (:class:`DecisionRecord`, e.g.
+    :class:`taguchi_tune.tuning.taguchi.StageDecision`); ``analysis`` the per-axis analysis
+    behind it, when there is one.
     """
 
     batch: int
-    record: Mapping[str, Any]
+    record: DecisionRecord
     analysis: Mapping[str, Any] | None = None
 
 
@@ -283,4 +385,20 @@ class Strategy(ABC):
 
     def summary(self, history: History) -> dict[str, Any]:
         """Strategy-specific facts for the campaign summary (JSON-serialisable)."""
+        return {}
+
+    # Optional capabilities: declared here with their default, so that the engine asks every
+    # strategy the same way (never ``getattr``); a strategy overrides what it can tell.
+    def decisions(self, history: History) -> list[DecisionRecord]:
+        """Every decision concluded in ``history``, in order (default: none)."""
+        return []
+
+    def finest_steps(self, history: History) -> dict[tuple[str, str], float]:
+        """What Design of Experiment II needs from Design of Experiment I.
+
+        The finest step each slot ``(axis, factor)`` was run with: Design of Experiment II
+        opens its first windows around the Design of Experiment I gains at ``step_factor``
+        times it (docs/campaigns.md). Default empty: the windows are then spaced by
+        ``step_factor`` times the first window's step (a strategy without windows).
+        """
         return {}

@@ -28,9 +28,10 @@ from __future__ import annotations
 import logging
 import warnings
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning._search import (
@@ -38,7 +39,6 @@ from taguchi_tune.tuning._search import (
     PeerOptions,
     best_measured,
     evaluations,
-    no_unknown,
     spent,
 )
 from taguchi_tune.tuning.base import (
@@ -55,7 +55,7 @@ from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.windows import Window
 
 __all__ = ["PeerStrategy", "RandomStrategy", "NelderMeadStrategy", "OptunaStrategy",
-           "GPStrategy"]
+           "GPStrategy", "RandomOptions", "NelderMeadOptions", "GPOptions", "OptunaOptions"]
 
 Slot = tuple[str, str]
 
@@ -378,48 +378,62 @@ class OptunaStrategy(PeerStrategy):
         return [self._trial_gains(trial, base)]
 
 
-_PEER_KEYS = {"random": {"batch"}, "nelder-mead": {"restarts"}, "gp": {"n_startup"},
-              "optuna": {"sampler", "n_startup"}}
+class RandomOptions(PeerOptions):
+    """``random``: :class:`PeerOptions` and ``batch``, the candidates per batch."""
+
+    batch: int = Field(default=10, ge=1)
 
 
-def _options(context: StudyContext, name: str) -> tuple[PeerOptions, dict[str, Any]]:
-    raw = dict(context.options.get("options") or {})
-    shared = PeerOptions.pop(raw)
-    own = {k: raw.pop(k) for k in list(raw) if k in _PEER_KEYS[name]}
-    no_unknown(raw, name)
-    return shared, own
+class NelderMeadOptions(PeerOptions):
+    """``nelder-mead``: :class:`PeerOptions` and ``restarts`` from the best point."""
+
+    restarts: int = Field(default=8, ge=0)
 
 
-def _build_random(context: StudyContext) -> Strategy:
-    shared, own = _options(context, "random")
-    return RandomStrategy(context.windows, shared, context.seed, context.label,
-                          batch=int(own.get("batch", 10)))
+class GPOptions(PeerOptions):
+    """``gp``: :class:`PeerOptions` and ``n_startup``, the Sobol points before the model."""
+
+    n_startup: int = Field(default=8, ge=1)
 
 
-def _build_nelder_mead(context: StudyContext) -> Strategy:
-    shared, own = _options(context, "nelder-mead")
-    return NelderMeadStrategy(context.windows, shared, context.seed, context.label,
-                              restarts=int(own.get("restarts", 8)))
+class OptunaOptions(PeerOptions):
+    """``optuna``: :class:`PeerOptions`, ``sampler`` and (for ``sampler = "gp"``) ``n_startup``."""
+
+    sampler: Literal["tpe", "cmaes", "gp"] = "tpe"
+    n_startup: int | None = Field(default=None, ge=1)
+
+    @model_validator(mode="after")
+    def _startup_for_gp(self) -> OptunaOptions:
+        if self.n_startup is not None and self.sampler != "gp":
+            raise ValueError("n_startup applies to sampler gp only")
+        return self
 
 
-def _build_gp(context: StudyContext) -> Strategy:
-    shared, own = _options(context, "gp")
-    return GPStrategy(context.windows, shared, context.seed, context.label,
-                      n_startup=int(own.get("n_startup", 8)))
+def _build_random(options: RandomOptions, context: StudyContext) -> Strategy:
+    return RandomStrategy(context.windows, options, context.seed, context.label,
+                          batch=options.batch)
 
 
-def _build_optuna(context: StudyContext) -> Strategy:
-    shared, own = _options(context, "optuna")
-    sampler = str(own.get("sampler", "tpe"))
-    if sampler == "gp":
-        return GPStrategy(context.windows, shared, context.seed, context.label,
-                          n_startup=int(own.get("n_startup", 8)))
-    if "n_startup" in own:
-        raise InputError("strategy optuna: n_startup applies to sampler gp only")
-    return OptunaStrategy(context.windows, shared, context.seed, context.label, sampler=sampler)
+def _build_nelder_mead(options: NelderMeadOptions, context: StudyContext) -> Strategy:
+    return NelderMeadStrategy(context.windows, options, context.seed, context.label,
+                              restarts=options.restarts)
 
 
-register("random", _build_random)
-register("nelder-mead", _build_nelder_mead)
-register("gp", _build_gp)
-register("optuna", _build_optuna)
+def _build_gp(options: GPOptions, context: StudyContext) -> Strategy:
+    return GPStrategy(context.windows, options, context.seed, context.label,
+                      n_startup=options.n_startup)
+
+
+def _build_optuna(options: OptunaOptions, context: StudyContext) -> Strategy:
+    if options.sampler == "gp":
+        return GPStrategy(context.windows, options, context.seed, context.label,
+                          n_startup=options.n_startup or GPOptions().n_startup)
+    return OptunaStrategy(context.windows, options, context.seed, context.label,
+                          sampler=options.sampler)
+
+
+register("random", _build_random, RandomOptions, "uniform random search in the box")
+register("nelder-mead", _build_nelder_mead, NelderMeadOptions,
+         "bounded Nelder-Mead from the starting gains")
+register("gp", _build_gp, GPOptions, "Gaussian-process Bayesian optimisation")
+register("optuna", _build_optuna, OptunaOptions, "Optuna's TPE or CMA-ES sampler")

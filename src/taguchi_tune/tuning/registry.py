@@ -1,21 +1,34 @@
-"""Tuning strategies by name: ``[doe1] strategy = "..."`` -> a :class:`Strategy` for a study.
+"""Tuning strategies by name: ``[doe1] strategy = "..."`` -> options model and factory.
 
-Adding a strategy is one module with a ``build(context) -> Strategy`` function and one entry in
-the built-in table of :data:`_STRATEGIES` (or an entry point in the group
-``taguchi_tune.strategies``).
+As for backend kinds (:mod:`taguchi_tune.backends.registry`), adding a strategy is one module
+that calls :func:`register` with its pydantic options model and a ``build(options, context)``
+function, plus one entry in the built-in table of :data:`_STRATEGIES` (or an entry point in the
+group ``taguchi_tune.strategies``). The study's section of the campaign file is validated by the
+strategy's own model (:func:`strategy_options`), so each strategy names and checks its own keys
+and refuses every other one (docs/campaigns.md, "Strategies").
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from pydantic import BaseModel, ConfigDict, ValidationError
+
 from taguchi_tune._registry import Registry
+from taguchi_tune.errors import InputError
+from taguchi_tune.io.tomlfile import _coerced
 from taguchi_tune.tuning.base import Strategy
 from taguchi_tune.tuning.windows import Window
 
-__all__ = ["StudyContext", "register", "build_strategy", "strategies"]
+__all__ = ["StudyContext", "StrategyKind", "NoOptions", "STUDY_KEYS", "OBJECT_PREFIX", "register",
+           "lookup", "build_strategy", "strategies", "strategy_options", "strategy_object"]
+
+#: Keys of a study's section that belong to the study, not to its strategy (docs/campaigns.md):
+#: every other key of ``[doe1]`` / ``[doe2]`` and of their ``options`` table is the strategy's.
+STUDY_KEYS = frozenset({"enabled", "noise", "strategy", "mode", "step_factor", "options"})
 
 
 @dataclass(frozen=True)
@@ -28,13 +41,17 @@ class StudyContext:
         The first window of every slot ``(axis, factor)``, in the campaign's factor order
         (strategies that search a box use the windows' span inside the factors' bounds).
     options
-        The campaign file's section of this study (``[doe1]`` or ``[doe2]``), as a mapping.
+        The campaign file's section of this study (``[doe1]`` or ``[doe2]``), as a mapping; its
+        strategy keys are validated by the strategy's options model (:func:`strategy_options`).
     label
         Prefix of stage names, e.g. ``"DOE-I M5"``.
     design
         ``"per-axis"`` or ``"joint"`` (how a multi-axis study lays out its factors).
     seed
         For strategies that draw random numbers (derived from the campaign seed and study).
+    defaults
+        Option values this study takes unless the section sets them (Design of Experiment II's
+        fine-tuning rule, :data:`taguchi_tune.campaign.config.DOE2_TAGUCHI_OPTIONS`).
     """
 
     windows: Mapping[tuple[str, str], Window]
@@ -42,17 +59,47 @@ class StudyContext:
     label: str = ""
     design: Literal["per-axis", "joint"] = "per-axis"
     seed: int = 0
+    defaults: Mapping[str, Any] = field(default_factory=dict)
 
 
-_STRATEGIES: Registry[Callable[[StudyContext], Strategy]] = Registry(
+class NoOptions(BaseModel):
+    """The options model of a strategy without options: every key is refused."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+@dataclass(frozen=True)
+class StrategyKind:
+    """One registered strategy: its options model and ``build(options, context)``."""
+
+    name: str
+    options: type[BaseModel]
+    build: Callable[[Any, StudyContext], Strategy]
+    summary: str = ""
+
+
+_STRATEGIES: Registry[StrategyKind] = Registry(
     "strategy", "taguchi_tune.strategies",
     {"taguchi": "taguchi_tune.tuning.taguchi",
      **{name: "taguchi_tune.tuning.peers" for name in ("random", "nelder-mead", "optuna", "gp")}})
 
 
-def register(name: str, build: Callable[[StudyContext], Strategy]) -> None:
-    """Register ``build(context) -> Strategy`` under ``name``."""
-    _STRATEGIES.register(name, build)
+def register(name: str, build: Callable[[Any, StudyContext], Strategy],
+             options: type[BaseModel] = NoOptions, summary: str = "") -> None:
+    """Register a strategy.
+
+    Parameters
+    ----------
+    name
+        The name used in ``[doe1] strategy`` / ``[doe2] strategy``.
+    build
+        ``build(options, context) -> Strategy``, ``options`` an instance of ``options``.
+    options
+        Pydantic model of the strategy's keys (unknown keys forbidden); default: none.
+    summary
+        One line for docs and messages.
+    """
+    _STRATEGIES.register(name, StrategyKind(name, options, build, summary))
 
 
 def strategies() -> list[str]:
@@ -60,12 +107,136 @@ def strategies() -> list[str]:
     return _STRATEGIES.names()
 
 
-def build_strategy(name: str, context: StudyContext) -> Strategy:
-    """The strategy ``name`` for one study.
+def lookup(name: str) -> StrategyKind:
+    """The registered strategy ``name`` (built-ins are imported on demand).
 
     Raises
     ------
-    KeyError
-        For an unknown name (the message lists the known ones).
+    InputError
+        For an unknown name (the message lists the known ones; about ``strategy``).
     """
-    return _STRATEGIES.get(name)(context)
+    try:
+        return _STRATEGIES.get(name)
+    except KeyError as exc:
+        raise InputError(str(exc.args[0]), about=("strategy",)) from None
+
+
+def _flatten(section: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, tuple[str, ...]]]:
+    """The strategy's keys of a study section, and where in the section each one stands.
+
+    Keys of the section itself (``[doe1] max_stages``) and of its ``options`` table
+    (``[doe1.options] vertex``) are one set of options; ``[doe2] stages`` is ``max_stages``.
+    A key left unset (``None``) is absent.
+    """
+    flat: dict[str, Any] = {}
+    origin: dict[str, tuple[str, ...]] = {}
+    table = section.get("options") or {}
+    if not isinstance(table, Mapping):
+        raise InputError("options must be a table of the strategy's settings", about=("options",))
+    for key, value in section.items():  # the section's own keys first, as the file has them
+        if key in STUDY_KEYS or value is None:
+            continue
+        name = "max_stages" if key == "stages" else str(key)
+        flat[name], origin[name] = value, (str(key),)
+    for key, value in table.items():
+        if str(key) in flat:
+            raise InputError(f"{key} is given twice (in the section and in its options table)",
+                             about=("options", str(key)))
+        flat[str(key)], origin[str(key)] = value, ("options", str(key))
+    return flat, origin
+
+
+def strategy_options(name: str, section: Mapping[str, Any],
+                     defaults: Mapping[str, Any] | None = None) -> BaseModel:
+    """Validate a study section's strategy keys with the strategy ``name``'s options model.
+
+    Parameters
+    ----------
+    name
+        The strategy.
+    section
+        The study's section (``[doe1]`` / ``[doe2]`` as a mapping, its ``options`` table
+        included); the study's own keys (:data:`STUDY_KEYS`) are left out.
+    defaults
+        Values taken for keys the section does not set.
+
+    Raises
+    ------
+    InputError
+        An unknown strategy, an unknown key, a bad value: one line naming the key, with
+        ``about`` the key's path in the section (placed in the file by the caller).
+    """
+    kind = lookup(name)
+    flat, origin = _flatten(section)
+    data = {**(defaults or {}), **flat}
+    model = kind.options
+    try:
+        options = model.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = tuple(str(p) for p in err["loc"])
+        path = (*origin.get(loc[0], (loc[0],)), *loc[1:]) if loc else ()
+        if err["type"] == "extra_forbidden" and len(loc) == 1:
+            known = ", ".join(model.model_fields) or "none"
+            message = f"strategy {name}: unknown option {loc[0]} (its options: {known})"
+        elif err["type"] == "extra_forbidden":
+            message = f"strategy {name}: unknown option {'.'.join(loc)}"
+        else:
+            what = f"{'.'.join(loc)} " if loc else ""
+            message = f"strategy {name}: {what}" + err["msg"].removeprefix("Value error, ")
+            if "input" in err and not isinstance(err["input"], dict | list):
+                message += f" (got {err['input']!r})"
+        raise InputError(message, about=path) from None
+    # The door's strictness (no true for 1, no "7" for 7), as for every table of the file.
+    bad = _coerced(flat, options.model_dump(), ())
+    if bad is not None:
+        key = str(bad[0][0])
+        raise InputError(f"strategy {name}: {bad[1]}",
+                         about=(*origin.get(key, (key,)), *map(str, bad[0][1:])))
+    return options
+
+
+#: The name a strategy object given in Python runs under (:func:`strategy_object`).
+OBJECT_PREFIX = "object:"
+
+
+@contextmanager
+def strategy_object(strategy: Strategy) -> Iterator[str]:
+    """Register a strategy *object* for the duration of a ``with`` block; yield its name.
+
+    What ``tt.tune(..., strategy=obj)`` runs (docs/api.md), as ``backend=obj`` runs a backend
+    object: the object is the strategy of every study that names ``object:NAME`` (``NAME``
+    its :attr:`Strategy.name`), with no options of its own (it carries them). A strategy is a
+    pure function of the history, so one object serves several studies.
+
+    Raises
+    ------
+    InputError
+        When ``strategy`` is not a :class:`~taguchi_tune.tuning.base.Strategy`.
+    """
+    if not isinstance(strategy, Strategy):
+        raise InputError(f"strategy must be a Strategy object (taguchi_tune.tuning.Strategy), "
+                         f"got {type(strategy).__name__}")
+    name = f"{OBJECT_PREFIX}{strategy.name}"
+    entries = _STRATEGIES._entries  # this module's own table
+    previous = entries.get(name)
+    register(name, lambda options, context: strategy, NoOptions, "a strategy object")
+    try:
+        yield name
+    finally:
+        if previous is None:
+            entries.pop(name, None)
+        else:
+            entries[name] = previous
+
+
+def build_strategy(name: str, context: StudyContext) -> Strategy:
+    """The strategy ``name`` for one study, its options validated from ``context.options``.
+
+    Raises
+    ------
+    InputError
+        For an unknown name or a refused option (:func:`strategy_options`).
+    """
+    kind = lookup(name)
+    return kind.build(strategy_options(name, context.options, context.defaults), context)

@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from taguchi_tune.doe.analysis import TaguchiAnalysis, analyze
 from taguchi_tune.doe.arrays import OrthogonalArray
@@ -41,6 +42,7 @@ from taguchi_tune.tuning.base import (
     Batch,
     Candidate,
     Decision,
+    DecisionRecord,
     Gains,
     History,
     Measured,
@@ -49,6 +51,7 @@ from taguchi_tune.tuning.base import (
     Stop,
     Strategy,
     StudySpec,
+    decision_kind,
 )
 from taguchi_tune.tuning.penalty import PENALTY_FACTOR, penalise
 from taguchi_tune.tuning.registry import StudyContext, register
@@ -63,7 +66,8 @@ from taguchi_tune.tuning.windows import (
     window_around,
 )
 
-__all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiStrategy", "penalised"]
+__all__ = ["PENALTY_FACTOR", "Slot", "StageDecision", "TaguchiOptions", "TaguchiStrategy",
+           "penalised"]
 
 Slot = tuple[str, str]  # (axis, factor)
 
@@ -81,9 +85,22 @@ def penalised(values: np.ndarray, sn: str) -> tuple[np.ndarray, int]:
     return penalise(values, sn)
 
 
+Choice = Literal["additive", "vertex", "interaction", "best-run"]
+
+_CHOICE_OF_LABEL: dict[str, Choice] = {
+    "additive optimum (confirmed)": "additive", "parabola vertex (confirmed)": "vertex",
+    "interaction optimum (confirmed)": "interaction"}
+
+
+@decision_kind
 @dataclass(frozen=True)
-class StageDecision:
-    """Why a stage ended where it did (stored with the stage, read by summary and report)."""
+class StageDecision(DecisionRecord):
+    """Why a stage ended where it did (stored with the stage, read by summary and report).
+
+    Its JSON form (:meth:`to_json`, kind ``"taguchi-stage"``, version 1) keeps ``chosen`` as
+    the label people read and ``choice`` as the typed value; :meth:`from_json` also reads the
+    form stored before it had a version (the same keys).
+    """
 
     stage: int
     name: str
@@ -92,15 +109,19 @@ class StageDecision:
     confirmed_sn: Mapping[str, float]
     best_run: int
     best_run_sn: Mapping[str, float]
-    chosen: Literal["additive", "vertex", "interaction", "best-run"]
+    chosen: Choice
     adopted: bool
     sn_before: float
     sn_after: float
-    gain_db: float
+    # ``field()``: no default, though the record's protocol declares both (None by default).
+    gain_db: float = field()
     penalised: int
-    gains: Gains
+    gains: Gains = field()
     window_decisions: tuple[tuple[str, WindowDecision], ...]
     stop: str | None = None
+
+    kind: ClassVar[str] = "taguchi-stage"
+    version: ClassVar[int] = 1
 
     @property
     def chosen_label(self) -> str:
@@ -114,8 +135,21 @@ class StageDecision:
             return "interaction optimum (confirmed)"
         return f"best run {self.best_run}"
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form (``chosen`` is the label; ``choice`` the typed value)."""
+    def describe(self) -> str:
+        """``best run 8: +3.10 dB, adopted; next windows M5.KP 100/130/160; ...``."""
+        head = (f"{self.chosen_label}: {self.gain_db:+.2f} dB, "
+                f"{'adopted' if self.adopted else 'not adopted'}")
+        if self.stop:
+            return head + f"; stop: {self.stop}"
+        moves = self.window_decisions[:8]
+        if moves:
+            head += "; next windows " + "; ".join(
+                f"{a}.{d.name} {'/'.join(f'{v:g}' for v in d.new.levels)}" for a, d in moves) \
+                + (" ..." if len(self.window_decisions) > 8 else "")
+        return head
+
+    def fields(self) -> dict[str, Any]:
+        """JSON fields (``chosen`` is the label; ``choice`` the typed value)."""
         return {
             "stage": self.stage, "name": self.name, "windows": dict(self.windows),
             "predicted_sn": dict(self.predicted_sn), "confirmed_sn": dict(self.confirmed_sn),
@@ -125,6 +159,42 @@ class StageDecision:
             "penalised": self.penalised, "gains": self.gains, "stop": self.stop,
             "window_decisions": [d.to_dict() | {"axis": a} for a, d in self.window_decisions],
         }
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form (:meth:`to_json`)."""
+        return self.to_json()
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> StageDecision:
+        """The decision from its JSON form (version 1, or the unversioned form before it)."""
+        version = int(data.get("version", 1))
+        if version > cls.version:
+            raise ValueError(f"a taguchi-stage decision of version {version}: this release "
+                             f"reads up to version {cls.version}")
+        best_run = int(data["best_run"])
+        choice = data.get("choice") or _CHOICE_OF_LABEL.get(str(data.get("chosen")), "best-run")
+        return cls(
+            stage=int(data["stage"]), name=str(data["name"]),
+            windows={str(k): [float(v) for v in lv] for k, lv in data["windows"].items()},
+            predicted_sn={str(a): None if v is None else float(v)
+                          for a, v in data["predicted_sn"].items()},
+            confirmed_sn={str(a): float(v) for a, v in data["confirmed_sn"].items()},
+            best_run=best_run,
+            best_run_sn={str(a): float(v) for a, v in data["best_run_sn"].items()},
+            chosen=choice, adopted=bool(data["adopted"]), sn_before=float(data["sn_before"]),
+            sn_after=float(data["sn_after"]), gain_db=float(data["gain_db"]),
+            penalised=int(data.get("penalised", 0)),
+            gains={str(a): {str(g): float(v) for g, v in gs.items()}
+                   for a, gs in data["gains"].items()},
+            window_decisions=tuple((str(w["axis"]), WindowDecision.from_dict(w))
+                                   for w in data.get("window_decisions", [])),
+            stop=data.get("stop"))
+
+    def summary_row(self) -> dict[str, Any]:
+        """The campaign summary's ``history`` entry of the stage."""
+        return {"stage": self.stage, "gain_db": self.gain_db, "sn_after": self.sn_after,
+                "chosen": self.chosen_label, "adopted": self.adopted, "gains": self.gains,
+                "stop": self.stop}
 
 
 @dataclass
@@ -143,32 +213,22 @@ class _State:
     ceiling: dict[Slot, float] = field(default_factory=dict)
 
 
-class TaguchiStrategy(Strategy):
-    """Staged level windows on an orthogonal array, confirmation, adopt, move (Section 4).
+class TaguchiOptions(BaseModel):
+    """The Taguchi strategy's options: the keys it reads from a study's section.
+
+    They stand where campaign files have them (docs/campaigns.md): ``[doe1] array``,
+    ``max_stages`` (``[doe2] stages``), ``min_gain_db``, ``[doe1.rule]`` and
+    ``[doe1.options] vertex`` / ``interactions``; every other key is refused.
 
     Parameters
     ----------
-    windows
-        The first window of every slot ``(axis, factor)``, in the campaign's factor order.
-    max_stages, min_gain_db
-        Stop after this many stages, or when a stage gains less than this (dB).
-    rule
-        The window rule's thresholds.
-    design
-        ``"per-axis"``: every axis's factors on the same columns of one array (one axis in
-        Design of Experiment I, the paper's Design of Experiment II); ``"joint"``: all slots
-        in one array.
     array
         ``"auto"`` (the smallest standard array, :func:`taguchi_tune.doe.select_array`) or a
         catalogue name.
-    label
-        Prefix of the stage names (``"DOE-I M5"``).
-    interactions
-        Pairs of factors whose interaction the array keeps clear (per-axis designs only): an
-        L27 instead of the L9 for the paper's four gains with one pair. At confirmation the
-        best cell of each pair's two-way table of S/N means (the other factors at their
-        additive optimum) is confirmed as well, when it differs from the additive optimum
-        (docs/campaigns.md, "Interactions").
+    max_stages, min_gain_db
+        Stop after this many stages, or when a stage gains less than this (dB).
+    rule
+        The window rule's thresholds (:class:`~taguchi_tune.tuning.windows.StageRule`).
     vertex
         The refinement at confirmation (docs/campaigns.md): ``"replace"`` confirms the additive
         optimum with each strong factor whose three level means bend down moved to the vertex
@@ -176,26 +236,66 @@ class TaguchiStrategy(Strategy):
         additive optimum (one more confirmation run per noise level); ``"off"`` the paper's
         additive optimum alone. The confirmation then decides among the confirmed candidates
         and the best row.
+    interactions
+        Pairs of factors whose interaction the array keeps clear (per-axis designs only): an
+        L27 instead of the L9 for the paper's four gains with one pair. At confirmation the
+        best cell of each pair's two-way table of S/N means (the other factors at their
+        additive optimum) is confirmed as well, when it differs from the additive optimum
+        (docs/campaigns.md, "Interactions").
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    array: str = "auto"
+    max_stages: int = Field(default=4, ge=1, le=20)
+    min_gain_db: float = Field(default=0.5, ge=0)
+    rule: StageRule = Field(default_factory=StageRule)
+    vertex: Literal["replace", "both", "off"] = "replace"
+    interactions: tuple[tuple[str, str], ...] = ()
+
+
+class TaguchiStrategy(Strategy):
+    """Staged level windows on an orthogonal array, confirmation, adopt, move (Section 4).
+
+    Parameters
+    ----------
+    windows
+        The first window of every slot ``(axis, factor)``, in the campaign's factor order.
+    options
+        :class:`TaguchiOptions` (default: every default).
+    design
+        ``"per-axis"``: every axis's factors on the same columns of one array (one axis in
+        Design of Experiment I, the paper's Design of Experiment II); ``"joint"``: all slots
+        in one array.
+    label
+        Prefix of the stage names (``"DOE-I M5"``).
+    overrides
+        Options given by name instead of in ``options`` (``max_stages=6``, ``vertex="off"``).
     """
 
     name = "taguchi"
 
-    def __init__(self, windows: Mapping[Slot, Window], *, max_stages: int = 4,
-                 min_gain_db: float = 0.5, rule: StageRule | None = None,
-                 design: Literal["per-axis", "joint"] = "per-axis", array: str = "auto",
-                 label: str = "", vertex: Literal["replace", "both", "off"] = "replace",
-                 interactions: Sequence[tuple[str, str]] = ()) -> None:
+    def __init__(self, windows: Mapping[Slot, Window], options: TaguchiOptions | None = None,
+                 *, design: Literal["per-axis", "joint"] = "per-axis", label: str = "",
+                 **overrides: Any) -> None:
+        options = options or TaguchiOptions()
+        try:
+            if overrides:
+                options = TaguchiOptions.model_validate({**dict(options), **overrides})
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            raise InputError(f"taguchi option {'.'.join(map(str, err['loc']))}: "
+                             f"{err['msg']}") from None
+        self.options = options
         self.first = dict(windows)
-        if vertex not in ("replace", "both", "off"):
-            raise InputError(f"taguchi option vertex must be replace, both or off, got {vertex!r}")
-        self.vertex = vertex
-        self.interactions = _check_interactions(interactions, self.first, design)
-        self.max_stages = max_stages
-        self.min_gain_db = min_gain_db
-        self.rule = rule or StageRule()
+        self.vertex = options.vertex
+        self.interactions = _check_interactions(options.interactions, self.first, design)
+        self.max_stages = options.max_stages
+        self.min_gain_db = options.min_gain_db
+        self.rule = options.rule
         self.design = design
         self.label = label
-        self.array, self.columns = self._assign(array)
+        self.array, self.columns = self._assign(options.array)
         # The state is replayed from the history at every proposal (the strategy stays pure);
         # a stage's analysis depends only on its windows and measurements, so it is kept.
         self._analyses: dict[tuple[Any, ...], dict[str, TaguchiAnalysis]] = {}
@@ -454,7 +554,7 @@ class TaguchiStrategy(Strategy):
                                                 axis=0).sum()),
                            scored={a: tuple(float(v) for v in y[a][best_row])
                                    for a in axes if gaps[a]})
-        choice: Literal["additive", "vertex", "interaction", "best-run"]
+        choice: Choice
         if confirmed.mean_sn() >= float(row_sn[best_row]):
             chosen = confirmed
             choice = ("vertex" if label == "vertex" else
@@ -475,10 +575,11 @@ class TaguchiStrategy(Strategy):
                    default=0.0)
         rule = self.rule
         if rule.miss_margin_db > 0 and miss > rule.miss_margin_db:
-            rule = replace(rule, narrow_factor=min(rule.narrow_factor, rule.miss_narrow_factor))
+            rule = rule.model_copy(update={"narrow_factor": min(rule.narrow_factor,
+                                                             rule.miss_narrow_factor)})
         if rule.last_stage_refines and state.stage + 1 == self.max_stages:
             # The next stage is the last: an overshoot could not be corrected, so no step grows.
-            rule = replace(rule, accelerate=1.0, step_growth=1.0)
+            rule = rule.model_copy(update={"accelerate": 1.0, "step_growth": 1.0})
         missed = self.rule.miss_margin_db > 0 and miss > self.rule.miss_margin_db
         recentred = choice == "best-run" and adopted and (self.rule.recentre_best_run or missed)
         why = ("the additive prediction missed its confirmation" if missed
@@ -531,8 +632,7 @@ class TaguchiStrategy(Strategy):
                 and history.batches[-1].batch.role == "confirmation":
             d = state.decisions[-1]
             stage_index = len(history.batches) - 2
-            decisions = (Decision(stage_index, d.to_dict(), self._analysis_json(history,
-                                                                                stage_index)),)
+            decisions = (Decision(stage_index, d, self._analysis_json(history, stage_index)),)
         if pending is not None:
             base = state.current.gains
             optimum = self._optimum(state, pending, base)
@@ -582,7 +682,7 @@ class TaguchiStrategy(Strategy):
         """The adopted gains and their measurement."""
         return self._replay(history)[0].current
 
-    def decisions(self, history: History) -> list[StageDecision]:
+    def decisions(self, history: History) -> list[StageDecision]:  # type: ignore[override]
         """Every concluded stage's decision, in order."""
         return self._replay(history)[0].decisions
 
@@ -608,31 +708,8 @@ def _level_means(analysis: TaguchiAnalysis, columns: Mapping[Slot, int], axis: s
     return {g: [float(v) for v in table.levels[g]] for (a, g) in columns if a == axis}
 
 
-def _build(context: StudyContext) -> TaguchiStrategy:
-    o = context.options
-    rule = o.get("rule") or {}
-    return TaguchiStrategy(context.windows, max_stages=int(o.get("max_stages", o.get("stages", 4))),
-                           min_gain_db=float(o.get("min_gain_db", 0.5)),
-                           rule=StageRule(**rule), design=context.design,
-                           array=str(o.get("array", "auto")), label=context.label,
-                           **_taguchi_options(o.get("options") or {}))
-
-
-def _taguchi_options(options: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``[doeN.options]`` of the Taguchi strategy, checked: ``vertex`` and ``interactions``."""
-    unknown = set(options) - {"vertex", "interactions"}
-    if unknown:
-        raise InputError(f"strategy taguchi: unknown option(s) {', '.join(sorted(unknown))}")
-    vertex = options.get("vertex", "replace")
-    if vertex not in ("replace", "both", "off"):
-        raise InputError(f"taguchi option vertex must be replace, both or off, got {vertex!r}")
-    pairs = options.get("interactions", [])
-    if not isinstance(pairs, list) or not all(
-            isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p)
-            for p in pairs):
-        raise InputError("taguchi option interactions must be a list of factor pairs, e.g. "
-                         f'[["KP", "KF"]], got {pairs!r}')
-    return {"vertex": vertex, "interactions": tuple((str(a), str(b)) for a, b in pairs)}
+def _build(options: TaguchiOptions, context: StudyContext) -> TaguchiStrategy:
+    return TaguchiStrategy(context.windows, options, design=context.design, label=context.label)
 
 
 def _check_interactions(pairs: Sequence[tuple[str, str]], windows: Mapping[Slot, Window],
@@ -659,4 +736,5 @@ def _check_interactions(pairs: Sequence[tuple[str, str]], windows: Mapping[Slot,
     return pairs
 
 
-register("taguchi", _build)
+register("taguchi", _build, TaguchiOptions,
+         "staged level windows on an orthogonal array (the paper's Sections 4 and 5)")

@@ -37,6 +37,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
 
 from taguchi_tune.control.factors import Factor, quantize
 from taguchi_tune.errors import InputError
@@ -97,27 +100,40 @@ class Window:
         return self.levels[level - 1]
 
 
-@dataclass(frozen=True)
-class StageRule:
-    """Parameters of the window rule (documented in the module docstring)."""
+class StageRule(BaseModel):
+    """Parameters of the window rule, defined once (documented in the module docstring).
 
-    weak_delta_db: float = 0.5
-    weak_fraction: float = 0.05
-    min_step_effect_db: float = 1.0
-    step_growth: float = 3.0
-    narrow_factor: float = 3.0
-    accelerate: float = 3.0
+    A pydantic model: the Taguchi strategy's ``rule`` option (``[doe1.rule]``, ``[doe2.rule]``,
+    docs/campaigns.md) is validated by it, unknown keys fail. The defaults are Design of
+    Experiment I's; Design of Experiment II's fine-tuning rule is
+    :data:`taguchi_tune.campaign.config.DOE2_TAGUCHI_OPTIONS`.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    weak_delta_db: float = Field(default=0.5, ge=0)
+    weak_fraction: float = Field(default=0.05, ge=0, le=1)
+    min_step_effect_db: float = Field(default=1.0, ge=0)
+    step_growth: float = Field(default=3.0, ge=1)
+    narrow_factor: float = Field(default=3.0, ge=1)
+    accelerate: float = Field(default=3.0, ge=1)
     bend_narrows: bool = True
     memory: bool = True
-    max_rise: float = 1.75
+    #: Trip-aware growth (docs/campaigns.md, step 6): an accelerated window's top stays within
+    #: ``max_rise`` x the highest value run without a trip (0: no bound).
+    max_rise: float = Field(default=1.75, ge=0)
     precursor: bool = True
     trip_ceiling: bool = True
     refine_before_stop: bool = True
     weak_follow: bool = True
     last_stage_refines: bool = True
-    joint_narrow: float = 1.0
-    miss_margin_db: float = 1.0
-    miss_narrow_factor: float = 2.0
+    #: The joint design's first windows: the spacing divided by this around the start.
+    joint_narrow: float = Field(default=1.0, ge=1)
+    #: A confirmation this far below its additive prediction narrows by ``miss_narrow_factor``
+    #: (0: never).
+    miss_margin_db: float = Field(default=1.0, ge=0)
+    miss_narrow_factor: float = Field(default=2.0, ge=1)
+    #: When the best row is adopted, centre the narrowed windows on it (not only after a miss).
     recentre_best_run: bool = True
 
 
@@ -132,6 +148,23 @@ class WindowDecision:
     old: Window
     new: Window
     reason: str
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> WindowDecision:
+        """The decision from its JSON form (:meth:`to_dict`).
+
+        The JSON form keeps the levels only: the windows read back have no bounds and are
+        integer when every level is a whole number (enough for people and the report; the
+        strategy itself always rebuilds its windows from the history).
+        """
+        def window(levels: Sequence[float]) -> Window:
+            values = tuple(float(v) for v in levels)
+            return Window(str(data["name"]), values, all(v.is_integer() for v in values),
+                          -math.inf, math.inf)
+
+        return cls(str(data["name"]), str(data["action"]), int(data["preferred_level"]),
+                   float(data["preferred_value"]), window(data["old_levels"]),
+                   window(data["new_levels"]), str(data["reason"]))
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form."""
