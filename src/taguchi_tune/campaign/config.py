@@ -29,6 +29,7 @@ from pydantic import (
 
 from taguchi_tune.backends.registry import lookup
 from taguchi_tune.control.factors import Factor, check_factor_name
+from taguchi_tune.doe.sn import TUNING_SN_KINDS
 from taguchi_tune.errors import InputError, location
 from taguchi_tune.io.tomlfile import TomlDocument, load_toml, validate_model
 from taguchi_tune.tuning.windows import StageRule
@@ -132,13 +133,20 @@ class AxisConfig(_Strict):
     windows: dict[str, list[float]] | None = None
 
 
+def _tuning_sn(kind: str) -> str:
+    if kind not in TUNING_SN_KINDS:
+        raise ValueError(f"unknown S/N kind {kind!r}; choose one of {', '.join(TUNING_SN_KINDS)}")
+    return kind
+
+
 class QualityConfig(_Strict):
     """The quality characteristic: which response, and which S/N ratio (Section 2, step 2)."""
 
     #: ``y`` (the paper's index of position and velocity errors) or any metric the backend
     #: returns, e.g. ``max_following_error``.
     response: Annotated[str, AfterValidator(lambda v: check_factor_name(v, "response"))] = "y"
-    sn: Literal["smaller", "larger", "nominal", "nominal1"] = "smaller"
+    #: One of :data:`taguchi_tune.doe.sn.TUNING_SN_KINDS` (the S/N vocabulary's one place).
+    sn: Annotated[str, AfterValidator(_tuning_sn)] = "smaller"
 
 
 #: The window rule's thresholds, defined once (:class:`taguchi_tune.tuning.windows.StageRule`).

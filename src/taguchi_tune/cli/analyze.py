@@ -14,6 +14,8 @@ from taguchi_tune.errors import InputError
 
 __all__ = ["register"]
 
+# taguchi_tune.doe.sn.SN_KINDS, spelled out: importing the analysis package would slow every
+# command's start (tests/cli/test_sn_vocabulary.py keeps the two the same).
 _SN_CHOICES = ["smaller", "larger", "nominal", "nominal1", "nominal_adj", "none"]
 
 

@@ -29,12 +29,16 @@ import numpy.typing as npt
 
 from taguchi_tune.errors import InputError, warn_extreme
 
-__all__ = ["SN_KINDS", "SNKind", "check_kind", "mean_goal", "sn_label", "sn_ratio"]
+__all__ = ["SN_KINDS", "TUNING_SN_KINDS", "SNKind", "check_kind", "mean_goal", "sn_label",
+           "sn_ratio"]
 
 SNKind = Literal["smaller", "larger", "nominal", "nominal1", "nominal_adj", "none"]
 
 #: The S/N kinds understood by :func:`sn_ratio` and the analysis (``none``: means only).
 SN_KINDS: tuple[str, ...] = ("smaller", "larger", "nominal", "nominal1", "nominal_adj", "none")
+
+#: The kinds a campaign can tune with (``[quality] sn``): every S/N kind (``none`` has none).
+TUNING_SN_KINDS: tuple[str, ...] = tuple(k for k in SN_KINDS if k != "none")
 
 _LABELS = {
     "smaller": "Smaller is better",

@@ -26,6 +26,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from taguchi_tune.doe.sn import mean_goal
+
 __all__ = ["PENALTY_FACTOR", "penalise", "penalty_value"]
 
 #: A missing response counts as this many times the worst measured response of its reference
@@ -53,7 +55,7 @@ def penalty_value(reference: Sequence[float] | np.ndarray, sn: str) -> float:
     ref = ref[np.isfinite(ref)]
     if ref.size == 0:
         raise ValueError("nothing was measured: no response to scale the trip penalty to")
-    if sn == "larger":
+    if mean_goal(sn) == "max":  # larger-the-better
         return float(ref.min()) / PENALTY_FACTOR
     return PENALTY_FACTOR * float(ref.max())
 

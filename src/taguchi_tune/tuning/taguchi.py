@@ -37,6 +37,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from taguchi_tune.doe.analysis import TaguchiAnalysis, analyze
 from taguchi_tune.doe.arrays import OrthogonalArray
 from taguchi_tune.doe.selection import select_array
+from taguchi_tune.doe.sn import mean_goal
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import (
     Batch,
@@ -514,7 +515,8 @@ class TaguchiStrategy(Strategy):
         feedrate y rises with KP while the lower feedrates still improve). Empty when none, or
         for the nominal-the-best ratios (no one-experiment S/N).
         """
-        if spec.sn not in ("smaller", "larger"):
+        goal = mean_goal(spec.sn)
+        if goal is None:
             return ""
         n = len(means)
         pref = int(np.argmax(means)) + 1
@@ -524,7 +526,7 @@ class TaguchiStrategy(Strategy):
         codes = self.array.matrix[:, self.columns[slot]]
         with np.errstate(divide="ignore"):
             sn = 20 * np.log10(np.abs(y[slot[0]]))
-        sn = -sn if spec.sn == "smaller" else sn
+        sn = -sn if goal == "min" else sn
         for j, level in enumerate(spec.noise_levels):
             edge = float(np.mean(sn[codes == pref, j]))
             near = float(np.mean(sn[codes == inner, j]))
