@@ -371,8 +371,16 @@ class CampaignConfig(_Strict):
         return {a: ({"motor": m} if (m := self.motor_of(a)) else {}) for a in self.axis_names}
 
     def to_document(self) -> dict[str, Any]:
-        """JSON form, in the file's key order (stored; :func:`campaign_from_dict` reads it)."""
-        return self.model_dump(mode="json", exclude_none=True)
+        """JSON form, in the file's key order (stored; :func:`campaign_from_dict` reads it).
+
+        Each study's strategy keys are stored as the strategy runs them, defaults included
+        (:func:`effective_section`): a campaign resumed by a later release whose defaults
+        changed runs on as it started.
+        """
+        doc = self.model_dump(mode="json", exclude_none=True)
+        doc["doe1"] = effective_section("doe1", self.doe1)
+        doc["doe2"] = effective_section("doe2", self.doe2)
+        return doc
 
 
 class Group:
@@ -468,6 +476,37 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
     lookup_backend_options(config, doc)
 
 
+def _study_defaults(name: str, section: Doe1Config | Doe2Config) -> Mapping[str, Any]:
+    return DOE2_TAGUCHI_OPTIONS if name == "doe2" and section.strategy == "taguchi" else {}
+
+
+def effective_section(name: Literal["doe1", "doe2"], section: Doe1Config | Doe2Config
+                      ) -> dict[str, Any]:
+    """A study's section with its strategy keys as the strategy runs them (defaults filled in).
+
+    The section's own strategy keys (``[doe1] max_stages``, ``[doe2] stages``) stay in the
+    section, every other option goes to its ``options`` table, in the model's order; options
+    the strategy leaves unset (``None``) are left out.
+    """
+    from taguchi_tune.tuning.registry import strategy_options
+
+    raw = section.model_dump(mode="json", exclude_none=True)
+    options = strategy_options(section.strategy, raw, _study_defaults(name, section))
+    values = options.model_dump(mode="json", exclude_none=True)
+    if name == "doe2" and "max_stages" in values:
+        values["stages"] = values.pop("max_stages")
+    own = set(type(section).model_fields) - {"options"}
+    out: dict[str, Any] = {}
+    for key in type(section).model_fields:
+        if key == "options":
+            out["options"] = {k: v for k, v in values.items() if k not in own}
+        elif key in values:
+            out[key] = values[key]
+        elif key in raw:
+            out[key] = raw[key]
+    return out
+
+
 def check_strategies(config: CampaignConfig, doc: TomlDocument | None = None) -> None:
     """Validate ``[doe1]`` and ``[doe2]``'s strategy keys with each strategy's options model.
 
@@ -482,10 +521,9 @@ def check_strategies(config: CampaignConfig, doc: TomlDocument | None = None) ->
     from taguchi_tune.tuning.registry import strategy_options
 
     for name, section in (("doe1", config.doe1), ("doe2", config.doe2)):
-        defaults = DOE2_TAGUCHI_OPTIONS if name == "doe2" and section.strategy == "taguchi" \
-            else {}
         try:
-            strategy_options(section.strategy, section.model_dump(mode="json"), defaults)
+            strategy_options(section.strategy, section.model_dump(mode="json"),
+                             _study_defaults(name, section))
         except InputError as exc:
             raise InputError(exc.detail, _where(doc, (name, *(exc.about or ()))),
                              hint=exc.hint) from None
