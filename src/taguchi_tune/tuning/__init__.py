@@ -7,6 +7,7 @@ from taguchi_tune.tuning.base import (
     Batch,
     Candidate,
     Decision,
+    DecisionRecord,
     History,
     Measured,
     Measurement,
@@ -14,12 +15,21 @@ from taguchi_tune.tuning.base import (
     Stop,
     Strategy,
     StudySpec,
+    read_decision,
 )
-from taguchi_tune.tuning.registry import StudyContext, build_strategy, register, strategies
+from taguchi_tune.tuning.registry import (
+    StudyContext,
+    build_strategy,
+    register,
+    strategies,
+    strategy_object,
+    strategy_options,
+)
 from taguchi_tune.tuning.windows import StageRule, Window, WindowDecision, next_windows
 
 __all__ = [
-    "Batch", "Candidate", "Decision", "History", "Measured", "Measurement", "Proposal", "Stop",
-    "Strategy", "StudySpec", "StudyContext", "build_strategy", "register", "strategies",
+    "Batch", "Candidate", "Decision", "DecisionRecord", "History", "Measured", "Measurement",
+    "Proposal", "Stop", "Strategy", "StudySpec", "StudyContext", "build_strategy", "read_decision",
+    "register", "strategies", "strategy_object", "strategy_options",
     "StageRule", "Window", "WindowDecision", "next_windows",
 ]
