@@ -275,11 +275,11 @@ def run_task(task: Task) -> TaskResult:
     """Tune ``task.plant`` with ``task.strategy`` once and re-evaluate its choice."""
     config = paper_campaign()
     seed = int(config.seed) * 1009 + 7919 * task.rep + 1
+    defaults: dict[str, Any] = {}
     if task.design == "axis":
         spec, start_gains, windows = _study(config, task.plant)
         options = strategy_options(task.strategy, task.options, task.budget)
         layout = "per-axis"
-        defaults: dict[str, Any] = {}
     else:
         spec, start_gains, windows, box = _doe2(config, task.design)
         rows = 81 if task.design == "joint" else 9
