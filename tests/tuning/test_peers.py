@@ -94,7 +94,9 @@ def test_nelder_mead_improves_on_a_bowl():
 def test_unknown_options_and_samplers_are_refused():
     with pytest.raises(InputError, match="unknown option"):
         build_strategy("random", StudyContext(WINDOWS, {"options": {"batchsize": 3}}))
-    with pytest.raises(InputError, match="sampler"):
+    with pytest.raises(InputError, match="'tpe', 'cmaes' or 'gp' \\(got 'anneal'\\)") as exc:
         build_strategy("optuna", StudyContext(WINDOWS, {"options": {"sampler": "anneal"}}))
-    with pytest.raises(InputError, match="budget"):
+    assert exc.value.about == ("options", "sampler")
+    with pytest.raises(InputError, match="greater than or equal to 1") as exc:
         build_strategy("gp", StudyContext(WINDOWS, {"options": {"budget": 0}}))
+    assert exc.value.about == ("options", "budget")

@@ -182,8 +182,8 @@ def strategy_options(name: str, section: Mapping[str, Any],
         elif err["type"] == "extra_forbidden":
             message = f"strategy {name}: unknown option {'.'.join(loc)}"
         else:
-            what = f"{'.'.join(loc)} " if loc else ""
-            message = f"strategy {name}: {what}" + err["msg"].removeprefix("Value error, ")
+            # As the file's other tables say it (the key is the refusal's ``about``).
+            message = err["msg"].removeprefix("Value error, ")
             if "input" in err and not isinstance(err["input"], dict | list):
                 message += f" (got {err['input']!r})"
         raise InputError(message, about=path) from None
@@ -191,7 +191,7 @@ def strategy_options(name: str, section: Mapping[str, Any],
     bad = _coerced(flat, options.model_dump(), ())
     if bad is not None:
         key = str(bad[0][0])
-        raise InputError(f"strategy {name}: {bad[1]}",
+        raise InputError(bad[1],
                          about=(*origin.get(key, (key,)), *map(str, bad[0][1:])))
     return options
 
