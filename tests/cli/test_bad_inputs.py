@@ -299,8 +299,12 @@ CASES = [
          ("run", "c.toml"), r"c\.toml, line 59, key 'doe1\.strategy': unknown strategy "
          r"'annealing'"),
     Case("run-strategy-option-unknown", _campaign('vertex = "off"', 'vertex = "off"\nbogus = 1'),
-         ("run", "c.toml"), r"c\.toml, line 84, key 'doe1\.options': strategy taguchi: unknown "
-         r"option\(s\) bogus"),
+         ("run", "c.toml"), r"c\.toml, line 86, key 'doe1\.options\.bogus': strategy taguchi: "
+         r"unknown option bogus \(its options: array, max_stages, "),
+    # A peer refuses the Taguchi strategy's keys (unknown keys fail for every strategy).
+    Case("run-peer-taguchi-key", _campaign('strategy = "taguchi"', 'strategy = "random"'),
+         ("run", "c.toml"), r"c\.toml, line 60, key 'doe1\.array': strategy random: unknown "
+         r"option array"),
     # ------------------------------------------------------------------ compare
     Case("compare-utf16", _file("s.toml", STUDY.encode("utf-16")), ("compare", "s.toml"),
          r"s\.toml, line 1: not UTF-8 text \(it looks like UTF-16\)"),
