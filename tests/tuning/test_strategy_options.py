@@ -204,3 +204,30 @@ def test_build_strategy_validates_with_the_strategy_model():
     with pytest.raises(InputError, match="unknown strategy 'sa'") as exc:
         build_strategy("sa", StudyContext(WINDOWS))
     assert exc.value.about == ("strategy",)
+
+
+def test_a_strategy_registered_the_earlier_way_checks_its_own_keys():
+    """``register(name, build)`` without a model: ``build(context)`` reads its own options."""
+    from taguchi_tune.campaign.config import effective_section
+    from taguchi_tune.tuning.registry import _STRATEGIES, register
+
+    class Fixed(OneStep):
+        name = "fixed-legacy"
+
+        def __init__(self, context: StudyContext) -> None:
+            if set(context.options.get("options") or {}) - {"step"}:
+                raise InputError("strategy fixed-legacy: unknown option(s)")
+
+    register("fixed-legacy", Fixed)
+    try:
+        assert isinstance(build_strategy("fixed-legacy", StudyContext(
+            WINDOWS, {"options": {"step": 1}})), Fixed)
+        with pytest.raises(InputError, match="unknown option"):
+            build_strategy("fixed-legacy", StudyContext(WINDOWS, {"options": {"stp": 1}}))
+        assert strategy_options("fixed-legacy", {"max_stages": 3}) is None
+        data = tomllib.loads(analytic_paper_text(**{'strategy = "taguchi"':
+                                                    'strategy = "fixed-legacy"'}))
+        config = campaign_from_dict(data)
+        assert effective_section("doe1", config.doe1)["max_stages"] == 4  # as the file has it
+    finally:
+        _STRATEGIES._entries.pop("fixed-legacy")

@@ -492,6 +492,8 @@ def effective_section(name: Literal["doe1", "doe2"], section: Doe1Config | Doe2C
 
     raw = section.model_dump(mode="json", exclude_none=True)
     options = strategy_options(section.strategy, raw, _study_defaults(name, section))
+    if options is None:  # a strategy that checks its own keys: stored as the file has them
+        return raw
     values = options.model_dump(mode="json", exclude_none=True)
     if name == "doe2" and "max_stages" in values:
         values["stages"] = values.pop("max_stages")

@@ -70,11 +70,15 @@ class NoOptions(BaseModel):
 
 @dataclass(frozen=True)
 class StrategyKind:
-    """One registered strategy: its options model and ``build(options, context)``."""
+    """One registered strategy: its options model and ``build(options, context)``.
+
+    ``options`` is ``None`` for a strategy registered the earlier way, ``build(context)``,
+    which reads and checks its own keys from ``context.options``.
+    """
 
     name: str
-    options: type[BaseModel]
-    build: Callable[[Any, StudyContext], Strategy]
+    options: type[BaseModel] | None
+    build: Callable[..., Strategy]
     summary: str = ""
 
 
@@ -84,8 +88,8 @@ _STRATEGIES: Registry[StrategyKind] = Registry(
      **{name: "taguchi_tune.tuning.peers" for name in ("random", "nelder-mead", "optuna", "gp")}})
 
 
-def register(name: str, build: Callable[[Any, StudyContext], Strategy],
-             options: type[BaseModel] = NoOptions, summary: str = "") -> None:
+def register(name: str, build: Callable[..., Strategy],
+             options: type[BaseModel] | None = None, summary: str = "") -> None:
     """Register a strategy.
 
     Parameters
@@ -93,9 +97,12 @@ def register(name: str, build: Callable[[Any, StudyContext], Strategy],
     name
         The name used in ``[doe1] strategy`` / ``[doe2] strategy``.
     build
-        ``build(options, context) -> Strategy``, ``options`` an instance of ``options``.
+        ``build(options, context) -> Strategy``, ``options`` an instance of ``options``; without
+        an ``options`` model, ``build(context)`` (the earlier form: the strategy reads and
+        refuses its own keys from ``context.options``).
     options
-        Pydantic model of the strategy's keys (unknown keys forbidden); default: none.
+        Pydantic model of the strategy's keys (unknown keys forbidden; :class:`NoOptions` for
+        a strategy without any).
     summary
         One line for docs and messages.
     """
@@ -147,7 +154,7 @@ def _flatten(section: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, tupl
 
 
 def strategy_options(name: str, section: Mapping[str, Any],
-                     defaults: Mapping[str, Any] | None = None) -> BaseModel:
+                     defaults: Mapping[str, Any] | None = None) -> BaseModel | None:
     """Validate a study section's strategy keys with the strategy ``name``'s options model.
 
     Parameters
@@ -160,6 +167,12 @@ def strategy_options(name: str, section: Mapping[str, Any],
     defaults
         Values taken for keys the section does not set.
 
+    Returns
+    -------
+    pydantic.BaseModel or None
+        The validated options; ``None`` for a strategy registered without a model (it checks
+        its own keys when it is built).
+
     Raises
     ------
     InputError
@@ -167,9 +180,11 @@ def strategy_options(name: str, section: Mapping[str, Any],
         ``about`` the key's path in the section (placed in the file by the caller).
     """
     kind = lookup(name)
+    model = kind.options
+    if model is None:
+        return None
     flat, origin = _flatten(section)
     data = {**(defaults or {}), **flat}
-    model = kind.options
     try:
         options = model.model_validate(data)
     except ValidationError as exc:
@@ -239,4 +254,6 @@ def build_strategy(name: str, context: StudyContext) -> Strategy:
         For an unknown name or a refused option (:func:`strategy_options`).
     """
     kind = lookup(name)
+    if kind.options is None:
+        return kind.build(context)
     return kind.build(strategy_options(name, context.options, context.defaults), context)
