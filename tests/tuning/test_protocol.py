@@ -67,18 +67,18 @@ def test_adopt_choose_and_stop_on_a_bowl():
     s = strategy(max_stages=4, min_gain_db=0.5)
     history, stop, decisions = run(s)
     records = [d.record for d in decisions]
-    assert [r["stage"] for r in records] == list(range(1, len(records) + 1))
+    assert [r.stage for r in records] == list(range(1, len(records) + 1))
     first = records[0]
-    assert first["adopted"] and first["gain_db"] > 0
-    assert first["sn_before"] == pytest.approx(history.start.sn["X"])
+    assert first.adopted and first.gain_db > 0
+    assert first.sn_before == pytest.approx(history.start.sn["X"])
     # Each decision concludes its stage batch (the one before the confirmation).
     assert [d.batch for d in decisions] == [2 * i for i in range(len(decisions))]
     # The result is a measured gain set: the confirmation or the best row of some stage.
     result = s.result(history)
     measured = [c.gains for m in history.batches for c in m.batch.candidates]
     assert result.gains in measured and result.sn["X"] > history.start.sn["X"] + 3
-    assert result.sn["X"] == pytest.approx(max(r["sn_after"] for r in records if r["adopted"]))
-    assert records[-1]["stop"] == stop.reason
+    assert result.sn["X"] == pytest.approx(max(r.sn_after for r in records if r.adopted))
+    assert records[-1].stop == stop.reason
 
 
 def test_the_best_row_wins_when_the_additive_optimum_measures_worse():
@@ -95,10 +95,10 @@ def test_the_best_row_wins_when_the_additive_optimum_measures_worse():
     (d,) = decisions
     confirmation = history.batches[1].batch.candidates[0].gains["X"]
     assert (confirmation["Pgain"], confirmation["FF1"], confirmation["Igain"]) == (60, 1.0, 0)
-    assert d.record["choice"] == "best-run" and d.record["chosen"].startswith("best run")
+    assert d.record.chosen == "best-run" and d.record.chosen_label.startswith("best run")
     row_y = history.batches[0].y["X"]
     best = int(np.argmin(np.mean(row_y ** 2, axis=1)))  # the highest smaller-the-better S/N
-    assert d.record["best_run"] == best + 1
+    assert d.record.best_run == best + 1
     assert s.result(history).gains == history.batches[0].batch.candidates[best].gains
 
 
@@ -110,7 +110,7 @@ def test_a_stage_that_loses_is_not_adopted():
     s = strategy(max_stages=3, min_gain_db=0.5)
     history, stop, decisions = run(s, y_of)
     (d,) = decisions
-    assert d.record["adopted"] is False and d.record["gain_db"] < 0
+    assert d.record.adopted is False and d.record.gain_db < 0
     assert s.result(history) == history.start
     assert "less than min_gain_db" in stop.reason
 
@@ -122,5 +122,5 @@ def test_a_tripped_row_is_penalised_not_invented():
     s = strategy(max_stages=1)
     history, _, decisions = run(s, y_of)
     record = decisions[0].record
-    assert record["penalised"] == 3  # three rows ran Pgain 60 at the highest feedrate
-    assert record["best_run_sn"]["X"] > 0
+    assert record.penalised == 3  # three rows ran Pgain 60 at the highest feedrate
+    assert record.best_run_sn["X"] > 0

@@ -65,8 +65,8 @@ def test_the_pairs_best_cell_is_confirmed_beside_the_additive_optimum():
     # The confirmation decides: the paired candidate measures better and is chosen.
     h = h.then(measure(confirmation, saddle))
     decision = s.propose(h).decisions[0].record
-    assert decision["choice"] == "interaction"
-    assert decision["chosen"] == "interaction optimum (confirmed)"
+    assert decision.chosen == "interaction"
+    assert decision.chosen_label == "interaction optimum (confirmed)"
     assert s.result(h).gains["X"]["Pgain"] == paired["Pgain"]
 
 
