@@ -37,7 +37,7 @@ from taguchi_tune.campaign.procedure import Study, StudyOutcome, run_procedure
 from taguchi_tune.campaign.progress import Progress, QuietProgress
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.summary import build_summary
-from taguchi_tune.tuning.base import Batch, Decision, History, Measured
+from taguchi_tune.tuning.base import Batch, Decision, DecisionRecord, History, Measured
 
 __all__ = ["CampaignEngine", "CampaignFailed", "StudyOutcome", "loop_settings", "response_of"]
 
@@ -94,7 +94,7 @@ class CampaignEngine:
         return self.loop.run_study(study)
 
     def _store_decision(self, stage_index: Sequence[int], history: History, batch: int,
-                        record: Mapping[str, Any], analysis: Mapping[str, Any] | None) -> None:
+                        record: DecisionRecord, analysis: Mapping[str, Any] | None) -> None:
         stage = self.store.stage_by_index(stage_index[batch])
         confirmation = None
         follow = [i for i, m in enumerate(history.batches) if m.batch.parent == batch]
@@ -103,7 +103,7 @@ class CampaignEngine:
             confirmation = history.spec.measurement(
                 m.batch.candidates[0].gains, {a: m.y[a][0] for a in history.spec.axes},
                 reference=history.batches[batch].y).to_dict()
-        self.store.update_stage(stage.id, analysis=analysis, decision=dict(record),
+        self.store.update_stage(stage.id, analysis=analysis, decision=record.to_json(),
                                 confirmation=confirmation, status="done")
 
     # ----------------------------------------------------------------------------- the run
@@ -137,16 +137,5 @@ class CampaignEngine:
 
 
 
-def _decision_note(record: Mapping[str, Any]) -> str:
-    gain = record.get("gain_db")
-    head = f"{record.get('chosen', 'decision')}"
-    if isinstance(gain, int | float):
-        head += f": {gain:+.2f} dB, {'adopted' if record.get('adopted') else 'not adopted'}"
-    if record.get("stop"):
-        return head + f"; stop: {record['stop']}"
-    moves = [w for w in record.get("window_decisions", [])][:8]
-    if moves:
-        head += "; next windows " + "; ".join(
-            f"{w['axis']}.{w['name']} {'/'.join(f'{v:g}' for v in w['new_levels'])}"
-            for w in moves) + (" ..." if len(record.get("window_decisions", [])) > 8 else "")
-    return head
+def _decision_note(record: DecisionRecord) -> str:
+    return record.describe()

@@ -370,10 +370,9 @@ class StudyLoop:
                 self.progress.finish(describe_trips(trips_in(records), len(records),
                                                     self.settings.units) or "analysed")
         summary = strategy.summary(history)
-        finest = getattr(strategy, "finest_steps", None)
         return StudyOutcome(study=study, start=start, result=strategy.result(history),
                             stages=list(summary.get("stages", [])),
-                            finest_steps=dict(finest(history)) if callable(finest) else {},
+                            finest_steps=dict(strategy.finest_steps(history)),
                             machine_runs=runs, stop_reason=stop_reason, history=history,
                             decisions=tuple(decisions), baseline=base)
 

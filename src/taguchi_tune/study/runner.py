@@ -31,7 +31,6 @@ from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import (
     DOE2_TAGUCHI_OPTIONS,
     CampaignConfig,
-    Doe2Config,
     campaign_from_dict,
 )
 from taguchi_tune.campaign.engine import loop_settings
@@ -301,6 +300,7 @@ def run_task(task: Task) -> TaskResult:
     """Tune ``task.plant`` with ``task.strategy`` once and re-evaluate its choice."""
     config = task_campaign(task.campaign)
     seed = int(config.seed) * 1009 + 7919 * task.rep + 1
+    defaults: dict[str, Any] = {}
     if task.design == "axis":
         spec, start_gains, windows = _study(config, task.plant)
         n = len(spec.noise_levels)
@@ -317,14 +317,13 @@ def run_task(task: Task) -> TaskResult:
         if task.strategy == "taguchi":
             # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
             # paper's own moves for the demo; the study compares the default, as in DOE I).
-            defaults: dict[str, Any] = {"rule": Doe2Config().rule.model_dump(), "min_gain_db": 0.0}
-            options = defaults | options
-            options["options"] = DOE2_TAGUCHI_OPTIONS | dict(options["options"])
+            defaults = DOE2_TAGUCHI_OPTIONS
         else:
             options["options"] = {"bounds": box} | dict(options["options"])
         layout = "joint" if task.design == "joint" else "per-axis"
     strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
-                                                          layout, seed))  # type: ignore[arg-type]
+                                                          layout, seed,  # type: ignore[arg-type]
+                                                          defaults))
     outcome = _tune(task.campaign, spec, start_gains, strategy, task.budget, f"rep{task.rep}/")
     assert outcome.history is not None and outcome.baseline is not None
     measured = [outcome.baseline, *outcome.history.batches]
