@@ -108,7 +108,7 @@ def test_campaigns_the_simulator_cannot_run_are_refused_before_anything_is_writt
     ({"retries": 2.0}, "retries: a decimal number where a whole number is expected"),
     ({"factors": {"KP": {"integer": "yes"}}}, "integer: text where true or false is expected"),
     ({"factors": {"KP": {"bounds": [0, "5"]}}}, "bounds.1: text where a number is expected"),
-    ({"doe1": {"min_gain_db": True}}, "min_gain_db: a boolean where a number is expected"),
+    ({"doe2": {"step_factor": True}}, "step_factor: a boolean where a number is expected"),
 ])
 def test_a_campaign_built_in_python_is_as_strict_as_the_file(kwargs: dict[str, object],
                                                               says: str) -> None:
