@@ -110,3 +110,82 @@ def test_a_cli_campaign_killed_and_resumed_by_another_process(tmp_path: Path) ->
         conn.close()
     assert row["finished"] == 93 and row["stages"] == 7 and row["remaining_s"] == 0.0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m5.sqlite", "m5.toml"]
+
+
+def test_a_read_that_outlives_its_writer_leaves_nothing(finished_store: Path,
+                                                        tmp_path: Path) -> None:
+    # A read-only connection open when the writer closes keeps the writer from removing its
+    # -wal and -shm, and cannot remove them itself: tidy() does, once the writer has gone.
+    from taguchi_tune.serve.reading import look, tidy
+
+    store = tmp_path / "m5.sqlite"
+    shutil.copy(finished_store, store)
+    writer = CampaignStore.open(store)
+    reader = CampaignStore.open(store, readonly=True)
+    assert reader.beside_writer
+    assert not tidy(str(store))  # the writer runs: its files are left to it
+    writer.close()
+    reader.close()
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == ["m5.sqlite", "m5.sqlite-shm", "m5.sqlite-wal"]  # what a reader leaves
+    before = look(str(store))
+    assert tidy(str(store))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m5.sqlite"]
+    after = look(str(store))  # the same content, read back from the file alone
+    assert after.experiments == before.experiments and after.stages == before.stages
+    assert after.campaign == before.campaign
+
+
+def test_the_server_removes_what_a_read_beside_a_writer_left(finished_store: Path,
+                                                            tmp_path: Path) -> None:
+    store = tmp_path / "m5.sqlite"
+    shutil.copy(finished_store, store)
+    writer = CampaignStore.open(store)
+    reader = CampaignStore.open(store, readonly=True)
+    writer.close()
+    reader.close()  # the -wal and -shm a reader beside a closing writer leaves
+    with live_server(tmp_path, poll_s=0.05) as addr:
+        conn = _watch(addr, "m5.sqlite")
+        deadline = time.monotonic() + 30
+        while sorted(p.name for p in tmp_path.iterdir()) != ["m5.sqlite"]:
+            assert time.monotonic() < deadline, sorted(p.name for p in tmp_path.iterdir())
+            time.sleep(0.05)
+        assert _row(addr, "m5.sqlite")["status"] == "complete"
+        conn.close()
+
+
+def test_reads_decode_only_the_rows_that_changed(tmp_path: Path) -> None:
+    # Each look of a running campaign, with the rows of the previous looks, equals a look
+    # decoded from scratch; and the rows decoded in all are about one per experiment and
+    # change (pending, running, finished), not one per experiment and look.
+    from taguchi_tune.serve.reading import Rows, look
+    from taguchi_tune.serve.watch import fingerprint
+
+    campaign = tmp_path / "m5.toml"
+    campaign.write_text(PACED_CAMPAIGN)
+    store = tmp_path / "m5.sqlite"
+    run = subprocess.Popen([sys.executable, str(Path(__file__).with_name("serve_stores.py")),
+                            "run", str(campaign), str(store), "0.01"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    rows = Rows()
+    looks = 0
+    deadline = time.monotonic() + 120
+    while True:
+        done = run.poll() is not None
+        if store.exists():
+            before = fingerprint(str(store))
+            kept, fresh = look(str(store), rows), look(str(store))
+            if fresh.error is None and fingerprint(str(store)) == before:  # the same commit
+                assert repr(kept.experiments) == repr(fresh.experiments)  # repr: nan == nan
+                assert repr(kept.stages) == repr(fresh.stages)
+                looks += 1
+        if done:
+            break
+        assert time.monotonic() < deadline
+        time.sleep(0.03)
+    assert run.returncode == 0, run.stderr.read() if run.stderr else ""
+    final = look(str(store), rows)
+    assert len(final.experiments) == 93 and final.counts["done"] == 93
+    assert repr(final.experiments) == repr(look(str(store)).experiments)
+    assert looks >= 10
+    assert rows.decoded < 4 * (93 + 7) < looks * 93 // 2, (rows.decoded, looks)

@@ -23,7 +23,7 @@ from typing import Any
 
 from taguchi_tune.serve import pages
 from taguchi_tune.serve.catalog import Catalog
-from taguchi_tune.serve.watch import CampaignWatch
+from taguchi_tune.serve.watch import DUTY, CampaignWatch
 
 __all__ = ["Hub", "create_app", "LOOPBACK_HOSTS"]
 
@@ -55,7 +55,7 @@ class Hub:
         See :class:`~.watch.CampaignWatch`.
     """
 
-    def __init__(self, root: str, *, poll_s: float = 0.5, duty: float = 0.025,
+    def __init__(self, root: str, *, poll_s: float = 0.5, duty: float = DUTY,
                  report_s: float = 10.0, stopping: Callable[[], bool] = lambda: False) -> None:
         self.root = root
         self.stopping = stopping  # the server is shutting down: end the event streams
@@ -68,6 +68,7 @@ class Hub:
         self._event: asyncio.Event | None = None
         self._index: tuple[int, bytes] = (0, b"")
         self._index_key: Any = None
+        self.closed = False  # shut down: no read starts any more
 
     # ------------------------------------------------------------------------- watches
     def watch(self, name: str) -> CampaignWatch | None:
@@ -93,7 +94,8 @@ class Hub:
         watch = self.watch(name)
         if watch is not None:
             with self._work:
-                watch.refresh(sections=True, report=True)
+                if not self.closed:
+                    watch.refresh(sections=True, report=True)
         return watch
 
     def tick(self, report: bool = False) -> bool:
@@ -104,6 +106,8 @@ class Hub:
         """
         changed = False
         with self._work:
+            if self.closed:
+                return False
             for name, count in list(self.pages.items()):
                 watch = self.watches.get(name)
                 if count > 0 and watch is not None:
@@ -127,6 +131,20 @@ class Hub:
         self._index = (self._index[0] + 1, json.dumps(doc).encode())
         return True
 
+    def tidy(self) -> None:
+        """Let every watch remove what its reads left beside its store (in the worker
+        thread; see :meth:`.watch.CampaignWatch.tidy`)."""
+        with self._work:
+            for watch in list(self.watches.values()):
+                watch.tidy()
+
+    def close(self) -> None:
+        """Stop reading: wait for the read in progress, then tidy (at shutdown, so that the
+        folder holds only the stores once the server has stopped)."""
+        with self._work:
+            self.closed = True
+        self.tidy()
+
     # -------------------------------------------------------------------------- events
     async def run(self) -> None:
         """Poll for ever (the application's background task)."""
@@ -138,6 +156,8 @@ class Hub:
                     self.notify()
                 if any(self.pages.values()) and await asyncio.to_thread(self.tick, True):
                     self.notify()
+            if any(w.untidy for w in self.watches.values()):  # no page open any more
+                await asyncio.to_thread(self.tidy)
             await asyncio.sleep(self.poll_s)
 
     def notify(self) -> None:
@@ -200,7 +220,7 @@ class _Headers:
 
 
 def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
-               duty: float = 0.025, report_s: float = 10.0,
+               duty: float = DUTY, report_s: float = 10.0,
                stopping: Callable[[], bool] = lambda: False) -> Any:
     """The ASGI application serving the stores under ``root``.
 
@@ -289,6 +309,7 @@ def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await task
+            await asyncio.to_thread(hub.close)  # a read still running in its thread ends first
 
     routes = [
         Route("/", index, methods=["GET"]),

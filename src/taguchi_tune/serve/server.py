@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 from taguchi_tune.errors import InputError, RuntimeFailure
+from taguchi_tune.serve.watch import DUTY
 
 __all__ = ["DEFAULT_PORT", "is_loopback", "listen", "make_server", "serve", "address"]
 
@@ -62,7 +63,7 @@ def listen(host: str, port: int) -> socket.socket:
 
 
 def make_server(path: str | os.PathLike[str], sock: socket.socket, *, poll_s: float = 0.5,
-                duty: float = 0.025, report_s: float = 10.0) -> Any:
+                duty: float = DUTY, report_s: float = 10.0) -> Any:
     """The uvicorn server of the stores under ``path`` on ``sock`` (``.run(sockets=[sock])``
     serves; setting ``.should_exit`` stops it). ``poll_s``, ``duty`` and ``report_s``: see
     :class:`taguchi_tune.serve.watch.CampaignWatch`."""
@@ -92,7 +93,7 @@ def address(sock: socket.socket) -> str:
 
 def serve(path: str | os.PathLike[str], sock: socket.socket, *,
           on_ready: Callable[[str], None] | None = None, poll_s: float = 0.5,
-          duty: float = 0.025) -> None:
+          duty: float = DUTY) -> None:
     """Serve the stores under ``path`` on ``sock`` until interrupted (Ctrl-C, SIGTERM).
 
     Parameters

@@ -32,8 +32,9 @@ from taguchi_tune.report.html import render_block
 from taguchi_tune.serve import figures
 from taguchi_tune.serve.reading import Look
 
-__all__ = ["SvgCache", "campaign_sections", "progress_row", "render_notice", "report_fragment",
-           "sn_points", "visible"]
+__all__ = ["FIGURE_SECTIONS", "SvgCache", "campaign_sections", "figure_sections",
+           "progress_row", "render_notice", "report_fragment", "sn_points", "text_sections",
+           "visible"]
 
 _MEASUREMENTS = ("baseline", "confirmation")
 
@@ -305,9 +306,13 @@ def units_of(look: Look) -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------- the latest
-def _latest(look: Look, cache: SvgCache) -> list[Block]:
+def _last_finished(look: Look) -> Any:
     done = [e for e in look.experiments if e.finished and e.finished_at]
-    last = max(done, key=lambda e: (e.finished_at, e.id), default=None)
+    return max(done, key=lambda e: (e.finished_at, e.id), default=None)
+
+
+def _latest(look: Look) -> list[Block]:
+    last = _last_finished(look)
     if last is None:
         return [Paragraph("No experiment has finished yet.")]
     stage = next((s.name for s in look.stages if s.id == last.stage_id), "")
@@ -316,7 +321,12 @@ def _latest(look: Look, cache: SvgCache) -> list[Block]:
             (Cell("status"), Cell(last.status, last.status != "done")),
             (Cell("y"), cell(y)), (Cell("finished"), Cell(last.finished_at or "")),
             (Cell("message"), Cell(last.message or "\u2014")))
-    out: list[Block] = [Table("Latest experiment", ("item", "value"), rows, "latest")]
+    return [Table("Latest experiment", ("item", "value"), rows, "latest")]
+
+
+def _latest_traces(look: Look) -> list[Block]:
+    if _last_finished(look) is None:
+        return []
     traced = look.latest
     arrays = look.latest_traces
     axes = list(traced.request.axes) if traced is not None else []
@@ -324,17 +334,14 @@ def _latest(look: Look, cache: SvgCache) -> list[Block]:
                           and isinstance(look.campaign.backend, dict) else None)
     if traced is None or not any(names.signal(arrays, a, role) is not None for a in axes
                                  for role in ("command", "feedback", "following_error")):
-        out.append(Paragraph("No traces stored for the latest experiments (this backend logs "
-                             "none, or not the command and feedback)."))
-        return out
+        return [Paragraph("No traces stored for the latest experiments (this backend logs "
+                          "none, or not the command and feedback).")]
     noise = ", ".join(f"{k} {v:g}" for k, v in traced.request.noise.items())
     title = f"{traced.key} ({traced.status}{', ' + noise if noise else ''})"
-    block = FigureBlock("latest-traces", f"Command, feedback and following error of {title}",
+    return [FigureBlock("latest-traces", f"Command, feedback and following error of {title}",
                         lambda: figures.latest_trace_figure(
                             title, arrays, axes, units_of(look), names),
-                        "latest-traces")
-    out.append(block)
-    return out
+                        "latest-traces")]
 
 
 def _problems(look: Look) -> list[Block]:
@@ -354,10 +361,27 @@ def _problems(look: Look) -> list[Block]:
                   rows, "live-problems")]
 
 
-def campaign_sections(look: Look, eta: Estimate | None, cache: SvgCache,
-                      budget: int | None) -> dict[str, str]:
-    """The live sections of the campaign page: ``{element id: HTML}``."""
+#: The sections that hold figures (drawn at their own pace: see :mod:`.watch`).
+FIGURE_SECTIONS = ("live-sn", "live-traces")
+
+
+def text_sections(look: Look, eta: Estimate | None, cache: SvgCache) -> dict[str, str]:
+    """The live sections made of text and tables (milliseconds): ``{element id: HTML}``."""
     row = progress_row(look, eta)
+    return {
+        "live-head": _head(look, row, eta),
+        "live-notices": _render(_notices(look), cache),
+        "live-stages": _render([stage_table(look)], cache) if look.stages else
+        "<p>No stage has started yet.</p>",
+        "live-latest": _render(_latest(look), cache),
+        "live-problems": _render(_problems(look), cache),
+        "live-updated": escape(f"read {_now().isoformat(timespec='seconds')}"),
+    }
+
+
+def figure_sections(look: Look, cache: SvgCache, budget: int | None) -> dict[str, str]:
+    """The live sections that are figures (a tenth of a second each to draw): the S/N
+    history and the latest experiment's traces (:data:`FIGURE_SECTIONS`)."""
     points = sn_points(look)
     axes = _axes(look)
     sn: list[Block]
@@ -368,21 +392,18 @@ def campaign_sections(look: Look, eta: Estimate | None, cache: SvgCache,
                           lambda: figures.sn_history_figure(points, axes, budget), "sn-history")]
     else:
         sn = [Paragraph("No gain set is fully measured yet.")]
-    return {
-        "live-head": _head(look, row, eta),
-        "live-notices": _render(_notices(look), cache),
-        "live-stages": _render([stage_table(look)], cache) if look.stages else
-        "<p>No stage has started yet.</p>",
-        "live-sn": _render(sn, cache),
-        "live-latest": _render(_latest(look, cache), cache),
-        "live-problems": _render(_problems(look), cache),
-        "live-updated": escape(f"read {_now().isoformat(timespec='seconds')}"),
-    }
+    return {"live-sn": _render(sn, cache), "live-traces": _render(_latest_traces(look), cache)}
+
+
+def campaign_sections(look: Look, eta: Estimate | None, cache: SvgCache,
+                      budget: int | None) -> dict[str, str]:
+    """Every live section of the campaign page: ``{element id: HTML}``."""
+    return {**text_sections(look, eta, cache), **figure_sections(look, cache, budget)}
 
 
 def report_fragment(path: str, cache: SvgCache,
                     load: Callable[[str], Any] | None = None) -> tuple[str, float]:
-    """The report of the store at ``path`` as an HTML fragment, and the seconds spent.
+    """The report of the store at ``path`` as an HTML fragment, and the CPU seconds spent.
 
     The blocks are those of :func:`taguchi_tune.report.build_document` and each is laid out by
     the report's renderer, so the tables are the HTML report's; a store the report cannot read
@@ -391,14 +412,14 @@ def report_fragment(path: str, cache: SvgCache,
     from taguchi_tune.report.document import build_document
     from taguchi_tune.report.model import load_report_model
 
-    t0 = time.perf_counter()
+    t0 = time.thread_time()  # CPU, not wall time: what the build takes from the campaign
     try:
         model = (load or load_report_model)(path)
         html = _render(build_document(model), cache)
     except Exception as exc:  # a damaged store: say so, keep serving the rest of the page
         text = f"The report cannot be made from this store: {type(exc).__name__}: {exc}"
         html = render_notice(text)
-    return html, time.perf_counter() - t0
+    return html, time.thread_time() - t0
 
 
 def render_notice(text: str) -> str:

@@ -1,16 +1,25 @@
 """Watching stores: when to read them again, and the pages' data, built once per change.
 
 A store is read again only when its files changed (the size and modification time of
-``F.sqlite`` and ``F.sqlite-wal``, which every commit touches), and at most once per
-``interval``: the larger of the polling period and the last build's time divided by
-``duty`` (by default 2.5 %, and as much for the report part: 5 % of one core in all), so a
-live view takes a bounded share of one core however fast a campaign commits and however many
-browsers watch it - they all get the same built page.
-Each read opens the store read-only for a few milliseconds (:mod:`.reading`); nothing is
-written anywhere. The report part of the page (:func:`.views.report_fragment`) is built again
-only when a stage, the campaign's status or its summary changed, or every ``report_s`` while
-results keep coming. A store that disappears, or whose name now points to another file
-(another inode), is said so on its page.
+``F.sqlite`` and ``F.sqlite-wal``, which every commit touches). What is built from a read
+comes in three parts, each paced by the CPU time its last build took (``time.thread_time``:
+a loaded machine stretches wall time, not the work) against its share of ``duty`` (by
+default 3 % of one core for one store, all parts together):
+
+* the read and the text sections (:func:`.views.text_sections`: counts, progress, stages,
+  the latest experiment, trips), half of it - milliseconds, so the progress moves every
+  ``poll_s`` or so;
+* the figures (:func:`.views.figure_sections`: S/N history, latest traces), a quarter - a
+  tenth of a second each to draw, so they lag the text on a fast campaign;
+* the report part (:func:`.views.report_fragment`), a quarter, built again only when a stage,
+  the campaign's status or its summary changed, or every ``report_s`` while results keep
+  coming.
+
+So a live view takes a bounded share of one core however fast a campaign commits and however
+many browsers watch it - they all get the same built page. Each read opens the store
+read-only for a few milliseconds (:mod:`.reading`) and decodes only the rows that changed;
+nothing is written anywhere. A store that disappears, or whose name now points to another
+file (another inode), is said so on its page.
 
 Every build runs in one worker thread at a time (matplotlib is not thread-safe).
 """
@@ -28,9 +37,14 @@ from typing import Any
 
 from taguchi_tune.campaign.eta import Estimate, estimate, experiment_budget
 from taguchi_tune.serve import views
-from taguchi_tune.serve.reading import Look, look
+from taguchi_tune.serve.reading import Look, Rows, look, sidecars, tidy
 
-__all__ = ["CampaignWatch", "Stats"]
+__all__ = ["CampaignWatch", "DUTY", "Stats"]
+
+#: The share of one core a watched store's builds take at most (all parts together).
+DUTY = 0.03
+#: How ``duty`` is shared between the parts (see the module notes).
+_SHARE = {"read": 0.5, "figures": 0.25, "report": 0.25}
 
 Fingerprint = tuple[tuple[int, int, int, int] | None, tuple[int, int] | None]
 
@@ -54,12 +68,14 @@ class Stats:
     """What the watch cost: reads, builds and how long the store was held open."""
 
     reads: int = 0
+    rows_decoded: int = 0
     builds: int = 0
+    figure_builds: int = 0
     report_builds: int = 0
     held_s_max: float = 0.0
     held_s_total: float = 0.0
     report_read_s_max: float = 0.0
-    build_s_total: float = 0.0
+    build_s_total: float = 0.0  # CPU seconds of every build (reads, sections, report)
 
     def to_dict(self) -> dict[str, Any]:
         """As JSON."""
@@ -72,8 +88,10 @@ class _State:
     look: Look | None = None
     eta: Estimate | None = None
     row: dict[str, Any] = field(default_factory=dict)
+    read: int = 0  # bumped by every read
     sections: dict[str, str] = field(default_factory=dict)
     sections_of: int = -1
+    figures_of: int = -1
     report: str = ""
     report_version: int = 0
     report_key: Any = None
@@ -90,13 +108,13 @@ class CampaignWatch:
     poll_s
         The shortest time between two reads of a changing store.
     duty
-        The largest share of time spent building the live sections (reads, figures), and
-        again the report part, for this store.
+        The largest share of one core (CPU time) spent on this store: reads, sections,
+        figures and report part together.
     report_s
         While results keep coming, the report part is rebuilt at least this often.
     """
 
-    def __init__(self, name: str, path: str, *, poll_s: float = 0.5, duty: float = 0.025,
+    def __init__(self, name: str, path: str, *, poll_s: float = 0.5, duty: float = DUTY,
                  report_s: float = 10.0) -> None:
         self.name, self.path = name, path
         self.poll_s, self.duty, self.report_s = poll_s, duty, report_s
@@ -106,14 +124,18 @@ class CampaignWatch:
         self._fp: Fingerprint | None = None
         self._identity: tuple[int, int] | None = None
         self._budget: tuple[Any, int | None] | None = None
+        self.rows = Rows()
         self._read_at = -1e9
+        self._figures_at = -1e9
         self._report_at = -1e9
         self._last_build_s = 0.0
+        self._last_figures_s = 0.0
         self._last_report_s = 0.0
         self._payload: tuple[int, bytes] | None = None
         self._page: tuple[int, bytes] | None = None
         self._report_bytes: tuple[int, bytes] | None = None
         self._lock = threading.Lock()
+        self.untidy = False  # a read may have left SQLite's -wal and -shm files (see tidy)
 
     # ------------------------------------------------------------------------- reading
     @property
@@ -121,8 +143,10 @@ class CampaignWatch:
         """Bumped whenever what the pages show changed."""
         return self._state.version
 
-    def _interval(self) -> float:
-        return max(self.poll_s, self._last_build_s / self.duty if self.duty > 0 else 0.0)
+    def _wait(self, part: str, spent: float) -> float:
+        """Seconds between two builds of ``part`` whose last one took ``spent`` CPU seconds."""
+        share = self.duty * _SHARE[part]
+        return max(self.poll_s, spent / share if share > 0 else 0.0)
 
     def _estimate(self, found: Look) -> Estimate | None:
         record = found.campaign
@@ -181,7 +205,18 @@ class CampaignWatch:
             changed = self._refresh(sections, report)
             if changed or self._payload is None:
                 self._payload = self._build_payload()
+            self._tidy()
             return changed
+
+    def tidy(self) -> None:
+        """Remove the ``-wal`` and ``-shm`` files a read beside a writer left once the writer
+        has gone (:func:`.reading.tidy`); tried again on every refresh until none is left."""
+        with self._lock:
+            self._tidy()
+
+    def _tidy(self) -> None:
+        if self.untidy:
+            self.untidy = not tidy(self.path)
 
     def _refresh(self, sections: bool, report: bool) -> bool:
         state = self._state
@@ -198,10 +233,11 @@ class CampaignWatch:
         # A running campaign's elapsed time and time left move without a commit.
         stale = (fp != self._fp or changed or state.look is None
                  or (state.look.writer and now - self._read_at >= 5.0))
-        if stale and (changed or now - self._read_at >= self._interval()):
-            t0 = time.perf_counter()
+        if stale and (changed or now - self._read_at >= self._wait("read", self._last_build_s)):
+            t0 = time.thread_time()
             self._fp = fp  # taken before the read: a commit during it triggers the next one
-            found = look(self.path)
+            found = look(self.path, self.rows)
+            self.untidy = self.untidy or found.writer or bool(sidecars(self.path))
             self._read_at = now
             self.stats.reads += 1
             self.stats.held_s_max = max(self.stats.held_s_max, found.held_s)
@@ -214,19 +250,34 @@ class CampaignWatch:
             state.look = found
             state.eta = self._estimate(found)
             state.row = views.progress_row(found, state.eta)
+            state.read += 1
+            state.version += 1
+            self.stats.rows_decoded = self.rows.decoded
+            changed = True
+            self._last_build_s = time.thread_time() - t0
+            self.stats.build_s_total += self._last_build_s
+        if sections and state.look is not None and state.sections_of != state.read:
+            t0 = time.thread_time()
+            state.sections.update(views.text_sections(state.look, state.eta, self.cache))
+            state.sections_of = state.read
+            self.stats.builds += 1
+            spent = time.thread_time() - t0
+            self._last_build_s += spent
+            self.stats.build_s_total += spent
+        if (sections and state.look is not None and state.figures_of != state.read
+                and now - self._figures_at >= self._wait("figures", self._last_figures_s)):
+            t0 = time.thread_time()
+            budget = self._budget[1] if self._budget else None
+            state.sections.update(views.figure_sections(state.look, self.cache, budget))
+            state.figures_of = state.read
+            self._figures_at = now
+            self._last_figures_s = time.thread_time() - t0
+            self.stats.figure_builds += 1
+            self.stats.build_s_total += self._last_figures_s
             state.version += 1
             changed = True
-            self._last_build_s = time.perf_counter() - t0
-        if sections and state.look is not None and state.sections_of != state.version:
-            t0 = time.perf_counter()
-            budget = self._budget[1] if self._budget else None
-            state.sections = views.campaign_sections(state.look, state.eta, self.cache, budget)
-            state.sections_of = state.version
-            self.stats.builds += 1
-            self._last_build_s += time.perf_counter() - t0
         if report and state.look is not None:
             changed |= self._refresh_report(now)
-        self.stats.build_s_total += self._last_build_s if changed else 0.0
         return changed
 
     def _report_key(self) -> tuple[Any, ...]:
@@ -243,7 +294,7 @@ class CampaignWatch:
         state = self._state
         key = self._report_key()
         finished = state.row.get("finished")
-        wait = max(self._last_report_s / self.duty if self.duty > 0 else 0.0, self.poll_s)
+        wait = self._wait("report", self._last_report_s)
         due = key != (state.report_key or (None,))[0] and now - self._report_at >= wait
         late = (state.report_key is not None and finished != state.report_key[1]
                 and now - self._report_at >= max(self.report_s, wait))
@@ -253,6 +304,7 @@ class CampaignWatch:
         self.stats.report_builds += 1
         self.stats.report_read_s_max = max(self.stats.report_read_s_max, spent)
         self._last_report_s = spent
+        self.stats.build_s_total += spent
         self._report_at = now
         state.report = html
         state.report_key = (key, finished)
