@@ -189,3 +189,28 @@ def test_reads_decode_only_the_rows_that_changed(tmp_path: Path) -> None:
     assert repr(final.experiments) == repr(look(str(store)).experiments)
     assert looks >= 10
     assert rows.decoded < 4 * (93 + 7) < looks * 93 // 2, (rows.decoded, looks)
+
+
+def test_a_writer_meeting_a_reader_as_it_releases_waits_for_it(tmp_path: Path) -> None:
+    # A reader that releases last takes the lock exclusively for a moment to remove the lock
+    # file; a writer arriving then must not take it for another writer (no pid in the file).
+    import fcntl
+
+    from taguchi_tune.campaign._lock import StoreLock, lock_path
+
+    store = str(tmp_path / "m5.sqlite")
+    fd = os.open(lock_path(store), os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # as StoreLock.release() holds it before the unlink
+
+    def release() -> None:
+        time.sleep(0.2)
+        os.unlink(lock_path(store))
+        os.close(fd)
+
+    releasing = threading.Thread(target=release)
+    releasing.start()
+    lock = StoreLock.writer(store, wait_s=5.0)
+    releasing.join()
+    assert lock.exclusive
+    lock.release()
+    assert not os.path.exists(lock_path(store))

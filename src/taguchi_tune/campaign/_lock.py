@@ -100,6 +100,11 @@ class StoreLock:
                 readers_only = _readers_only(fd)
                 holder = None if readers_only else _read_pid(fd)
                 os.close(fd)
+                if not readers_only and holder is None and time.monotonic() < deadline:
+                    # Held exclusively with no pid: a reader removing the file as it releases
+                    # (a writer writes its pid at once); gone in microseconds.
+                    time.sleep(_POLL_S)
+                    continue
                 if not readers_only:
                     who = f"pid {holder}" if holder else "another process"
                     raise RuntimeFailure(
