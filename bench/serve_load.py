@@ -12,8 +12,10 @@ same run: median with clients / median alone. On a machine shared with other job
 is noise, so the CPU the server process spent while each watched campaign ran (its report
 rebuilt after the campaign ended is not counted: it slows nothing) is measured too, against
 the campaign process's own: ``cpu_ratio = 1 + server CPU / campaign CPU``, the slowdown of a
-campaign that keeps the machine busy by itself. It prints ``{"alone_s": [...], "watched_s":
-[...], "ratio": ..., "server_cpu_s": [...], "campaign_cpu_s": [...], "cpu_ratio": ...,
+campaign that keeps the machine busy by itself. After each watched run the benchmark waits
+until the server is idle again (``server_after_s``), so its work on the finished campaign
+overlaps neither the next run alone nor the next watched one. It prints ``{"alone_s": [...],
+"watched_s": [...], "ratio": ..., "server_cpu_s": [...], "campaign_cpu_s": [...], "cpu_ratio": ...,
 "target": 1.05, "events": ..., "report_fetches": ..., "server": {...}}``; ``server`` is the
 watch's own account (reads, builds, the longest time it held the store open).
 """
@@ -117,6 +119,20 @@ def _cpu_of(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _settle(pid: int, quiet_s: float = 1.0, limit_s: float = 300.0) -> float:
+    """Wait until process ``pid`` has spent no CPU for ``quiet_s`` (the server drawing the
+    finished campaign's report, which must not overlap the next run); the seconds waited."""
+    t0 = time.monotonic()
+    last = _cpu_of(pid)
+    while time.monotonic() - t0 < limit_s:
+        time.sleep(quiet_s)
+        now = _cpu_of(pid)
+        if now - last < 0.02:
+            break
+        last = now
+    return time.monotonic() - t0
+
+
 def _children_cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -184,6 +200,7 @@ def main() -> int:
             server_cpu: list[float] = []
             campaign_cpu: list[float] = []
             client_cpu: list[float] = []  # this process: the 20 clients (browsers elsewhere)
+            settled: list[float] = []  # the server's work after each watched run
             for i in range(args.pairs):
                 alone.append(_run(folder, 2 * i + 1, 0, None)[0])
                 child0, self0 = _children_cpu(), time.process_time()
@@ -194,6 +211,7 @@ def main() -> int:
                 client_cpu.append(time.process_time() - self0)
                 for c in started:  # the streams end with the server's next event or keep-alive
                     c.join(10)
+                settled.append(_settle(server.pid))
                 watched.append(seconds)
                 clients += started
             conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
@@ -202,7 +220,11 @@ def main() -> int:
             conn.close()
         finally:
             server.terminate()
-            server.wait(30)
+            try:
+                server.wait(60)
+            except subprocess.TimeoutExpired:  # a build in progress: its result is not needed
+                server.kill()
+                server.wait()
         ratio = statistics.median(watched) / statistics.median(alone)
         result = {"clients": args.clients, "campaign": args.campaign,
                   "alone_s": [round(v, 3) for v in alone],
@@ -218,6 +240,7 @@ def main() -> int:
                   "events": sum(c.events for c in clients),
                   "report_fetches": sum(c.fetches for c in clients),
                   "client_errors": sorted({c.error for c in clients if c.error}),
+                  "server_after_s": [round(v, 1) for v in settled],
                   "server": stats, "load_average": os.getloadavg()[0]}
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0

@@ -2,8 +2,9 @@
 
 One background task polls the watched stores (those with a page open, and all of them while a
 campaign list is open) every ``poll_s`` in one worker thread, and wakes the event streams when
-something changed; each stream sends the one payload built for that version. So twenty
-browsers on one campaign cost twenty small writes per change, not twenty reads of the store.
+something changed; each stream sends the one payload built for that version (only the
+sections that changed, when the stream sent the version before). So twenty browsers on one
+campaign cost twenty small writes per change, not twenty reads of the store.
 
 Only ``GET`` (and ``HEAD``) are answered. A campaign is addressed by its store's name under
 PATH and looked up in :class:`~.catalog.Catalog`, never opened by a path taken from the
@@ -173,9 +174,11 @@ class Hub:
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(self._event.wait(), timeout)
 
-    async def stream(self, payload: Callable[[], tuple[int, bytes]], name: str | None
+    async def stream(self, payload: Callable[[int], tuple[int, bytes]], name: str | None
                      ) -> AsyncIterator[bytes]:
-        """A server-sent event stream of ``payload()`` (one ``update`` event per version)."""
+        """A server-sent event stream of ``payload(last)`` (one ``update`` event per version;
+        ``last``: the version this stream sent before, so that it may send only what
+        changed)."""
         if name is None:
             self.lists += 1
         else:
@@ -184,7 +187,7 @@ class Hub:
             yield b"retry: 2000\n\n"
             last = -1
             while not self.stopping():
-                version, data = payload()
+                version, data = payload(last)
                 if version != last and data:
                     last = version
                     yield b"event: update\ndata: " + data + b"\n\n"
@@ -291,7 +294,7 @@ def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
 
     async def list_events(request: Request) -> Response:
         await asyncio.to_thread(_list_once, hub)
-        return sse(hub.stream(lambda: hub._index, None))
+        return sse(hub.stream(lambda last: hub._index, None))
 
     async def page_events(request: Request) -> Response:
         name = request.path_params["name"]

@@ -131,7 +131,10 @@ class CampaignWatch:
         self._last_build_s = 0.0
         self._last_figures_s = 0.0
         self._last_report_s = 0.0
-        self._payload: tuple[int, bytes] | None = None
+        # The event of the current version: (version, every section, (the version before,
+        # only the sections that changed since)) - see payload().
+        self._payload: tuple[int, bytes, tuple[int, bytes] | None] | None = None
+        self._sent: tuple[int, dict[str, str]] | None = None
         self._page: tuple[int, bytes] | None = None
         self._report_bytes: tuple[int, bytes] | None = None
         self._lock = threading.Lock()
@@ -349,13 +352,30 @@ class CampaignWatch:
             self._report_bytes = cached
         return cached[1]
 
-    def payload(self) -> tuple[int, bytes]:
-        """The server-sent event of the current version, built once per version for every
-        page that watches (its version and JSON)."""
-        return self._payload or (-1, b"")
+    def payload(self, last: int = -1) -> tuple[int, bytes]:
+        """The server-sent event of the current version for a page that was sent version
+        ``last`` (its version and JSON), built once per version for every page that watches.
 
-    def _build_payload(self) -> tuple[int, bytes]:
+        A page one version behind gets only the sections that changed (the figures are
+        tens of kilobytes and change far less often than the counts); any other, every
+        section.
+        """
+        if self._payload is None:
+            return -1, b""
+        version, full, delta = self._payload
+        if delta is not None and last == delta[0]:
+            return version, delta[1]
+        return version, full
+
+    def _build_payload(self) -> tuple[int, bytes, tuple[int, bytes] | None]:
         version = self._state.version
-        doc = {"version": version, "sections": self.sections,
-               "report": self._state.report_version, "row": self.row}
-        return version, json.dumps(doc).encode()
+        sections = self.sections
+        head = {"version": version, "report": self._state.report_version, "row": self.row}
+        full = json.dumps({**head, "sections": sections}).encode()
+        delta = None
+        if self._sent is not None and self._sent[0] != version:
+            before = self._sent[1]
+            changed = {k: v for k, v in sections.items() if before.get(k) != v}
+            delta = (self._sent[0], json.dumps({**head, "sections": changed}).encode())
+        self._sent = (version, sections)
+        return version, full, delta
