@@ -15,11 +15,13 @@ default 3 % of one core for one store, all parts together):
   the campaign's status or its summary changed, or every ``report_s`` while results keep
   coming.
 
-So a live view takes a bounded share of one core however fast a campaign commits and however
+Only a store a campaign writes is paced (once it ends, the last state is built at once). So a
+live view takes a bounded share of one core however fast a campaign commits and however
 many browsers watch it - they all get the same built page. Each read opens the store
 read-only for a few milliseconds (:mod:`.reading`) and decodes only the rows that changed;
-nothing is written anywhere. A store that disappears, or whose name now points to another
-file (another inode), is said so on its page.
+nothing is written, and the ``-wal`` and ``-shm`` files a read beside a closing writer keeps
+are removed once it has gone (:func:`.reading.tidy`). A store that disappears, or whose name
+now points to another file (another inode), is said so on its page.
 
 Every build runs in one worker thread at a time (matplotlib is not thread-safe).
 """
@@ -147,7 +149,12 @@ class CampaignWatch:
         return self._state.version
 
     def _wait(self, part: str, spent: float) -> float:
-        """Seconds between two builds of ``part`` whose last one took ``spent`` CPU seconds."""
+        """Seconds between two builds of ``part`` whose last one took ``spent`` CPU seconds:
+        paced only while a campaign writes the store (then it competes with the campaign),
+        so the final state is shown at once."""
+        found = self._state.look
+        if found is not None and not found.writer:
+            return self.poll_s
         share = self.duty * _SHARE[part]
         return max(self.poll_s, spent / share if share > 0 else 0.0)
 
