@@ -9,8 +9,9 @@ page does: each loads the page, keeps its event stream open and fetches the repo
 whenever an event says it changed. The time compared is the campaign's own ``elapsed_s``
 (the engine's working time, without the interpreter's start), and the ratio is taken in the
 same run: median with clients / median alone. On a machine shared with other jobs that ratio
-is noise, so the CPU the server process spent while each watched campaign ran (its report
-rebuilt after the campaign ended is not counted: it slows nothing) is measured too, against
+is noise, so the CPU the server process spent while each watched campaign ran - until the
+campaign released its store (the writer's lock): what the server builds from the finished
+campaign after that slows nothing - is measured too, against
 the campaign process's own: ``cpu_ratio = 1 + server CPU / campaign CPU``, the slowdown of a
 campaign that keeps the machine busy by itself. After each watched run the benchmark waits
 until the server is idle again (``server_after_s``), so its work on the finished campaign
@@ -23,6 +24,7 @@ watch's own account (reads, builds, the longest time it held the store open).
 from __future__ import annotations
 
 import argparse
+import fcntl
 import http.client
 import json
 import os
@@ -119,6 +121,34 @@ def _cpu_of(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _writer_gone(lock: Path) -> bool:
+    """Whether no campaign holds the store's writer lock (the file is gone, or not held
+    exclusively); a moment's shared lock, as any reader takes."""
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except FileNotFoundError:
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return True
+    except BlockingIOError:
+        return False
+    finally:
+        os.close(fd)
+
+
+def _cpu_while_writing(store: Path, server: int, proc: subprocess.Popen[str], out: list[float]
+                       ) -> None:
+    """The server's CPU seconds when the campaign releases its store (appended to ``out``):
+    its work on the finished campaign, once the campaign has stopped writing, slows nothing."""
+    lock = Path(f"{store}.lock")
+    while not lock.exists() and proc.poll() is None:
+        time.sleep(0.005)
+    while not _writer_gone(lock) and proc.poll() is None:
+        time.sleep(0.01)
+    out.append(_cpu_of(server))
+
+
 def _settle(pid: int, quiet_s: float = 1.0, limit_s: float = 300.0) -> float:
     """Wait until process ``pid`` has spent no CPU for ``quiet_s`` (the server drawing the
     finished campaign's report, which must not overlap the next run); the seconds waited."""
@@ -147,6 +177,12 @@ def _run(folder: Path, index: int, clients: int, port: int | None, server: int |
     proc = subprocess.Popen([*CLI, "run", str(folder / "bench.toml"), "--store", str(store),
                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             text=True)
+    released: list[float] = []
+    timer = None
+    if server is not None:
+        timer = threading.Thread(target=_cpu_while_writing, args=(store, server, proc, released),
+                                 daemon=True)
+        timer.start()
     started: list[Client] = []
     stop = threading.Event()
     if port is not None:
@@ -156,7 +192,9 @@ def _run(folder: Path, index: int, clients: int, port: int | None, server: int |
         for c in started:
             c.start()
     out, _ = proc.communicate(timeout=600)
-    cpu = _cpu_of(server) - cpu0 if server is not None else 0.0
+    if timer is not None:
+        timer.join(10)
+    cpu = (released[0] if released else _cpu_of(server)) - cpu0 if server is not None else 0.0
     stop.set()
     if proc.returncode != 0:
         raise SystemExit(f"the campaign failed (exit {proc.returncode})")
