@@ -149,17 +149,30 @@ def _cpu_while_writing(store: Path, server: int, proc: subprocess.Popen[str], ou
     out.append(_cpu_of(server))
 
 
+def _busy(pid: int) -> bool:
+    """Whether a thread of process ``pid`` is running or waiting for a core (state R): a
+    starved server spends no CPU but is not idle."""
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            if (task / "stat").read_text().rsplit(")", 1)[1].split()[0] == "R":
+                return True
+        except OSError:
+            continue
+    return False
+
+
 def _settle(pid: int, quiet_s: float = 1.0, limit_s: float = 300.0) -> float:
-    """Wait until process ``pid`` has spent no CPU for ``quiet_s`` (the server drawing the
-    finished campaign's report, which must not overlap the next run); the seconds waited."""
+    """Wait until every thread of process ``pid`` has slept for ``quiet_s`` (the server
+    drawing the finished campaign's report, which must not overlap the next run); the
+    seconds waited."""
     t0 = time.monotonic()
-    last = _cpu_of(pid)
+    quiet_since = t0
     while time.monotonic() - t0 < limit_s:
-        time.sleep(quiet_s)
-        now = _cpu_of(pid)
-        if now - last < 0.02:
+        time.sleep(0.05)
+        if _busy(pid):
+            quiet_since = time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s:
             break
-        last = now
     return time.monotonic() - t0
 
 
