@@ -16,9 +16,10 @@ the campaign process's own: ``cpu_ratio = 1 + server CPU / campaign CPU``, the s
 campaign that keeps the machine busy by itself. After each watched run the benchmark waits
 until the server is idle again (``server_after_s``), so its work on the finished campaign
 overlaps neither the next run alone nor the next watched one. It prints ``{"alone_s": [...],
-"watched_s": [...], "ratio": ..., "server_cpu_s": [...], "campaign_cpu_s": [...], "cpu_ratio": ...,
-"target": 1.05, "events": ..., "report_fetches": ..., "server": {...}}``; ``server`` is the
-watch's own account (reads, builds, the longest time it held the store open).
+"watched_s": [...], "ratio": ..., "server_cpu_s": [...], "campaign_cpu_s": [...],
+"cpu_ratio": ..., "cpu_ratio_median": ..., "target": 1.05, "events": ...,
+"report_fetches": ..., "server": {...}}``; ``server`` is the watch's own account (reads,
+builds, the longest time it held the store open).
 """
 
 from __future__ import annotations
@@ -287,6 +288,10 @@ def main() -> int:
                   "server_cpu_s": [round(v, 3) for v in server_cpu],
                   "campaign_cpu_s": [round(v, 3) for v in campaign_cpu],
                   "cpu_ratio": round(1 + sum(server_cpu) / sum(campaign_cpu), 4),
+                  # The same per run, median: the first watched run also pays the server's
+                  # one-off start (matplotlib and the report imported at its first page).
+                  "cpu_ratio_median": round(1 + statistics.median(
+                      s / c for s, c in zip(server_cpu, campaign_cpu, strict=True)), 4),
                   "clients_cpu_s": [round(v, 3) for v in client_cpu],
                   "events": sum(c.events for c in clients),
                   "report_fetches": sum(c.fetches for c in clients),

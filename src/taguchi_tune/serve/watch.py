@@ -133,6 +133,10 @@ class CampaignWatch:
         self._last_build_s = 0.0
         self._last_figures_s = 0.0
         self._last_report_s = 0.0
+        self._since = time.monotonic()  # the report part's CPU share is counted from here
+        self._report_spent = 0.0  # CPU of the report builds while a campaign wrote the store
+        self._report_stages = 0  # stages concluded at the last report build
+        self._stage_s = 0.3  # foreseen CPU per newly concluded stage (learned)
         # The event of the current version: (version, every section, (the version before,
         # only the sections that changed since)) - see payload().
         self._payload: tuple[int, bytes, tuple[int, bytes] | None] | None = None
@@ -300,20 +304,45 @@ class CampaignWatch:
                 None if record is None else record.summary is not None, stages, found.error,
                 found.damage)
 
+    def _report_affordable(self, now: float) -> bool:
+        """Whether the report part may be built now: at once when no campaign writes the
+        store; else when the CPU it took since the first look, plus the foreseen cost of this
+        build, stays within its share of the time watched. A build draws the figures of every
+        stage concluded since the last one (tenths of a second each), so its cost is foreseen
+        from the last build and the stages it drew, not only paced after it."""
+        found = self._state.look
+        if found is None or not found.writer:
+            return True
+        new = max(self._concluded() - self._report_stages, 0)
+        cost = self._last_report_s + new * self._stage_s
+        share = self.duty * _SHARE["report"]
+        return self._report_spent + cost <= share * (now - self._since)
+
+    def _concluded(self) -> int:
+        found = self._state.look
+        return 0 if found is None else sum(1 for s in found.stages if s.analysis is not None)
+
     def _refresh_report(self, now: float) -> bool:
         state = self._state
         key = self._report_key()
         finished = state.row.get("finished")
-        wait = self._wait("report", self._last_report_s)
-        due = key != (state.report_key or (None,))[0] and now - self._report_at >= wait
-        late = (state.report_key is not None and finished != state.report_key[1]
-                and now - self._report_at >= max(self.report_s, wait))
-        if not (due or late or state.report_key is None):
+        first = state.report_key is None
+        due = key != (state.report_key or (None,))[0]
+        late = (not first and finished != state.report_key[1]
+                and now - self._report_at >= self.report_s)
+        if not (first or ((due or late) and now - self._report_at >= self.poll_s
+                          and self._report_affordable(now))):
             return False
+        concluded = self._concluded()
         html, spent = views.report_fragment(self.path, self.cache)
         self.stats.report_builds += 1
         self.stats.report_read_s_max = max(self.stats.report_read_s_max, spent)
+        new = concluded - self._report_stages
+        if new > 0:  # what one more concluded stage costs (its figures), at most
+            self._stage_s = spent / new
+        self._report_stages = concluded
         self._last_report_s = spent
+        self._report_spent += spent if state.look is not None and state.look.writer else 0.0
         self.stats.build_s_total += spent
         self._report_at = now
         state.report = html
