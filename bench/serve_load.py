@@ -263,6 +263,9 @@ def main() -> int:
                 client_cpu.append(time.process_time() - self0)
                 for c in started:  # the streams end with the server's next event or keep-alive
                     c.join(10)
+                # The server notices closed streams at its next keep-alive (5 s); until then
+                # it may build the finished campaign's last state, which must end first.
+                time.sleep(6.0)
                 settled.append(_settle(server.pid))
                 watched.append(seconds)
                 clients += started

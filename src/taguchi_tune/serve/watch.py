@@ -13,7 +13,9 @@ default 3 % of one core for one store, all parts together):
   tenth of a second each to draw, so they lag the text on a fast campaign;
 * the report part (:func:`.views.report_fragment`), a quarter, built again only when a stage,
   the campaign's status or its summary changed, or every ``report_s`` while results keep
-  coming.
+  coming - and only when its CPU since the first look plus the build's foreseen cost (the
+  last build's, and as much as a concluded stage's figures took per stage concluded since)
+  fits the quarter of the time watched, since one build can draw many stages' figures.
 
 Only a store a campaign writes is paced (once it ends, the last state is built at once). So a
 live view takes a bounded share of one core however fast a campaign commits and however
