@@ -198,6 +198,7 @@ class CampaignWatch:
     def _replaced(self) -> str:
         self._budget = None
         self.cache = views.SvgCache()
+        self.rows = Rows()  # another file's rows: none of the kept ones may be reused
         now = datetime.now(UTC).isoformat(timespec="seconds")
         return (f"replaced: the name {self.name} now names another store file (noticed {now}); "
                 "the page shows the new one")
@@ -263,6 +264,7 @@ class CampaignWatch:
                     and before.created_at != found.campaign.created_at):
                 # Another campaign under the same name (its inode may be a reused one).
                 state.notice = self._replaced()
+                found = look(self.path, self.rows)  # read again, nothing kept from the old
             state.look = found
             state.eta = self._estimate(found)
             state.row = views.progress_row(found, state.eta)
