@@ -126,8 +126,9 @@ def test_a_vanished_or_replaced_store_is_noticed(finished_store: Path, evil_stor
         assert _wait_for(addr, "replaced")
         status, _, page = get(addr, "/c/run.sqlite")
         assert "Campaign &lt;script&gt;" in page  # the new store's content
-        with sqlite3.connect(store) as db:  # its rows, none kept from the old store
-            n = db.execute("SELECT COUNT(*) FROM experiment").fetchone()[0]
+        db = sqlite3.connect(store)  # its rows, none kept from the old store
+        n = db.execute("SELECT COUNT(*) FROM experiment").fetchone()[0]
+        db.close()
         assert f'id="experiment-count" data-value="{n}"' in page
         conn.close()
 
