@@ -9,18 +9,23 @@ page does: each loads the page, keeps its event stream open and fetches the repo
 whenever an event says it changed. The time compared is the campaign's own ``elapsed_s``
 (the engine's working time, without the interpreter's start), and the ratio is taken in the
 same run: median with clients / median alone. On a machine shared with other jobs that ratio
-is noise, so the CPU the server process spent while each watched campaign ran (its report
-rebuilt after the campaign ended is not counted: it slows nothing) is measured too, against
+is noise, so the CPU the server process spent while each watched campaign ran - until the
+campaign released its store (the writer's lock): what the server builds from the finished
+campaign after that slows nothing - is measured too, against
 the campaign process's own: ``cpu_ratio = 1 + server CPU / campaign CPU``, the slowdown of a
-campaign that keeps the machine busy by itself. It prints ``{"alone_s": [...], "watched_s":
-[...], "ratio": ..., "server_cpu_s": [...], "campaign_cpu_s": [...], "cpu_ratio": ...,
-"target": 1.05, "events": ..., "report_fetches": ..., "server": {...}}``; ``server`` is the
-watch's own account (reads, builds, the longest time it held the store open).
+campaign that keeps the machine busy by itself. After each watched run the benchmark waits
+until the server is idle again (``server_after_s``), so its work on the finished campaign
+overlaps neither the next run alone nor the next watched one. It prints ``{"alone_s": [...],
+"watched_s": [...], "ratio": ..., "server_cpu_s": [...], "campaign_cpu_s": [...],
+"cpu_ratio": ..., "cpu_ratio_median": ..., "target": 1.05, "events": ...,
+"report_fetches": ..., "server": {...}}``; ``server`` is the watch's own account (reads,
+builds, the longest time it held the store open).
 """
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import http.client
 import json
 import os
@@ -117,6 +122,61 @@ def _cpu_of(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _writer_gone(lock: Path) -> bool:
+    """Whether no campaign holds the store's writer lock (the file is gone, or not held
+    exclusively); a moment's shared lock, as any reader takes."""
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except FileNotFoundError:
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return True
+    except BlockingIOError:
+        return False
+    finally:
+        os.close(fd)
+
+
+def _cpu_while_writing(store: Path, server: int, proc: subprocess.Popen[str], out: list[float]
+                       ) -> None:
+    """The server's CPU seconds when the campaign releases its store (appended to ``out``):
+    its work on the finished campaign, once the campaign has stopped writing, slows nothing."""
+    lock = Path(f"{store}.lock")
+    while not lock.exists() and proc.poll() is None:
+        time.sleep(0.005)
+    while not _writer_gone(lock) and proc.poll() is None:
+        time.sleep(0.01)
+    out.append(_cpu_of(server))
+
+
+def _busy(pid: int) -> bool:
+    """Whether a thread of process ``pid`` is running or waiting for a core (state R): a
+    starved server spends no CPU but is not idle."""
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            if (task / "stat").read_text().rsplit(")", 1)[1].split()[0] == "R":
+                return True
+        except OSError:
+            continue
+    return False
+
+
+def _settle(pid: int, quiet_s: float = 1.0, limit_s: float = 300.0) -> float:
+    """Wait until every thread of process ``pid`` has slept for ``quiet_s`` (the server
+    drawing the finished campaign's report, which must not overlap the next run); the
+    seconds waited."""
+    t0 = time.monotonic()
+    quiet_since = t0
+    while time.monotonic() - t0 < limit_s:
+        time.sleep(0.05)
+        if _busy(pid):
+            quiet_since = time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s:
+            break
+    return time.monotonic() - t0
+
+
 def _children_cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -131,6 +191,12 @@ def _run(folder: Path, index: int, clients: int, port: int | None, server: int |
     proc = subprocess.Popen([*CLI, "run", str(folder / "bench.toml"), "--store", str(store),
                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             text=True)
+    released: list[float] = []
+    timer = None
+    if server is not None:
+        timer = threading.Thread(target=_cpu_while_writing, args=(store, server, proc, released),
+                                 daemon=True)
+        timer.start()
     started: list[Client] = []
     stop = threading.Event()
     if port is not None:
@@ -140,7 +206,9 @@ def _run(folder: Path, index: int, clients: int, port: int | None, server: int |
         for c in started:
             c.start()
     out, _ = proc.communicate(timeout=600)
-    cpu = _cpu_of(server) - cpu0 if server is not None else 0.0
+    if timer is not None:
+        timer.join(10)
+    cpu = (released[0] if released else _cpu_of(server)) - cpu0 if server is not None else 0.0
     stop.set()
     if proc.returncode != 0:
         raise SystemExit(f"the campaign failed (exit {proc.returncode})")
@@ -184,6 +252,7 @@ def main() -> int:
             server_cpu: list[float] = []
             campaign_cpu: list[float] = []
             client_cpu: list[float] = []  # this process: the 20 clients (browsers elsewhere)
+            settled: list[float] = []  # the server's work after each watched run
             for i in range(args.pairs):
                 alone.append(_run(folder, 2 * i + 1, 0, None)[0])
                 child0, self0 = _children_cpu(), time.process_time()
@@ -194,6 +263,10 @@ def main() -> int:
                 client_cpu.append(time.process_time() - self0)
                 for c in started:  # the streams end with the server's next event or keep-alive
                     c.join(10)
+                # The server notices closed streams at its next keep-alive (5 s); until then
+                # it may build the finished campaign's last state, which must end first.
+                time.sleep(6.0)
+                settled.append(_settle(server.pid))
                 watched.append(seconds)
                 clients += started
             conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
@@ -202,7 +275,11 @@ def main() -> int:
             conn.close()
         finally:
             server.terminate()
-            server.wait(30)
+            try:
+                server.wait(60)
+            except subprocess.TimeoutExpired:  # a build in progress: its result is not needed
+                server.kill()
+                server.wait()
         ratio = statistics.median(watched) / statistics.median(alone)
         result = {"clients": args.clients, "campaign": args.campaign,
                   "alone_s": [round(v, 3) for v in alone],
@@ -214,10 +291,15 @@ def main() -> int:
                   "server_cpu_s": [round(v, 3) for v in server_cpu],
                   "campaign_cpu_s": [round(v, 3) for v in campaign_cpu],
                   "cpu_ratio": round(1 + sum(server_cpu) / sum(campaign_cpu), 4),
+                  # The same per run, median: the first watched run also pays the server's
+                  # one-off start (matplotlib and the report imported at its first page).
+                  "cpu_ratio_median": round(1 + statistics.median(
+                      s / c for s, c in zip(server_cpu, campaign_cpu, strict=True)), 4),
                   "clients_cpu_s": [round(v, 3) for v in client_cpu],
                   "events": sum(c.events for c in clients),
                   "report_fetches": sum(c.fetches for c in clients),
                   "client_errors": sorted({c.error for c in clients if c.error}),
+                  "server_after_s": [round(v, 1) for v in settled],
                   "server": stats, "load_average": os.getloadavg()[0]}
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0

@@ -2,8 +2,9 @@
 
 One background task polls the watched stores (those with a page open, and all of them while a
 campaign list is open) every ``poll_s`` in one worker thread, and wakes the event streams when
-something changed; each stream sends the one payload built for that version. So twenty
-browsers on one campaign cost twenty small writes per change, not twenty reads of the store.
+something changed; each stream sends the one payload built for that version (only the
+sections that changed, when the stream sent the version before). So twenty browsers on one
+campaign cost twenty small writes per change, not twenty reads of the store.
 
 Only ``GET`` (and ``HEAD``) are answered. A campaign is addressed by its store's name under
 PATH and looked up in :class:`~.catalog.Catalog`, never opened by a path taken from the
@@ -23,7 +24,7 @@ from typing import Any
 
 from taguchi_tune.serve import pages
 from taguchi_tune.serve.catalog import Catalog
-from taguchi_tune.serve.watch import CampaignWatch
+from taguchi_tune.serve.watch import DUTY, CampaignWatch
 
 __all__ = ["Hub", "create_app", "LOOPBACK_HOSTS"]
 
@@ -55,7 +56,7 @@ class Hub:
         See :class:`~.watch.CampaignWatch`.
     """
 
-    def __init__(self, root: str, *, poll_s: float = 0.5, duty: float = 0.025,
+    def __init__(self, root: str, *, poll_s: float = 0.5, duty: float = DUTY,
                  report_s: float = 10.0, stopping: Callable[[], bool] = lambda: False) -> None:
         self.root = root
         self.stopping = stopping  # the server is shutting down: end the event streams
@@ -68,6 +69,7 @@ class Hub:
         self._event: asyncio.Event | None = None
         self._index: tuple[int, bytes] = (0, b"")
         self._index_key: Any = None
+        self.closed = False  # shut down: no read starts any more
 
     # ------------------------------------------------------------------------- watches
     def watch(self, name: str) -> CampaignWatch | None:
@@ -93,7 +95,8 @@ class Hub:
         watch = self.watch(name)
         if watch is not None:
             with self._work:
-                watch.refresh(sections=True, report=True)
+                if not self.closed:
+                    watch.refresh(sections=True, report=True)
         return watch
 
     def tick(self, report: bool = False) -> bool:
@@ -104,6 +107,8 @@ class Hub:
         """
         changed = False
         with self._work:
+            if self.closed:
+                return False
             for name, count in list(self.pages.items()):
                 watch = self.watches.get(name)
                 if count > 0 and watch is not None:
@@ -127,6 +132,20 @@ class Hub:
         self._index = (self._index[0] + 1, json.dumps(doc).encode())
         return True
 
+    def tidy(self) -> None:
+        """Let every watch remove what its reads left beside its store (in the worker
+        thread; see :meth:`.watch.CampaignWatch.tidy`)."""
+        with self._work:
+            for watch in list(self.watches.values()):
+                watch.tidy()
+
+    def close(self) -> None:
+        """Stop reading: wait for the read in progress, then tidy (at shutdown, so that the
+        folder holds only the stores once the server has stopped)."""
+        with self._work:
+            self.closed = True
+        self.tidy()
+
     # -------------------------------------------------------------------------- events
     async def run(self) -> None:
         """Poll for ever (the application's background task)."""
@@ -138,6 +157,8 @@ class Hub:
                     self.notify()
                 if any(self.pages.values()) and await asyncio.to_thread(self.tick, True):
                     self.notify()
+            if any(w.untidy for w in self.watches.values()):  # no page open any more
+                await asyncio.to_thread(self.tidy)
             await asyncio.sleep(self.poll_s)
 
     def notify(self) -> None:
@@ -153,9 +174,11 @@ class Hub:
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(self._event.wait(), timeout)
 
-    async def stream(self, payload: Callable[[], tuple[int, bytes]], name: str | None
+    async def stream(self, payload: Callable[[int], tuple[int, bytes]], name: str | None
                      ) -> AsyncIterator[bytes]:
-        """A server-sent event stream of ``payload()`` (one ``update`` event per version)."""
+        """A server-sent event stream of ``payload(last)`` (one ``update`` event per version;
+        ``last``: the version this stream sent before, so that it may send only what
+        changed)."""
         if name is None:
             self.lists += 1
         else:
@@ -164,7 +187,7 @@ class Hub:
             yield b"retry: 2000\n\n"
             last = -1
             while not self.stopping():
-                version, data = payload()
+                version, data = payload(last)
                 if version != last and data:
                     last = version
                     yield b"event: update\ndata: " + data + b"\n\n"
@@ -200,7 +223,7 @@ class _Headers:
 
 
 def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
-               duty: float = 0.025, report_s: float = 10.0,
+               duty: float = DUTY, report_s: float = 10.0,
                stopping: Callable[[], bool] = lambda: False) -> Any:
     """The ASGI application serving the stores under ``root``.
 
@@ -271,7 +294,7 @@ def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
 
     async def list_events(request: Request) -> Response:
         await asyncio.to_thread(_list_once, hub)
-        return sse(hub.stream(lambda: hub._index, None))
+        return sse(hub.stream(lambda last: hub._index, None))
 
     async def page_events(request: Request) -> Response:
         name = request.path_params["name"]
@@ -289,6 +312,7 @@ def create_app(root: str, *, host: str = "127.0.0.1", poll_s: float = 0.5,
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await task
+            await asyncio.to_thread(hub.close)  # a read still running in its thread ends first
 
     routes = [
         Route("/", index, methods=["GET"]),
