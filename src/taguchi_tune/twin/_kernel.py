@@ -13,6 +13,8 @@ one of ``T`` command tables (the logged commands of the campaign's noise levels)
 The following error ``e[k] = c[k] − f[k]`` uses the feedback the backend logs with period
 ``k``: the one the law read (``align = 0``: the simulator's encoder at the sample) or the one
 measured after it (``align = 1``: LinuxCNC's sampler, last in the servo thread). The kernel
+adds the position-periodic disturbance (:mod:`taguchi_tune.twin.model`), evaluated at the
+start of each period at the model's position and commanded direction. The kernel
 accumulates max |e| and Σe² over every period, and the paper's index y (docs/design.md §3.3)
 on every ``log_every``-th period, in the form :func:`taguchi_tune.control.metrics.index_y`
 computes it: ``(Σ|e_i − e_0| / L + Σ|e_i − e_{i−1}| / v_max) / n``. A lane whose |e| exceeds
@@ -27,6 +29,7 @@ import numba
 import numpy as np
 
 from taguchi_tune.twin.laws import N_LAW_STATE, law_reset, law_step
+from taguchi_tune.twin.model import MAX_HARMONICS, PERIOD_INDEX
 
 __all__ = ["run_twin_kernel"]
 
@@ -34,6 +37,25 @@ __all__ = ["run_twin_kernel"]
 @numba.njit(cache=True, inline="always")
 def _measure(x: float, q: float) -> float:
     return math.floor(x / q) * q if q > 0.0 else x
+
+
+@numba.njit(cache=True, inline="always")
+def _ripple(mp: np.ndarray, x: float, direction: float) -> float:
+    """The position-periodic disturbance at position ``x``, moving in ``direction`` (±1, 0)."""
+    lam = mp[PERIOD_INDEX]
+    if lam <= 0.0:
+        return 0.0
+    th = 2.0 * math.pi * x / lam
+    s1, c1 = math.sin(th), math.cos(th)
+    s, c = s1, c1
+    out = 0.0
+    for h in range(MAX_HARMONICS):
+        j = PERIOD_INDEX + 1 + 4 * h
+        a, b, cs, ds = mp[j], mp[j + 1], mp[j + 2], mp[j + 3]
+        if a != 0.0 or b != 0.0 or cs != 0.0 or ds != 0.0:
+            out += a * s + b * c + direction * (cs * s + ds * c)
+        s, c = s * c1 + c * s1, c * c1 - s * s1  # angle addition: the next harmonic
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -96,10 +118,14 @@ def run_twin_kernel(
         n_log = 0
         tripped = 0.0
         n_run = 0
+        c_prev = c0
         for k in range(n_steps[t]):
             c = commands[t, k]
             fb_in = meas
             u = law_step(law_code, lp, st, c, fb_in, ts)
+            dc = c - c_prev
+            c_prev = c
+            dist_k = _ripple(mp, p, 1.0 if dc > 0.0 else (-1.0 if dc < 0.0 else 0.0))
             u_out = u
             if omax > 0.0:
                 u = min(max(u, -omax), omax)
@@ -114,7 +140,7 @@ def run_twin_kernel(
                 if mode == 2:
                     acmd = gain * ub + offset
                 else:
-                    r = gain * ub + offset
+                    r = gain * ub + offset + (dist_k if mode == 0 else 0.0)
                     if r > db:
                         r -= db
                     elif r < -db:
@@ -136,7 +162,7 @@ def run_twin_kernel(
                     if amax > 0.0:
                         acmd = min(max(acmd, -amax), amax)
                     acc += a1 * (acmd - acc)
-                    v += (acc + load - visc * v) * dt
+                    v += (acc + load + dist_k - visc * v) * dt
                     fdt = coul * dt
                     if v > fdt:
                         v -= fdt

@@ -32,6 +32,7 @@ from scipy.optimize import least_squares
 from taguchi_tune.errors import InputError
 from taguchi_tune.twin.laws import N_LAW_STATE, Law, apply_law
 from taguchi_tune.twin.model import PARAMS, TwinModel
+from taguchi_tune.twin.ripple import MIN_GAIN, fit_ripple, scan_period
 from taguchi_tune.twin.simulate import Stroke, run_lanes
 from taguchi_tune.twin.traces import AxisTraces, Move
 from taguchi_tune.twin.twin import FitQuality, MoveFit, Twin
@@ -218,7 +219,8 @@ def fit_traces(traces: AxisTraces, **options: Any) -> Twin:
 def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                free: Sequence[str] | None = None, n_sub: int | None = None,
                max_fit_moves: int = 12, max_nrmse: float = 0.10, starts: int = 2,
-               max_points: int = 800, max_nfev: int = 40) -> Twin:
+               max_points: int = 800, max_nfev: int = 40, harmonics: int = 4,
+               period: float | None = None) -> Twin:
     """Fit the model family to one axis's traces; the twin says whether it fits.
 
     Parameters
@@ -233,6 +235,10 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
         Moves fitted at most; the held-out median NRMSE a twin must reach to be ``ok``; the
         starts of the least squares (the best of four times as many screened); residual
         points per move; evaluations per least squares.
+    harmonics, period
+        Harmonics of the position-periodic disturbance (0: none; :mod:`.ripple`), and its
+        spatial period in the position unit when the campaign declares it (default: the
+        period the residual's scan finds).
     """
     t0 = time.perf_counter()
     structures: tuple[Structure, ...]
@@ -299,6 +305,12 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
         tried.append((cost, st, model))
     cost, chosen, model = min(tried, key=lambda t: t[0])
     n_sub, free = chosen.n_sub, chosen.free
+    ripple_doc: dict[str, float] = {}
+    if harmonics > 0:
+        model, ripple_doc = _add_ripple(
+            model, lambda m: residuals_of(m, n_sub), fit_moves, measured,
+            _errors(law, traces, model, fit_moves, strokes, align, n_sub, fit_i0),
+            harmonics, period, vmax, traces.ts_s)
     all_strokes = _strokes(traces, [moves[i] for i in fit_idx + held_idx])
     errs = _errors(law, traces, model, [moves[i] for i in fit_idx + held_idx], all_strokes,
                    align, n_sub, [integ0[i] for i in fit_idx + held_idx])
@@ -309,7 +321,8 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                             nrmse=nrmse(e, m.command - m.feedback)))
     fits.sort(key=lambda f: [m.key for m in moves].index(f.key))
     quality = replace(_judge(fits, dev, max_nrmse, law, time.perf_counter() - t0),
-                      structures=tuple((st.mode, c) for c, st, _ in tried))
+                      structures=tuple((st.mode, c) for c, st, _ in tried),
+                      ripple=ripple_doc)
     levels: dict[tuple[tuple[str, float], ...], Stroke] = {}
     for m in moves:
         key = tuple(sorted(m.noise.items()))
@@ -323,6 +336,29 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                 align=align, fe_limit=traces.fe_limit, position_unit=traces.position_unit,
                 output_unit=traces.output_unit, free=tuple(free), quality=quality,
                 n_sub=n_sub)
+
+
+def _add_ripple(model: TwinModel, residuals_of: Any, moves: Sequence[Move],
+                measured: Sequence[np.ndarray], errors: Sequence[np.ndarray], harmonics: int,
+                period: float | None, vmax: float,
+                ts: float) -> tuple[TwinModel, dict[str, float]]:
+    """The smooth model with the position-periodic disturbance, when it lowers the fit's cost
+    by :data:`~taguchi_tune.twin.ripple.MIN_GAIN` (docs/twin.md §4)."""
+    if period is None:
+        resid = [m - e for m, e in zip(measured, errors, strict=True)]
+        lam, explained = scan_period(moves, resid, harmonics)
+    else:
+        lam, explained = float(period), math.nan
+    if lam <= 0.0:
+        return model, {"period": 0.0, "explained": 0.0, "kept": 0.0}
+    # A coefficient's finite-difference step: a hundredth of the peak speed, as an acceleration
+    # through the speed loop's (or the period's) time scale where the disturbance is one.
+    unit = {"velocity": 1.0, "speed_pi": max(model.kpv, 1.0), "torque": 1.0 / ts}[model.mode]
+    fitted, cost0, cost = fit_ripple(residuals_of, model, lam, harmonics, 1e-2 * vmax * unit)
+    gain = (cost0 - cost) / max(cost0, 1e-300)
+    doc = {"period": lam, "explained": explained, "cost_drop": gain,
+           "kept": float(gain >= MIN_GAIN)}
+    return (fitted if gain >= MIN_GAIN else model), doc
 
 
 #: Parameters fitted in a second pass, from the optimum without them.

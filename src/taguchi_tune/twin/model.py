@@ -19,6 +19,17 @@ Optionally the feedback sees the load through a two-mass resonance (``res_hz``, 
 the load follows the motor through a spring-damper mode) and is quantised to ``quantum``
 (``floor(x / q)·q``, an encoder's counts). Every parameter has a unit and physical bounds
 (:data:`PARAMS`); :class:`TwinModel` validates them.
+
+A **position-periodic disturbance** (docs/twin.md §2) repeats along the stroke: harmonics
+``h = 1..H`` of a spatial ``period`` (e.g. one screw revolution), each with a part that does not
+depend on the direction of motion (a load: run-out, cogging) and one that changes sign with it
+(a friction that varies along the stroke: rolling elements entering the loaded zone),
+
+    d(x, v) = Σ_h  a_h sin(2πhx/λ) + b_h cos(2πhx/λ) + sign(v)·(c_h sin(2πhx/λ) + d_h cos(2πhx/λ)),
+
+an acceleration (``{pos}/s^2``) in the speed_pi and torque modes, a speed (``{pos}/s``) added
+to the drive's reference in the velocity mode. ``ripple`` holds ``(a_h, b_h, c_h, d_h)`` per
+harmonic, at most :data:`MAX_HARMONICS` of them.
 """
 
 from __future__ import annotations
@@ -33,7 +44,7 @@ from numpy.typing import NDArray
 
 from taguchi_tune.errors import InputError
 
-__all__ = ["MODES", "PARAMS", "ParamSpec", "TwinModel", "N_MODEL_PARAMS"]
+__all__ = ["MAX_HARMONICS", "MODES", "PARAMS", "ParamSpec", "TwinModel", "N_MODEL_PARAMS"]
 
 MODES = ("velocity", "speed_pi", "torque")
 
@@ -76,8 +87,13 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("load", "{pos}/s^2", -math.inf, math.inf,
               "constant load (gravity) as an acceleration (speed_pi and torque modes)"),
 )
-N_MODEL_PARAMS = 1 + len(PARAMS)
+#: Harmonics of the position-periodic disturbance the kernel simulates at most.
+MAX_HARMONICS = 8
+#: Packed: the mode, :data:`PARAMS`, the disturbance's period, then 4 coefficients a harmonic.
+N_MODEL_PARAMS = 1 + len(PARAMS) + 1 + 4 * MAX_HARMONICS
 _INDEX = {p.name: i + 1 for i, p in enumerate(PARAMS)}
+#: Where the disturbance's period sits in the packed vector (its coefficients follow).
+PERIOD_INDEX = 1 + len(PARAMS)
 
 
 @dataclass(frozen=True)
@@ -107,6 +123,10 @@ class TwinModel:
     quantum: float = 0.0
     delay: float = 0.0
     load: float = 0.0
+    #: Spatial period of the position-periodic disturbance, in ``{pos}`` (0: none).
+    period: float = 0.0
+    #: ``(a_h, b_h, c_h, d_h)`` of harmonics ``h = 1, 2, ...`` flattened (see the module).
+    ripple: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -119,6 +139,21 @@ class TwinModel:
                                  f"[{spec.lower:g}, {spec.upper:g}] ({spec.unit})")
         if self.mode == "speed_pi" and self.kpv <= 0:
             raise InputError("a speed_pi twin needs kpv > 0")
+        if not (math.isfinite(self.period) and self.period >= 0.0):
+            raise InputError(f"twin disturbance period = {self.period!r} must be >= 0")
+        if len(self.ripple) % 4 or len(self.ripple) > 4 * MAX_HARMONICS or not all(
+                math.isfinite(c) for c in self.ripple):
+            raise InputError(f"twin disturbance: at most {MAX_HARMONICS} harmonics of 4 finite "
+                             f"coefficients each, got {len(self.ripple)} values")
+
+    @property
+    def harmonics(self) -> int:
+        """Harmonics of the position-periodic disturbance (0: none)."""
+        return len(self.ripple) // 4 if self.period > 0.0 else 0
+
+    def with_ripple(self, period: float, ripple: tuple[float, ...]) -> TwinModel:
+        """A copy with another position-periodic disturbance."""
+        return replace(self, period=float(period), ripple=tuple(float(c) for c in ripple))
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -140,10 +175,12 @@ class TwinModel:
 
     def pack(self) -> NDArray[np.float64]:
         """The kernel's model vector (length :data:`N_MODEL_PARAMS`)."""
-        out = np.empty(N_MODEL_PARAMS)
+        out = np.zeros(N_MODEL_PARAMS)
         out[0] = MODES.index(self.mode)
         for name, i in _INDEX.items():
             out[i] = getattr(self, name)
+        out[PERIOD_INDEX] = self.period
+        out[PERIOD_INDEX + 1: PERIOD_INDEX + 1 + len(self.ripple)] = self.ripple
         return out
 
 

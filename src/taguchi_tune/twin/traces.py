@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from taguchi_tune.errors import InputError
 from taguchi_tune.twin.laws import LAWS, Law
 
-__all__ = ["Move", "AxisTraces", "read_traces"]
+__all__ = ["Move", "AxisTraces", "history_traces", "read_traces"]
 
 Array = NDArray[np.float64]
 
@@ -180,8 +180,8 @@ def _period(path: str, record: Any) -> float:
     return float(motion) / float(n)
 
 
-def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray]) -> Move:
-    where = f"{path}: experiment {record.key}"
+def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray]) -> dict[str, Array]:
+    """The command, feedback and output of one experiment, checked (finite, one length)."""
     arrays: dict[str, Array] = {}
     for name in ("command", "feedback", "output"):
         values = traces.get(f"{axis}.{name}")
@@ -200,16 +200,88 @@ def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray]) -
     n = arrays["command"].size
     if any(a.size != n for a in arrays.values()):
         raise InputError(f"{where}: the traces of {axis} differ in length")
+    if n < 10:
+        raise InputError(f"{where}: only {n} periods logged")
+    return arrays
+
+
+def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray]) -> Move:
+    where = f"{path}: experiment {record.key}"
+    arrays = _arrays(where, axis, traces)
+    n = arrays["command"].size
     logged = record.metrics.get("servo_periods_logged")
     if record.status == "done" and logged is not None and int(logged) != n:
         raise InputError(f"{where}: {n} periods in the traces but {int(logged)} logged (a gap)")
     lost = record.metrics.get("sampler_overruns", 0) or 0
     if lost:
         raise InputError(f"{where}: the sampler lost {int(lost)} periods (a gap in the traces)")
-    if n < 10:
-        raise InputError(f"{where}: only {n} periods logged")
     gains = {k: float(v) for k, v in record.request.gains[axis].items()}
     return Move(key=record.key, status=record.status, gains=gains,
                 noise={k: float(v) for k, v in record.request.noise.items()},
                 command=arrays["command"], feedback=arrays["feedback"],
                 output=arrays.get("output"))
+
+
+def history_traces(history: Any) -> AxisTraces:
+    """The traces of a tuning study's history (:class:`taguchi_tune.tuning.base.History`),
+    as :func:`read_traces` reads a store: what a strategy that fits the twin learns from.
+
+    The study must be a single-axis one whose spec carries the campaign's ``[backend]`` table;
+    the servo period is the 50 ms log's period (``t``) over the servo periods per log point.
+    A tripped experiment (no measurement) is a ``tripped`` move.
+
+    Raises
+    ------
+    InputError
+        No backend table, a backend the twin does not read, a missing or damaged trace.
+    """
+    spec = history.spec
+    if len(spec.axes) != 1:
+        raise InputError(f"{spec.name}: the twin models one axis at a time, the study has "
+                         f"{len(spec.axes)}")
+    axis = spec.axes[0]
+    backend = dict(spec.backend)
+    kind = str(backend.get("kind", ""))
+    if kind not in _BACKENDS:
+        raise InputError(f"{spec.name}: the twin reads the traces of the "
+                         f"{' and '.join(_BACKENDS)} backends, not {kind or 'this one'!r}")
+    law_name, align, out_unit = _BACKENDS[kind]
+    mapping = _factor_map(spec.name, kind, backend, axis,
+                          {f.name: None for f in spec.factors}, law_name)
+    rows = [(history.start.gains, history.start_keys,
+             np.asarray(history.start.y[axis], dtype=float).reshape(1, -1))]
+    for m in history.batches:
+        rows.append(([c.gains for c in m.batch.candidates], m.keys,
+                     np.asarray(m.y[axis], dtype=float)))
+    moves, periods = [], []
+    for gains, keys, y in rows:
+        sets = gains if isinstance(gains, list) else [gains]
+        flat = [(r, g, j) for r, g in enumerate(sets) for j in range(len(spec.noise_levels))]
+        for (row, g, j), key in zip(flat, keys, strict=False):
+            traces = history.traces(key)
+            where = f"{spec.name}: experiment {key}"
+            if traces is None:
+                raise InputError(f"{where} logged no traces (the twin needs the command and "
+                                 "feedback of every servo period; on the simulator set "
+                                 "[backend] servo_traces = true)")
+            arrays = _arrays(where, axis, traces)
+            done = bool(np.isfinite(y[row, j]))
+            t = np.asarray(traces.get("t", ()), dtype=float)
+            if done and t.size > 1:
+                per_log = max(1, round(arrays["command"].size / t.size))
+                periods.append(((float(t[1] - t[0])) / per_log, per_log))
+            moves.append(Move(key=key, status="done" if done else "tripped",
+                              gains={k: float(v) for k, v in g[axis].items()},
+                              noise={spec.noise_name: float(spec.noise_levels[j])},
+                              command=arrays["command"], feedback=arrays["feedback"],
+                              output=arrays.get("output")))
+    if not periods:
+        raise InputError(f"{spec.name}: no finished experiment with a 50 ms log (t) to read "
+                         "the servo period from")
+    ts = float(np.median([p[0] for p in periods]))
+    log_every = int(np.median([p[1] for p in periods]))
+    pos_unit = str(backend.get("position_unit", "counts")) if kind == "linuxcnc" else "counts"
+    return AxisTraces(store=spec.name, axis=axis, backend=kind, law=Law(law_name),
+                      factor_map=mapping, moves=tuple(moves), ts_s=ts, log_every=log_every,
+                      align=align, fe_limit=float(spec.following_error_limit),
+                      position_unit=pos_unit, output_unit=out_unit.replace("{pos}", pos_unit))

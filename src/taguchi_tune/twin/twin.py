@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -57,6 +57,8 @@ class FitQuality:
     max_nrmse: float
     cost_s: float
     structures: tuple[tuple[str, float], ...] = ()
+    #: The position-periodic disturbance's scan: period, variance explained, cost drop, kept.
+    ripple: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def held_out(self) -> tuple[MoveFit, ...]:
@@ -82,6 +84,7 @@ class FitQuality:
                 "nrmse_max_held_out": self.nrmse_max, "law_check": self.law_check,
                 "fit_s": self.cost_s,
                 "structures": [{"mode": m, "cost": c} for m, c in self.structures],
+                "ripple": dict(self.ripple),
                 "moves": [{"key": m.key, "noise": dict(m.noise), "in_fit": m.in_fit,
                            "nrmse": m.nrmse} for m in self.moves]}
 
