@@ -104,7 +104,9 @@ def doe1_studies(config: CampaignConfig) -> list[Study]:
     for group in config.all_groups.values():
         axis = group.representative
         spec = StudySpec(f"DOE-I {axis}", f"doe1/{axis}", (axis,), config.factor_list,
-                         noise_name, levels, "axis", config.quality.sn)
+                         noise_name, levels, "axis", config.quality.sn,
+                         config.safety.following_error_limit or 0.0,
+                         config.backend.model_dump())
         context = StudyContext(_windows(config, [axis], {axis: group.windows}),
                                _section(config.doe1), f"DOE-I {axis}", "per-axis", config.seed)
         out.append(Study(spec, {axis: dict(group.initial)}, f"DOE-I {axis} initial gains",

@@ -164,6 +164,11 @@ class StudySpec:
     noise_levels: tuple[float, ...]
     mode: Literal["axis", "machine"]
     sn: str = "smaller"
+    #: The campaign's ``[safety] following_error_limit`` (0: none) and ``[backend]`` table, for
+    #: strategies that model the axis (the twin screens candidates against the limit and
+    #: reads the backend's law and units); empty where the caller does not give them.
+    following_error_limit: float = 0.0
+    backend: Mapping[str, Any] = field(default_factory=dict)
 
     def sn_of(self, y: Sequence[float] | np.ndarray) -> float:
         """S/N of one axis over the noise levels; a missing value makes it ``-inf``."""

@@ -46,7 +46,7 @@ class StudyContext:
 
 _STRATEGIES: Registry[Callable[[StudyContext], Strategy]] = Registry(
     "strategy", "taguchi_tune.strategies",
-    {"taguchi": "taguchi_tune.tuning.taguchi",
+    {"taguchi": "taguchi_tune.tuning.taguchi", "twin": "taguchi_tune.tuning.twin",
      **{name: "taguchi_tune.tuning.peers" for name in ("random", "nelder-mead", "optuna", "gp")}})
 
 

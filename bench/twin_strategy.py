@@ -1,0 +1,154 @@
+"""The twin strategy against Taguchi at 123 experiments and Nelder-Mead at 40 (docs/twin.md §6).
+
+On the simulator's M2, M5 and M7 (unit variation on, the packaged paper campaign's Design of
+Experiment I studies): per repetition, the twin strategy tunes the axis with at most 39
+experiments (the baseline's 3 and ``--budget`` 36), the simulator playing the machine with
+servo-period traces (what a real backend logs; the twin never reads the simulator's
+parameters); Taguchi at the paper's 123 and Nelder-Mead at 39 run through the comparison
+study's own task runner (:func:`taguchi_tune.study.runner.run_task`). Every final gain set is
+re-evaluated on held-out seeds (:func:`taguchi_tune.study.runner.heldout_sn`, 5 x 3 feedrates).
+Prints JSON: per plant and method the held-out S/N of every repetition, median and spread,
+experiments spent, experiments tripped, and the twin's rounds and stop reasons.
+
+Usage: ``python bench/twin_strategy.py --json [--reps N] [--plants M5 ...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+
+def _traced_backend(seed: int) -> Any:
+    from taguchi_tune.backends.simulator import SimulatorBackend
+
+    return SimulatorBackend(seed=seed, unit_variation=True, servo_traces=True)
+
+
+def run_twin(plant: str, rep: int, budget: int, heldout: int) -> dict[str, Any]:
+    """One repetition of the twin strategy on ``plant``, as the campaign engine runs it."""
+    from dataclasses import replace
+
+    from taguchi_tune.backends.base import ExperimentRequest
+    from taguchi_tune.study.runner import _study, _y, heldout_sn, paper_campaign
+    from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Stop
+    from taguchi_tune.tuning.registry import StudyContext, build_strategy
+
+    config = paper_campaign()
+    spec, start_gains, windows = _study(config, plant)
+    spec = replace(spec, backend={"kind": "simulator", "machine": "eclipse",
+                                  "unit_variation": True, "servo_traces": True})
+    seed = int(config.seed) * 1009 + 7919 * rep + 1
+    strategy = build_strategy("twin", StudyContext(windows, {"options": {"budget": budget}},
+                                                   spec.name, "per-axis", seed))
+    backend = _traced_backend(int(config.seed))
+    stored: dict[str, Any] = {}
+
+    def measure(batch: Batch) -> Measured:
+        reqs = []
+        for c in batch.candidates:
+            for j, level in enumerate(spec.noise_levels):
+                key = f"{batch.key}/{c.label}/n{j + 1}" if c.label else f"{batch.key}/n{j + 1}"
+                reqs.append(ExperimentRequest(key=f"rep{rep}/{key}", axes=spec.axes,
+                                              gains=c.gains,
+                                              noise={spec.noise_name: float(level)},
+                                              mode=spec.mode))
+        outs = backend.run_batch(reqs)
+        for r, o in zip(reqs, outs, strict=True):
+            stored[r.key] = o.traces
+        n = len(spec.noise_levels)
+        y = {a: np.array([_y(o, a) for o in outs], dtype=float).reshape(-1, n)
+             for a in spec.axes}
+        return Measured(batch, y, tripped=sum(o.status == "tripped" for o in outs),
+                        failed=sum(o.status == "failed" for o in outs),
+                        keys=tuple(r.key for r in reqs))
+
+    t0 = time.perf_counter()
+    base = measure(Batch("baseline", "baseline", f"{spec.key}/initial",
+                         (Candidate(start_gains, ""),)))
+    start = spec.measurement(start_gains, {a: base.y[a][0] for a in spec.axes})
+    history = History(spec, start, start_keys=base.keys, traces=stored.get)
+    runs, tripped = 3, base.tripped
+    decisions = []
+    while True:
+        prop = strategy.propose(history)
+        decisions += [d.record.get("describe") or d.record.get("name", "") for d in
+                      prop.decisions]
+        if isinstance(prop.next, Stop):
+            stop = prop.next.reason
+            break
+        m = measure(prop.next)
+        history = history.then(m)
+        runs += len(prop.next.candidates) * len(spec.noise_levels)
+        tripped += m.tripped
+    final = strategy.result(history)
+    sn, bad = heldout_sn(spec, final.gains, heldout)
+    return {"plant": plant, "rep": rep, "method": "twin", "heldout_sn": sn,
+            "heldout_tripped": bad, "runs": runs, "tripped": tripped, "stop": stop,
+            "gains": final.gains, "summary": strategy.summary(history),
+            "decisions": decisions, "wall_s": time.perf_counter() - t0}
+
+
+def run_peer(plant: str, rep: int, strategy: str, budget: int, heldout: int) -> dict[str, Any]:
+    """One repetition of a peer through the comparison study's runner."""
+    from taguchi_tune.study.runner import Task, run_task
+
+    t0 = time.perf_counter()
+    r = run_task(Task(method=strategy, plant=plant, strategy=strategy, options={},
+                      budget=budget, rep=rep,
+                      heldout=heldout))
+    return {"plant": plant, "rep": rep, "method": f"{strategy}@{budget}",
+            "heldout_sn": r.heldout_sn, "heldout_tripped": r.heldout_tripped, "runs": r.runs,
+            "tripped": r.tripped, "stop": r.stop, "wall_s": time.perf_counter() - t0}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--budget", type=int, default=36, help="twin: experiments after the "
+                        "baseline (36 + 3 = 39)")
+    parser.add_argument("--plants", nargs="+", default=["M2", "M5", "M7"])
+    parser.add_argument("--heldout", type=int, default=5)
+    parser.add_argument("--no-peers", action="store_true")
+    args = parser.parse_args()
+    rows = []
+    for plant in args.plants:
+        for rep in range(args.reps):
+            rows.append(run_twin(plant, rep, args.budget, args.heldout))
+            print(json.dumps({k: rows[-1][k] for k in ("plant", "rep", "heldout_sn", "runs",
+                                                        "tripped", "stop", "wall_s")}),
+                  file=sys.stderr, flush=True)
+            if not args.no_peers:
+                rows.append(run_peer(plant, rep, "taguchi", 123, args.heldout))
+                rows.append(run_peer(plant, rep, "nelder-mead", args.budget + 3, args.heldout))
+                print(json.dumps([{k: r[k] for k in ("method", "heldout_sn", "runs")}
+                                  for r in rows[-2:]]), file=sys.stderr, flush=True)
+    summary: dict[str, Any] = {}
+    for plant in args.plants:
+        for method in sorted({r["method"] for r in rows}):
+            sel = [r for r in rows if r["plant"] == plant and r["method"] == method]
+            sn = np.array([r["heldout_sn"] for r in sel])
+            summary[f"{plant} {method}"] = {
+                "reps": len(sel), "heldout_sn_median": float(np.median(sn)),
+                "heldout_sn_min": float(sn.min()), "heldout_sn_max": float(sn.max()),
+                "runs_median": float(np.median([r["runs"] for r in sel])),
+                "tripped_total": int(sum(r["tripped"] for r in sel))}
+    doc = {"summary": summary, "rows": rows, "cpu_count": os.cpu_count(),
+           "load_average": os.getloadavg()}
+    json.dump(doc, sys.stdout, indent=2, default=str)
+    sys.stdout.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

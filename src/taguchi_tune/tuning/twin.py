@@ -1,0 +1,411 @@
+"""The twin strategy: tune on a twin fitted to the study's own traces, confirm on the machine
+(docs/twin.md §6).
+
+Every call refits the twin (:func:`taguchi_tune.twin.fit.fit_traces`) on the traces of every
+experiment of the history (baseline first), then:
+
+1. **Fit bad** (the twin says so in one line, or the backend logs no traces): the strategy
+   falls back to the model-free Taguchi rule (:class:`~taguchi_tune.tuning.taguchi.
+   TaguchiStrategy`) from the best measured gains for the rest of the budget, and says why.
+2. **Tune on the twin**: a dense random search of ``samples`` gain sets in a trust region (the
+   best measured gains ± ``reach`` first-window spans, inside the bounds and on the grid),
+   then as many again around its three best; every gain set at every noise level the study
+   measures, the same response and S/N. A gain set the twin predicts to trip, or to exceed the
+   campaign's following-error limit, is never sent.
+3. **Send** the twin's ``batch`` best distinct gain sets to the machine; their predictions
+   (offset-corrected by the twin's median error on the gain sets measured so far) and
+   interval are kept in the batch's plan.
+4. **Stop** when the machine confirms the twin's best within its interval (``confirm_db`` or
+   twice the spread of the twin's errors so far, whichever is larger), or at the budget.
+
+Purity: the fit is deterministic (seeded starts, one BLAS thread), the random search is seeded
+by the campaign seed and the batch count, and what an earlier call decided is read back from
+its batch's plan: a resumed campaign asks exactly what an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from taguchi_tune.errors import InputError
+from taguchi_tune.tuning._search import Box, best_measured, evaluations, spent
+from taguchi_tune.tuning.base import (
+    Batch,
+    Candidate,
+    Decision,
+    Gains,
+    History,
+    Measurement,
+    Proposal,
+    Stop,
+    Strategy,
+)
+from taguchi_tune.tuning.registry import StudyContext, register
+from taguchi_tune.tuning.taguchi import TaguchiStrategy
+from taguchi_tune.tuning.windows import Window
+
+__all__ = ["TwinDecision", "TwinOptions", "TwinStrategy"]
+
+Slot = tuple[str, str]
+
+
+class TwinOptions(BaseModel):
+    """``[doe1.options]`` of the twin strategy (unknown keys fail).
+
+    Attributes
+    ----------
+    budget
+        Experiments after the baseline (each candidate costs one per noise level); 36 with
+        the baseline's 3 makes the issue's 40-experiment target.
+    batch
+        Candidates sent to the machine per batch.
+    samples
+        Gain sets the twin evaluates per search pass (two passes a batch).
+    reach
+        Half-width of the first trust region, in first-window spans around the best measured
+        gains (doubled after each round the machine confirms on the region's edge).
+    confirm_db
+        Smallest half-width of the interval within which a measurement confirms the twin.
+    max_nrmse, harmonics, period, max_fit_moves
+        Passed to the fit (docs/twin.md §4).
+    bounds
+        ``{factor: [low, high]}`` narrower than the factors' bounds (as the peers').
+    """
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    budget: int = Field(default=36, ge=1)
+    batch: int = Field(default=3, ge=1, le=27)
+    samples: int = Field(default=1500, ge=10, le=100_000)
+    reach: float = Field(default=2.0, gt=0.0)
+    confirm_db: float = Field(default=0.5, gt=0.0)
+    max_nrmse: float = Field(default=0.25, gt=0.0)
+    harmonics: int = Field(default=4, ge=0, le=8)
+    period: float | None = Field(default=None, gt=0.0)
+    max_fit_moves: int = Field(default=12, ge=2)
+    bounds: dict[str, tuple[float, float]] | None = None
+
+    @classmethod
+    def parse(cls, raw: Mapping[str, Any]) -> TwinOptions:
+        """Validated options, or one :class:`InputError` naming the key."""
+        data: dict[str, Any] = {
+            k: (float(v) if k in ("reach", "confirm_db", "max_nrmse", "period")
+                and isinstance(v, int) and not isinstance(v, bool) else v)
+            for k, v in raw.items()}
+        bounds = data.get("bounds")
+        if isinstance(bounds, Mapping):  # TOML arrays: [low, high] of ints or floats
+            data["bounds"] = {str(k): tuple(float(x) for x in v) for k, v in bounds.items()}
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"])
+            raise InputError(f"strategy twin: options.{where}: {err['msg']}") from None
+
+
+@dataclass(frozen=True)
+class TwinDecision:
+    """What the machine said about one batch of the twin's candidates, and what comes next.
+
+    Attributes
+    ----------
+    batch
+        Index of the batch in the history.
+    fit
+        The fit's one line (``quality.reason``) the batch's predictions came from.
+    predicted_sn, measured_sn
+        Per candidate label: the twin's offset-corrected S/N and the machine's (``-inf``:
+        tripped).
+    half_width_db
+        The interval's half-width around the prediction.
+    confirmed
+        Whether the machine measured the twin's best within the interval.
+    next
+        ``"stop"``, ``"widen"`` (confirmed on the trust region's edge), ``"refit"`` or
+        ``"fallback"``; ``reason`` says why in words.
+    """
+
+    batch: int
+    fit: str
+    predicted_sn: Mapping[str, float]
+    measured_sn: Mapping[str, float]
+    half_width_db: float
+    confirmed: bool
+    next: str
+    reason: str
+
+    def describe(self) -> str:
+        """One line for people."""
+        best = next(iter(self.predicted_sn), "")
+        return (f"twin batch {self.batch + 1}: best predicted {self.predicted_sn.get(best, 0):.2f}"
+                f" ± {self.half_width_db:.2f} dB, measured {self.measured_sn.get(best, 0):.2f} dB"
+                f" ({'confirmed' if self.confirmed else 'not confirmed'}); {self.reason}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return {"kind": "twin", "batch": self.batch, "fit": self.fit,
+                "predicted_sn": dict(self.predicted_sn), "measured_sn": dict(self.measured_sn),
+                "half_width_db": self.half_width_db, "confirmed": self.confirmed,
+                "next": self.next, "reason": self.reason, "describe": self.describe()}
+
+
+class TwinStrategy(Strategy):
+    """Tune on the twin, confirm on the machine (see the module)."""
+
+    name = "twin"
+
+    def __init__(self, windows: Mapping[Slot, Window], options: TwinOptions | None = None,
+                 seed: int = 0, label: str = "") -> None:
+        self.windows = dict(windows)
+        self.options = options or TwinOptions()
+        self.box = Box(self.windows, self.options.bounds)
+        self.seed = int(seed)
+        self.label = label
+
+    # ------------------------------------------------------------------ the fallback
+    def _fallback_from(self, history: History) -> int | None:
+        for i, m in enumerate(history.batches):
+            if "twin_fallback" in m.batch.plan:
+                return i
+        return None
+
+    def _taguchi(self, history: History, k: int) -> tuple[TaguchiStrategy, History]:
+        """The Taguchi rule on the history from batch ``k``, started from the best measured."""
+        head = history.upto(k)
+        sub = History(history.spec, best_measured(head), history.batches[k:], (),
+                      history.traces)
+        runs = 9 * len(history.spec.noise_levels)
+        stages = max(1, (self.options.budget - spent(head)) // (runs + len(
+            history.spec.noise_levels)))
+        return TaguchiStrategy(self.windows, max_stages=stages, label=self.label), sub
+
+    def _fallback(self, history: History, k: int, why: str | None) -> Proposal:
+        inner, sub = self._taguchi(history, k)
+        left = self.options.budget - spent(history)
+        prop = inner.propose(sub)
+        decisions = tuple(Decision(d.batch + k, d.record, d.analysis) for d in prop.decisions)
+        step = prop.next
+        if isinstance(step, Stop):
+            return Proposal(step, decisions)
+        if len(step.candidates) * len(history.spec.noise_levels) > left:
+            return Proposal(Stop(f"budget of {self.options.budget} experiments spent (the "
+                                 "Taguchi fallback's next batch does not fit)"), decisions)
+        plan = dict(step.plan)
+        if why is not None:
+            plan["twin_fallback"] = why
+        batch = Batch(step.role, step.name, step.key, step.candidates, plan,
+                      None if step.parent is None else step.parent + k)
+        return Proposal(batch, decisions)
+
+    # ------------------------------------------------------------------ the twin
+    def _fit(self, history: History) -> Any:
+        from taguchi_tune.twin.fit import fit_traces
+        from taguchi_tune.twin.traces import history_traces
+
+        o = self.options
+        return fit_traces(history_traces(history), max_nrmse=o.max_nrmse,
+                          harmonics=o.harmonics, period=o.period,
+                          max_fit_moves=o.max_fit_moves)
+
+    def _predict(self, twin: Any, history: History, sets: Sequence[Gains]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Per gain set: the twin's S/N over the study's noise levels, and whether it is safe
+        (no predicted trip, max following error within the limit)."""
+        spec = history.spec
+        axis = spec.axes[0]
+        sweep = twin.sweep([g[axis] for g in sets])
+        want = [{spec.noise_name: float(v)} for v in spec.noise_levels]
+        cols = [[dict(n) for n in sweep.noise].index(w) for w in want]
+        y = sweep.y[:, cols]
+        unsafe = sweep.tripped[:, cols].any(axis=1)
+        if spec.following_error_limit > 0:
+            unsafe |= (sweep.max_following_error[:, cols] > spec.following_error_limit).any(
+                axis=1)
+        sn = np.array([spec.sn_of(row) if not bad else -math.inf
+                       for row, bad in zip(y, unsafe, strict=True)])
+        return sn, ~unsafe
+
+    def _calibration(self, twin: Any, history: History) -> tuple[float, float]:
+        """Median and spread of (measured − twin) S/N over the fully measured gain sets."""
+        done = [e for e in evaluations(history) if e.complete]
+        pred, _ = self._predict(twin, history, [e.gains for e in done])
+        err = np.array([e.value for e in done]) - pred
+        err = err[np.isfinite(err)]
+        if err.size == 0:
+            return 0.0, math.inf
+        offset = float(np.median(err))
+        spread = float(np.max(np.abs(err - offset))) if err.size > 1 else math.inf
+        return offset, spread
+
+    def _search(self, twin: Any, history: History, room: int, reach: float
+                ) -> tuple[list[tuple[Gains, float]], bool]:
+        """The twin's ``room`` best distinct safe gain sets not measured yet, with their S/N,
+        in the trust region of ``reach`` spans; and whether the best lies on the region's edge
+        inside the box (the optimum may lie beyond: the next round widens the region)."""
+        o = self.options
+        base = best_measured(history).gains
+        centre = self.box.point(base)
+        span = np.array([(self.windows[s].levels[-1] - self.windows[s].levels[0])
+                         for s in self.box.slots]) / (self.box.high - self.box.low)
+        lo = np.clip(centre - reach * span, 0.0, 1.0)
+        hi = np.clip(centre + reach * span, 0.0, 1.0)
+        rng = np.random.default_rng([self.seed, len(history.batches), 20])
+        pts = [centre] + list(rng.uniform(lo, hi, (o.samples, self.box.dim)))
+        sets = [self.box.gains(u, base) for u in pts]
+        sn, _ = self._predict(twin, history, sets)
+        top = np.argsort(-sn)[:3]
+        width = 0.1 * (hi - lo)
+        more = [np.clip(pts[i] + rng.uniform(-width, width), lo, hi)
+                for i in top for _ in range(o.samples // 3)]
+        sets2 = [self.box.gains(u, base) for u in more]
+        sn2, _ = self._predict(twin, history, sets2)
+        allsets, allsn = sets + sets2, np.concatenate([sn, sn2])
+        measured = {_key(e.gains) for e in evaluations(history)}
+        chosen: list[tuple[Gains, float]] = []
+        seen: set[tuple[tuple[str, str, float], ...]] = set()
+        for i in np.argsort(-allsn):
+            if not math.isfinite(allsn[i]) or len(chosen) >= room:
+                break
+            k = _key(allsets[i])
+            if k in seen or k in measured:
+                continue
+            u = self.box.point(allsets[i])
+            if any(np.max(np.abs(u - self.box.point(g)) / np.maximum(span, 1e-12)) < 0.05
+                   for g, _ in chosen):
+                continue  # distinct candidates: a twentieth of a window span apart
+            seen.add(k)
+            chosen.append((allsets[i], float(allsn[i])))
+        edge = False
+        if chosen:
+            u = self.box.point(chosen[0][0])
+            tol = 0.02 * (hi - lo)
+            edge = bool(np.any(((u - lo <= tol) & (lo > 0.0)) | ((hi - u <= tol) & (hi < 1.0))))
+        return chosen, edge
+
+    def _conclude(self, history: History, twin: Any | None, why_not: str | None
+                  ) -> TwinDecision | None:
+        """The decision on the last batch, when it was a twin batch."""
+        if not history.batches or history.batches[-1].batch.plan.get("strategy") != "twin":
+            return None
+        m = history.batches[-1]
+        plan = m.batch.plan
+        spec = history.spec
+        measured = {}
+        for r, c in enumerate(m.batch.candidates):
+            measured[c.label] = spec.sn_of(m.y[spec.axes[0]][r])
+        pred = {str(k): float(v) for k, v in plan["predicted_sn"].items()}
+        best = next(iter(pred))
+        hw = float(plan["half_width_db"])
+        confirmed = bool(abs(measured[best] - pred[best]) <= hw)
+        left = (self.options.budget - spent(history)) // len(spec.noise_levels)
+        if confirmed and not plan.get("at_edge", False):
+            nxt, reason = "stop", "the machine confirmed the twin's optimum"
+        elif left < 1:
+            nxt, reason = "stop", f"budget of {self.options.budget} experiments spent"
+        elif why_not is not None:
+            nxt, reason = "fallback", f"the refitted twin does not fit ({why_not}): Taguchi rule"
+        elif confirmed:
+            nxt, reason = "widen", ("confirmed on the trust region's edge: refit and search "
+                                    "a region twice as wide")
+        else:
+            nxt, reason = "refit", "refit on every trace and tune again"
+        return TwinDecision(len(history.batches) - 1, str(plan["fit"]), pred, measured, hw,
+                            confirmed, nxt, reason)
+
+    def _reach(self, history: History) -> float:
+        """The trust region's half-width: ``reach`` spans, doubled after every round whose
+        best the machine confirmed on the region's edge, halved after every round it did not
+        confirm (down to a quarter of ``reach``); read back from the plans."""
+        reach = self.options.reach
+        for r, m in enumerate(history.batches):
+            plan = m.batch.plan
+            if plan.get("strategy") != "twin":
+                continue
+            reach = float(plan["reach"])
+            d = self._conclude(history.upto(r + 1), None, None)
+            if d is not None and d.next == "widen":
+                reach *= 2.0
+            elif d is not None and not d.confirmed:
+                # The twin was wrong that far out (a trip or a miss): trust it half as far.
+                reach = max(reach / 2.0, self.options.reach / 4.0)
+        return reach
+
+    def propose(self, history: History) -> Proposal:
+        """The twin's next batch, the fallback's, or stop (see the module)."""
+        spec = history.spec
+        k = self._fallback_from(history)
+        if k is not None:
+            return self._fallback(history, k, None)
+        n = len(spec.noise_levels)
+        if history.batches:
+            last = history.batches[-1]
+            d0 = self._conclude(history, None, None)
+            if d0 is not None and d0.next == "stop":
+                return Proposal(Stop(d0.reason), (Decision(d0.batch, d0.to_dict()),))
+            del last
+        room = (self.options.budget - spent(history)) // n
+        if room < 1:
+            return Proposal(Stop(f"budget of {self.options.budget} experiments spent"))
+        why: str | None = None
+        twin = None
+        try:
+            twin = self._fit(history)
+            if not twin.ok:
+                why = twin.quality.reason
+        except InputError as exc:
+            why = str(exc)
+        decision = self._conclude(history, twin, why)
+        decisions = () if decision is None else (Decision(decision.batch, decision.to_dict()),)
+        if why is not None:
+            prop = self._fallback(history, len(history.batches), f"twin not used: {why}")
+            return Proposal(prop.next, decisions + prop.decisions)
+        assert twin is not None
+        offset, spread = self._calibration(twin, history)
+        reach = self._reach(history)
+        chosen, edge = self._search(twin, history, min(self.options.batch, room), reach)
+        if not chosen:
+            return Proposal(Stop("the twin finds no safe gain set that was not measured"),
+                            decisions)
+        hw = max(self.options.confirm_db, 2.0 * spread if math.isfinite(spread) else 0.0)
+        t = sum(1 for m in history.batches if m.batch.plan.get("strategy") == "twin") + 1
+        cands = tuple(Candidate(g, f"c{i + 1}") for i, (g, _) in enumerate(chosen))
+        plan = {"strategy": "twin", "round": t, "fit": twin.quality.reason,
+                "reach": reach, "at_edge": edge,
+                "nrmse_median": twin.quality.nrmse_median, "mode": twin.model.mode,
+                "period": twin.model.period, "offset_db": offset, "half_width_db": hw,
+                "predicted_sn": {c.label: s + offset for c, (_, s) in zip(cands, chosen,
+                                                                         strict=True)}}
+        return Proposal(Batch("trial", f"{self.label} twin {t}".strip(), f"{spec.key}/w{t}",
+                              cands, plan), decisions)
+
+    def result(self, history: History) -> Measurement:
+        """The best fully measured gain set (never the twin's unmeasured prediction)."""
+        return best_measured(history)
+
+    def summary(self, history: History) -> dict[str, Any]:
+        """Twin rounds, the fallback if any, experiments spent."""
+        rounds = [m.batch.plan for m in history.batches if m.batch.plan.get("strategy") == "twin"]
+        k = self._fallback_from(history)
+        return {"strategy": self.name, "twin_rounds": len(rounds),
+                "fits": [r["fit"] for r in rounds],
+                "fallback": None if k is None else history.batches[k].batch.plan["twin_fallback"],
+                "experiments": spent(history)}
+
+
+def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
+    return tuple((a, g, float(v)) for a in sorted(gains) for g, v in sorted(gains[a].items()))
+
+
+def _build(context: StudyContext) -> Strategy:
+    return TwinStrategy(context.windows,
+                        TwinOptions.parse(dict(context.options.get("options") or {})),
+                        context.seed, context.label)
+
+
+register("twin", _build)
