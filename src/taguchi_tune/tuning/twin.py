@@ -67,9 +67,10 @@ class TwinOptions(BaseModel):
         Candidates sent to the machine per batch.
     samples
         Gain sets the twin evaluates per search pass (two passes a batch).
-    reach
+    reach, widen
         Half-width of the first trust region, in first-window spans around the best measured
-        gains (doubled after each round the machine confirms on the region's edge).
+        gains; its factor after each round the machine confirms on the region's edge (the
+        region also moves to the new best; 1: it only moves).
     confirm_db
         Smallest half-width of the interval within which a measurement confirms the twin.
     max_nrmse, harmonics, period, max_fit_moves
@@ -84,6 +85,7 @@ class TwinOptions(BaseModel):
     batch: int = Field(default=3, ge=1, le=27)
     samples: int = Field(default=1500, ge=10, le=100_000)
     reach: float = Field(default=2.0, gt=0.0)
+    widen: float = Field(default=1.0, ge=1.0)
     confirm_db: float = Field(default=0.5, gt=0.0)
     max_nrmse: float = Field(default=0.25, gt=0.0)
     harmonics: int = Field(default=4, ge=0, le=8)
@@ -95,7 +97,7 @@ class TwinOptions(BaseModel):
     def parse(cls, raw: Mapping[str, Any]) -> TwinOptions:
         """Validated options, or one :class:`InputError` naming the key."""
         data: dict[str, Any] = {
-            k: (float(v) if k in ("reach", "confirm_db", "max_nrmse", "period")
+            k: (float(v) if k in ("reach", "widen", "confirm_db", "max_nrmse", "period")
                 and isinstance(v, int) and not isinstance(v, bool) else v)
             for k, v in raw.items()}
         bounds = data.get("bounds")
@@ -195,7 +197,8 @@ class TwinStrategy(Strategy):
             return Proposal(step, decisions)
         if len(step.candidates) * len(history.spec.noise_levels) > left:
             return Proposal(Stop(f"budget of {self.options.budget} experiments spent (the "
-                                 "Taguchi fallback's next batch does not fit)"), decisions)
+                                 "Taguchi fallback's next batch does not fit)"
+                                 + (f"; {why}" if why else "")), decisions)
         plan = dict(step.plan)
         if why is not None:
             plan["twin_fallback"] = why
@@ -267,6 +270,12 @@ class TwinStrategy(Strategy):
         sn2, _ = self._predict(twin, history, sets2)
         allsets, allsn = sets + sets2, np.concatenate([sn, sn2])
         measured = {_key(e.gains) for e in evaluations(history)}
+        # The machine's trips teach what the twin's family may not model (a resonance that
+        # chatters): a gain set nearer a tripped one than the best measured is never sent.
+        scale = np.maximum(span, 1e-12)
+        trips = [self.box.point(e.gains) / scale for e in evaluations(history)
+                 if not e.complete]
+        best_u = centre / scale
         chosen: list[tuple[Gains, float]] = []
         seen: set[tuple[tuple[str, str, float], ...]] = set()
         for i in np.argsort(-allsn):
@@ -276,9 +285,12 @@ class TwinStrategy(Strategy):
             if k in seen or k in measured:
                 continue
             u = self.box.point(allsets[i])
-            if any(np.max(np.abs(u - self.box.point(g)) / np.maximum(span, 1e-12)) < 0.05
-                   for g, _ in chosen):
+            if any(np.max(np.abs(u - self.box.point(g)) / scale) < 0.05 for g, _ in chosen):
                 continue  # distinct candidates: a twentieth of a window span apart
+            us = u / scale
+            if trips and min(float(np.linalg.norm(us - t)) for t in trips) < float(
+                    np.linalg.norm(us - best_u)):
+                continue
             seen.add(k)
             chosen.append((allsets[i], float(allsn[i])))
         edge = False
@@ -312,15 +324,15 @@ class TwinStrategy(Strategy):
             nxt, reason = "fallback", f"the refitted twin does not fit ({why_not}): Taguchi rule"
         elif confirmed:
             nxt, reason = "widen", ("confirmed on the trust region's edge: refit and search "
-                                    "a region twice as wide")
+                                    "around it")
         else:
             nxt, reason = "refit", "refit on every trace and tune again"
         return TwinDecision(len(history.batches) - 1, str(plan["fit"]), pred, measured, hw,
                             confirmed, nxt, reason)
 
     def _reach(self, history: History) -> float:
-        """The trust region's half-width: ``reach`` spans, doubled after every round whose
-        best the machine confirmed on the region's edge, halved after every round it did not
+        """The trust region's half-width: ``reach`` spans, times ``widen`` after every round
+        whose best the machine confirmed on the region's edge, halved after every round it did not
         confirm (down to a quarter of ``reach``); read back from the plans."""
         reach = self.options.reach
         for r, m in enumerate(history.batches):
@@ -330,7 +342,7 @@ class TwinStrategy(Strategy):
             reach = float(plan["reach"])
             d = self._conclude(history.upto(r + 1), None, None)
             if d is not None and d.next == "widen":
-                reach *= 2.0
+                reach *= self.options.widen
             elif d is not None and not d.confirmed:
                 # The twin was wrong that far out (a trip or a miss): trust it half as far.
                 reach = max(reach / 2.0, self.options.reach / 4.0)

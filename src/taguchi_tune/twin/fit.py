@@ -307,10 +307,26 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
     n_sub, free = chosen.n_sub, chosen.free
     ripple_doc: dict[str, float] = {}
     if harmonics > 0:
+        smooth = model
         model, ripple_doc = _add_ripple(
             model, lambda m: residuals_of(m, n_sub), fit_moves, measured,
             _errors(law, traces, model, fit_moves, strokes, align, n_sub, fit_i0),
             harmonics, period, vmax, traces.ts_s)
+        if model is not smooth:  # kept only when it generalises to the held-out moves
+            held = [moves[i] for i in held_idx]
+            h_strokes, h_i0 = _strokes(traces, held), [integ0[i] for i in held_idx]
+
+            def held_nrmse(mdl: TwinModel) -> float:
+                errs = _errors(law, traces, mdl, held, h_strokes, align, n_sub, h_i0)
+                return float(np.median([nrmse(e, m.command - m.feedback)
+                                        for e, m in zip(errs, held, strict=True)]))
+
+            before, after = held_nrmse(smooth), held_nrmse(model)
+            ripple_doc["held_out_nrmse_without"] = before
+            ripple_doc["held_out_nrmse_with"] = after
+            if not after <= before:
+                model = smooth
+                ripple_doc["kept"] = 0.0
     all_strokes = _strokes(traces, [moves[i] for i in fit_idx + held_idx])
     errs = _errors(law, traces, model, [moves[i] for i in fit_idx + held_idx], all_strokes,
                    align, n_sub, [integ0[i] for i in fit_idx + held_idx])

@@ -5,7 +5,8 @@ once per screw revolution, friction that varies at the ball-passing period). Aft
 fit, the residual ``measured − twin`` following error is read against the commanded position:
 
 1. **Period.** For every candidate spatial period ``λ`` (log-spaced between a fiftieth and a
-   third of the stroke), per move, a linear regression of the residual on
+   third of the stroke, and long enough that its highest harmonic lasts four control periods
+   at the peak speed), per move, a linear regression of the residual on
    ``sin/cos(2πhx/λ)`` and ``sign(v)·sin/cos(2πhx/λ)``, ``h = 1..H``, over the moving part of
    the move; the period that explains most of the residual's variance (summed over the fitted
    moves, each with its own phase and gain: the closed loop filters the disturbance
@@ -15,8 +16,10 @@ fit, the residual ``measured − twin`` following error is read against the comm
    model's dead band and limits: Gauss-Newton steps on the same residual as the smooth fit,
    the Jacobian from one simulated lane per coefficient and move (finite differences), a
    linear least squares each step.
-3. **Kept** only when it lowers the fit's residual by :data:`MIN_GAIN` at least: otherwise the
-   twin has no disturbance (``period`` 0).
+3. **Kept** only when it lowers the fit's residual by :data:`MIN_GAIN` at least and does not
+   raise the median NRMSE of the moves held out of the fit (a disturbance that soaks up the
+   smooth model's misfit or the noise does not generalise): otherwise the twin has none
+   (``period`` 0).
 
 The twin reads nothing but the traces: neither the period nor the harmonics come from the
 simulator's parameters.
@@ -91,9 +94,12 @@ def scan_period(moves: Sequence[Move], residuals: Sequence[np.ndarray],
     if not parts:
         return 0.0, 0.0
     span = max(float(np.ptp(m.command)) for m in moves)
-    if span <= 0.0:
+    # The highest harmonic must last 4 periods at the peak speed or more: shorter ones alias.
+    step = max(float(np.max(np.abs(np.diff(m.command)))) for m in moves)
+    low = max(span / 50.0, 4.0 * harmonics * step)
+    if span <= 0.0 or low >= span / 3.0:
         return 0.0, 0.0
-    coarse = np.exp(np.arange(math.log(span / 50.0), math.log(span / 3.0), 0.005))
+    coarse = np.exp(np.arange(math.log(low), math.log(span / 3.0), 0.005))
     scores = _explained(parts, coarse, harmonics)
     fine = np.concatenate([coarse[i] * np.exp(np.arange(-0.006, 0.006, 0.0004))
                            for i in np.argsort(scores)[-3:]])

@@ -1,0 +1,160 @@
+"""The twin strategy (docs/twin.md §6) on a machine that is a known member of the twin's family.
+
+The "machine" is the twin's kernel on ``twin_stores.TRUE_MODEL`` under LinuxCNC's pid with
+sensor noise on the logged feedback (what ``twin_stores.write_store`` logs); the strategy sees
+only its traces through the history. The checks: the first fit is ok and its best candidate is
+confirmed within the interval (the machine equals the family, so the prediction must hold),
+every candidate lies in the bounds and on the grid, none exceeds the following-error limit or
+trips on the machine, the result is measured and not worse than the start, a fresh strategy
+proposes the same batch from the same history (resume), unknown options fail, a backend
+without traces falls back to the Taguchi rule with its reason in one line.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+from twin_stores import FEEDRATES, TRUE_MODEL, strokes
+
+from taguchi_tune.control.factors import Factor
+from taguchi_tune.errors import InputError
+from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Stop, StudySpec
+from taguchi_tune.tuning.registry import StudyContext, build_strategy
+from taguchi_tune.tuning.twin import TwinOptions, TwinStrategy
+from taguchi_tune.tuning.windows import Window
+from taguchi_tune.twin.laws import Law, apply_law
+from taguchi_tune.twin.simulate import run_lanes
+
+FACTORS = (Factor("Pgain", integer=False, lower=1.0, upper=80.0, resolution=0.5),
+           Factor("FF1", integer=False, lower=0.0, upper=1.2, resolution=0.01))
+WINDOWS = {("X", "Pgain"): Window.of(FACTORS[0], [15.0, 25.0, 35.0]),
+           ("X", "FF1"): Window.of(FACTORS[1], [0.8, 0.9, 1.0])}
+BACKEND = {"kind": "linuxcnc", "mode": "own", "position_unit": "mm",
+           "axes": {"X": {"pid": "pid.x", "stroke": 5.0}}}
+LIMIT = 1.0  # mm: the safety limit the candidates must respect
+START = {"X": {"Pgain": 15.0, "FF1": 0.9}}
+
+
+def _spec(backend: dict[str, Any] | None = None) -> StudySpec:
+    return StudySpec("DOE-I X", "doe1/X", ("X",), FACTORS, "feedrate", FEEDRATES, "axis",
+                     "smaller", LIMIT, BACKEND if backend is None else backend)
+
+
+class Machine:
+    """Runs gain sets on the true axis and keeps the traces by key (the store's role)."""
+
+    def __init__(self) -> None:
+        self.traces: dict[str, dict[str, np.ndarray]] = {}
+        self.max_fe: list[float] = []
+        self.rng = np.random.default_rng(3)
+
+    def measure(self, spec: StudySpec, batch: Batch) -> Measured:
+        sk = strokes()
+        keys, lanes = [], []
+        for c in batch.candidates:
+            for j in range(len(sk)):
+                keys.append(f"{batch.key}/{c.label}/n{j + 1}" if c.label else
+                            f"{batch.key}/n{j + 1}")
+                lanes.append((c.gains["X"], j))
+        res = run_lanes(Law("linuxcnc_pid"), [g for g, _ in lanes], TRUE_MODEL, sk,
+                        [j for _, j in lanes], align=1, traces=True, fe_limit=LIMIT)
+        assert res.feedback is not None and res.output is not None
+        for i, key in enumerate(keys):
+            n = int(res.n_run[i])
+            s = sk[lanes[i][1]]
+            cmd = s.command[:n]
+            fb = res.feedback[i, :n] + self.rng.normal(0.0, 2e-4, n)
+            # The logged output is the law on the noisy feedback, as a real pid computes it.
+            seen = np.concatenate([[s.fb0], fb[:-1]])
+            out = apply_law(Law("linuxcnc_pid").with_params(**lanes[i][0]), cmd, seen, 1e-3,
+                            state=[cmd[0], s.fb0, 0, 0, 0, 0, 0, cmd[0] - s.fb0])
+            # The 50 ms log's times, as the simulator logs them (one point per 50 periods).
+            self.traces[key] = {"t": np.arange(max(2, round(n / 50))) * 0.05,
+                                "X.command": cmd.copy(),
+                                "X.feedback": fb, "X.output": out}
+            self.max_fe.append(float(res.max_following_error[i]))
+        y = np.where(res.tripped, np.nan, res.y).reshape(len(batch.candidates), len(sk))
+        return Measured(batch, {"X": y}, tripped=int(res.tripped.sum()), keys=tuple(keys))
+
+
+def _start(spec: StudySpec, machine: Machine) -> History:
+    base = machine.measure(spec, Batch("baseline", "baseline", "doe1/X/initial",
+                                       (Candidate(START, ""),)))
+    return History(spec, spec.measurement(START, {"X": base.y["X"][0]}),
+                   start_keys=base.keys, traces=machine.traces.get)
+
+
+def _strategy(**options: Any) -> TwinStrategy:
+    s = build_strategy("twin", StudyContext(WINDOWS, {"options": {"budget": 18, **options}},
+                                            "DOE-I X", "per-axis", 7))
+    assert isinstance(s, TwinStrategy)
+    return s
+
+
+def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> None:
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(samples=300)
+    records: list[dict[str, Any]] = []
+    while True:
+        prop = strategy.propose(history)
+        records += [dict(d.record) for d in prop.decisions]
+        if isinstance(prop.next, Stop):
+            break
+        batch = prop.next
+        assert batch.plan["strategy"] == "twin", batch.plan
+        for c in batch.candidates:
+            for f in FACTORS:
+                v = c.gains["X"][f.name]
+                assert f.lower <= v <= f.upper
+                assert abs(v / f.resolution - round(v / f.resolution)) < 1e-9
+        # Resume: a fresh strategy asks the same from the same history.
+        again = _strategy(samples=300).propose(history).next
+        assert isinstance(again, Batch) and again.candidates == batch.candidates
+        history = history.then(machine.measure(spec, batch))
+    assert records and records[0]["kind"] == "twin"
+    first = records[0]
+    best = next(iter(first["predicted_sn"]))
+    assert abs(first["predicted_sn"][best] - first["measured_sn"][best]) <= first[
+        "half_width_db"], first
+    assert first["confirmed"] and "confirmed" in first["describe"]
+    assert max(machine.max_fe) <= LIMIT and not any(
+        m.tripped for m in history.batches)
+    result = strategy.result(history)
+    assert result.sn["X"] >= history.start.sn["X"] + 1.0  # the start is far from the optimum
+    assert strategy.summary(history)["fallback"] is None
+
+
+def test_no_traces_falls_back_to_the_taguchi_rule_in_one_line() -> None:
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    blind = History(spec, history.start, start_keys=history.start_keys)  # no trace source
+    prop = _strategy(budget=36).propose(blind)
+    assert isinstance(prop.next, Batch) and prop.next.role == "stage"
+    why = prop.next.plan["twin_fallback"]
+    assert why.startswith("twin not used:") and "logged no traces" in why and "\n" not in why
+
+
+def test_a_backend_the_twin_does_not_read_falls_back() -> None:
+    machine = Machine()
+    history = _start(_spec({"kind": "manual"}), machine)
+    prop = _strategy(budget=36).propose(history)
+    assert isinstance(prop.next, Batch)
+    assert "not 'manual'" in prop.next.plan["twin_fallback"]
+
+
+@pytest.mark.parametrize(("options", "word"), [({"nope": 1}, "nope"), ({"batch": 0}, "batch"),
+                                               ({"reach": "far"}, "reach")])
+def test_bad_options_name_the_key(options: dict[str, Any], word: str) -> None:
+    with pytest.raises(InputError, match=f"options.{word}"):
+        _strategy(**options)
+
+
+def test_options_are_strict_and_frozen() -> None:
+    o = TwinOptions.parse({"reach": 1, "bounds": {"Pgain": [5, 40]}})
+    assert o.reach == 1.0 and o.bounds == {"Pgain": (5.0, 40.0)}
+    with pytest.raises(ValidationError, match="frozen"):
+        o.reach = 2.0  # type: ignore[misc]
