@@ -107,7 +107,8 @@ def run_peer(plant: str, rep: int, strategy: str, budget: int, heldout: int) -> 
                       budget=budget, rep=rep,
                       heldout=heldout))
     return {"plant": plant, "rep": rep, "method": f"{strategy}@{budget}",
-            "heldout_sn": r.heldout_sn, "heldout_tripped": r.heldout_tripped, "runs": r.runs,
+            "heldout_sn": r.heldout_sn, "heldout_tripped": r.heldout_tripped,
+            "runs": r.experiments,
             "tripped": r.tripped, "stop": r.stop, "wall_s": time.perf_counter() - t0}
 
 

@@ -150,8 +150,9 @@ class TwinDecision:
                 f" ({'confirmed' if self.confirmed else 'not confirmed'}); {self.reason}")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form."""
+        """JSON form (``chosen``: the line the campaign's progress prints)."""
         return {"kind": "twin", "batch": self.batch, "fit": self.fit,
+                "chosen": self.describe(),
                 "predicted_sn": dict(self.predicted_sn), "measured_sn": dict(self.measured_sn),
                 "half_width_db": self.half_width_db, "confirmed": self.confirmed,
                 "next": self.next, "reason": self.reason, "describe": self.describe()}
