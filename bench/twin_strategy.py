@@ -116,6 +116,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--first-rep", type=int, default=0, help="repetitions from this one")
     parser.add_argument("--budget", type=int, default=36, help="twin: experiments after the "
                         "baseline (36 + 3 = 39)")
     parser.add_argument("--plants", nargs="+", default=["M2", "M5", "M7"])
@@ -124,7 +125,7 @@ def main() -> int:
     args = parser.parse_args()
     rows = []
     for plant in args.plants:
-        for rep in range(args.reps):
+        for rep in range(args.first_rep, args.first_rep + args.reps):
             rows.append(run_twin(plant, rep, args.budget, args.heldout))
             print(json.dumps({k: rows[-1][k] for k in ("plant", "rep", "heldout_sn", "runs",
                                                         "tripped", "stop", "wall_s")}),

@@ -72,7 +72,8 @@ class TwinOptions(BaseModel):
         gains; its factor after each round the machine confirms on the region's edge (the
         region also moves to the new best; 1: it only moves).
     confirm_db
-        Smallest half-width of the interval within which a measurement confirms the twin.
+        Smallest half-width of the interval within which a measurement confirms the twin
+        (at most four times it: twice the median deviation of the twin's errors).
     max_nrmse, harmonics, period, max_fit_moves
         Passed to the fit (docs/twin.md §4).
     bounds
@@ -244,7 +245,9 @@ class TwinStrategy(Strategy):
         if err.size == 0:
             return 0.0, math.inf
         offset = float(np.median(err))
-        spread = float(np.max(np.abs(err - offset))) if err.size > 1 else math.inf
+        # The median deviation, not the largest: one gain set the twin got badly wrong (far
+        # from the others) must not widen the interval until everything "confirms".
+        spread = float(np.median(np.abs(err - offset))) if err.size > 2 else math.inf
         return offset, spread
 
     def _search(self, twin: Any, history: History, room: int, reach: float
@@ -385,7 +388,8 @@ class TwinStrategy(Strategy):
         if not chosen:
             return Proposal(Stop("the twin finds no safe gain set that was not measured"),
                             decisions)
-        hw = max(self.options.confirm_db, 2.0 * spread if math.isfinite(spread) else 0.0)
+        hw = max(self.options.confirm_db,
+                 min(2.0 * spread if math.isfinite(spread) else 0.0, 4.0 * self.options.confirm_db))
         t = sum(1 for m in history.batches if m.batch.plan.get("strategy") == "twin") + 1
         cands = tuple(Candidate(g, f"c{i + 1}") for i, (g, _) in enumerate(chosen))
         plan = {"strategy": "twin", "round": t, "fit": twin.quality.reason,
