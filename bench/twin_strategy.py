@@ -34,7 +34,8 @@ def _traced_backend(seed: int) -> Any:
     return SimulatorBackend(seed=seed, unit_variation=True, servo_traces=True)
 
 
-def run_twin(plant: str, rep: int, budget: int, heldout: int) -> dict[str, Any]:
+def run_twin(plant: str, rep: int, budget: int, heldout: int,
+             options: dict[str, Any] | None = None) -> dict[str, Any]:
     """One repetition of the twin strategy on ``plant``, as the campaign engine runs it."""
     from dataclasses import replace
 
@@ -48,8 +49,9 @@ def run_twin(plant: str, rep: int, budget: int, heldout: int) -> dict[str, Any]:
     spec = replace(spec, backend={"kind": "simulator", "machine": "eclipse",
                                   "unit_variation": True, "servo_traces": True})
     seed = int(config.seed) * 1009 + 7919 * rep + 1
-    strategy = build_strategy("twin", StudyContext(windows, {"options": {"budget": budget}},
-                                                   spec.name, "per-axis", seed))
+    strategy = build_strategy("twin", StudyContext(
+        windows, {"options": {"budget": budget, **(options or {})}}, spec.name, "per-axis",
+        seed))
     backend = _traced_backend(int(config.seed))
     stored: dict[str, Any] = {}
 
@@ -122,11 +124,13 @@ def main() -> int:
     parser.add_argument("--plants", nargs="+", default=["M2", "M5", "M7"])
     parser.add_argument("--heldout", type=int, default=5)
     parser.add_argument("--no-peers", action="store_true")
+    parser.add_argument("--harmonics", type=int, help="the twin's disturbance harmonics")
     args = parser.parse_args()
     rows = []
     for plant in args.plants:
         for rep in range(args.first_rep, args.first_rep + args.reps):
-            rows.append(run_twin(plant, rep, args.budget, args.heldout))
+            opts = {} if args.harmonics is None else {"harmonics": args.harmonics}
+            rows.append(run_twin(plant, rep, args.budget, args.heldout, opts))
             print(json.dumps({k: rows[-1][k] for k in ("plant", "rep", "heldout_sn", "runs",
                                                         "tripped", "stop", "wall_s")}),
                   file=sys.stderr, flush=True)
