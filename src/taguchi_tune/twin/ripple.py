@@ -2,20 +2,22 @@
 
 A smooth model fits the following error's shape but not what repeats along the stroke (a load
 once per screw revolution, friction that varies at the ball-passing period). After the smooth
-fit, the residual ``measured − twin`` following error is read against the commanded position:
+fit, the residual ``measured − twin`` following error is read against the measured position:
 
 1. **Period.** For every candidate spatial period ``λ`` (log-spaced between a fiftieth and a
    third of the stroke, and long enough that its highest harmonic lasts four control periods
    at the peak speed), per move, a linear regression of the residual on
-   ``sin/cos(2πhx/λ)`` and ``sign(v)·sin/cos(2πhx/λ)``, ``h = 1..H``, over the moving part of
-   the move; the period that explains most of the residual's variance (summed over the fitted
-   moves, each with its own phase and gain: the closed loop filters the disturbance
-   differently at each speed) wins, refined on a finer grid around the best coarse ones.
+   ``sin/cos(2πhx/λ)`` and ``sign(v)·sin/cos(2πhx/λ)``, ``h = 1..H``, beside a constant and a
+   trend along the stroke per direction, over the moving part of the move; the period that
+   explains most of the residual's variance (summed over the fitted moves, each with its own
+   phase and gain: the closed loop filters the disturbance differently at each speed) wins,
+   refined on a finer grid around the best coarse ones.
    A period the campaign declares skips the scan.
 2. **Coefficients.** The closed loop is linear in the disturbance's coefficients up to the
    model's dead band and limits: Gauss-Newton steps on the same residual as the smooth fit,
    the Jacobian from one simulated lane per coefficient and move (finite differences), a
-   linear least squares each step.
+   linear least squares each step. The smooth parameters are not refitted with it, so the
+   coefficients absorb what the smooth fit got wrong and can come back biased.
 3. **Kept** only when it lowers the fit's residual by :data:`MIN_GAIN` at least and does not
    raise the median NRMSE of the moves held out of the fit (a disturbance that soaks up the
    smooth model's misfit or the noise does not generalise): otherwise the twin has none
@@ -44,14 +46,15 @@ _SCAN_POINTS = 400
 
 
 def _moving(move: Move, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position, direction and residual where the command moves faster than a fifth of its
-    peak (the disturbance's response at rest or in a reversal is not periodic)."""
+    """Position (the logged feedback: where the axis is, which the disturbance follows),
+    direction and residual where the command moves faster than a fifth of its peak (the
+    disturbance's response at rest or in a reversal is not periodic)."""
     dc = np.diff(move.command, prepend=move.command[0])
     fast = np.abs(dc) > 0.2 * float(np.max(np.abs(dc)))
     idx = np.flatnonzero(fast)
     if idx.size > _SCAN_POINTS:
         idx = idx[np.linspace(0, idx.size - 1, _SCAN_POINTS).round().astype(int)]
-    return move.command[idx], np.sign(dc[idx]), residual[idx]
+    return move.feedback[idx], np.sign(dc[idx]), residual[idx]
 
 
 def _explained(parts: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
@@ -62,7 +65,10 @@ def _explained(parts: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
     total = 0.0
     for x, sgn, r in parts:
         th = 2.0 * math.pi * x[None, :] / lams[:, None]
-        cols = [np.ones_like(th), np.broadcast_to(sgn, th.shape)]
+        # A constant and a trend along the stroke per direction: what a long period would
+        # otherwise absorb (the smooth model's slow misfit is not a disturbance).
+        xn = (x - x.mean()) / max(float(np.ptp(x)), 1e-300)
+        cols = [np.broadcast_to(c, th.shape) for c in (np.ones_like(x), sgn, xn, sgn * xn)]
         for h in range(1, harmonics + 1):
             s, c = np.sin(h * th), np.cos(h * th)
             cols += [s, c, sgn * s, sgn * c]
