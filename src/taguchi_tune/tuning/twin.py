@@ -16,7 +16,11 @@ experiment of the history (baseline first), then:
    (offset-corrected by the twin's median error on the gain sets measured so far) and
    interval are kept in the batch's plan.
 4. **Stop** when the machine confirms the twin's best within its interval (``confirm_db`` or
-   twice the spread of the twin's errors so far, whichever is larger), or at the budget.
+   twice the median deviation of the twin's errors so far, at most four times ``confirm_db``)
+   inside the trust region, or at the budget. Confirmed on the region's edge: the region
+   moves to the new best (times ``widen``); not confirmed: refit, the region half as wide.
+   A candidate nearer a gain set that tripped on the machine than the best measured one is
+   never sent.
 
 Purity: the fit is deterministic (seeded starts, one BLAS thread), the random search is seeded
 by the campaign seed and the batch count, and what an earlier call decided is read back from
