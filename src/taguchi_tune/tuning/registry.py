@@ -84,7 +84,7 @@ class StrategyKind:
 
 _STRATEGIES: Registry[StrategyKind] = Registry(
     "strategy", "taguchi_tune.strategies",
-    {"taguchi": "taguchi_tune.tuning.taguchi",
+    {"taguchi": "taguchi_tune.tuning.taguchi", "twin": "taguchi_tune.tuning.twin",
      **{name: "taguchi_tune.tuning.peers" for name in ("random", "nelder-mead", "optuna", "gp")}})
 
 
