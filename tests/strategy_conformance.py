@@ -41,8 +41,10 @@ from taguchi_tune.tuning import (
 
 EXAMPLES = Path(__file__).parents[1] / "examples" / "extending"
 
-#: What a peer may spend after the baseline in the suite's campaigns (small: the GP is slow).
-BUDGET = 24
+#: What a strategy with a budget may spend after the baseline in the suite's campaigns: small
+#: (the GP is slow), and one Taguchi stage with its confirmation (27 + 3), so that a strategy
+#: that falls back to the Taguchi rule (the twin, on a backend without traces) runs one.
+BUDGET = 30
 #: The campaign's safety limit, which every request must carry.
 SAFETY = {"following_error_limit": 1234.0}
 FACTORS = (Factor("KP", True, 20, 200), Factor("KI", True, 0, 10),

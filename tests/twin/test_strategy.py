@@ -22,7 +22,7 @@ from twin_stores import FEEDRATES, TRUE_MODEL, strokes
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Stop, StudySpec
-from taguchi_tune.tuning.registry import StudyContext, build_strategy
+from taguchi_tune.tuning.registry import StudyContext, build_strategy, strategy_options
 from taguchi_tune.tuning.twin import TwinOptions, TwinStrategy
 from taguchi_tune.tuning.windows import Window
 from taguchi_tune.twin.laws import Law, apply_law
@@ -101,7 +101,8 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> Non
     records: list[dict[str, Any]] = []
     while True:
         prop = strategy.propose(history)
-        records += [dict(d.record) for d in prop.decisions]
+        records += [d.record.to_json() | {"describe": d.record.describe()}
+                    for d in prop.decisions]
         if isinstance(prop.next, Stop):
             break
         batch = prop.next
@@ -115,7 +116,7 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> Non
         again = _strategy(samples=300).propose(history).next
         assert isinstance(again, Batch) and again.candidates == batch.candidates
         history = history.then(machine.measure(spec, batch))
-    assert records and records[0]["kind"] == "twin"
+    assert records and records[0]["kind"] == "twin-batch"
     first = records[0]
     best = next(iter(first["predicted_sn"]))
     assert abs(first["predicted_sn"][best] - first["measured_sn"][best]) <= first[
@@ -149,12 +150,14 @@ def test_a_backend_the_twin_does_not_read_falls_back() -> None:
 @pytest.mark.parametrize(("options", "word"), [({"nope": 1}, "nope"), ({"batch": 0}, "batch"),
                                                ({"reach": "far"}, "reach")])
 def test_bad_options_name_the_key(options: dict[str, Any], word: str) -> None:
-    with pytest.raises(InputError, match=f"options.{word}"):
+    with pytest.raises(InputError) as refused:
         _strategy(**options)
+    assert refused.value.about == ("options", word), refused.value
 
 
 def test_options_are_strict_and_frozen() -> None:
-    o = TwinOptions.parse({"reach": 1, "bounds": {"Pgain": [5, 40]}})
+    o = strategy_options("twin", {"options": {"reach": 1, "bounds": {"Pgain": [5, 40]}}})
+    assert isinstance(o, TwinOptions)
     assert o.reach == 1.0 and o.bounds == {"Pgain": (5.0, 40.0)}
     with pytest.raises(ValidationError, match="frozen"):
         o.reach = 2.0  # type: ignore[misc]

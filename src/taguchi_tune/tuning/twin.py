@@ -32,10 +32,10 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning._search import Box, best_measured, evaluations, spent
@@ -43,12 +43,14 @@ from taguchi_tune.tuning.base import (
     Batch,
     Candidate,
     Decision,
+    DecisionRecord,
     Gains,
     History,
     Measurement,
     Proposal,
     Stop,
     Strategy,
+    decision_kind,
 )
 from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.taguchi import TaguchiStrategy
@@ -84,7 +86,9 @@ class TwinOptions(BaseModel):
         ``{factor: [low, high]}`` narrower than the factors' bounds (as the peers').
     """
 
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+    # Not pydantic's strict mode (TOML arrays stand for tuples): the registry refuses the lax
+    # coercions as at every door (:func:`taguchi_tune.tuning.registry.strategy_options`).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     budget: int = Field(default=36, ge=1)
     batch: int = Field(default=3, ge=1, le=27)
@@ -98,26 +102,10 @@ class TwinOptions(BaseModel):
     max_fit_moves: int = Field(default=12, ge=2)
     bounds: dict[str, tuple[float, float]] | None = None
 
-    @classmethod
-    def parse(cls, raw: Mapping[str, Any]) -> TwinOptions:
-        """Validated options, or one :class:`InputError` naming the key."""
-        data: dict[str, Any] = {
-            k: (float(v) if k in ("reach", "widen", "confirm_db", "max_nrmse", "period")
-                and isinstance(v, int) and not isinstance(v, bool) else v)
-            for k, v in raw.items()}
-        bounds = data.get("bounds")
-        if isinstance(bounds, Mapping):  # TOML arrays: [low, high] of ints or floats
-            data["bounds"] = {str(k): tuple(float(x) for x in v) for k, v in bounds.items()}
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            err = exc.errors()[0]
-            where = ".".join(str(p) for p in err["loc"])
-            raise InputError(f"strategy twin: options.{where}: {err['msg']}") from None
 
-
+@decision_kind
 @dataclass(frozen=True)
-class TwinDecision:
+class TwinDecision(DecisionRecord):
     """What the machine said about one batch of the twin's candidates, and what comes next.
 
     Attributes
@@ -147,6 +135,9 @@ class TwinDecision:
     next: str
     reason: str
 
+    kind: ClassVar[str] = "twin-batch"
+    version: ClassVar[int] = 1
+
     def describe(self) -> str:
         """One line for people."""
         best = next(iter(self.predicted_sn), "")
@@ -154,13 +145,30 @@ class TwinDecision:
                 f" ± {self.half_width_db:.2f} dB, measured {self.measured_sn.get(best, 0):.2f} dB"
                 f" ({'confirmed' if self.confirmed else 'not confirmed'}); {self.reason}")
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form (``chosen``: the line the campaign's progress prints)."""
-        return {"kind": "twin", "batch": self.batch, "fit": self.fit,
-                "chosen": self.describe(),
+    def fields(self) -> dict[str, Any]:
+        """The record's JSON fields (:meth:`to_json` adds ``kind`` and ``version``)."""
+        return {"batch": self.batch, "fit": self.fit,
                 "predicted_sn": dict(self.predicted_sn), "measured_sn": dict(self.measured_sn),
                 "half_width_db": self.half_width_db, "confirmed": self.confirmed,
-                "next": self.next, "reason": self.reason, "describe": self.describe()}
+                "next": self.next, "reason": self.reason}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (:meth:`to_json`)."""
+        return self.to_json()
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TwinDecision:
+        """The record from its stored JSON form (version 1)."""
+        return cls(batch=int(data["batch"]), fit=str(data["fit"]),
+                   predicted_sn={str(k): float(v) for k, v in data["predicted_sn"].items()},
+                   measured_sn={str(k): float(v) for k, v in data["measured_sn"].items()},
+                   half_width_db=float(data["half_width_db"]),
+                   confirmed=bool(data["confirmed"]), next=str(data["next"]),
+                   reason=str(data["reason"]))
+
+    def summary_row(self) -> dict[str, Any]:
+        """The facts the campaign summary lists: the line, confirmed or not, what comes next."""
+        return {"describe": self.describe(), "confirmed": self.confirmed, "next": self.next}
 
 
 class TwinStrategy(Strategy):
@@ -367,7 +375,7 @@ class TwinStrategy(Strategy):
             last = history.batches[-1]
             d0 = self._conclude(history, None, None)
             if d0 is not None and d0.next == "stop":
-                return Proposal(Stop(d0.reason), (Decision(d0.batch, d0.to_dict()),))
+                return Proposal(Stop(d0.reason), (Decision(d0.batch, d0),))
             del last
         room = (self.options.budget - spent(history)) // n
         if room < 1:
@@ -381,7 +389,7 @@ class TwinStrategy(Strategy):
         except InputError as exc:
             why = str(exc)
         decision = self._conclude(history, twin, why)
-        decisions = () if decision is None else (Decision(decision.batch, decision.to_dict()),)
+        decisions = () if decision is None else (Decision(decision.batch, decision),)
         if why is not None:
             prop = self._fallback(history, len(history.batches), f"twin not used: {why}")
             return Proposal(prop.next, decisions + prop.decisions)
@@ -423,10 +431,9 @@ def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
     return tuple((a, g, float(v)) for a in sorted(gains) for g, v in sorted(gains[a].items()))
 
 
-def _build(context: StudyContext) -> Strategy:
-    return TwinStrategy(context.windows,
-                        TwinOptions.parse(dict(context.options.get("options") or {})),
-                        context.seed, context.label)
+def _build(options: TwinOptions, context: StudyContext) -> Strategy:
+    return TwinStrategy(context.windows, options, context.seed, context.label)
 
 
-register("twin", _build)
+register("twin", _build, TwinOptions,
+         "tune on a twin fitted to the traces, confirm on the machine (docs/twin.md)")
