@@ -66,6 +66,8 @@ class BackendKind:
         One line for ``--help`` and docs.
     initial
         Reads an axis's starting gains from the rig, or ``None``.
+    noise
+        The default noise levels per request mode, for a campaign file that gives none.
     """
 
     kind: str

@@ -228,16 +228,17 @@ def _windows_text(plan: Any) -> str:
 
 
 def _decision_text(decision: Any) -> str:
+    # The strategy's typed record says it (any strategy's); a record the page cannot read (a
+    # damaged row) shows nothing rather than stopping the page.
+    from taguchi_tune.tuning.base import read_decision
+
     if not isinstance(decision, dict):
         return ""
-    parts = [str(decision.get("chosen", ""))]
-    if "adopted" in decision:
-        parts.append("adopted" if decision.get("adopted") else "not adopted")
-    if isinstance(decision.get("gain_db"), int | float):
-        parts.append(f"{decision['gain_db']:+.2f} dB")
-    if decision.get("stop"):
-        parts.append(f"stop: {decision['stop']}")
-    return ", ".join(p for p in parts if p)
+    try:
+        record = read_decision(decision)
+    except (KeyError, TypeError, ValueError):
+        return ""
+    return "" if record is None else record.describe()
 
 
 def stage_table(look: Look) -> Table:
