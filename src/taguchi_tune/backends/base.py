@@ -29,6 +29,8 @@ __all__ = [
     "ExperimentRequest",
     "Mode",
     "OutcomeStatus",
+    "OUTCOME_STATUSES",
+    "NO_MEASUREMENT",
     "SingleRunBackend",
     "iter_parallel",
 ]
@@ -36,7 +38,12 @@ __all__ = [
 Mode = Literal["axis", "machine"]
 OutcomeStatus = Literal["done", "failed", "tripped"]
 _MODES: tuple[str, ...] = get_args(Mode)
-_STATUSES: tuple[str, ...] = get_args(OutcomeStatus)
+#: What an experiment can end as (the one list: the store's experiment statuses add
+#: ``pending`` and ``running`` before it, :mod:`taguchi_tune.campaign._schema`).
+OUTCOME_STATUSES: tuple[str, ...] = get_args(OutcomeStatus)
+#: The outcomes without a measurement (penalised, docs/campaigns.md "Trips").
+NO_MEASUREMENT: tuple[str, ...] = tuple(s for s in OUTCOME_STATUSES if s != "done")
+_STATUSES = OUTCOME_STATUSES
 
 
 def _finite(value: Any, what: str) -> float:

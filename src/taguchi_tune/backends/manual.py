@@ -26,6 +26,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import (
+    NO_MEASUREMENT,
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
@@ -38,7 +39,7 @@ from taguchi_tune.io.names import file_stem, resolve_from
 __all__ = ["ManualBackend", "MeasurementsNeeded", "read_measurements", "sheet_keys", "write_sheet"]
 
 _DONE = ("", "ok", "done")
-_NOT_MEASURED = ("tripped", "failed")
+_NOT_MEASURED = NO_MEASUREMENT
 
 
 class MeasurementsNeeded(RuntimeFailure):

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from taguchi_tune.backends.base import ExperimentRequest
+from taguchi_tune.backends.base import OUTCOME_STATUSES, ExperimentRequest
 
 __all__ = [
     "CampaignRecord",
@@ -286,7 +286,7 @@ class ExperimentRecord:
     @property
     def finished(self) -> bool:
         """Whether the experiment reached a final state (done, failed or tripped)."""
-        return self.status in ("done", "failed", "tripped")
+        return self.status in OUTCOME_STATUSES
 
     def y_of(self, axis: str) -> float | None:
         """The measured y of one axis (its ``y_axes`` entry, else ``y``); None unless done."""

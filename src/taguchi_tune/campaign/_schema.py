@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sqlite3
 
+from taguchi_tune.backends.base import OUTCOME_STATUSES
 from taguchi_tune.errors import InputError
 
 __all__ = [
@@ -37,8 +38,8 @@ CAMPAIGN_STATUSES = ("running", "complete", "failed")
 STAGE_STATUSES = ("planned", "running", "done")
 #: What a stage is for (:data:`taguchi_tune.tuning.base.Role`).
 STAGE_ROLES = ("baseline", "stage", "confirmation", "trial")
-EXPERIMENT_STATUSES = ("pending", "running", "done", "failed", "tripped")
-FINISHED = ("done", "failed", "tripped")
+EXPERIMENT_STATUSES = ("pending", "running", *OUTCOME_STATUSES)
+FINISHED = OUTCOME_STATUSES
 
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 

@@ -15,13 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from taguchi_tune.backends.base import NO_MEASUREMENT
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
 
 __all__ = ["Trip", "describe_trips", "noise_text", "stage_trips", "trips_in",
            "trips_of_measurement"]
 
 #: The statuses of an experiment that ran and gave no measurement.
-MISSING = ("tripped", "failed")
+MISSING = NO_MEASUREMENT
 
 #: A backend's message is cut to this many characters in one-line summaries.
 _MESSAGE_CHARS = 140

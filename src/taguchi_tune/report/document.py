@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from taguchi_tune.backends.base import NO_MEASUREMENT
 from taguchi_tune.campaign.trips import Trip, describe_trips, noise_text
 from taguchi_tune.report import figures
 from taguchi_tune.report._format import anchor, duration, gain, gains_text, num, ordered, sig
@@ -234,7 +235,7 @@ def _measurement_table(mv: MeasurementView, caption: str) -> Table:
     header = ("axis", "gains", *(f"y @ {mv.noise_name} {v:g}" for v in mv.noise_levels),
               "S/N (dB)")
     statuses = mv.statuses or ("done",) * len(mv.noise_levels)
-    missing = sum(st in ("tripped", "failed") for st in statuses)
+    missing = sum(st in NO_MEASUREMENT for st in statuses)
     rows = tuple((cell(a), cell(gains_text(mv.gains.get(a))),
                   *(cell(sig(v)) if st == "done" else Cell(st)
                     for v, st in zip(mv.y[a], statuses, strict=False)),
@@ -333,7 +334,7 @@ def _run_table(s: StageView, axis: str) -> Table:
                                                                           strict=False)]
         body.append((Cell(str(r.run), r.run == best_run),
                      *(cell(gain(r.values[f]) if f in r.values else None) for f in factors),
-                     *ys, cell(_penalised(num(r.sn), sum(st in ("tripped", "failed")
+                     *ys, cell(_penalised(num(r.sn), sum(st in NO_MEASUREMENT
                                                          for st in r.status)))))
     return Table(f"{s.name}: runs of {axis} ({s.array})", header, tuple(body), "runs")
 

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
+from taguchi_tune.backends.base import NO_MEASUREMENT
 from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
 from taguchi_tune.campaign.results import axis_outcomes
@@ -293,7 +294,7 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
     arrays = tuple(dict.fromkeys(s.array for s in stages if s.array))
     problems = tuple(Problem(e.key, next(s.name for s in stage_records if s.id == e.stage_id),
                              e.status, e.message, e.attempts, e.request.axes, e.request.noise)
-                     for e in experiments if e.status in ("failed", "tripped"))
+                     for e in experiments if e.status in NO_MEASUREMENT)
     axis_results = tuple(axis_outcomes(summary).values())
     averages = ({k: v for k, v in (
         ("sn_increase_db", summary.get("average_sn_increase_db")),

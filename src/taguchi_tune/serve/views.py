@@ -22,6 +22,7 @@ from datetime import UTC, datetime
 from html import escape
 from typing import Any
 
+from taguchi_tune.backends.base import NO_MEASUREMENT, OUTCOME_STATUSES
 from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign.engine import response_of
 from taguchi_tune.campaign.eta import Estimate
@@ -146,7 +147,7 @@ def progress_row(look: Look, eta: Estimate | None) -> dict[str, Any]:
     record = look.campaign
     config = record.config if record is not None and isinstance(record.config, dict) else {}
     finished = eta.finished if eta is not None else sum(
-        n for s, n in look.counts.items() if s in ("done", "failed", "tripped"))
+        n for s, n in look.counts.items() if s in OUTCOME_STATUSES)
     return {
         "name": record.name if record is not None else "",
         "backend": str((config.get("backend") or {}).get("kind", "")),
@@ -347,7 +348,7 @@ def _latest_traces(look: Look) -> list[Block]:
 
 def _problems(look: Look) -> list[Block]:
     stages = {s.id: s.name for s in look.stages}
-    bad = [e for e in look.experiments if e.status in ("failed", "tripped")]
+    bad = [e for e in look.experiments if e.status in NO_MEASUREMENT]
     if not bad:
         return [Paragraph("None so far: every experiment that finished gave a measurement.")]
     bad.sort(key=lambda e: (e.finished_at or "", e.id), reverse=True)
