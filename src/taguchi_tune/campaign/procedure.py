@@ -48,7 +48,7 @@ from taguchi_tune.tuning.registry import StudyContext, build_strategy
 from taguchi_tune.tuning.windows import Window, window_around
 
 __all__ = ["Study", "StudyOutcome", "Phase", "PROCEDURE", "run_procedure", "doe1_studies",
-           "doe2_studies", "planned_requests", "doe2_baseline", "LAYOUTS"]
+           "doe2_studies", "planned_requests", "doe2_baseline", "doe2_start", "LAYOUTS"]
 
 
 @dataclass(frozen=True)
@@ -159,26 +159,33 @@ def _doe2_spec(config: CampaignConfig, name: str, key: str) -> StudySpec:
                      "machine", config.quality.sn)
 
 
-def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> list[Study]:
-    """Design of Experiment II: the initial gains, then one study per layout (Section 5).
+def doe2_start(config: CampaignConfig,
+               doe1: Mapping[str, tuple[Mapping[str, float], Mapping[str, float]]]
+               ) -> tuple[Gains, dict[tuple[str, str], Window]]:
+    """Where Design of Experiment II starts: every axis's gains and first windows (Section 5).
 
-    The initial-gains measurement (the baseline of Fig. 14) is its own study without stages
-    (a strategy that stops at once), so that every layout starts from the same
-    Design-of-Experiment-I measurement.
+    Parameters
+    ----------
+    config
+        The campaign.
+    doe1
+        Per group, the gains its Design of Experiment I study adopted and the finest step
+        each gain ran with; a group without one starts from its initial gains.
+
+    Returns
+    -------
+    (Gains, dict)
+        Each axis at its group's result, and a window around each gain spaced by
+        ``[doe2] step_factor`` times that finest step (the group's first window's step when
+        there is none).
     """
-    axes = config.axis_names
     seeded: Gains = {}
     first: dict[tuple[str, str], Window] = {}
     factors: dict[str, Factor] = {f.name: f for f in config.factor_list}
-    for a in axes:
+    for a in config.axis_names:
         group = config.group_of(a)
-        result = doe1.get(group.name)
-        if result is not None:
-            seeded[a] = dict(result.result.gains[group.representative])
-            steps = {g: s for (_, g), s in result.finest_steps.items()}
-        else:
-            seeded[a] = dict(group.initial)
-            steps = {}
+        gains, steps = doe1.get(group.name, (group.initial, {}))
+        seeded[a] = {g: float(v) for g, v in gains.items()}
         for g, value in seeded[a].items():
             f = factors[g]
             levels = group.windows[g]
@@ -186,6 +193,21 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
             first[(a, g)] = window_around(value, config.doe2.step_factor * step,
                                           integer=f.integer, lower=f.lower, upper=f.upper,
                                           name=g, n=len(levels), resolution=f.resolution)
+    return seeded, first
+
+
+def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> list[Study]:
+    """Design of Experiment II: the initial gains, then one study per layout (Section 5).
+
+    The initial-gains measurement (the baseline of Fig. 14) is its own study without stages
+    (a strategy that stops at once), so that every layout starts from the same
+    Design-of-Experiment-I measurement.
+    """
+    seeded, first = doe2_start(config, {
+        group.name: (result.result.gains[group.representative],
+                     {g: step for (_, g), step in result.finest_steps.items()})
+        for group in config.all_groups.values()
+        if (result := doe1.get(group.name)) is not None})
     modes: list[Literal["per-axis", "joint"]] = (["per-axis", "joint"]
                                                  if config.doe2.mode == "both"
                                                  else [config.doe2.mode])

@@ -36,7 +36,7 @@ from taguchi_tune.campaign.config import (
 from taguchi_tune.campaign.engine import loop_settings
 from taguchi_tune.campaign.loop import StudyLoop, response_of
 from taguchi_tune.campaign.memory_store import InMemoryStore
-from taguchi_tune.campaign.procedure import Study, StudyOutcome
+from taguchi_tune.campaign.procedure import Study, StudyOutcome, doe2_start
 from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, Strategy, StudySpec
 from taguchi_tune.tuning.penalty import penalise
@@ -245,31 +245,23 @@ def _doe1_start(campaign: str, axis: str) -> tuple[Gains, dict[Any, float]]:
 def _doe2(config: CampaignConfig, campaign: str, design: str
           ) -> tuple[StudySpec, Gains, dict[Any, Window], dict[str, Any]]:
     """Spec, start, first windows and peer box of a Design of Experiment II study (Section 5,
-    windows as :func:`taguchi_tune.campaign.procedure.doe2_studies` opens them)."""
-    from taguchi_tune.tuning.windows import window_around
-
+    windows as a campaign opens them: :func:`taguchi_tune.campaign.procedure.doe2_start`)."""
     name, levels = next(iter(config.doe2.noise.items()))
     axes = tuple(config.axis_names)
     spec = StudySpec(f"DOE-II {design}", f"doe2/{design}", axes, config.factor_list, name,
                      tuple(float(v) for v in levels), "machine", config.quality.sn)
-    start: Gains = {}
-    windows: dict[Any, Window] = {}
-    box: dict[str, list[float]] = {}
+    results = {}
+    for group in config.all_groups.values():
+        gains, steps = _doe1_start(campaign, group.representative)
+        results[group.name] = (gains[group.representative], steps)
+    start, windows = doe2_start(config, results)
     factors = {f.name: f for f in config.factor_list}
-    for a in axes:
-        group = config.group_of(a)
-        gains, steps = _doe1_start(campaign, a)
-        start[a] = dict(gains[group.representative])
-        for g, value in start[a].items():
-            f, lv = factors[g], group.windows[g]
-            step = steps.get(g, (lv[-1] - lv[0]) / (len(lv) - 1))
-            w = window_around(value, config.doe2.step_factor * step, integer=f.integer,
-                              lower=f.lower, upper=f.upper, name=g, n=len(lv),
-                              resolution=f.resolution)
-            windows[(a, g)] = w
-            span = w.levels[-1] - w.levels[0]
-            # Peers fine-tune in a box of two window spans around the start.
-            box[f"{a}.{g}"] = [max(f.lower, value - span), min(f.upper, value + span)]
+    box: dict[str, list[float]] = {}
+    for (a, g), w in windows.items():
+        f, value = factors[g], start[a][g]
+        span = w.levels[-1] - w.levels[0]
+        # Peers fine-tune in a box of two window spans around the start.
+        box[f"{a}.{g}"] = [max(f.lower, value - span), min(f.upper, value + span)]
     return spec, start, windows, box
 
 
