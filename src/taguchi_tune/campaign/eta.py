@@ -80,11 +80,12 @@ def experiment_budget(config: CampaignConfig) -> int | None:
 
     ``None`` when one of its strategies has no known bound.
     """
-    from taguchi_tune.campaign.procedure import doe1_studies, doe2_studies
+    from taguchi_tune.campaign.procedure import PROCEDURE
 
-    studies = list(doe1_studies(config))
-    if config.doe2.enabled:
-        studies += doe2_studies(config, {})  # the windows' sizes, not their centres, count
+    # Every phase's studies, each opened from no earlier results: the windows' sizes count,
+    # not their centres.
+    studies = [study for phase in PROCEDURE if phase.enabled(config)
+               for study in phase.studies(config, {})]
     total = 0
     baselines: set[str] = set()
     for study in studies:
