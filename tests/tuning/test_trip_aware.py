@@ -7,9 +7,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from strategy_study import PlantBackend
 
+from taguchi_tune.campaign.loop import StudyLoop
+from taguchi_tune.campaign.memory_store import InMemoryStore
+from taguchi_tune.campaign.procedure import Study
 from taguchi_tune.control.factors import Factor
-from taguchi_tune.tuning.base import History, Measured, Stop, StudySpec
+from taguchi_tune.tuning.base import StudySpec
 from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import (
     Safety,
@@ -115,21 +119,13 @@ def plant(g, feed):
     return 0.01 * (1 + feed / 6000) + ((g["KP"] - 330) / 400) ** 2 + ((g["KF"] - 1500) / 4000) ** 2
 
 
-def measure(batch):
-    y = np.array([[plant(c.gains["X"], f) for f in SPEC.noise_levels] for c in batch.candidates])
-    tripped = int(np.isnan(y).sum())
-    return Measured(batch, {"X": y}, tripped=tripped)
-
-
 def run(strategy, limit=40):
-    history = History(SPEC, SPEC.measurement(START, {"X": [plant(START["X"], f)
-                                                           for f in SPEC.noise_levels]}))
-    for _ in range(limit):
-        step = strategy.propose(history).next
-        if isinstance(step, Stop):
-            return history
-        history = history.then(measure(step))
-    raise AssertionError("never stopped")
+    """The strategy to its stop through the campaign's study loop, the plant as backend."""
+    loop = StudyLoop(InMemoryStore("trip-aware"), PlantBackend(plant, limit + 1))
+    history = loop.run_study(Study(SPEC, START, "S start", f"{SPEC.key}/initial",
+                                   strategy)).history
+    assert history is not None
+    return history
 
 
 def trips(history):
