@@ -23,6 +23,14 @@ def test_the_page_shows_the_example_files(index: int, name: str) -> None:
     assert len(text.splitlines()) <= 40
 
 
+@pytest.mark.parametrize("name", ["coordinate_strategy.py", "bowl_backend.py"])
+def test_the_design_page_shows_the_example_files(name: str) -> None:
+    # docs/design.md (4.4) shows both examples whole, as the files the suites run.
+    design = (ROOT / "docs" / "design.md").read_text()
+    assert (EXAMPLES / name).read_text() in re.findall(r"```python\n(.*?)```", design,
+                                                        flags=re.S)
+
+
 def test_the_campaign_on_the_page_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(EXAMPLES))
