@@ -196,6 +196,8 @@ class StudyLoop:
                                         study=spec.key, parent=parent)
         records = self.store.plan_experiments(stage_id, list(requests))
         todo = [r for r in records if r.status == "pending"]
+        if batch.note:
+            self.progress.note(batch.note)
         self.progress.stage(batch.name, len(records), len(records) - len(todo))
         if todo:
             self.store.update_stage(stage_id, status="running")

@@ -122,8 +122,11 @@ class RichProgress:
         self.pace = CampaignPace(budget)
 
     def _label(self) -> str:
+        from rich.markup import escape
+
         pace = self.pace.text()
-        return f"{self._name} [dim]({pace})[/dim]" if pace else self._name
+        name = escape(self._name)
+        return f"{name} [dim]({escape(pace)})[/dim]" if pace else name
 
     def stage(self, name: str, total: int, done: int) -> None:  # noqa: D102
         self._drop()
@@ -142,10 +145,12 @@ class RichProgress:
             task = self._bar.tasks[-1]
             dt = time.perf_counter() - self._t0
             pace = self.pace.text()
+            from rich.markup import escape
+
+            tail = escape(message + (f" ({pace})" if pace else ""))
             self._bar.console.print(
-                f"{self._name}: {int(task.completed)}/{int(task.total or 0)} experiments, "
-                f"{dt:.1f} s. [dim]{message}{f' ({pace})' if pace else ''}[/dim]",
-                highlight=False)
+                f"{escape(self._name)}: {int(task.completed)}/{int(task.total or 0)} "
+                f"experiments, {dt:.1f} s. [dim]{tail}[/dim]", highlight=False)
         self._drop()
 
     def _drop(self) -> None:
@@ -154,7 +159,11 @@ class RichProgress:
             self._task = None
 
     def note(self, message: str) -> None:  # noqa: D102
-        self._bar.console.print(f"  [bold]->[/bold] {message}", highlight=False)
+        # A note quotes the user's own words and keys ("[backend] servo_traces"): shown as
+        # written, never read as rich markup.
+        from rich.markup import escape
+
+        self._bar.console.print(f"  [bold]->[/bold] {escape(message)}", highlight=False)
 
     def close(self) -> None:  # noqa: D102
         self._bar.stop()

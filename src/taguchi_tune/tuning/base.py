@@ -91,6 +91,9 @@ class Batch:
         JSON-serialisable description (windows, array, columns) kept in the store.
     parent
         Index in the history of the batch this one follows up (a confirmation's stage).
+    note
+        One line for people, printed when the batch starts (why this batch: e.g. the twin's
+        fallback to the Taguchi rule and its reason); empty for none.
     """
 
     role: Role
@@ -99,6 +102,7 @@ class Batch:
     candidates: tuple[Candidate, ...]
     plan: Mapping[str, Any] = field(default_factory=dict)
     parent: int | None = None
+    note: str = ""
 
 
 @dataclass(frozen=True)

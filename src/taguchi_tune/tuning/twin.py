@@ -217,7 +217,8 @@ class TwinStrategy(Strategy):
         if why is not None:
             plan["twin_fallback"] = why
         batch = Batch(step.role, step.name, step.key, step.candidates, plan,
-                      None if step.parent is None else step.parent + k)
+                      None if step.parent is None else step.parent + k,
+                      note="" if why is None else why)
         return Proposal(batch, decisions)
 
     # ------------------------------------------------------------------ the twin
