@@ -6,11 +6,11 @@ import csv
 import json
 import shutil
 import sqlite3
-from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 import pytest
+from store_clock import FakeClock
 
 from taguchi_tune.backends import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign.store import CampaignStore, StoreStateError
@@ -26,15 +26,6 @@ def request(i: int, feedrate: float = 1350.0, kp: float | None = None) -> Experi
     )
 
 
-class FakeClock:
-    """An injected clock: each call one second later."""
-
-    def __init__(self) -> None:
-        self.now = datetime(2000, 1, 1, tzinfo=UTC)
-
-    def __call__(self) -> datetime:
-        self.now += timedelta(seconds=1)
-        return self.now
 
 
 @pytest.fixture

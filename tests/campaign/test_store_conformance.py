@@ -9,11 +9,12 @@ recovery after a crash, triggers, schema versions) stays in ``test_store*.py``.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 import pytest
+from store_clock import FakeClock
 
 from taguchi_tune.backends import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign.memory_store import InMemoryStore
@@ -24,15 +25,6 @@ from taguchi_tune.errors import InputError
 STORE_MODES = ["sqlite", "memory"]
 
 
-class FakeClock:
-    """Each call one second later, from 2000-01-01 UTC."""
-
-    def __init__(self) -> None:
-        self.now = datetime(2000, 1, 1, tzinfo=UTC)
-
-    def __call__(self) -> datetime:
-        self.now += timedelta(seconds=1)
-        return self.now
 
 
 @pytest.fixture(params=STORE_MODES)
