@@ -161,3 +161,21 @@ def test_options_are_strict_and_frozen() -> None:
     assert o.reach == 1.0 and o.bounds == {"Pgain": (5.0, 40.0)}
     with pytest.raises(ValidationError, match="frozen"):
         o.reach = 2.0  # type: ignore[misc]
+
+
+def test_a_decision_with_a_tripped_candidate_reads_back_from_the_store() -> None:
+    # The store writes canonical JSON, where a tripped candidate's -inf S/N is null: status,
+    # report and the live page read the typed record back from that.
+    import math
+
+    from taguchi_tune.campaign._records import dump_json, load_json
+    from taguchi_tune.tuning.base import read_decision
+    from taguchi_tune.tuning.twin import TwinDecision
+
+    d = TwinDecision(batch=1, fit="fit ok", predicted_sn={"t1": 40.9, "t2": 39.0},
+                     measured_sn={"t1": -math.inf, "t2": 34.8}, half_width_db=0.5,
+                     confirmed=False, next="fallback", reason="the refitted twin does not fit")
+    stored = load_json(dump_json(d.to_json()))
+    assert stored["measured_sn"]["t1"] is None
+    back = read_decision(stored)
+    assert back == d and "measured -inf dB" in back.describe()

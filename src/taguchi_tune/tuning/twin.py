@@ -159,9 +159,12 @@ class TwinDecision(DecisionRecord):
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TwinDecision:
         """The record from its stored JSON form (version 1)."""
+        # The store writes canonical JSON: a tripped candidate's -inf S/N comes back null.
+        def sn(values: Mapping[str, Any]) -> dict[str, float]:
+            return {str(k): -math.inf if v is None else float(v) for k, v in values.items()}
+
         return cls(batch=int(data["batch"]), fit=str(data["fit"]),
-                   predicted_sn={str(k): float(v) for k, v in data["predicted_sn"].items()},
-                   measured_sn={str(k): float(v) for k, v in data["measured_sn"].items()},
+                   predicted_sn=sn(data["predicted_sn"]), measured_sn=sn(data["measured_sn"]),
                    half_width_db=float(data["half_width_db"]),
                    confirmed=bool(data["confirmed"]), next=str(data["next"]),
                    reason=str(data["reason"]))
