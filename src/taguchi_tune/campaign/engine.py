@@ -81,7 +81,7 @@ class CampaignEngine:
 
     def _decided(self, stage_index: Sequence[int], history: History, d: Decision) -> None:
         self._store_decision(stage_index, history, d.batch, d.record, d.analysis)
-        self.progress.note(_decision_note(d.record))
+        self.progress.note(d.record.describe())
 
     def measure(self, study: Study, batch: Batch, parent: int | None,
                 reference: Mapping[str, np.ndarray] | None = None
@@ -134,8 +134,3 @@ class CampaignEngine:
         self.store.set_campaign_status("complete")
         self.progress.close()
         return summary
-
-
-
-def _decision_note(record: DecisionRecord) -> str:
-    return record.describe()

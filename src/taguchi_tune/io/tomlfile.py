@@ -24,7 +24,7 @@ from pydantic import (
 from taguchi_tune.errors import InputError, location
 from taguchi_tune.io.values import LARGEST_VALUE, warn_if_extreme
 
-__all__ = ["TomlDocument", "load_toml", "validate_model"]
+__all__ = ["TomlDocument", "StrictModel", "load_toml", "validate_model", "lax_coercion"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -193,7 +193,7 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
         dumped = validated.model_dump(by_alias=True)
     except Exception:  # a model with fields pydantic cannot dump: nothing to compare
         return validated
-    bad = _coerced(data, dumped, section)
+    bad = lax_coercion(data, dumped, section)
     if bad is not None:
         raise InputError(bad[1], doc.where(bad[0]))
     return validated
@@ -220,7 +220,7 @@ class StrictModel(BaseModel):
                          info: ValidationInfo) -> Any:
         model = handler(data)
         if isinstance(data, dict) and not (info.context or {}).get(_AT_DOOR):
-            bad = _coerced(data, model.model_dump(by_alias=True), ())
+            bad = lax_coercion(data, model.model_dump(by_alias=True), ())
             if bad is not None:
                 key = ".".join(map(str, bad[0]))
                 raise ValueError(f"{key}: {bad[1]}" if key else bad[1])
@@ -253,20 +253,37 @@ def _coercion(raw: Any, dumped: Any) -> str | None:
     return None
 
 
-def _coerced(raw: Any, dumped: Any, key_path: tuple[str | int, ...]
-             ) -> tuple[tuple[str | int, ...], str] | None:
+def lax_coercion(raw: Any, dumped: Any, key_path: tuple[str | int, ...]
+                 ) -> tuple[tuple[str | int, ...], str] | None:
+    """The first value pydantic's lax mode turned into another type, and what it was.
+
+    Parameters
+    ----------
+    raw
+        What was given (a mapping, list or value).
+    dumped
+        The validated model's dump of it.
+    key_path
+        Where ``raw`` stands (prefixed to the returned path).
+
+    Returns
+    -------
+    (tuple, str) or None
+        The key path of the first coerced value and one line saying what happened
+        (``"text where a number is expected (got '7')"``); ``None`` when nothing was coerced.
+    """
     message = _coercion(raw, dumped)
     if message is not None:
         return key_path, message
     if isinstance(raw, dict) and isinstance(dumped, dict):
         for k, v in raw.items():
             if k in dumped:
-                found = _coerced(v, dumped[k], (*key_path, k))
+                found = lax_coercion(v, dumped[k], (*key_path, k))
                 if found is not None:
                     return found
     elif isinstance(raw, list) and isinstance(dumped, (list, tuple)) and len(raw) == len(dumped):
         for i, (v, d) in enumerate(zip(raw, dumped, strict=True)):
-            found = _coerced(v, d, (*key_path, i))
+            found = lax_coercion(v, d, (*key_path, i))
             if found is not None:
                 return found
     return None

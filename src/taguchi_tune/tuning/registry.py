@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from taguchi_tune._registry import Registry
 from taguchi_tune.errors import InputError
-from taguchi_tune.io.tomlfile import _coerced
+from taguchi_tune.io.tomlfile import lax_coercion
 from taguchi_tune.tuning.base import Strategy
 from taguchi_tune.tuning.windows import Window
 
@@ -203,7 +203,7 @@ def strategy_options(name: str, section: Mapping[str, Any],
                 message += f" (got {err['input']!r})"
         raise InputError(message, about=path) from None
     # The door's strictness (no true for 1, no "7" for 7), as for every table of the file.
-    bad = _coerced(flat, options.model_dump(), ())
+    bad = lax_coercion(flat, options.model_dump(), ())
     if bad is not None:
         key = str(bad[0][0])
         raise InputError(bad[1],
