@@ -24,6 +24,7 @@ import numpy as np
 
 from taguchi_tune.backends import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.backends.analytic import AnalyticBackend
+from taguchi_tune.campaign.loop import experiment_key
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning import (
@@ -123,15 +124,18 @@ def context(options: dict[str, Any] | None = None, seed: int = 5) -> StudyContex
     return StudyContext(windows, {"options": dict(options or {})}, "DOE-I X", "per-axis", seed)
 
 
+#: The analytic backend's closed-form model, which :func:`measure` and :func:`start` evaluate.
+_MODEL = AnalyticBackend().model
+
+
 def _y(gains: dict[str, float], feedrate: float) -> float:
-    model = AnalyticBackend().model
-    return math.nan if model.trips(gains) else model.y("X", gains, {"feedrate": feedrate})
+    return math.nan if _MODEL.trips(gains) else _MODEL.y("X", gains, {"feedrate": feedrate})
 
 
 def measure(batch: Batch) -> Measured:
     """The batch measured on the analytic model (NaN where it trips)."""
     y = np.array([[_y(c.gains["X"], f) for f in NOISE] for c in batch.candidates])
-    keys = tuple(f"{batch.key}/{c.label}/n{j + 1}" if c.label else f"{batch.key}/n{j + 1}"
+    keys = tuple(experiment_key(batch, c, j + 1)
                  for c in batch.candidates for j in range(len(NOISE)))
     return Measured(batch, {"X": y}, tripped=int(np.isnan(y).sum()), keys=keys)
 
