@@ -85,6 +85,14 @@ def _external(env: str) -> Callable[[Path], None]:
                      "enabled = true", "enabled = false")
 
 
+def _twin_text(**replace: str) -> str:
+    """The packaged campaign with Design of Experiment I tuned by the twin strategy (the Taguchi
+    strategy's keys and tables left out: the twin refuses them)."""
+    text = paper_campaign_text(**replace)
+    head, rest = text.split('strategy = "taguchi"\n', 1)
+    return head + 'strategy = "twin"\n\n' + rest[rest.index("[doe2]"):]
+
+
 def _dir(name: str) -> Callable[[Path], None]:
     return lambda d: (d / name).mkdir()
 
@@ -307,6 +315,23 @@ CASES = [
     Case("run-peer-taguchi-key", _campaign('strategy = "taguchi"', 'strategy = "random"'),
          ("run", "c.toml"), r"c\.toml, line 60, key 'doe1\.array': strategy random: unknown "
          r"option array"),
+    # The twin strategy fits servo-period traces: a backend that logs none is refused at load.
+    Case("run-twin-manual", _campaign(EXTERNAL, 'kind = "manual"', text=_twin_text),
+         ("run", "c.toml"), r"c\.toml, line 57, key 'doe1\.strategy': strategy twin fits the "
+         r"servo-period traces of the linuxcnc or simulator backend; the manual backend logs "
+         r"none"),
+    Case("run-twin-analytic", _campaign(EXTERNAL, 'kind = "analytic"', text=_twin_text),
+         ("run", "c.toml"), r"c\.toml, line 57, key 'doe1\.strategy': .*the analytic backend "
+         r"logs none"),
+    Case("run-twin-external", _campaign(EXTERNAL, 'kind = "external"\ncommand = "true"',
+                                        text=_twin_text),
+         ("run", "c.toml"), r"c\.toml, line 58, key 'doe1\.strategy': .*the external backend "
+         r"logs none"),
+    Case("run-twin-servo-traces-off",
+         _campaign("unit_variation = true ", "servo_traces = false\nunit_variation = true ",
+                   text=_twin_text),
+         ("run", "c.toml"), r"c\.toml, line 10, key 'backend\.servo_traces': strategy twin "
+         r"\(\[doe1\]\) fits the servo-period traces: set servo_traces = true or leave it out"),
     # ------------------------------------------------------------------ compare
     Case("compare-utf16", _file("s.toml", STUDY.encode("utf-16")), ("compare", "s.toml"),
          r"s\.toml, line 1: not UTF-8 text \(it looks like UTF-16\)"),

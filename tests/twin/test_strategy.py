@@ -179,3 +179,24 @@ def test_a_decision_with_a_tripped_candidate_reads_back_from_the_store() -> None
     assert stored["measured_sn"]["t1"] is None
     back = read_decision(stored)
     assert back == d and "measured -inf dB" in back.describe()
+
+
+def test_the_simulator_logs_servo_traces_for_a_twin_campaign(tmp_path: Any) -> None:
+    # A twin study on the built-in simulator just works: its servo-period log is turned on
+    # and written into the campaign (the store records what ran); a Taguchi campaign keeps
+    # the simulator's default (no servo-period log).
+    from paper_campaign import paper_campaign_text
+
+    from taguchi_tune.campaign.config import load_campaign
+
+    text = paper_campaign_text()
+    head, rest = text.split('strategy = "taguchi"\n', 1)
+    twin = tmp_path / "twin.toml"
+    twin.write_text(head + 'strategy = "twin"\n\n' + rest[rest.index("[doe2]"):])
+    plain = tmp_path / "plain.toml"
+    plain.write_text(text)
+    config, _ = load_campaign(twin)
+    assert config.backend.model_dump().get("servo_traces") is True
+    assert config.to_document()["backend"]["servo_traces"] is True
+    config, _ = load_campaign(plain)
+    assert "servo_traces" not in config.backend.model_dump()

@@ -488,6 +488,7 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
                              f"the noise factors: {', '.join(noise)})",
                              _where(doc, ("units", key)))
     check_strategies(config, doc)
+    resolve_traces(config, doc)
     lookup_backend_options(config, doc)
 
 
@@ -544,6 +545,34 @@ def check_strategies(config: CampaignConfig, doc: TomlDocument | None = None) ->
         except InputError as exc:
             raise InputError(exc.detail, _where(doc, (name, *(exc.about or ()))),
                              hint=exc.hint) from None
+
+
+def resolve_traces(config: CampaignConfig, doc: TomlDocument | None = None) -> CampaignConfig:
+    """The campaign with the servo-period log its twin studies need turned on.
+
+    A study with ``strategy = "twin"`` needs a backend that logs servo-period traces
+    (:func:`taguchi_tune.tuning.twin.traced_backend`); the simulator's ``servo_traces`` is
+    written into ``[backend]`` when left out, so the store records what ran.
+
+    Raises
+    ------
+    InputError
+        A backend that logs no traces the twin reads, naming the key (and its line).
+    """
+    from taguchi_tune.tuning.twin import traced_backend
+
+    table = config.backend.model_dump()
+    update = dict(table)
+    for name in ("doe1", "doe2"):
+        section: Doe1Config | Doe2Config = getattr(config, name)
+        if section.enabled and section.strategy == "twin":
+            try:
+                update = traced_backend(update, name)
+            except InputError as exc:
+                raise InputError(exc.detail, _where(doc, exc.about or ("backend",))) from None
+    if update == table:
+        return config
+    return config.model_copy(update={"backend": BackendTable.model_validate(update)})
 
 
 def _check_group(g: Group, factors: Mapping[str, Factor], doc: TomlDocument | None,
@@ -619,7 +648,7 @@ def load_campaign(path: str | Path) -> tuple[CampaignConfig, TomlDocument]:
         The validated configuration and the parsed document (its text goes into the store).
     """
     doc = load_toml(str(path))
-    config = resolve_noise(validate_model(CampaignConfig, doc), doc)
+    config = resolve_traces(resolve_noise(validate_model(CampaignConfig, doc), doc), doc)
     base = Path(config.base_dir) if config.base_dir else Path(path).resolve().parent
     config = resolve_initial(config, base, doc)
     check_campaign(config, doc)
@@ -721,7 +750,7 @@ def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign",
     doc = TomlDocument(path=where, data=dict(data))
     if check_numbers:
         doc.check_numbers()
-    config = resolve_noise(validate_model(CampaignConfig, doc), doc)
+    config = resolve_traces(resolve_noise(validate_model(CampaignConfig, doc), doc), doc)
     config = resolve_initial(config, Path(config.base_dir or "."), doc)
     check_campaign(config, doc)
     return config

@@ -26,6 +26,7 @@ from taguchi_tune.campaign.config import (
     load_campaign,
     lookup_backend_options,
     placed,
+    resolve_traces,
     where_in,
 )
 from taguchi_tune.campaign.engine import CampaignEngine
@@ -185,6 +186,7 @@ def _start(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
     if isinstance(campaign, CampaignConfig):
         config = campaign
         check_campaign(config)  # the cross-checks a model made in Python has not been through
+        config = resolve_traces(config)
     elif isinstance(campaign, Mapping):
         config = campaign_from_dict(campaign)
         doc = TomlDocument(path="campaign", data=dict(campaign))

@@ -56,7 +56,7 @@ from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import Window
 
-__all__ = ["TwinDecision", "TwinOptions", "TwinStrategy"]
+__all__ = ["TRACED_BACKENDS", "TwinDecision", "TwinOptions", "TwinStrategy", "traced_backend"]
 
 Slot = tuple[str, str]
 
@@ -437,6 +437,47 @@ def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
 
 def _build(options: TwinOptions, context: StudyContext) -> Strategy:
     return TwinStrategy(context.windows, options, context.seed, context.label)
+
+
+#: The backend kinds whose traces the twin reads (:mod:`taguchi_tune.twin.traces`), and the
+#: ``[backend]`` key that turns on their servo-period log where the kind has one.
+TRACED_BACKENDS: dict[str, str | None] = {"linuxcnc": None, "simulator": "servo_traces"}
+
+
+def traced_backend(table: Mapping[str, Any], study: str) -> dict[str, Any]:
+    """The ``[backend]`` table a twin study runs on, or the refusal (docs/campaigns.md, "twin").
+
+    A twin fitted on nothing would only ever fall back to the Taguchi rule, so a campaign
+    whose backend logs no servo-period traces is refused when it is loaded, before a store
+    exists. The built-in simulator logs them when its ``servo_traces`` key is left out (it is
+    written into the table, so the store records what ran).
+
+    Parameters
+    ----------
+    table
+        The campaign's ``[backend]`` table.
+    study
+        ``"doe1"`` or ``"doe2"``: the study whose strategy is the twin.
+
+    Raises
+    ------
+    InputError
+        A backend kind the twin cannot read (about ``study.strategy``), or the simulator's
+        ``servo_traces = false`` (about that key).
+    """
+    kind = str(table.get("kind", "simulator"))
+    if kind not in TRACED_BACKENDS:
+        raise InputError(f"strategy twin fits the servo-period traces of the "
+                         f"{' or '.join(TRACED_BACKENDS)} backend; the {kind} backend logs none "
+                         "the twin can read (choose another strategy)", about=(study, "strategy"))
+    key = TRACED_BACKENDS[kind]
+    out = dict(table)
+    if key is not None:
+        if key in out and out[key] is not True:
+            raise InputError(f"strategy twin ([{study}]) fits the servo-period traces: set "
+                             f"{key} = true or leave it out", about=("backend", key))
+        out[key] = True
+    return out
 
 
 register("twin", _build, TwinOptions,
