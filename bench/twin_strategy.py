@@ -28,76 +28,19 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 
-def _traced_backend(seed: int) -> Any:
-    from taguchi_tune.backends.simulator import SimulatorBackend
-
-    return SimulatorBackend(seed=seed, unit_variation=True, servo_traces=True)
-
-
 def run_twin(plant: str, rep: int, budget: int, heldout: int,
              options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One repetition of the twin strategy on ``plant``, as the campaign engine runs it."""
-    from dataclasses import replace
-
-    from taguchi_tune.backends.base import ExperimentRequest
-    from taguchi_tune.study.runner import _study, _y, heldout_sn, paper_campaign
-    from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Stop
-    from taguchi_tune.tuning.registry import StudyContext, build_strategy
-
-    config = paper_campaign()
-    spec, start_gains, windows = _study(config, plant)
-    spec = replace(spec, backend={"kind": "simulator", "machine": "eclipse",
-                                  "unit_variation": True, "servo_traces": True})
-    seed = int(config.seed) * 1009 + 7919 * rep + 1
-    strategy = build_strategy("twin", StudyContext(
-        windows, {"options": {"budget": budget, **(options or {})}}, spec.name, "per-axis",
-        seed))
-    backend = _traced_backend(int(config.seed))
-    stored: dict[str, Any] = {}
-
-    def measure(batch: Batch) -> Measured:
-        reqs = []
-        for c in batch.candidates:
-            for j, level in enumerate(spec.noise_levels):
-                key = f"{batch.key}/{c.label}/n{j + 1}" if c.label else f"{batch.key}/n{j + 1}"
-                reqs.append(ExperimentRequest(key=f"rep{rep}/{key}", axes=spec.axes,
-                                              gains=c.gains,
-                                              noise={spec.noise_name: float(level)},
-                                              mode=spec.mode))
-        outs = backend.run_batch(reqs)
-        for r, o in zip(reqs, outs, strict=True):
-            stored[r.key] = o.traces
-        n = len(spec.noise_levels)
-        y = {a: np.array([_y(o, a) for o in outs], dtype=float).reshape(-1, n)
-             for a in spec.axes}
-        return Measured(batch, y, tripped=sum(o.status == "tripped" for o in outs),
-                        failed=sum(o.status == "failed" for o in outs),
-                        keys=tuple(r.key for r in reqs))
+    """One repetition of the twin strategy on ``plant`` through the comparison study's runner
+    (the simulator with its servo-period log, as a twin campaign runs it)."""
+    from taguchi_tune.study.runner import Task, run_task
 
     t0 = time.perf_counter()
-    base = measure(Batch("baseline", "baseline", f"{spec.key}/initial",
-                         (Candidate(start_gains, ""),)))
-    start = spec.measurement(start_gains, {a: base.y[a][0] for a in spec.axes})
-    history = History(spec, start, start_keys=base.keys, traces=stored.get)
-    runs, tripped = 3, base.tripped
-    decisions = []
-    while True:
-        prop = strategy.propose(history)
-        decisions += [d.record.get("describe") or d.record.get("name", "") for d in
-                      prop.decisions]
-        if isinstance(prop.next, Stop):
-            stop = prop.next.reason
-            break
-        m = measure(prop.next)
-        history = history.then(m)
-        runs += len(prop.next.candidates) * len(spec.noise_levels)
-        tripped += m.tripped
-    final = strategy.result(history)
-    sn, bad = heldout_sn(spec, final.gains, heldout)
-    return {"plant": plant, "rep": rep, "method": "twin", "heldout_sn": sn,
-            "heldout_tripped": bad, "runs": runs, "tripped": tripped, "stop": stop,
-            "gains": final.gains, "summary": strategy.summary(history),
-            "decisions": decisions, "wall_s": time.perf_counter() - t0}
+    r = run_task(Task(method="twin", plant=plant, strategy="twin",
+                      options={"options": dict(options or {})}, budget=budget + 3, rep=rep,
+                      heldout=heldout))
+    return {"plant": plant, "rep": rep, "method": "twin", "heldout_sn": r.heldout_sn,
+            "heldout_tripped": r.heldout_tripped, "runs": r.experiments, "tripped": r.tripped,
+            "stop": r.stop, "gains": r.gains, "wall_s": time.perf_counter() - t0}
 
 
 def run_peer(plant: str, rep: int, strategy: str, budget: int, heldout: int) -> dict[str, Any]:

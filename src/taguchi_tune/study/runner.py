@@ -19,7 +19,7 @@ A task is a pure function of its :class:`Task`: same task, same result, on any w
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cache
 from importlib import resources
 from typing import Any
@@ -147,22 +147,33 @@ def task_campaign(path: str) -> CampaignConfig:
 
 
 @cache
-def task_backend(path: str) -> ExperimentBackend:
-    """The campaign's own backend, one per worker process (a simulated one is stateless)."""
+def task_backend(path: str, traces: bool = False) -> ExperimentBackend:
+    """The campaign's own backend, one per worker process (a simulated one is stateless);
+    ``traces``: with the servo-period log the twin strategy fits on."""
     from pathlib import Path
 
     from taguchi_tune.campaign.session import make_backend
 
     config = task_campaign(path)
+    if traces:
+        config = config.model_copy(update={"backend": _traced(config)})
     # Relative paths in [backend] are the campaign file's (the store path only places them).
     folder = Path(path).resolve().parent if path else Path.cwd()
     return make_backend(config, folder / ".compare.sqlite")
 
 
-def _loop(path: str, **settings: Any) -> StudyLoop:
+def _loop(path: str, traces: bool = False, **settings: Any) -> StudyLoop:
     config = task_campaign(path)
     return StudyLoop(InMemoryStore(config.name, path=f"<{config.name}: comparison task>"),
-                     task_backend(path), loop_settings(config, **settings))
+                     task_backend(path, traces), loop_settings(config, **settings))
+
+
+def _traced(config: CampaignConfig) -> Any:
+    """The campaign's ``[backend]`` with the servo-period log on (the twin strategy's)."""
+    from taguchi_tune.tuning.twin import traced_backend
+
+    return type(config.backend).model_validate(traced_backend(config.backend.model_dump(),
+                                                              "doe1"))
 
 
 def _partial(record: ExperimentRecord) -> float:
@@ -266,10 +277,10 @@ def _doe2(config: CampaignConfig, campaign: str, design: str
 
 
 def _tune(campaign: str, spec: StudySpec, start_gains: Gains, strategy: Strategy, budget: int,
-          prefix: str) -> StudyOutcome:
+          prefix: str, traces: bool = False) -> StudyOutcome:
     """One study through the campaign's loop, on a store of its own, within ``budget``."""
     study = Study(spec, start_gains, "baseline", f"{spec.key}/initial", strategy)
-    return _loop(campaign, key_prefix=prefix, budget=budget).run_study(study)
+    return _loop(campaign, traces, key_prefix=prefix, budget=budget).run_study(study)
 
 
 def _choices(outcome: StudyOutcome, strategy: Strategy) -> list[tuple[int, Gains]]:
@@ -316,7 +327,14 @@ def run_task(task: Task) -> TaskResult:
     strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
                                                           layout, seed,  # type: ignore[arg-type]
                                                           defaults))
-    outcome = _tune(task.campaign, spec, start_gains, strategy, task.budget, f"rep{task.rep}/")
+    # The twin fits the servo-period traces, reads the backend's law from its table and
+    # screens its candidates against the campaign's following-error limit.
+    traces = task.strategy == "twin"
+    if traces:
+        spec = replace(spec, backend=_traced(config).model_dump(),
+                       following_error_limit=config.safety.following_error_limit or 0.0)
+    outcome = _tune(task.campaign, spec, start_gains, strategy, task.budget, f"rep{task.rep}/",
+                    traces)
     assert outcome.history is not None and outcome.baseline is not None
     measured = [outcome.baseline, *outcome.history.batches]
     tripped = sum(m.tripped for m in measured)

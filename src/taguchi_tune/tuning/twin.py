@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -69,6 +69,11 @@ class TwinOptions(BaseModel):
     budget
         Experiments after the baseline (each candidate costs one per noise level); 36 with
         the baseline's 3 makes the issue's 40-experiment target.
+    identify
+        ``"taguchi"``: the first batch is the Taguchi rule's first array around the start
+        (the paper's L9: nine gain sets that hold the axis, at every noise level), the moves
+        the twin is identified on, when the budget leaves room for it and one twin batch;
+        ``"none"``: the twin is fitted on the baseline alone.
     batch
         Candidates sent to the machine per batch.
     samples
@@ -76,12 +81,33 @@ class TwinOptions(BaseModel):
     reach, widen
         Half-width of the first trust region, in first-window spans around the best measured
         gains; its factor after each round the machine confirms on the region's edge (the
-        region also moves to the new best; 1: it only moves).
+        region also moves to the new best; 1: it only moves). With ``growth`` the region
+        is not a box around the best but every gain up to ``growth`` times the largest
+        value of its factor measured without a trip (at least its first window's top), down
+        to the factor's lower bound; ``reach`` then only shrinks it after a miss (see
+        :meth:`TwinStrategy._region`).
+    growth
+        How far past the gains the machine has held the twin may send a candidate (the
+        twin's family does not model the instability high gains reach, docs/twin.md §6);
+        ``None``: the ``reach`` box.
+    edge
+        A confirmation on the trust region's edge: ``"stop"`` (as inside it), or
+        ``"widen"``: the region moves to it (times ``widen``) and the search goes on.
+    ff_growth
+        The same for the factors that feed the law's feed-forward terms (outside the
+        loop: they cannot destabilise it); ``None``: up to the factor's upper bound.
     confirm_db
         Smallest half-width of the interval within which a measurement confirms the twin
         (at most four times it: twice the median deviation of the twin's errors).
     max_nrmse, harmonics, period, max_fit_moves
         Passed to the fit (docs/twin.md §4).
+    discrepancy, ridge
+        How the machine corrects the twin's S/N: ``"linear"``, a correction linear in the
+        gains fitted (ridge ``ridge`` on its slopes, dB per window span) to the measured
+        minus predicted S/N of every measured gain set; ``"offset"``: their median.
+    recent_fit
+        The last this many twin batches' moves are always fitted (never held out): the
+        refit weighs the traces nearest the next candidates (0: the fit's own split).
     bounds
         ``{factor: [low, high]}`` narrower than the factors' bounds (as the peers').
     """
@@ -91,10 +117,17 @@ class TwinOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     budget: int = Field(default=36, ge=1)
-    batch: int = Field(default=3, ge=1, le=27)
+    identify: Literal["taguchi", "none"] = "taguchi"
+    batch: int = Field(default=1, ge=1, le=27)
     samples: int = Field(default=1500, ge=10, le=100_000)
     reach: float = Field(default=2.0, gt=0.0)
     widen: float = Field(default=1.0, ge=1.0)
+    growth: float | None = Field(default=2.0, gt=1.0)
+    ff_growth: float | None = None
+    edge: Literal["stop", "widen"] = "stop"
+    recent_fit: int = Field(default=2, ge=0, le=8)
+    discrepancy: Literal["linear", "offset"] = "offset"
+    ridge: float = Field(default=1.0, ge=0.0)
     confirm_db: float = Field(default=0.5, gt=0.0)
     max_nrmse: float = Field(default=0.25, gt=0.0)
     harmonics: int = Field(default=4, ge=0, le=8)
@@ -230,9 +263,15 @@ class TwinStrategy(Strategy):
         from taguchi_tune.twin.traces import history_traces
 
         o = self.options
+        # After the identification, the twin's own candidates' moves (nearest the next
+        # question) are always fitted: up to ``recent_fit`` batches of them.
+        n = len(history.spec.noise_levels)
+        twin_rows = [len(m.batch.candidates) for m in history.batches
+                     if m.batch.plan.get("strategy") == "twin"][-o.recent_fit:]
+        recent = n * sum(twin_rows) if o.recent_fit else 0
         return fit_traces(history_traces(history), max_nrmse=o.max_nrmse,
                           harmonics=o.harmonics, period=o.period,
-                          max_fit_moves=o.max_fit_moves)
+                          max_fit_moves=o.max_fit_moves, recent=recent)
 
     def _predict(self, twin: Any, history: History, sets: Sequence[Gains]
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -266,6 +305,37 @@ class TwinStrategy(Strategy):
         spread = float(np.median(np.abs(err - offset))) if err.size > 2 else math.inf
         return offset, spread
 
+    def _discrepancy(self, twin: Any, history: History, centre: np.ndarray, scale: np.ndarray
+                     ) -> tuple[np.ndarray, float]:
+        """The machine's correction of the twin, linear in the gains (window spans from
+        ``centre``): ridge least squares of (measured − twin) S/N over the fully measured gain
+        sets, ``[intercept, slope per slot]``; and the residuals' median deviation.
+
+        The twin's error is not a constant: it grows the further the gains lie from those it
+        was identified on (an unmodelled chatter, a friction the family lacks), and the
+        identification array spans every factor, so the slope is measured, not guessed.
+        """
+        done = [e for e in evaluations(history) if e.complete]
+        pred, _ = self._predict(twin, history, [e.gains for e in done])
+        err = np.array([e.value for e in done]) - pred
+        ok = np.isfinite(err)
+        z = np.array([(self.box.point(e.gains) - centre) / scale for e in done])[ok]
+        err = err[ok]
+        coef = np.zeros(self.box.dim + 1)
+        if err.size == 0:
+            return coef, math.inf
+        coef[0] = float(np.median(err))
+        if err.size > self.box.dim + 1:
+            x = np.column_stack([np.ones(err.size), z])
+            # Ridge on the slopes (not the intercept): one dB per span of prior scale.
+            lam = np.diag([0.0] + [self.options.ridge] * self.box.dim)
+            coef = np.linalg.solve(x.T @ x + lam, x.T @ err)
+            res = err - x @ coef
+        else:
+            res = err - coef[0]
+        spread = float(np.median(np.abs(res - np.median(res)))) if err.size > 2 else math.inf
+        return coef, spread
+
     def _search(self, twin: Any, history: History, room: int, reach: float
                 ) -> tuple[list[tuple[Gains, float]], bool]:
         """The twin's ``room`` best distinct safe gain sets not measured yet, with their S/N,
@@ -276,23 +346,33 @@ class TwinStrategy(Strategy):
         centre = self.box.point(base)
         span = np.array([(self.windows[s].levels[-1] - self.windows[s].levels[0])
                          for s in self.box.slots]) / (self.box.high - self.box.low)
-        lo = np.clip(centre - reach * span, 0.0, 1.0)
-        hi = np.clip(centre + reach * span, 0.0, 1.0)
+        lo, hi = self._region(history, centre, span, reach, twin)
+        scale = np.maximum(span, 1e-12)
+        if o.discrepancy == "linear":
+            coef, _ = self._discrepancy(twin, history, centre, scale)
+        else:
+            coef = np.zeros(self.box.dim + 1)
+            coef[0] = self._calibration(twin, history)[0]
+
+        def corrected(sets: list[Gains]) -> np.ndarray:
+            raw, _ = self._predict(twin, history, sets)
+            z = np.array([(self.box.point(g) - centre) / scale for g in sets])
+            return raw + coef[0] + z @ coef[1:]
+
         rng = np.random.default_rng([self.seed, len(history.batches), 20])
         pts = [centre] + list(rng.uniform(lo, hi, (o.samples, self.box.dim)))
         sets = [self.box.gains(u, base) for u in pts]
-        sn, _ = self._predict(twin, history, sets)
+        sn = corrected(sets)
         top = np.argsort(-sn)[:3]
         width = 0.1 * (hi - lo)
         more = [np.clip(pts[i] + rng.uniform(-width, width), lo, hi)
                 for i in top for _ in range(o.samples // 3)]
         sets2 = [self.box.gains(u, base) for u in more]
-        sn2, _ = self._predict(twin, history, sets2)
+        sn2 = corrected(sets2)
         allsets, allsn = sets + sets2, np.concatenate([sn, sn2])
         measured = {_key(e.gains) for e in evaluations(history)}
         # The machine's trips teach what the twin's family may not model (a resonance that
         # chatters): a gain set nearer a tripped one than the best measured is never sent.
-        scale = np.maximum(span, 1e-12)
         trips = [self.box.point(e.gains) / scale for e in evaluations(history)
                  if not e.complete]
         best_u = centre / scale
@@ -320,6 +400,42 @@ class TwinStrategy(Strategy):
             edge = bool(np.any(((u - lo <= tol) & (lo > 0.0)) | ((hi - u <= tol) & (hi < 1.0))))
         return chosen, edge
 
+    def _region(self, history: History, centre: np.ndarray, span: np.ndarray, reach: float,
+                twin: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The trust region in box coordinates: ``reach`` spans around ``centre``, or with
+        ``growth`` every gain from the factor's lower bound up to ``g`` times the largest value
+        measured without a trip (at least the first window's top), ``g`` shrinking towards 1
+        with ``reach`` after each miss (``1 + (growth - 1) reach / options.reach``); a factor
+        of the law's feed-forward terms with ``ff_growth`` instead (up to its bound: none)."""
+        from taguchi_tune.twin.laws import FEED_FORWARD
+
+        o = self.options
+        if o.growth is None:
+            return np.clip(centre - reach * span, 0.0, 1.0), np.clip(centre + reach * span,
+                                                                     0.0, 1.0)
+        shrink = reach / o.reach
+        feed = FEED_FORWARD.get(twin.law.name, frozenset())
+        clean = [e.gains for e in evaluations(history) if e.complete]
+        tripped = [e.gains for e in evaluations(history) if not e.complete]
+        hi = np.ones(self.box.dim)
+        for i, (a, f) in enumerate(self.box.slots):
+            ff = twin.factor_map.get(f) in feed
+            growth = o.ff_growth if ff else o.growth
+            if growth is None:
+                continue
+            g = 1.0 + (growth - 1.0) * shrink
+            top = max([self.windows[(a, f)].levels[-1], *(c[a][f] for c in clean)])
+            limit = g * top
+            if not ff:
+                # A loop gain above every clean value that tripped marks the boundary the
+                # twin does not see: stay a tenth below it.
+                over = [t[a][f] for t in tripped if t[a][f] > top]
+                if over:
+                    limit = min(limit, max(top, 0.9 * min(over)))
+            hi[i] = (limit - self.box.low[i]) / (self.box.high[i] - self.box.low[i])
+        hi = np.clip(np.maximum(hi, centre), 0.0, 1.0)
+        return np.zeros(self.box.dim), hi
+
     def _conclude(self, history: History, twin: Any | None, why_not: str | None
                   ) -> TwinDecision | None:
         """The decision on the last batch, when it was a twin batch."""
@@ -336,7 +452,7 @@ class TwinStrategy(Strategy):
         hw = float(plan["half_width_db"])
         confirmed = bool(abs(measured[best] - pred[best]) <= hw)
         left = (self.options.budget - spent(history)) // len(spec.noise_levels)
-        if confirmed and not plan.get("at_edge", False):
+        if confirmed and not (plan.get("at_edge", False) and self.options.edge == "widen"):
             nxt, reason = "stop", "the machine confirmed the twin's optimum"
         elif left < 1:
             nxt, reason = "stop", f"budget of {self.options.budget} experiments spent"
@@ -368,6 +484,21 @@ class TwinStrategy(Strategy):
                 reach = max(reach / 2.0, self.options.reach / 4.0)
         return reach
 
+    def _identify(self, history: History) -> Proposal | None:
+        """The identification batch: the Taguchi rule's first array around the start, when
+        the budget holds it and one twin batch after it (``None`` otherwise)."""
+        n = len(history.spec.noise_levels)
+        inner = TaguchiStrategy(self.windows, max_stages=1, label=self.label)
+        step = inner.propose(History(history.spec, history.start, (), history.start_keys,
+                                     history.traces)).next
+        if not isinstance(step, Batch) or (len(step.candidates) + self.options.batch) * n > (
+                self.options.budget):
+            return None
+        plan = dict(step.plan) | {"twin_identify": "the Taguchi rule's first array: the "
+                                                   "moves the twin is identified on"}
+        return Proposal(Batch(step.role, step.name, step.key, step.candidates, plan, None,
+                              note="twin: identification on the Taguchi rule's first array"))
+
     def propose(self, history: History) -> Proposal:
         """The twin's next batch, the fallback's, or stop (see the module)."""
         spec = history.spec
@@ -385,8 +516,21 @@ class TwinStrategy(Strategy):
         if room < 1:
             return Proposal(Stop(f"budget of {self.options.budget} experiments spent"))
         why: str | None = None
+        if not history.batches and self.options.identify == "taguchi":
+            try:
+                from taguchi_tune.twin.traces import history_traces
+
+                history_traces(history)  # no traces, or none the twin reads: the fallback
+            except InputError as exc:
+                why = str(exc)
+            if why is None:
+                ident = self._identify(history)
+                if ident is not None:
+                    return ident
         twin = None
         try:
+            if why is not None:
+                raise InputError(why)
             twin = self._fit(history)
             if not twin.ok:
                 why = twin.quality.reason
@@ -399,6 +543,14 @@ class TwinStrategy(Strategy):
             return Proposal(prop.next, decisions + prop.decisions)
         assert twin is not None
         offset, spread = self._calibration(twin, history)
+        if self.options.discrepancy == "linear":
+            centre = self.box.point(best_measured(history).gains)
+            span = np.array([(self.windows[s].levels[-1] - self.windows[s].levels[0])
+                             for s in self.box.slots]) / (self.box.high - self.box.low)
+            coef, spread = self._discrepancy(twin, history, centre, np.maximum(span, 1e-12))
+            offset = 0.0  # the search's S/N is corrected already
+        else:
+            coef = None
         reach = self._reach(history)
         chosen, edge = self._search(twin, history, min(self.options.batch, room), reach)
         if not chosen:
@@ -412,8 +564,9 @@ class TwinStrategy(Strategy):
                 "reach": reach, "at_edge": edge,
                 "nrmse_median": twin.quality.nrmse_median, "mode": twin.model.mode,
                 "period": twin.model.period, "offset_db": offset, "half_width_db": hw,
-                "predicted_sn": {c.label: s + offset for c, (_, s) in zip(cands, chosen,
-                                                                         strict=True)}}
+                "predicted_sn": {c.label: s for c, (_, s) in zip(cands, chosen, strict=True)}}
+        if coef is not None:
+            plan["discrepancy_db"] = [float(v) for v in coef]
         return Proposal(Batch("trial", f"{self.label} twin {t}".strip(), f"{spec.key}/w{t}",
                               cands, plan), decisions)
 

@@ -138,16 +138,22 @@ def _resolve_law(traces: AxisTraces) -> tuple[Law, int, float | None, list[float
     return best
 
 
-def _split(moves: Sequence[Move], max_fit: int) -> tuple[list[int], list[int]]:
+def _split(moves: Sequence[Move], max_fit: int, recent: int = 0
+           ) -> tuple[list[int], list[int]]:
     done = [i for i, m in enumerate(moves) if m.status == "done"]
+    # The newest moves are the ones nearest the gains the twin is asked about next: always
+    # fitted (never held out nor dropped), when enough older ones are left to judge the fit.
+    last = done[-recent:] if 0 < recent < len(done) - 2 else []
+    older = [i for i in done if i not in last]
     # One move in three, the held-out position rotating (rows of a campaign run the noise
     # levels in order: every level is held out, none is only ever extrapolated to).
-    held = [i for j, i in enumerate(done) if j % 3 == (2 + j // 3) % 3]
-    rest = [i for i in done if i not in held]
-    if len(rest) > max_fit:
-        pick = np.linspace(0, len(rest) - 1, max_fit).round().astype(int)
+    held = [i for j, i in enumerate(older) if j % 3 == (2 + j // 3) % 3]
+    rest = [i for i in older if i not in held]
+    room = max(max_fit - len(last), 2)
+    if len(rest) > room:
+        pick = np.linspace(0, len(rest) - 1, room).round().astype(int)
         rest = [rest[i] for i in sorted(set(pick.tolist()))]
-    return rest, held
+    return rest + last, held
 
 
 def _quantum(moves: Sequence[Move]) -> float:
@@ -220,7 +226,7 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                free: Sequence[str] | None = None, n_sub: int | None = None,
                max_fit_moves: int = 12, max_nrmse: float = 0.10, starts: int = 2,
                max_points: int = 800, max_nfev: int = 40, harmonics: int = 4,
-               period: float | None = None) -> Twin:
+               period: float | None = None, recent: int = 0) -> Twin:
     """Fit the model family to one axis's traces; the twin says whether it fits.
 
     Parameters
@@ -239,6 +245,9 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
         Harmonics of the position-periodic disturbance (0: none; :mod:`.ripple`), and its
         spatial period in the position unit when the campaign declares it (default: the
         period the residual's scan finds).
+    recent
+        The newest finished moves always fitted (the twin strategy's most recent gains),
+        counted in ``max_fit_moves``.
     """
     t0 = time.perf_counter()
     structures: tuple[Structure, ...]
@@ -255,7 +264,7 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
         if unknown:
             raise InputError(f"unknown twin parameter {unknown[0]!r}")
     law, align, dev, integ0 = _resolve_law(traces)
-    fit_idx, held_idx = _split(traces.moves, max_fit_moves)
+    fit_idx, held_idx = _split(traces.moves, max_fit_moves, recent)
     if not fit_idx or not held_idx:
         raise InputError(f"{traces.store}: axis {traces.axis} has "
                          f"{sum(m.status == 'done' for m in traces.moves)} finished moves; the "

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from taguchi_tune.errors import InputError
 
-__all__ = ["LAWS", "Law", "apply_law", "law_step", "N_LAW_PARAMS", "N_LAW_STATE"]
+__all__ = ["FEED_FORWARD", "LAWS", "Law", "apply_law", "law_step", "N_LAW_PARAMS", "N_LAW_STATE"]
 
 #: Law name -> its parameters in packed order, with their defaults (pid.c's own for the pid).
 LAWS: dict[str, dict[str, float]] = {
@@ -47,6 +47,13 @@ LAWS: dict[str, dict[str, float]] = {
             "dac_max": 32767.0, "dac_round": 1.0},
     "pidf": {"Kp": 0.0, "Ki": 0.0, "Kd": 0.0, "Tf": 0.0, "Kff": 0.0, "umax": 0.0},
 }
+#: Per law, the parameters that act on the command alone (feed-forward): outside the feedback
+#: loop, they cannot make it unstable, so the twin strategy lets them go further from the gains
+#: the machine has held than the loop's gains (docs/twin.md §6).
+FEED_FORWARD: dict[str, frozenset[str]] = {
+    "linuxcnc_pid": frozenset({"FF0", "FF1", "FF2", "FF3"}), "mmc": frozenset({"KF"}),
+    "pidf": frozenset({"Kff"})}
+
 _CODES = {"linuxcnc_pid": 0, "mmc": 1, "pidf": 2}
 N_LAW_PARAMS = max(len(p) for p in LAWS.values())
 #: State: previous command, previous feedback, integrator, cmd_d, cmd_dd, cmd_ddd, limit
