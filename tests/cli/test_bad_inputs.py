@@ -357,6 +357,15 @@ CASES = [
          ("compare", "s.toml"), r"s\.toml, line 7, key 'methods\.x': .*dictionary"),
     Case("compare-unknown-key", _study("heldout = 1", "heldout = 1\nrepetiton = 3"),
          ("compare", "s.toml"), r"s\.toml, line 5, key 'repetiton': unknown key"),
+    # The twin compared on a campaign whose backend logs no servo-period traces.
+    Case("compare-twin-analytic",
+         _both(_campaign(text=analytic_paper_text),
+               lambda d: (d / "s.toml").write_text(
+                   'campaign = "c.toml"\n' + STUDY.replace('[methods.taguchi]\nstrategy = '
+                                                           '"taguchi"', '[methods.twin]\n'
+                                                           'strategy = "twin"'))),
+         ("compare", "s.toml"), r"s\.toml, line 8, key 'methods\.twin\.strategy': strategy twin "
+         r"fits the servo-period traces .*the analytic backend logs none"),
     Case("compare-unknown-strategy", _study('strategy = "taguchi"', 'strategy = "annealing"'),
          ("compare", "s.toml"), r"key 'methods\.taguchi\.strategy': unknown strategy"),
     Case("compare-unknown-plant", _study('["M5"]', '["M9"]'), ("compare", "s.toml"),

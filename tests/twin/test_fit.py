@@ -74,3 +74,18 @@ def test_simulate_refuses_unknown_gains_and_noise(twin: Twin) -> None:
         twin.simulate({"Pgain": 1.0})
     with pytest.raises(InputError, match="no logged move at noise"):
         twin.simulate({"Pgain": 1.0, "FF1": 1.0}, {"feedrate": 1234.0})
+
+
+def test_the_newest_moves_are_always_fitted() -> None:
+    # The twin strategy's refit weighs the traces nearest its next question: the last
+    # ``recent`` finished moves are fitted, never held out nor dropped.
+    from types import SimpleNamespace
+
+    from taguchi_tune.twin.fit import _split
+
+    moves = [SimpleNamespace(status="done") for _ in range(30)]
+    fit, held = _split(moves, 12, recent=3)  # type: ignore[arg-type]
+    assert {27, 28, 29} <= set(fit) and not {27, 28, 29} & set(held)
+    assert len(fit) == 12 and held and not set(fit) & set(held)
+    # Too few moves to judge a fit with the newest kept: the plain split.
+    assert _split(moves[:4], 12, recent=3) == _split(moves[:4], 12)  # type: ignore[arg-type]

@@ -200,3 +200,62 @@ def test_the_simulator_logs_servo_traces_for_a_twin_campaign(tmp_path: Any) -> N
     assert config.to_document()["backend"]["servo_traces"] is True
     config, _ = load_campaign(plain)
     assert "servo_traces" not in config.backend.model_dump()
+
+
+def test_identifies_on_the_taguchi_array_first_then_tunes_on_the_twin() -> None:
+    # With room for it, the first batch is the Taguchi rule's first L9 around the start (the
+    # moves the twin is identified on); the twin's batches follow, inside the bounds, safe.
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(budget=36, samples=300)
+    first = strategy.propose(history).next
+    assert isinstance(first, Batch) and "twin_identify" in first.plan
+    assert len(first.candidates) == 9 and first.plan.get("strategy") != "twin"
+    levels = {c.gains["X"]["Pgain"] for c in first.candidates}
+    assert levels == {15.0, 25.0, 35.0}  # the first window's levels
+    history = history.then(machine.measure(spec, first))
+    rounds = 0
+    while True:
+        prop = strategy.propose(history)
+        if isinstance(prop.next, Stop):
+            break
+        assert prop.next.plan["strategy"] == "twin"
+        rounds += 1
+        history = history.then(machine.measure(spec, prop.next))
+    # The array is the user's first window (one of its rows, at the lowest Pgain and FF1,
+    # exceeds this machine's tight limit as it would under the Taguchi rule); the twin's own
+    # candidates never do.
+    twin_batches = history.batches[1:]
+    assert rounds >= 1 and not any(m.tripped for m in twin_batches)
+    assert max(machine.max_fe[-3 * rounds:]) <= LIMIT
+    assert 27 + 3 * rounds <= 36
+
+
+def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip() -> None:
+    from types import SimpleNamespace
+
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(growth=2.0)
+    twin = SimpleNamespace(law=Law("linuxcnc_pid"), factor_map={"Pgain": "Pgain", "FF1": "FF1"})
+    box = strategy.box
+    slots = list(box.slots)
+    kp, ff = slots.index(("X", "Pgain")), slots.index(("X", "FF1"))
+    centre = box.point(START)
+    span = np.ones(box.dim)
+    reach = strategy.options.reach
+    _, hi = strategy._region(history, centre, span, reach, twin)
+    # Pgain: twice the first window's top (35, above the start's 15); FF1 feeds the
+    # command alone: up to its bound.
+    assert hi[kp] == pytest.approx((2 * 35.0 - 1.0) / (80.0 - 1.0))
+    assert hi[ff] == 1.0
+    # A trip at Pgain 60 (above every clean value): the region stops a tenth below it.
+    trip = Batch("trial", "t", "doe1/X/t", (Candidate({"X": {"Pgain": 60.0, "FF1": 0.9}},
+                                                      "c1"),))
+    tripped = history.then(Measured(trip, {"X": np.full((1, 3), np.nan)}, tripped=3,
+                                    keys=("a", "b", "c")))
+    _, hi = strategy._region(tripped, centre, span, reach, twin)
+    assert hi[kp] == pytest.approx((54.0 - 1.0) / (80.0 - 1.0))
+    # After a miss the growth shrinks with the reach: 1 + (2 - 1) / 2 = 1.5 x 35.
+    _, hi = strategy._region(history, centre, span, reach / 2, twin)
+    assert hi[kp] == pytest.approx((1.5 * 35.0 - 1.0) / (80.0 - 1.0))

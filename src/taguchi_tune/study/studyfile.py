@@ -172,6 +172,16 @@ def _study(model: StudyModel, doc: TomlDocument) -> StudyFile:
             at = ("methods", name, "strategy") if table.strategy else ("methods", name)
             raise InputError(f"unknown strategy {strategy!r} (known: {', '.join(sorted(known))})",
                              doc.where(at))
+        if strategy == "twin":
+            # The twin fits servo-period traces: a campaign whose backend logs none is refused
+            # here, as a campaign run refuses it (the runner turns the simulator's log on).
+            from taguchi_tune.tuning.twin import traced_backend
+
+            try:
+                traced_backend(config.backend.model_dump(), "doe1")
+            except InputError as exc:
+                at = ("methods", name, "strategy") if table.strategy else ("methods", name)
+                raise InputError(exc.detail, doc.where(at)) from None
         # Only what the file sets: the runner fills in each strategy's own defaults.
         options = table.model_dump(exclude_unset=True, exclude={"strategy"})
         methods.append(Method(name, strategy, options))
