@@ -259,3 +259,23 @@ def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip
     # After a miss the growth shrinks with the reach: 1 + (2 - 1) / 2 = 1.5 x 35.
     _, hi = strategy._region(history, centre, span, reach / 2, twin)
     assert hi[kp] == pytest.approx((1.5 * 35.0 - 1.0) / (80.0 - 1.0))
+
+
+def test_a_version_1_decision_still_reads_back() -> None:
+    # Stores written before the candidates' gains and the fit's NRMSE were kept.
+    import math
+
+    from taguchi_tune.tuning.base import read_decision
+    from taguchi_tune.tuning.twin import TwinDecision
+
+    v1 = {"kind": "twin-batch", "version": 1, "batch": 2, "fit": "fit ok",
+          "predicted_sn": {"c1": 35.0}, "measured_sn": {"c1": 34.8}, "half_width_db": 0.5,
+          "confirmed": True, "next": "stop", "reason": "the machine confirmed"}
+    back = read_decision(v1)
+    assert isinstance(back, TwinDecision) and back.confirmed and back.candidates == {}
+    assert math.isnan(back.nrmse)
+    v2 = TwinDecision(batch=2, fit="fit ok", predicted_sn={"c1": 35.0},
+                      measured_sn={"c1": 34.8}, half_width_db=0.5, confirmed=True, next="stop",
+                      reason="r", candidates={"c1": {"X": {"Pgain": 20.0, "FF1": 0.9}}},
+                      nrmse=0.04)
+    assert read_decision(v2.to_json()) == v2 and v2.to_json()["version"] == 2

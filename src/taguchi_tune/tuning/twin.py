@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -157,6 +157,12 @@ class TwinDecision(DecisionRecord):
     next
         ``"stop"``, ``"widen"`` (confirmed on the trust region's edge), ``"refit"`` or
         ``"fallback"``; ``reason`` says why in words.
+    candidates
+        Per candidate label: the gains sent (version 2; empty when read from a version-1
+        record).
+    nrmse
+        The fit's median held-out following-error NRMSE (a fraction; version 2, NaN from a
+        version-1 record).
     """
 
     batch: int
@@ -167,9 +173,11 @@ class TwinDecision(DecisionRecord):
     confirmed: bool
     next: str
     reason: str
+    candidates: Mapping[str, Gains] = field(default_factory=dict)
+    nrmse: float = math.nan
 
     kind: ClassVar[str] = "twin-batch"
-    version: ClassVar[int] = 1
+    version: ClassVar[int] = 2
 
     def describe(self) -> str:
         """One line for people."""
@@ -183,7 +191,10 @@ class TwinDecision(DecisionRecord):
         return {"batch": self.batch, "fit": self.fit,
                 "predicted_sn": dict(self.predicted_sn), "measured_sn": dict(self.measured_sn),
                 "half_width_db": self.half_width_db, "confirmed": self.confirmed,
-                "next": self.next, "reason": self.reason}
+                "next": self.next, "reason": self.reason,
+                "candidates": {k: {a: dict(g) for a, g in v.items()}
+                               for k, v in self.candidates.items()},
+                "nrmse": None if not math.isfinite(self.nrmse) else self.nrmse}
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form (:meth:`to_json`)."""
@@ -191,7 +202,7 @@ class TwinDecision(DecisionRecord):
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TwinDecision:
-        """The record from its stored JSON form (version 1)."""
+        """The record from its stored JSON form (versions 1 and 2)."""
         # The store writes canonical JSON: a tripped candidate's -inf S/N comes back null.
         def sn(values: Mapping[str, Any]) -> dict[str, float]:
             return {str(k): -math.inf if v is None else float(v) for k, v in values.items()}
@@ -200,7 +211,11 @@ class TwinDecision(DecisionRecord):
                    predicted_sn=sn(data["predicted_sn"]), measured_sn=sn(data["measured_sn"]),
                    half_width_db=float(data["half_width_db"]),
                    confirmed=bool(data["confirmed"]), next=str(data["next"]),
-                   reason=str(data["reason"]))
+                   reason=str(data["reason"]),
+                   candidates={str(k): {str(a): {str(f): float(x) for f, x in g.items()}
+                                        for a, g in v.items()}
+                               for k, v in (data.get("candidates") or {}).items()},
+                   nrmse=math.nan if data.get("nrmse") is None else float(data["nrmse"]))
 
     def summary_row(self) -> dict[str, Any]:
         """The facts the campaign summary lists: the line, confirmed or not, what comes next."""
@@ -463,8 +478,11 @@ class TwinStrategy(Strategy):
                                     "around it")
         else:
             nxt, reason = "refit", "refit on every trace and tune again"
+        nrmse = plan.get("nrmse_median")
         return TwinDecision(len(history.batches) - 1, str(plan["fit"]), pred, measured, hw,
-                            confirmed, nxt, reason)
+                            confirmed, nxt, reason,
+                            {c.label: c.gains for c in m.batch.candidates},
+                            math.nan if nrmse is None else float(nrmse))
 
     def _reach(self, history: History) -> float:
         """The trust region's half-width: ``reach`` spans, times ``widen`` after every round
