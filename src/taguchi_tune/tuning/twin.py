@@ -82,9 +82,9 @@ class TwinOptions(BaseModel):
         Half-width of the first trust region, in first-window spans around the best measured
         gains; its factor after each round the machine confirms on the region's edge (the
         region also moves to the new best; 1: it only moves). With ``growth`` the region
-        is not a box around the best but every gain up to ``growth`` times the largest
-        value of its factor measured without a trip (at least its first window's top), down
-        to the factor's lower bound; ``reach`` then only shrinks it after a miss (see
+        is not a box around the best but every gain up to ``growth`` times its value in
+        the best measured gain set (at least its first window's top), down to the factor's
+        lower bound; ``reach`` then only shrinks it after a miss (see
         :meth:`TwinStrategy._region`).
     growth
         How far past the gains the machine has held the twin may send a candidate (the
@@ -418,8 +418,8 @@ class TwinStrategy(Strategy):
     def _region(self, history: History, centre: np.ndarray, span: np.ndarray, reach: float,
                 twin: Any) -> tuple[np.ndarray, np.ndarray]:
         """The trust region in box coordinates: ``reach`` spans around ``centre``, or with
-        ``growth`` every gain from the factor's lower bound up to ``g`` times the largest value
-        measured without a trip (at least the first window's top), ``g`` shrinking towards 1
+        ``growth`` every gain from the factor's lower bound up to ``g`` times its value in the
+        best measured gain set (at least the first window's top), ``g`` shrinking towards 1
         with ``reach`` after each miss (``1 + (growth - 1) reach / options.reach``); a factor
         of the law's feed-forward terms with ``ff_growth`` instead (up to its bound: none)."""
         from taguchi_tune.twin.laws import FEED_FORWARD
@@ -430,8 +430,8 @@ class TwinStrategy(Strategy):
                                                                      0.0, 1.0)
         shrink = reach / o.reach
         feed = FEED_FORWARD.get(twin.law.name, frozenset())
-        clean = [e.gains for e in evaluations(history) if e.complete]
         tripped = [e.gains for e in evaluations(history) if not e.complete]
+        best = best_measured(history).gains
         hi = np.ones(self.box.dim)
         for i, (a, f) in enumerate(self.box.slots):
             ff = twin.factor_map.get(f) in feed
@@ -439,7 +439,9 @@ class TwinStrategy(Strategy):
             if growth is None:
                 continue
             g = 1.0 + (growth - 1.0) * shrink
-            top = max([self.windows[(a, f)].levels[-1], *(c[a][f] for c in clean)])
+            # Around the best measured set, not the largest clean value: a candidate the
+            # machine measured worse than the best (a miss) does not move the region on.
+            top = max(self.windows[(a, f)].levels[-1], best[a][f])
             limit = g * top
             if not ff:
                 # A loop gain above every clean value that tripped marks the boundary the
