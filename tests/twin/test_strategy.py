@@ -187,7 +187,7 @@ def test_the_simulator_logs_servo_traces_for_a_twin_campaign(tmp_path: Any) -> N
     # the simulator's default (no servo-period log).
     from paper_campaign import paper_campaign_text
 
-    from taguchi_tune.campaign.config import load_campaign
+    from taguchi_tune.campaign.config import load_campaign, resolve_traces
 
     text = paper_campaign_text()
     head, rest = text.split('strategy = "taguchi"\n', 1)
@@ -195,10 +195,10 @@ def test_the_simulator_logs_servo_traces_for_a_twin_campaign(tmp_path: Any) -> N
     twin.write_text(head + 'strategy = "twin"\n\n' + rest[rest.index("[doe2]"):])
     plain = tmp_path / "plain.toml"
     plain.write_text(text)
-    config, _ = load_campaign(twin)
+    config = resolve_traces(*load_campaign(twin))
     assert config.backend.model_dump().get("servo_traces") is True
     assert config.to_document()["backend"]["servo_traces"] is True
-    config, _ = load_campaign(plain)
+    config = resolve_traces(*load_campaign(plain))
     assert "servo_traces" not in config.backend.model_dump()
 
 

@@ -488,7 +488,6 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
                              f"the noise factors: {', '.join(noise)})",
                              _where(doc, ("units", key)))
     check_strategies(config, doc)
-    resolve_traces(config, doc)
     lookup_backend_options(config, doc)
 
 
@@ -552,7 +551,9 @@ def resolve_traces(config: CampaignConfig, doc: TomlDocument | None = None) -> C
 
     A study with ``strategy = "twin"`` needs a backend that logs servo-period traces
     (:func:`taguchi_tune.tuning.twin.traced_backend`); the simulator's ``servo_traces`` is
-    written into ``[backend]`` when left out, so the store records what ran.
+    written into ``[backend]`` when left out, so the store records what ran. A campaign run
+    applies it before the store exists, unless it is given a backend object (whose traces
+    are its own).
 
     Raises
     ------
@@ -648,7 +649,7 @@ def load_campaign(path: str | Path) -> tuple[CampaignConfig, TomlDocument]:
         The validated configuration and the parsed document (its text goes into the store).
     """
     doc = load_toml(str(path))
-    config = resolve_traces(resolve_noise(validate_model(CampaignConfig, doc), doc), doc)
+    config = resolve_noise(validate_model(CampaignConfig, doc), doc)
     base = Path(config.base_dir) if config.base_dir else Path(path).resolve().parent
     config = resolve_initial(config, base, doc)
     check_campaign(config, doc)
@@ -750,7 +751,7 @@ def campaign_from_dict(data: Mapping[str, Any], where: str = "campaign",
     doc = TomlDocument(path=where, data=dict(data))
     if check_numbers:
         doc.check_numbers()
-    config = resolve_traces(resolve_noise(validate_model(CampaignConfig, doc), doc), doc)
+    config = resolve_noise(validate_model(CampaignConfig, doc), doc)
     config = resolve_initial(config, Path(config.base_dir or "."), doc)
     check_campaign(config, doc)
     return config

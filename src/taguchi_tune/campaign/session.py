@@ -186,7 +186,6 @@ def _start(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
     if isinstance(campaign, CampaignConfig):
         config = campaign
         check_campaign(config)  # the cross-checks a model made in Python has not been through
-        config = resolve_traces(config)
     elif isinstance(campaign, Mapping):
         config = campaign_from_dict(campaign)
         doc = TomlDocument(path="campaign", data=dict(campaign))
@@ -198,6 +197,10 @@ def _start(campaign: str | Path | Mapping[str, Any] | CampaignConfig,
                 update={"base_dir": str(Path(campaign).resolve().parent)})
     if strategy is not None:
         config = _running(config, strategy)
+    if backend is None:
+        # A twin study needs the servo-period log: turned on, or the campaign refused here,
+        # before a store exists (a backend object given from Python logs what it logs).
+        config = resolve_traces(config, doc)
     if store_path is None:
         if isinstance(campaign, CampaignConfig | Mapping):
             raise InputError("a campaign given as data needs a store path")
