@@ -68,11 +68,14 @@ def main() -> int:
     parser.add_argument("--heldout", type=int, default=5)
     parser.add_argument("--no-peers", action="store_true")
     parser.add_argument("--harmonics", type=int, help="the twin's disturbance harmonics")
+    parser.add_argument("--options", default="{}", help="the twin's options (JSON)")
     args = parser.parse_args()
     rows = []
     for plant in args.plants:
         for rep in range(args.first_rep, args.first_rep + args.reps):
-            opts = {} if args.harmonics is None else {"harmonics": args.harmonics}
+            opts = json.loads(args.options)
+            if args.harmonics is not None:
+                opts["harmonics"] = args.harmonics
             rows.append(run_twin(plant, rep, args.budget, args.heldout, opts))
             print(json.dumps({k: rows[-1][k] for k in ("plant", "rep", "heldout_sn", "runs",
                                                         "tripped", "stop", "wall_s")}),

@@ -279,3 +279,23 @@ def test_a_version_1_decision_still_reads_back() -> None:
                       reason="r", candidates={"c1": {"X": {"Pgain": 20.0, "FF1": 0.9}}},
                       nrmse=0.04)
     assert read_decision(v2.to_json()) == v2 and v2.to_json()["version"] == 2
+
+
+def test_the_region_grows_only_from_confirmed_candidates_with_anchor_confirmed() -> None:
+    # A twin candidate the machine measured better than the start but far from its
+    # prediction (a miss) does not move a "confirmed" region on; a confirmed one does.
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(anchor="confirmed")
+    better = {"X": {"Pgain": 30.0, "FF1": 1.0}}
+    batch = Batch("trial", "twin 1", "doe1/X/w1", (Candidate(better, "c1"),),
+                  {"strategy": "twin", "predicted_sn": {"c1": 99.0}, "half_width_db": 0.5})
+    measured = machine.measure(spec, batch)
+    missed = history.then(measured)
+    assert spec.sn_of(measured.y["X"][0]) > history.start.sn["X"]  # it is the best measured
+    assert strategy._confirmed_best(missed) == START
+    sn = spec.sn_of(measured.y["X"][0])
+    hit = Batch("trial", "twin 1", "doe1/X/w1", (Candidate(better, "c1"),),
+                {"strategy": "twin", "predicted_sn": {"c1": sn + 0.1}, "half_width_db": 0.5})
+    confirmed = history.then(Measured(hit, measured.y, keys=measured.keys))
+    assert strategy._confirmed_best(confirmed) == better

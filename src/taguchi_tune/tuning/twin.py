@@ -93,6 +93,10 @@ class TwinOptions(BaseModel):
     edge
         A confirmation on the trust region's edge: ``"stop"`` (as inside it), or
         ``"widen"``: the region moves to it (times ``widen``) and the search goes on.
+    anchor
+        What the loop gains' growth counts from: ``"best"``, the best measured gain set;
+        ``"confirmed"``, the best among the start, the identification rows and the twin's
+        candidates the machine confirmed (the region widens only as the twin is confirmed).
     ff_growth
         The same for the factors that feed the law's feed-forward terms (outside the
         loop: they cannot destabilise it); ``None``: up to the factor's upper bound.
@@ -125,6 +129,7 @@ class TwinOptions(BaseModel):
     growth: float | None = Field(default=2.0, gt=1.0)
     ff_growth: float | None = None
     edge: Literal["stop", "widen"] = "stop"
+    anchor: Literal["best", "confirmed"] = "best"
     recent_fit: int = Field(default=2, ge=0, le=8)
     discrepancy: Literal["linear", "offset"] = "offset"
     ridge: float = Field(default=1.0, ge=0.0)
@@ -432,6 +437,8 @@ class TwinStrategy(Strategy):
         feed = FEED_FORWARD.get(twin.law.name, frozenset())
         tripped = [e.gains for e in evaluations(history) if not e.complete]
         best = best_measured(history).gains
+        if o.anchor == "confirmed":
+            best = self._confirmed_best(history)
         hi = np.ones(self.box.dim)
         for i, (a, f) in enumerate(self.box.slots):
             ff = twin.factor_map.get(f) in feed
@@ -452,6 +459,26 @@ class TwinStrategy(Strategy):
             hi[i] = (limit - self.box.low[i]) / (self.box.high[i] - self.box.low[i])
         hi = np.clip(np.maximum(hi, centre), 0.0, 1.0)
         return np.zeros(self.box.dim), hi
+
+    def _confirmed_best(self, history: History) -> Gains:
+        """The best fully measured gain set among those the twin may grow from: the start,
+        the identification array's rows, and the twin's candidates the machine measured
+        within their interval (``anchor = "confirmed"``)."""
+        spec = history.spec
+        best, value = history.start.gains, -math.inf
+        for e in evaluations(history):
+            if not e.complete or e.value <= value:
+                continue
+            if e.batch >= 0:
+                plan = history.batches[e.batch].batch.plan
+                if plan.get("strategy") == "twin":
+                    label = history.batches[e.batch].batch.candidates[e.row].label
+                    y = history.batches[e.batch].y[spec.axes[0]][e.row]
+                    pred = float(plan["predicted_sn"].get(label, math.nan))
+                    if not abs(spec.sn_of(y) - pred) <= float(plan["half_width_db"]):
+                        continue
+            best, value = e.gains, e.value
+        return best
 
     def _conclude(self, history: History, twin: Any | None, why_not: str | None
                   ) -> TwinDecision | None:
