@@ -17,6 +17,14 @@ changes on purpose. The cases:
 - *machine*: the Eclipse with the fixed rod connected (8 coupled axes per lane), one Design of
   Experiment II stage plus rows that trip, and disconnected runs.
 
+The reference was written on a CPU without AVX-512. On one with it, numpy dispatches its
+float64 ``sin``/``exp``/``arctan2`` loops to AVX-512 code that rounds some results differently in
+the last bit, so the kernel's *inputs* (ripple tables, noise, friction profiles, the machine's
+kinematics, all computed with numpy before the kernel runs) differ by an ulp and the digests with
+them. There the cases run in a child process with those numpy targets switched off
+(``NPY_DISABLE_CPU_FEATURES``, read by numpy at import), so the kernel sees the inputs the
+reference was made from; the kernel itself (numba, no vector math library) is the same code.
+
 The C port (``bench/c_axis``, an independent implementation of the single-axis path) is
 checked against the kernel bit for bit in ``test_kernel_c_port.py`` and in
 ``bench/kernel_c_vs_numba.py``.
@@ -26,6 +34,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -171,6 +181,25 @@ def case_records(case: str, threads: int | None = None) -> list[dict[str, Any]]:
 CASES = ("demo", "random", "machine")
 
 
+def _wide_numpy_targets() -> list[str]:
+    """numpy's enabled dispatch targets beyond AVX2 (``X86_V4``, ``AVX512_*``) in this process."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    return [t for t in __cpu_dispatch__
+            if (t == "X86_V4" or t.startswith("AVX512")) and __cpu_features__.get(t, False)]
+
+
+def reference_records(case: str, threads: int | None = None) -> list[dict[str, Any]]:
+    """:func:`case_records` under the numpy dispatch the reference was written with."""
+    wide = _wide_numpy_targets()
+    if not wide:
+        return case_records(case, threads)
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=" ".join(wide))
+    out = subprocess.run([sys.executable, __file__, "--records", case, str(threads or 0)],
+                         env=env, capture_output=True, text=True, check=True).stdout
+    return json.loads(out)
+
+
 @pytest.fixture(scope="module")
 def reference() -> dict[str, list[dict[str, Any]]]:
     return json.loads(REFERENCE.read_text())
@@ -178,7 +207,7 @@ def reference() -> dict[str, list[dict[str, Any]]]:
 
 @pytest.mark.parametrize("case", CASES)
 def test_every_lane_is_bit_identical_to_the_scalar_kernel(case: str, reference) -> None:
-    got = case_records(case, threads=2)
+    got = reference_records(case, threads=2)
     want = reference[case]
     assert len(got) == len(want)
     wrong = [(i, k) for i, (g, w) in enumerate(zip(got, want, strict=True))
@@ -213,8 +242,13 @@ def test_the_reference_covers_trips_and_saturation(reference) -> None:
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--records"] and len(sys.argv) == 4:
+        print(json.dumps(case_records(sys.argv[2], threads=int(sys.argv[3]) or None)))
+        raise SystemExit(0)
     if sys.argv[1:] != ["--write"]:
         raise SystemExit("usage: python tests/plant/test_kernel_reference.py --write")
+    if _wide_numpy_targets():
+        raise SystemExit("write the reference with NPY_DISABLE_CPU_FEATURES set (see above)")
     doc = {case: case_records(case, threads=2) for case in CASES}
     REFERENCE.write_text(json.dumps(doc, indent=0) + "\n")
     for case, recs in doc.items():
