@@ -14,8 +14,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from taguchi_tune.plant.eclipse._forward import forward_nose
 from taguchi_tune.plant.eclipse._geometry import EclipseGeometry
-from taguchi_tune.plant.eclipse._kinematics import forward_kinematics_array
 from taguchi_tune.plant.eclipse._path import JointPath
 
 __all__ = ["contour_error_mm", "distance_to_polyline"]
@@ -104,12 +104,9 @@ def contour_error_mm(
     # Gauss-Newton from the commanded pose: the joints deviate from it by a following error,
     # so three steps reach about 1e-5 mm, far below any contour error. Always three (no early
     # stop on the batch's largest step): each point's result then does not depend on which
-    # other points share its call, so callers may split the points over threads.
-    poses = forward_kinematics_array(
-        actual_joints[finite], geometry, initial=path.poses[sample_index[finite]], tol=0.0,
-        max_iter=3,
-    )
-    out[finite] = distance_to_polyline(
-        poses[:, :3], path.poses[:, :3], sample_index[finite], window
-    )
+    # other points share its call, so callers may split the points over threads. Compiled,
+    # bit for bit forward_kinematics_array's nose (docs/plant-model.md §7, "Contour error").
+    nose = forward_nose(actual_joints[finite], path.poses[sample_index[finite]], geometry,
+                        iterations=3)
+    out[finite] = distance_to_polyline(nose, path.poses[:, :3], sample_index[finite], window)
     return out
