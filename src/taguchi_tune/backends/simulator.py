@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Literal
 
 import numpy as np
@@ -334,24 +335,54 @@ class EclipseSimulatorBackend(ExperimentBackend):
         return traces
 
     # ---------------------------------------------------------------------------- batch
+    def _run_mode(self, mode: str, batch: Sequence[ExperimentRequest]) -> list[ExperimentOutcome]:
+        try:
+            return (self._run_axis if mode == "axis" else self._run_machine)(batch)
+        except Exception as exc:  # noqa: BLE001 - the contract: failures are outcomes
+            # ExperimentOutcome itself refuses a non-finite y (a failed batch here).
+            return [ExperimentOutcome.failed(f"simulator: {type(exc).__name__}: {exc}")
+                    for _ in batch]
+
     def iter_results(
         self, requests: Sequence[ExperimentRequest]
     ) -> Iterator[tuple[int, ExperimentOutcome]]:
-        """Run the batch (one kernel call per mode) and yield outcomes in request order."""
+        """Run the batch (kernel calls per mode) and yield outcomes in request order.
+
+        Axis runs go in one kernel call (16 single-axis lanes fill a lane block). Machine runs
+        of a large batch go in chunks simulated one after the other on a worker thread while
+        the caller commits the chunks before (docs/backends.md, "Simulator"): the kernel and
+        the contour error release the GIL, so the store's writes run beside them instead of
+        after them. Every lane is simulated on its own (its own noise, no state shared with
+        the other lanes of its call), so the outcomes are those of one call for the batch.
+        """
         groups: dict[str, list[int]] = {"axis": [], "machine": []}
         for i, r in enumerate(requests):
             groups[r.mode].append(i)
         for mode, indices in groups.items():
             if not indices:
                 continue
-            batch = [requests[i] for i in indices]
-            try:
-                outcomes = (self._run_axis if mode == "axis" else self._run_machine)(batch)
-            except Exception as exc:  # noqa: BLE001 - the contract: failures are outcomes
-                outcomes = [ExperimentOutcome.failed(f"simulator: {type(exc).__name__}: {exc}")
-                            for _ in batch]
-            # ExperimentOutcome itself refuses a non-finite y (a failed batch above).
-            yield from zip(indices, outcomes, strict=True)
+            size = len(indices) if mode == "axis" else _machine_chunk(len(indices))
+            chunks = [indices[k:k + size] for k in range(0, len(indices), size)]
+            if len(chunks) == 1:
+                yield from zip(indices, self._run_mode(mode, [requests[i] for i in indices]),
+                               strict=True)
+                continue
+            with ThreadPoolExecutor(max_workers=1, thread_name_prefix="simulator") as pool:
+                futures = [pool.submit(self._run_mode, mode, [requests[i] for i in chunk])
+                           for chunk in chunks]
+                try:
+                    for chunk, future in zip(chunks, futures, strict=True):
+                        yield from zip(chunk, future.result(), strict=True)
+                finally:  # the caller stopped early (an interrupt): simulate no more chunks
+                    for future in futures:
+                        future.cancel()
+
+
+def _machine_chunk(n_runs: int) -> int:
+    """Machine runs per kernel call in a batch of ``n_runs``: a stage's 27 in thirds, larger
+    batches by 32 (each call keeps both threads' lane blocks full but for its last lanes;
+    the first chunk, which nothing overlaps, stays short)."""
+    return n_runs if n_runs < 18 else min(32, -(-n_runs // 3))
 
 
 #: The name stores, tests and programs written before know the adapter by.
