@@ -319,12 +319,16 @@ class EclipseSimulatorBackend(ExperimentBackend):
                                          "contour_error_mm": _f32(res.contour_error_mm)}
         dt_log = float(res.time_s[1] - res.time_s[0]) if len(res.time_s) > 1 else 0.05
         scale = 0.05 / dt_log  # velocities in pulse/50 ms, as the paper's index
+        # All axes at once (rows of (8, n) arrays): each row's values are those of the same
+        # operations on that axis alone.
+        cmd = res.command_counts
+        err = cmd - res.actual_counts
+        commands, errors = _f32(cmd), _f32(err)
+        speeds = _f32(np.diff(err, axis=1, prepend=err[:, :1]) * scale)
         for i, axis in enumerate(request.axes):
-            cmd, act = res.command_counts[i], res.actual_counts[i]
-            traces[f"{axis}.command"] = _f32(cmd)
-            traces[f"{axis}.position_error"] = _f32(cmd - act)
-            traces[f"{axis}.velocity_error"] = _f32(np.diff(cmd - act, prepend=cmd[0] - act[0])
-                                                    * scale)
+            traces[f"{axis}.command"] = commands[i]
+            traces[f"{axis}.position_error"] = errors[i]
+            traces[f"{axis}.velocity_error"] = speeds[i]
         # The commanded tool path at the log times: poses are [x, y, z mm, tilt, side, spin rad].
         path = self.model.path(float(request.noise["feedrate_m_per_min"]))
         index = np.clip(np.rint(res.time_s / path.ts_s).astype(int), 0, len(path.time_s) - 1)

@@ -193,3 +193,16 @@ def test_drives_are_commissioned_for_the_inertia_they_drive_connected():
         assert crossover == pytest.approx(unit.kp_speed / (unit.j_motor + unit.j_load))
         assert drive.ki_speed / drive.kp_speed == pytest.approx(unit.ki_speed / unit.kp_speed)
         assert dataclasses.replace(drive, kp_speed=unit.kp_speed, ki_speed=unit.ki_speed) == unit
+
+
+def test_index_y_of_all_axes_at_once_is_index_y_bit_for_bit():
+    from taguchi_tune.control import index_y
+    from taguchi_tune.plant.eclipse._machine import _index_y_axes
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 7, 8, 9, 130, 1001):
+        command = np.cumsum(rng.normal(0, 400, (n, 8)), axis=0).T  # (8, n), Fortran order
+        actual = command + rng.normal(0, 30, (8, n))
+        scales = [(float(rng.uniform(1, 1e6)), float(rng.uniform(1, 900))) for _ in range(8)]
+        expected = [index_y(actual[i], command[i], *scales[i]) for i in range(8)]
+        assert _index_y_axes(actual, command, scales) == expected

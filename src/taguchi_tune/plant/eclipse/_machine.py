@@ -229,6 +229,30 @@ def _contours(
     return out
 
 
+def _index_y_axes(
+    actual: NDArray[np.float64], command: NDArray[np.float64],
+    scales: Sequence[tuple[float, float]],
+) -> list[float]:
+    """Per axis (rows of ``(8, n)`` logs), :func:`taguchi_tune.control.index_y` at once.
+
+    The same operations row by row (each row's sums are numpy's pairwise sums along a
+    contiguous row, as for the 1-D array there), so every value is index_y's, bit for bit
+    (tests/plant/eclipse/test_machine.py); one call instead of eight per run.
+    """
+    # C order, so that each row's sum runs along the row (pairwise), not across the rows
+    actual = np.ascontiguousarray(actual)
+    command = np.ascontiguousarray(command)
+    a = actual - actual[:, :1]
+    c = command - command[:, :1]
+    va = np.diff(a, axis=1, prepend=a[:, :1])
+    vc = np.diff(c, axis=1, prepend=c[:, :1])
+    position = np.sum(np.abs(a - c), axis=1)
+    speed = np.sum(np.abs(va - vc), axis=1)
+    n = a.shape[1]
+    return [float((position[i] / distance + speed[i] / abs(peak)) / n)
+            for i, (distance, peak) in enumerate(scales)]
+
+
 def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
     """Per axis, the index y's L and |θ̇max| of a commanded path (counts, one column per axis).
 
@@ -346,9 +370,10 @@ def simulate_machine(
         if id(path) not in scales:
             scales[id(path)] = _index_scales(path.counts)
         y, fmax, frms = {}, {}, {}
+        y_axes = (_index_y_axes(act, cmd, scales[id(path)]) if n_log else
+                  [index_y(act[i], cmd[i], *scales[id(path)][i]) for i in range(n_axes)])
         for i, axis in enumerate(ACTUATED_AXES):
-            distance, peak = scales[id(path)][i]
-            y[axis] = index_y(act[i], cmd[i], distance, peak)
+            y[axis] = y_axes[i]
             if tripped:  # as for one axis: a run cut short never looks better than a full one
                 y[axis] = max(y[axis], TRIPPED_Y_FLOOR)
             n_s = max(raw.n_samples[lane, i], 1.0)
