@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from taguchi_tune.control.metrics import index_y, reversal_metrics
 from taguchi_tune.control.trajectory import Trajectory, stroke_up_down
 from taguchi_tune.control.units import LOG_PERIOD_S
 from taguchi_tune.errors import InputError
-from taguchi_tune.plant._catalogue import axis_model, pack_axis
+from taguchi_tune.plant._catalogue import AxisModel, axis_model, pack_axis
 from taguchi_tune.plant._lanes import run_lanes
 
 if TYPE_CHECKING:
@@ -138,8 +139,36 @@ def _trajectory(req: AxisRequest, stroke: float) -> Trajectory:
         if req.trajectory.ts_s != req.ts_s:
             raise InputError("the trajectory's ts_s differs from the request's ts_s")
         return req.trajectory
-    return stroke_up_down(req.feedrate, stroke, profile=req.profile,
-                          accel_counts_s2=req.accel_counts_s2, ts_s=req.ts_s)
+    try:
+        return _stroke(req.feedrate, stroke, req.profile, req.accel_counts_s2, req.ts_s)
+    except TypeError:  # an unhashable argument: stroke_up_down says what is wrong with it
+        return stroke_up_down(req.feedrate, stroke, profile=req.profile,
+                              accel_counts_s2=req.accel_counts_s2, ts_s=req.ts_s)
+
+
+@lru_cache(maxsize=256)
+def _stroke(feedrate: float, stroke: float, profile: str, accel: float, ts_s: float
+            ) -> Trajectory:
+    """The stroke of a feedrate, built once: a stage's 27 experiments run three feedrates.
+
+    Only read here (its arrays are copied into the kernel's commands and the results)."""
+    return stroke_up_down(feedrate, stroke, profile=profile, accel_counts_s2=accel, ts_s=ts_s)
+
+
+def _unit_model(motor: str, overrides: Mapping[str, float] | None) -> AxisModel:
+    """The axis model of a request: its motor's, with the unit's overrides (kept: frozen)."""
+    items = tuple(overrides.items()) if overrides else ()
+    try:
+        return _overridden(motor, items)
+    except TypeError:  # an unhashable value: with_overrides names it
+        model = axis_model(motor)
+        return model.with_overrides(**dict(items)) if items else model
+
+
+@lru_cache(maxsize=256)
+def _overridden(motor: str, items: tuple[tuple[str, float], ...]) -> AxisModel:
+    model = axis_model(motor)
+    return model.with_overrides(**dict(items)) if items else model
 
 
 def simulate(requests: Sequence[AxisRequest], threads: int | None = None) -> list[AxisResult]:
@@ -172,11 +201,8 @@ def simulate(requests: Sequence[AxisRequest], threads: int | None = None) -> lis
     for req in reqs:
         if not isinstance(req.gains, Gains):
             raise InputError(f"gains must be a Gains, got {type(req.gains).__name__}")
-        model = axis_model(req.motor)
-        if req.overrides:
-            model = model.with_overrides(**dict(req.overrides))
-        models.append(model)
-        trajs.append(_trajectory(req, model.stroke_counts))
+        models.append(_unit_model(req.motor, req.overrides))
+        trajs.append(_trajectory(req, models[-1].stroke_counts))
     n_lanes = len(reqs)
     n_max = max(t.n_steps for t in trajs)
     cmd = np.empty((n_lanes, 1, n_max))
