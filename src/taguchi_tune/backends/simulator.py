@@ -354,9 +354,9 @@ class EclipseSimulatorBackend(ExperimentBackend):
 
         Axis runs go in one kernel call (16 single-axis lanes fill a lane block). Machine runs
         of a large batch go in chunks simulated one after the other on a worker thread while
-        the caller commits the chunks before (docs/backends.md, "Simulator"): the kernel and
-        the contour error release the GIL, so the store's writes run beside them instead of
-        after them. Every lane is simulated on its own (its own noise, no state shared with
+        the caller commits the chunks before (docs/benchmarks.md, "Outside the kernel"): the
+        kernel and the contour error release the GIL, so the store's writes run beside them
+        instead of after them. Every lane is simulated on its own (its own noise, no state shared with
         the other lanes of its call), so the outcomes are those of one call for the batch.
         """
         groups: dict[str, list[int]] = {"axis": [], "machine": []}
