@@ -11,6 +11,7 @@ actual tool tip (forward kinematics of the actual joint positions) from the comm
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -253,6 +254,23 @@ def _index_y_axes(
             for i, (distance, peak) in enumerate(scales)]
 
 
+#: Per path object, its index scales: a campaign's machine stages run the model's few cached
+#: paths (one per feedrate) again and again. Keyed by identity (a weak reference checks that
+#: the object is still the one), as paths are frozen once built.
+_SCALES: dict[int, tuple[weakref.ref[JointPath], list[tuple[float, float]]]] = {}
+
+
+def _path_scales(path: JointPath) -> list[tuple[float, float]]:
+    hit = _SCALES.get(id(path))
+    if hit is not None and hit[0]() is path:
+        return hit[1]
+    value = _index_scales(path.counts)
+    if len(_SCALES) >= 64:
+        _SCALES.clear()
+    _SCALES[id(path)] = (weakref.ref(path), value)
+    return value
+
+
 def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
     """Per axis, the index y's L and |θ̇max| of a commanded path (counts, one column per axis).
 
@@ -360,18 +378,16 @@ def simulate_machine(
     contours = _contours(raw.log_pos.shape[2], raw, steps, [p for p, _ in inputs], model,
                          n_threads)
     results = []
-    scales: dict[int, list[tuple[float, float]]] = {}  # per path: the lanes of a stage share it
     for lane, (req, (path, _)) in enumerate(zip(requests, inputs, strict=True)):
         tripped = int(raw.status[lane]) != 0
         idx = np.arange(contours[lane].size) * _LOG_EVERY
         n_log = idx.size
         cmd = path.counts[idx].T
         act = raw.log_pos[lane, :, :n_log]
-        if id(path) not in scales:
-            scales[id(path)] = _index_scales(path.counts)
+        scales = _path_scales(path)  # per path: the lanes of a stage share it
         y, fmax, frms = {}, {}, {}
-        y_axes = (_index_y_axes(act, cmd, scales[id(path)]) if n_log else
-                  [index_y(act[i], cmd[i], *scales[id(path)][i]) for i in range(n_axes)])
+        y_axes = (_index_y_axes(act, cmd, scales) if n_log else
+                  [index_y(act[i], cmd[i], *scales[i]) for i in range(n_axes)])
         for i, axis in enumerate(ACTUATED_AXES):
             y[axis] = y_axes[i]
             if tripped:  # as for one axis: a run cut short never looks better than a full one
