@@ -356,8 +356,9 @@ class EclipseSimulatorBackend(ExperimentBackend):
         of a large batch go in chunks simulated one after the other on a worker thread while
         the caller commits the chunks before (docs/benchmarks.md, "Outside the kernel"): the
         kernel and the contour error release the GIL, so the store's writes run beside them
-        instead of after them. Every lane is simulated on its own (its own noise, no state shared with
-        the other lanes of its call), so the outcomes are those of one call for the batch.
+        instead of after them. Every lane is simulated on its own (its own noise, no state
+        shared with the other lanes of its call), so the outcomes are those of one call for
+        the batch; a chunk that raises fails its own runs only.
         """
         groups: dict[str, list[int]] = {"axis": [], "machine": []}
         for i, r in enumerate(requests):
