@@ -41,6 +41,7 @@ from taguchi_tune.control import stroke_up_down
 from taguchi_tune.plant import _layout as P
 from taguchi_tune.plant import axis_model, pack_axis, run_lanes
 from taguchi_tune.plant._numerics import discretize
+from taguchi_tune.plant.units import pulse50_to_counts_per_s
 
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE = HERE / "c_axis" / "axis_kernel.c"
@@ -73,7 +74,8 @@ def inputs(n_lanes: int) -> dict[str, np.ndarray]:
     model = axis_model("CSMG-04")
     par = pack_axis(model, N_SUB)
     combos = [(g, f) for g in GAIN_SETS for f in FEEDS]
-    trajs = [stroke_up_down(f, model.stroke_counts, ts_s=TS) for _, f in combos]
+    trajs = [stroke_up_down(pulse50_to_counts_per_s(f), model.stroke_counts, ts_s=TS)
+             for _, f in combos]
     n_max = max(t.n_steps for t in trajs)
     cmd = np.empty((n_lanes, n_max))
     steps = np.empty(n_lanes, dtype=np.int64)

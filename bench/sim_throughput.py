@@ -23,6 +23,7 @@ from taguchi_tune.control import stroke_up_down
 from taguchi_tune.plant import _layout as P
 from taguchi_tune.plant import axis_model, pack_axis, run_lanes
 from taguchi_tune.plant._numerics import discretize
+from taguchi_tune.plant.units import pulse50_to_counts_per_s
 
 GAINS = (80.0, 4.0, 800.0, 100.0, 0.0)
 N_SUB = 8
@@ -126,7 +127,7 @@ def main() -> None:
     threads = max(1, min(args.threads, numba.config.NUMBA_NUM_THREADS))
 
     m = axis_model("CSMG-04")
-    traj = stroke_up_down(4000.0, m.stroke_counts, ts_s=TS)
+    traj = stroke_up_down(pulse50_to_counts_per_s(4000.0), m.stroke_counts, ts_s=TS)
     lanes = args.lanes
     cmd = np.tile(traj.command, (lanes, 1, 1))
     n = np.full(lanes, traj.n_steps)

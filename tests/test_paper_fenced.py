@@ -2,7 +2,9 @@
 
 Generic layers — tuning/, campaign/, study/ and doe/ — and every backend but the Eclipse
 simulator's own adapter must not name the paper's noise levels (1350 / 4000 / 6800 pulse/50 ms,
-0.6 / 1.2 / 2.4 m/min), its Table 1 gains or the Eclipse. The numbers below are the published
+0.6 / 1.2 / 2.4 m/min), its Table 1 gains or the Eclipse; control/ (gains, trajectories, the
+index y) does not either, nor the paper's pulse/50 ms unit, whose conversions are the plant's
+(``plant/units.py``). The numbers below are the published
 ones (Lee & Kim 2000, Table 1, Table 2 and Section 5), typed from the paper, not read from
 :mod:`taguchi_tune.paper`; the scan reads each module's text, docstrings and comments included
 (citing "Section 4" is fine: a section number is not a level).
@@ -32,6 +34,8 @@ _NUMBER = re.compile(r"(?<![\w.])\d+(?:\.\d+)?(?:[eE][+-]?\d+)?(?![\w.])")
 _ECLIPSE = re.compile(r"\beclipse\b", re.IGNORECASE)
 #: A paper-only level inside a name as well (a column ``y_f1350``), not inside a longer number.
 _SINGLE = re.compile(r"(?<![\d.])(?:1350|6800)(?:\.0*)?(?![\d.])")
+#: The paper's feedrate unit as prose and names write it (``pulse/50 ms``, ``feedrate_pulse50``).
+_PULSE50 = re.compile(r"pulses?\s*(?:/|per)\s*50\s*ms|pulse_?50", re.IGNORECASE)
 
 #: Lines of modules owned elsewhere that still name the paper (to be moved out); each entry
 #: is ``path: (line text, ...)``, and its test is an expected failure until they go.
@@ -63,6 +67,17 @@ def modules() -> list[str]:
     return sorted(p.relative_to(PACKAGE).as_posix() for p in paths)
 
 
+def control_offences(text: str) -> list[str]:
+    """:func:`offences`, and every line that speaks the paper's pulse/50 ms."""
+    return list(dict.fromkeys(offences(text) + [line.strip() for line in text.splitlines()
+                                                if _PULSE50.search(line)]))
+
+
+def control_modules() -> list[str]:
+    """The generic control layer's modules, relative to the package."""
+    return sorted(p.relative_to(PACKAGE).as_posix() for p in (PACKAGE / "control").rglob("*.py"))
+
+
 def _param(path: str) -> object:
     if path in KNOWN:
         return pytest.param(path, marks=pytest.mark.xfail(
@@ -73,6 +88,25 @@ def _param(path: str) -> object:
 @pytest.mark.parametrize("path", [_param(p) for p in modules()])
 def test_generic_modules_do_not_name_the_paper(path):
     assert offences((PACKAGE / path).read_text(encoding="utf-8")) == []
+
+
+@pytest.mark.parametrize("path", control_modules())
+def test_control_names_neither_the_paper_nor_its_units(path):
+    assert control_offences((PACKAGE / path).read_text(encoding="utf-8")) == []
+
+
+def test_control_imports_no_plant():
+    # The plant's package loads the compiled kernel: the generic layer must not pull it in
+    # (nor the paper's units with it).
+    import subprocess
+    import sys
+
+    code = ("import sys, taguchi_tune.control; "
+            "print(sorted(m for m in sys.modules if m.startswith(('taguchi_tune.plant', "
+            "'taguchi_tune.paper'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
 
 
 @pytest.mark.parametrize("path", sorted(KNOWN))
@@ -90,6 +124,10 @@ def test_the_scan_finds_each_kind_of_offence():
     assert offences("columns y_f1350 and y_f6800") != []
     assert offences("bounds = [0, 4000]  # Section 4, Table 2; window 0.6 .. 1.2") == []
     assert offences("levels = (1, 2, 3); key = 'x/n3'; eclipse_paper = 1; n = 13500") == []
+    for text in ("Cruise speed in pulse/50 ms", "def f(feedrate_pulse50):", "10 pulses per 50ms",
+                 "t.peak_speed_pulse50"):
+        assert control_offences(text) == [text], text
+    assert control_offences("speed in counts per second; logged every period") == []
 
 
 def test_the_adapter_and_paper_hold_the_numbers():
@@ -102,6 +140,11 @@ def test_the_adapter_and_paper_hold_the_numbers():
     assert lookup("simulator").noise == {"axis": {"feedrate": (1350.0, 4000.0, 6800.0)},
                                          "machine": {"feedrate_m_per_min": (0.6, 1.2, 2.4)}}
     assert offences((PACKAGE / ECLIPSE_ADAPTER).read_text(encoding="utf-8")) != []
+    # The paper's unit is the plant's: 1350 pulse/50 ms are 27000 counts/s (Section 4).
+    from taguchi_tune.plant.units import pulse50_to_counts_per_s
+
+    assert pulse50_to_counts_per_s(1350) == pytest.approx(27000)
+    assert not (PACKAGE / "control" / "units.py").exists()
 
 
 # ------------------------------------------------------------------ no paper default in config

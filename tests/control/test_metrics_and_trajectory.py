@@ -1,4 +1,4 @@
-"""Index y, following error and reversal metrics, trajectories, units and gain parsing."""
+"""Index y, following error and reversal metrics, trajectories and gain parsing."""
 
 from __future__ import annotations
 
@@ -18,16 +18,11 @@ from taguchi_tune.control import (
     sn_smaller,
     stroke_up_down,
 )
-from taguchi_tune.control.units import (
-    counts_per_s_to_pulse50,
-    counts_per_s_to_rpm,
-    pulse50_to_counts_per_s,
-)
 from taguchi_tune.errors import InputError
 
 
 def test_index_y_by_hand() -> None:
-    # command 0, 100, 200, 200; actual 0, 90, 195, 201; L = 200, max speed 100 pulse/50 ms.
+    # command 0, 100, 200, 200; actual 0, 90, 195, 201; L = 200, max speed 100 per log period.
     # position term: (0 + 10 + 5 + 1) / 200 = 0.08; velocity: |90-100| + |105-100| + |6-0| = 21,
     # / 100 = 0.21; y = (0.08 + 0.21) / 4 = 0.0725.
     y = index_y([0, 90, 195, 201], [0, 100, 200, 200], 200.0, 100.0)
@@ -45,19 +40,13 @@ def test_sn_smaller_the_better_matches_the_papers_table3() -> None:
     assert sn_smaller([0.052, 0.063, 0.078]) == pytest.approx(23.69, abs=0.1)
 
 
-def test_units_pulse_per_50ms() -> None:
-    assert pulse50_to_counts_per_s(1350) == pytest.approx(27000)
-    assert counts_per_s_to_pulse50(136000) == pytest.approx(6800)
-    assert counts_per_s_to_rpm(pulse50_to_counts_per_s(6800)) == pytest.approx(996.09, abs=0.01)
-
-
 @pytest.mark.parametrize("profile", ["trapezoid", "scurve"])
 def test_stroke_up_down(profile: str) -> None:
-    t = stroke_up_down(4000, 50000, profile=profile, accel_counts_s2=2e6, dwell_s=0.1)
+    t = stroke_up_down(80000, 50000, profile=profile, accel_counts_s2=2e6, dwell_s=0.1)
     inc = np.diff(t.command)
     assert t.distance_counts == 100000
     assert np.max(t.command) == pytest.approx(50000) and t.command[-1] == pytest.approx(0, abs=1e-6)
-    assert t.peak_speed_pulse50 == pytest.approx(4000, rel=1e-9)
+    assert t.peak_speed == pytest.approx(80000, rel=1e-9)  # counts/s, as commanded
     assert np.sum(np.abs(inc)) == pytest.approx(100000)
     acc = np.diff(inc) / 1e-6  # counts/s^2
     assert np.max(np.abs(acc)) <= 2e6 * (1 + 1e-9)
@@ -70,15 +59,17 @@ def test_stroke_up_down(profile: str) -> None:
 
 
 def test_triangular_profile_and_bad_values() -> None:
-    t = stroke_up_down(6800, 1000, accel_counts_s2=1e6)
-    assert t.peak_speed_pulse50 < 6800
+    # 1000 counts at 1e6 counts/s^2 peak at sqrt(1000 * 1e6) = 31623 counts/s, below 136000.
+    t = stroke_up_down(136000, 1000, accel_counts_s2=1e6)
+    assert 31000 < t.peak_speed < 32700
     with pytest.raises(InputError, match="feedrate"):
         stroke_up_down(0, 1000)
     with pytest.raises(InputError, match="profile"):
         stroke_up_down(100, 1000, profile="cubic")
     with pytest.raises(InputError, match="ts_s"):
         stroke_up_down(100, 1000, ts_s=0.0)
-    assert from_samples([0, 10, 30, 30]).distance_counts == 30
+    samples = from_samples([0, 10, 30, 30])
+    assert samples.distance_counts == 30 and samples.peak_speed == pytest.approx(20 / 1e-3)
 
 
 def test_reversal_metrics_on_a_known_overshoot() -> None:

@@ -8,13 +8,14 @@ import pytest
 from taguchi_tune.control import stroke_up_down
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant import axis_model, pack_axis, run_lanes
+from taguchi_tune.plant.units import pulse50_to_counts_per_s
 
 GAINS = np.array([80.0, 4.0, 800.0, 100.0, 0.0])
 
 
 def _batch(n_lanes: int, n_axes: int, feed: float = 4000.0, **over):
     m = axis_model("CSMG-04").with_overrides(**over) if over else axis_model("CSMG-04")
-    t = stroke_up_down(feed, 16384.0, dwell_s=0.05)
+    t = stroke_up_down(pulse50_to_counts_per_s(feed), 16384.0, dwell_s=0.05)
     cmd = np.tile(t.command, (n_lanes, n_axes, 1))
     par = np.tile(pack_axis(m), (n_lanes, n_axes, 1))
     gains = np.tile(GAINS, (n_lanes, n_axes, 1))

@@ -20,6 +20,7 @@ import scipy.linalg
 from taguchi_tune.control import stroke_up_down
 from taguchi_tune.plant import axis_model, pack_axis, run_lanes
 from taguchi_tune.plant._numerics import discretize
+from taguchi_tune.plant.units import pulse50_to_counts_per_s
 
 N_SUB = 8
 TS = 1e-3
@@ -107,7 +108,7 @@ def _reference_response(m, gains, command):
 ])
 def test_linear_loop_matches_python_control(motor, gains) -> None:
     m = axis_model(motor).with_overrides(**LINEAR)
-    traj = stroke_up_down(4000.0, 8192.0, ts_s=TS, dwell_s=0.05)
+    traj = stroke_up_down(pulse50_to_counts_per_s(4000.0), 8192.0, ts_s=TS, dwell_s=0.05)
     cmd = traj.command + 1000.0
     out = run_lanes(cmd[None, None, :], [cmd.size], pack_axis(m, N_SUB)[None, None, :],
                     np.array(gains)[None, None, :], ts_s=TS, n_sub=N_SUB, trace_every=1)

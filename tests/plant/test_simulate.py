@@ -8,6 +8,7 @@ import pytest
 from taguchi_tune.control import from_samples, index_y, stroke_up_down
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant import AxisRequest, Gains, simulate
+from taguchi_tune.plant.units import pulse50_to_counts_per_s
 
 FINAL = Gains(200, 1, 500, 1300)
 
@@ -24,7 +25,7 @@ def test_result_object_traces_and_views() -> None:
     assert r.log_t_s[1] == pytest.approx(0.05)
     np.testing.assert_array_equal(r.log_position, r.position[::50])
     # the paper's y from the 50 ms log, recomputed from the published definition's inputs
-    t = stroke_up_down(4000, 81920)
+    t = stroke_up_down(pulse50_to_counts_per_s(4000), 81920)
     assert r.y == pytest.approx(
         index_y(r.log_position, t.command[::50], t.distance_counts, 4000.0), rel=1e-12)
     assert np.max(np.abs(r.log_velocity_command)) == pytest.approx(4000, rel=1e-9)

@@ -16,7 +16,7 @@ PID = Law("linuxcnc_pid", {"error_previous_target": 0.0})
 
 
 def stroke(feedrate_per_min: float = 3000.0, accel: float = 500.0) -> Stroke:
-    traj = stroke_up_down(feedrate_per_min / 60.0 * 0.05, 10.0, accel_counts_s2=accel,
+    traj = stroke_up_down(feedrate_per_min / 60.0, 10.0, accel_counts_s2=accel,
                           dwell_s=0.1)
     return Stroke({"feedrate": feedrate_per_min}, traj.command, 0.0, 1e-3, 50)
 

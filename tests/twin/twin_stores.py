@@ -38,7 +38,7 @@ def strokes() -> list[Stroke]:
     """The commanded moves, one per feedrate (mm, 1 ms)."""
     out = []
     for f in FEEDRATES:
-        traj = stroke_up_down(f / 60.0 * 0.05, 5.0, accel_counts_s2=1000.0, dwell_s=0.05,
+        traj = stroke_up_down(f / 60.0, 5.0, accel_counts_s2=1000.0, dwell_s=0.05,
                               start_counts=2.0)
         out.append(Stroke({"feedrate": f}, traj.command, 2.0, 1e-3, 50))
     return out

@@ -196,8 +196,8 @@ class EclipseSimulatorBackend(ExperimentBackend):
     def _warn_beyond_full_speed(self, axis: str, feedrate: float) -> None:
         # Legal (a study of saturation may want it) but extreme: the drive's full-scale speed
         # command is the motor's maximum speed, so such a stroke cannot be followed.
-        from taguchi_tune.control.units import counts_to_rad, pulse50_to_counts_per_s
         from taguchi_tune.plant import axis_model
+        from taguchi_tune.plant.units import counts_to_rad, pulse50_to_counts_per_s
 
         motor = self._axes[axis].motor if axis in self._axes else self.motors.get(axis)
         if motor is None or (axis, feedrate) in self._speed_checked:

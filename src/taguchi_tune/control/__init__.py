@@ -1,4 +1,9 @@
-"""The paper's position loop, its command trajectories and its tracking metrics (index y)."""
+"""Generic control: a PID filter's gains, command trajectories and tracking metrics (index y).
+
+Positions are in the backend's units (encoder counts for the simulator), speeds in those units
+per second; the paper's encoder units and their conversions live in
+:mod:`taguchi_tune.plant.units` (docs/design.md §1).
+"""
 
 from taguchi_tune.control.gains import Gains, parse_gains
 from taguchi_tune.control.metrics import (

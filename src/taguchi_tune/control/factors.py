@@ -4,7 +4,7 @@ A campaign names its own factors — a DSP filter's KP KI KL KF, LinuxCNC's Pgai
 FF1 FF2 maxerrorI, a drive's Kv — each integer or real, with bounds, an optional resolution real
 values are rounded to, a unit and a description. Config, requests, store, summary and report
 all read the campaign's :class:`Factor` list, in the campaign file's order. Nothing here knows
-a particular controller: a backend declares the names it understands (the Eclipse simulator's
+a particular controller: a backend declares the names it understands (the simulator's
 position loop: :data:`taguchi_tune.plant.loop.POSITION_LOOP`).
 """
 

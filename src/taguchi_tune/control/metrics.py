@@ -4,10 +4,11 @@ The index y, as docs/design.md §3.3 fixes it::
 
     y = (1/n) · ( Σ|θa,i − θc,i| / L  +  Σ|θ̇a,i − θ̇c,i| / |θ̇max| )
 
-over the n points logged every 50 ms; θ are incremental positions (counts from the start of
-the run), θ̇ the count differences between consecutive logged points (pulse/50 ms; the first
-point's velocity is 0 for both, the axis starts at rest), L the total moving distance (counts,
-up + down) and θ̇max the commanded maximum speed (pulse/50 ms).
+over the n points logged once per log period (the plant's: docs/plant-model.md); θ are
+incremental positions (from the start of the run), θ̇ the differences between consecutive
+logged points (position units per log period; the first point's velocity is 0 for both, the
+axis starts at rest), L the total moving distance (up + down) and θ̇max the commanded maximum
+speed in the same units per log period.
 """
 
 from __future__ import annotations
@@ -23,24 +24,24 @@ __all__ = ["index_y", "following_error_stats", "reversal_metrics", "sn_smaller"]
 
 
 def index_y(
-    actual: ArrayLike, command: ArrayLike, distance_counts: float, peak_speed_pulse50: float
+    actual: ArrayLike, command: ArrayLike, distance_counts: float, peak_speed: float
 ) -> float:
     """The paper's aggregate position and velocity error index y (dimensionless).
 
     Parameters
     ----------
     actual, command
-        Positions logged every 50 ms (counts), the same n points.
+        Positions logged once per log period, the same n points.
     distance_counts
         L, the total moving distance.
-    peak_speed_pulse50
-        |θ̇max|, the commanded maximum speed in pulse/50 ms.
+    peak_speed
+        |θ̇max|, the commanded maximum speed in position units per log period.
     """
     a = np.asarray(actual, dtype=np.float64)
     c = np.asarray(command, dtype=np.float64)
     if a.shape != c.shape or a.ndim != 1 or a.size < 1:
         raise InputError("actual and command must be 1-D arrays of the same length >= 1")
-    if not (distance_counts > 0 and peak_speed_pulse50 > 0):
+    if not (distance_counts > 0 and peak_speed > 0):
         raise InputError("L and the maximum speed must be positive")
     a = a - a[0]
     c = c - c[0]
@@ -48,7 +49,7 @@ def index_y(
     vc = np.diff(c, prepend=c[0])
     n = a.size
     return float((np.sum(np.abs(a - c)) / distance_counts
-                  + np.sum(np.abs(va - vc)) / abs(peak_speed_pulse50)) / n)
+                  + np.sum(np.abs(va - vc)) / abs(peak_speed)) / n)
 
 
 def following_error_stats(error: ArrayLike) -> tuple[float, float]:

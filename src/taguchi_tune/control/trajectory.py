@@ -1,7 +1,10 @@
-"""Command trajectories of Design of Experiment I: a full stroke up and down (Lee & Kim §4).
+"""Command trajectories: a full stroke up and down (Design of Experiment I, Lee & Kim §4).
 
-The command is sampled once per control period ``ts_s`` as absolute encoder counts, which is
-what the controller's trajectory generator hands the PID filter every sample. Profiles:
+The command is sampled once per control period ``ts_s`` as absolute positions (encoder counts
+for the simulator, the machine's position units for a real one), which is what a controller's
+trajectory generator hands its position loop every sample. Speeds are in position units per
+second, accelerations per second squared; the conversions from the paper's encoder units
+are the plant's (:mod:`taguchi_tune.plant.units`). Profiles:
 
 - ``"trapezoid"``: acceleration-limited (constant acceleration, cruise, deceleration);
 - ``"scurve"``: jerk-limited, obtained by a moving average of the trapezoid's velocity over
@@ -18,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from taguchi_tune.control.units import pulse50_to_counts_per_s
 from taguchi_tune.errors import InputError
 
 __all__ = ["Trajectory", "stroke_up_down", "point_to_point", "from_samples", "PROFILES"]
@@ -37,9 +39,10 @@ class Trajectory:
     ts_s
         Control period, s.
     distance_counts
-        Total moving distance L (up + down), counts: the paper's L.
-    peak_speed_pulse50
-        Commanded maximum speed, pulse/50 ms: the paper's |θ̇max|.
+        Total moving distance L (up + down), position units: the paper's L.
+    peak_speed
+        Commanded maximum speed, position units per second: the paper's |θ̇max| (in its
+        units per log period once multiplied by that period).
     reversal_index
         Sample at which the up move ends (start of the dwell at the top), or -1.
     reversal_end
@@ -49,7 +52,7 @@ class Trajectory:
     command: NDArray[np.float64]
     ts_s: float
     distance_counts: float
-    peak_speed_pulse50: float
+    peak_speed: float
     reversal_index: int = -1
     reversal_end: int = -1
 
@@ -86,7 +89,7 @@ def point_to_point(distance: float, speed: float, acceleration: float,
 
 
 def stroke_up_down(
-    feedrate_pulse50: float,
+    speed: float,
     stroke_counts: float,
     *,
     profile: str = "trapezoid",
@@ -100,10 +103,10 @@ def stroke_up_down(
 
     Parameters
     ----------
-    feedrate_pulse50
-        Cruise speed in pulse/50 ms (the paper's 1350 / 4000 / 6800).
+    speed
+        Cruise speed, position units per second (the feedrate of Design of Experiment I).
     stroke_counts
-        Length of one stroke, counts; L = 2 · stroke.
+        Length of one stroke, position units; L = 2 · stroke.
     profile
         ``"trapezoid"`` or ``"scurve"``.
     accel_counts_s2, jerk_counts_s3
@@ -117,15 +120,14 @@ def stroke_up_down(
     """
     if profile not in PROFILES:
         raise InputError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
-    for name, value in (("feedrate", feedrate_pulse50), ("stroke", stroke_counts),
+    for name, value in (("feedrate", speed), ("stroke", stroke_counts),
                         ("acceleration", accel_counts_s2), ("jerk", jerk_counts_s3),
                         ("ts_s", ts_s)):
         if not (value > 0 and math.isfinite(value)):
             raise InputError(f"{name} must be positive, got {value!r}")
     if dwell_s < 0:
         raise InputError(f"dwell_s must be >= 0, got {dwell_s!r}")
-    v = pulse50_to_counts_per_s(feedrate_pulse50)
-    inc = _move_increments(stroke_counts, v, accel_counts_s2, ts_s)
+    inc = _move_increments(stroke_counts, speed, accel_counts_s2, ts_s)
     if profile == "scurve":
         width = max(1, int(round(accel_counts_s2 / jerk_counts_s3 / ts_s)))
         inc = np.convolve(inc, np.full(width, 1.0 / width))
@@ -135,12 +137,12 @@ def stroke_up_down(
     top = dwell.size + inc.size
     peak = float(np.max(np.abs(inc))) / ts_s
     return Trajectory(command=command, ts_s=ts_s, distance_counts=2.0 * stroke_counts,
-                      peak_speed_pulse50=peak * 0.05, reversal_index=top - 1,
+                      peak_speed=peak, reversal_index=top - 1,
                       reversal_end=top - 1 + dwell.size)
 
 
 def from_samples(command: NDArray[np.float64] | list[float], ts_s: float = 1e-3) -> Trajectory:
-    """A trajectory from any sampled command (counts per control sample, absolute)."""
+    """A trajectory from any sampled command (absolute positions, one per control sample)."""
     cmd = np.asarray(command, dtype=np.float64).reshape(-1)
     if cmd.size < 2 or not np.all(np.isfinite(cmd)):
         raise InputError("a command needs at least two finite samples")
@@ -150,5 +152,5 @@ def from_samples(command: NDArray[np.float64] | list[float], ts_s: float = 1e-3)
     distance = float(np.sum(np.abs(inc)))
     if distance <= 0:
         raise InputError("the command does not move")
-    peak = float(np.max(np.abs(inc))) / ts_s * 0.05
-    return Trajectory(command=cmd, ts_s=ts_s, distance_counts=distance, peak_speed_pulse50=peak)
+    peak = float(np.max(np.abs(inc))) / ts_s
+    return Trajectory(command=cmd, ts_s=ts_s, distance_counts=distance, peak_speed=peak)

@@ -19,10 +19,14 @@ from numpy.typing import NDArray
 from taguchi_tune.control.gains import Gains
 from taguchi_tune.control.metrics import index_y, reversal_metrics
 from taguchi_tune.control.trajectory import Trajectory, stroke_up_down
-from taguchi_tune.control.units import LOG_PERIOD_S
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant._catalogue import axis_model, pack_axis
 from taguchi_tune.plant._lanes import run_lanes
+from taguchi_tune.plant.units import (
+    LOG_PERIOD_S,
+    counts_per_s_to_pulse50,
+    pulse50_to_counts_per_s,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -138,7 +142,7 @@ def _trajectory(req: AxisRequest, stroke: float) -> Trajectory:
         if req.trajectory.ts_s != req.ts_s:
             raise InputError("the trajectory's ts_s differs from the request's ts_s")
         return req.trajectory
-    return stroke_up_down(req.feedrate, stroke, profile=req.profile,
+    return stroke_up_down(pulse50_to_counts_per_s(req.feedrate), stroke, profile=req.profile,
                           accel_counts_s2=req.accel_counts_s2, ts_s=req.ts_s)
 
 
@@ -198,7 +202,8 @@ def simulate(requests: Sequence[AxisRequest], threads: int | None = None) -> lis
         command = traj.command[:n_run].copy()
         log_pos = raw.log_pos[i, 0, :n_log].copy()
         log_cmd = traj.command[: n_run : log_every][:n_log].copy()
-        y = index_y(log_pos, log_cmd, traj.distance_counts, traj.peak_speed_pulse50)
+        y = index_y(log_pos, log_cmd, traj.distance_counts,
+                    counts_per_s_to_pulse50(traj.peak_speed))
         overshoot, settling = reversal_metrics(pos, command, traj.reversal_index,
                                                traj.reversal_end, ts_s)
         if tripped:

@@ -96,9 +96,8 @@ def plan_motion(feedrate_per_min: float, waypoints: Sequence[Sequence[float]], t
     length = float(along[-1])
     if length <= 0:
         raise InputError("the path does not move")
-    # The trajectory module works in "counts" and "pulse/50 ms"; here one count is one
-    # position unit, so the feedrate per 50 ms is F/min * 0.05 s / 60 s.
-    s = stroke_up_down(feedrate_per_min / 60.0 * 0.05, length, profile=profile,
+    # The trajectory module works in position units per second: F/min / 60 s.
+    s = stroke_up_down(feedrate_per_min / 60.0, length, profile=profile,
                        accel_counts_s2=acceleration, jerk_counts_s3=jerk, dwell_s=dwell_s,
                        ts_s=ts_s).command
     commands = np.column_stack([np.interp(s, along, points[:, j]) - points[0, j]

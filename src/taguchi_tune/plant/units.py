@@ -1,7 +1,11 @@
-"""The one place that converts the paper's pulse/50 ms to counts/s and to SI units.
+"""The plant's encoder units: the paper's pulse/50 ms, counts/s and SI (docs/plant-model.md).
 
 The paper (Lee & Kim 2000, §4) gives feedrates in encoder pulses per 50 ms, the logging period
-of the Samsung MMC controller; the simulator works in counts per control sample and in SI.
+of the Samsung MMC controller, on a 2048-line encoder read in quadrature; the simulator works in
+counts per control sample and in SI. This module is the one place for those conversions: the
+generic layers (:mod:`taguchi_tune.control`, the campaign) speak position units per second, and
+only the plant and the simulator's adapter convert from the paper's units
+(docs/design.md §1, "Where the paper lives").
 """
 
 from __future__ import annotations
