@@ -8,15 +8,41 @@ the document of docs/design.md Sec. 5 instead, ``--plot F`` writes the main-effe
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from collections.abc import Iterator, Sequence
+from typing import Any, overload
 
 from taguchi_tune.errors import InputError
 
 __all__ = ["register"]
 
-# taguchi_tune.doe.sn.SN_KINDS, spelled out: importing the analysis package would slow every
-# command's start (tests/cli/test_sn_vocabulary.py keeps the two the same).
-_SN_CHOICES = ["smaller", "larger", "nominal", "nominal1", "nominal_adj", "none"]
+class _SNKinds(Sequence[str]):
+    """:data:`taguchi_tune.doe.sn.SN_KINDS`, read when argparse first looks at the choices.
+
+    The one vocabulary is doe/sn.py's; importing it (numpy, the analysis package) when the
+    parser is built would slow every command's start, so it is imported only when ``analyze``
+    parses ``--sn`` or prints its help.
+    """
+
+    def _kinds(self) -> tuple[str, ...]:
+        from taguchi_tune.doe.sn import SN_KINDS
+
+        return SN_KINDS
+
+    @overload
+    def __getitem__(self, index: int) -> str: ...
+    @overload
+    def __getitem__(self, index: slice) -> Sequence[str]: ...
+    def __getitem__(self, index: int | slice) -> str | Sequence[str]:
+        return self._kinds()[index]
+
+    def __len__(self) -> int:
+        return len(self._kinds())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._kinds())
+
+
+_SN_CHOICES = _SNKinds()
 
 
 def _names(text: str | None) -> list[str] | None:
@@ -38,8 +64,10 @@ def register(subparsers: Any) -> None:
         "(replicates / noise levels, named y... by default) and an optional run column.",
     )
     p.add_argument("file", metavar="FILE.csv", help="the experiment table")
-    p.add_argument("--sn", choices=_SN_CHOICES, default="smaller",
-                   help="S/N ratio kind (default: smaller, the paper's); none: means only")
+    # An explicit metavar: argparse would otherwise list the choices (and import them) now.
+    p.add_argument("--sn", choices=_SN_CHOICES, default="smaller", metavar="KIND",
+                   help="S/N ratio kind: %(choices)s (default: smaller, the paper's); none: "
+                   "means only")
     p.add_argument("--factors", metavar="A,B", help="factor columns (default: all others)")
     p.add_argument("--responses", metavar="y1,y2",
                    help="response columns (default: columns whose names start with y)")
