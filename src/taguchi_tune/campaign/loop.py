@@ -36,12 +36,12 @@ from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, Exp
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.procedure import Study, StudyOutcome
 from taguchi_tune.campaign.progress import Progress, QuietProgress
+from taguchi_tune.campaign.requests import baseline_batch, batch_requests, experiment_key
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.trips import describe_trips, trips_in
 from taguchi_tune.errors import RuntimeFailure
 from taguchi_tune.tuning.base import (
     Batch,
-    Candidate,
     Decision,
     History,
     Measured,
@@ -77,12 +77,6 @@ def response_of(record: ExperimentRecord, axis: str, response: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return math.nan
     return float(value)
-
-
-def experiment_key(batch: Batch, candidate: Candidate, level: int, prefix: str = "") -> str:
-    """The key of ``candidate`` at noise level ``level`` (1-based): the one key scheme."""
-    head = f"{prefix}{batch.key}"
-    return f"{head}/{candidate.label}/n{level}" if candidate.label else f"{head}/n{level}"
 
 
 @dataclass(frozen=True)
@@ -153,29 +147,15 @@ class StudyLoop:
         self._tick = now
 
     def requests(self, spec: StudySpec, batch: Batch) -> list[ExperimentRequest]:
-        """A batch's experiments: the bounds and grid check, keys, noise and safety limits.
+        """A batch's experiments: the bounds and grid check, keys, noise and safety limits
+        (:func:`taguchi_tune.campaign.requests.batch_requests`, with this loop's settings).
 
         Raises
         ------
         RuntimeFailure
             When a candidate lies outside its factors' bounds or grid (nothing is run).
         """
-        factors = {f.name: f for f in spec.factors}
-        out = []
-        for c in batch.candidates:
-            for axis, gains in c.gains.items():
-                for name, value in gains.items():
-                    f = factors.get(name)
-                    if f is not None and not (f.contains(value) and f.round(value) == value):
-                        # A strategy bug must never reach a machine.
-                        raise RuntimeFailure(f"{batch.name}: {axis}.{name} = {value!r} is "
-                                             f"outside its bounds or grid; nothing was run")
-            for j, level in enumerate(spec.noise_levels):
-                out.append(ExperimentRequest(
-                    key=experiment_key(batch, c, j + 1, self.settings.key_prefix),
-                    axes=spec.axes, gains=c.gains, noise={spec.noise_name: float(level)},
-                    mode=spec.mode, safety=dict(self.settings.safety)))
-        return out
+        return batch_requests(spec, batch, self.settings.safety, self.settings.key_prefix)
 
     def run(self, spec: StudySpec, batch: Batch, parent: int | None = None
             ) -> tuple[int, list[ExperimentRecord]]:
@@ -327,8 +307,8 @@ class StudyLoop:
         spec = study.spec
         shared = self._baselines.get(study.baseline_key)
         if shared is None:
-            base_batch = Batch("baseline", study.baseline_name, study.baseline_key,
-                               (Candidate(study.baseline, ""),), {"gains": study.baseline})
+            base_batch = baseline_batch(study.baseline_name, study.baseline_key,
+                                        study.baseline)
             _, base, records = self.measure(spec, base_batch, None)
             self._baselines[study.baseline_key] = (base, records)
         else:

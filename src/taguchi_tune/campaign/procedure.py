@@ -31,6 +31,7 @@ from taguchi_tune.campaign.config import (
     Doe1Config,
     Doe2Config,
 )
+from taguchi_tune.campaign.requests import baseline_batch, batch_requests
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import (
@@ -153,6 +154,13 @@ def doe2_baseline(config: CampaignConfig) -> Gains:
     return {a: dict(config.group_of(a).initial) for a in config.axis_names}
 
 
+def _doe2_initial(config: CampaignConfig) -> Study:
+    """Design of Experiment II's first study: the initial gains measured, no stages."""
+    return Study(_doe2_spec(config, "DOE-II initial gains", "doe2/baseline"),
+                 doe2_baseline(config), "DOE-II initial gains", "doe2/initial",
+                 _Measured(), mode_label="initial")
+
+
 def _doe2_spec(config: CampaignConfig, name: str, key: str) -> StudySpec:
     noise_name, levels = _noise(config.doe2)
     return StudySpec(name, key, tuple(config.axis_names), config.factor_list, noise_name, levels,
@@ -213,9 +221,7 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
                                                  else [config.doe2.mode])
     options = _section(config.doe2)
     defaults = DOE2_TAGUCHI_OPTIONS if config.doe2.strategy == "taguchi" else {}
-    out = [Study(_doe2_spec(config, "DOE-II initial gains", "doe2/baseline"),
-                 doe2_baseline(config), "DOE-II initial gains", "doe2/initial",
-                 _Measured(), mode_label="initial")]
+    out = [_doe2_initial(config)]
     for mode in modes:
         key = LAYOUTS[mode]
         label = f"DOE-II {key}"
@@ -305,22 +311,15 @@ class _Measured(Strategy):
 def planned_requests(config: CampaignConfig) -> list[ExperimentRequest]:
     """The first experiments of every study: what the backend must accept before anything runs.
 
-    Factors, axes, noise names, modes and safety limits are the same in every later
-    experiment of the study, so a backend that accepts these accepts the campaign.
+    Each is a baseline's request exactly as the study loop sends it (the same builder,
+    :func:`taguchi_tune.campaign.requests.batch_requests`): Design of Experiment I's studies
+    (their strategies built, so a refused option or array stops the campaign here) and Design of
+    Experiment II's initial gains. Factors, axes, noise names, modes and safety limits are the
+    same in every later experiment of the study, so a backend that accepts these accepts the
+    campaign.
     """
     safety = config.safety.limits()
-    out = []
-    for study in doe1_studies(config):
-        for j, v in enumerate(study.spec.noise_levels):
-            out.append(ExperimentRequest(key=f"{study.baseline_key}/n{j + 1}",
-                                         axes=study.spec.axes, gains=study.baseline,
-                                         noise={study.spec.noise_name: v}, mode="axis",
-                                         safety=safety))
-    if config.doe2.enabled:
-        spec = _doe2_spec(config, "DOE-II initial gains", "doe2")
-        for j, v in enumerate(spec.noise_levels):
-            out.append(ExperimentRequest(key=f"doe2/initial/n{j + 1}", axes=spec.axes,
-                                         gains=doe2_baseline(config),
-                                         noise={spec.noise_name: v}, mode="machine",
-                                         safety=safety))
-    return out
+    studies = doe1_studies(config) + ([_doe2_initial(config)] if config.doe2.enabled else [])
+    return [request for study in studies for request in batch_requests(
+        study.spec, baseline_batch(study.baseline_name, study.baseline_key, study.baseline),
+        safety)]
