@@ -41,38 +41,20 @@ from pathlib import Path
 
 CLI = [sys.executable, "-m", "taguchi_tune"]
 
-CAMPAIGN = """name = "bench M5"
-seed = 11
+#: The one-axis campaign: the M5 example (Design of Experiment I alone), its stages and seed
+#: the benchmark's.
+M5_EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "eclipse_m5.toml"
 
-[backend]
-kind = "simulator"
-machine = "eclipse"
-unit_variation = false
 
-[factors.KP]
-bounds = [1, 2000]
-[factors.KI]
-bounds = [0, 100]
-[factors.KL]
-bounds = [0, 32767]
-[factors.KF]
-bounds = [0, 4000]
-
-[groups.II]
-motor = "CSMG-04"
-axes = ["M5"]
-representative = "M5"
-initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
-windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
-
-[doe1]
-noise = { feedrate = [1350, 4000, 6800] }
-max_stages = STAGES
-min_gain_db = 0.0
-
-[doe2]
-enabled = false
-"""
+def _small(stages: int) -> str:
+    """``examples/eclipse_m5.toml`` with ``stages`` stages, under the benchmark's name and seed."""
+    text = M5_EXAMPLE.read_text()
+    for old, new in (('name = "Eclipse M5"', 'name = "bench M5"'), ("seed = 7", "seed = 11"),
+                     ("max_stages = 3", f"max_stages = {stages}")):
+        if old not in text:
+            raise SystemExit(f"{M5_EXAMPLE} no longer has {old!r}")
+        text = text.replace(old, new)
+    return text
 
 
 class Client(threading.Thread):
@@ -234,8 +216,7 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        text = (CAMPAIGN.replace("STAGES", str(args.stages)) if args.campaign == "small"
-                else _paper(args.campaign == "paper"))
+        text = _small(args.stages) if args.campaign == "small" else _paper(args.campaign == "paper")
         (folder / "bench.toml").write_text(text)
         _run(folder, 0, 0, None)  # warm: numba's cache, the file system
         server = subprocess.Popen([*CLI, "serve", str(folder), "--port", "0"],

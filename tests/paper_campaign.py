@@ -1,7 +1,11 @@
-"""The packaged paper campaign as text, with replacements, for tests on other backends."""
+"""The packaged paper campaign as text, with replacements, for tests on other backends; and the
+one-axis M5 campaign of ``examples/eclipse_m5.toml``."""
 
 from importlib import resources
 from pathlib import Path
+
+#: Design of Experiment I on M5 alone, on the simulator (the live view's and its benchmark's).
+M5_EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "eclipse_m5.toml"
 
 #: The packaged campaign's backend table (replace it to run the campaign on another backend).
 SIMULATOR_BACKEND = """kind = "simulator"
@@ -24,10 +28,19 @@ bounds = [0, 4000]
 def paper_campaign_text(**replace: str) -> str:
     """The packaged campaign with ``{old: new}`` replacements (each must occur)."""
     text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
+    return _replaced(text, replace)
+
+
+def _replaced(text: str, replace: dict[str, str]) -> str:
     for old, new in replace.items():
         assert old in text, old
         text = text.replace(old, new)
     return text
+
+
+def m5_campaign_text(**replace: str) -> str:
+    """The one-axis M5 example campaign with ``{old: new}`` replacements (each must occur)."""
+    return _replaced(M5_EXAMPLE.read_text(), replace)
 
 
 def analytic_paper_text(**replace: str) -> str:

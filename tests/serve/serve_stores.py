@@ -18,6 +18,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+# Run as a script (``serve_stores.py run``) too: the tests' shared campaigns are one folder up.
+if str(Path(__file__).resolve().parents[1]) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from paper_campaign import m5_campaign_text  # noqa: E402
+
 if TYPE_CHECKING:
     from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
 
@@ -25,44 +30,8 @@ if TYPE_CHECKING:
 EVIL = "<script>alert(\"x\")</script> 'q' & \x1b[31m\x07\x00end"
 
 #: A one-axis simulator campaign: three Design-of-Experiment-I stages on an L9 (about 100
-#: experiments), no Design of Experiment II.
-PACED_CAMPAIGN = """name = "Live M5 <b>bold</b>"
-seed = 7
-
-[backend]
-kind = "simulator"
-machine = "eclipse"
-unit_variation = false
-
-[quality]
-response = "y"
-sn = "smaller"
-
-[factors.KP]
-bounds = [1, 2000]
-[factors.KI]
-bounds = [0, 100]
-[factors.KL]
-bounds = [0, 32767]
-[factors.KF]
-bounds = [0, 4000]
-
-[groups.II]
-motor = "CSMG-04"
-axes = ["M5"]
-representative = "M5"
-initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
-windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
-
-[doe1]
-noise = { feedrate = [1350, 4000, 6800] }
-strategy = "taguchi"
-max_stages = 3
-min_gain_db = 0.0
-
-[doe2]
-enabled = false
-"""
+#: experiments), no Design of Experiment II: ``examples/eclipse_m5.toml`` under a name with markup.
+PACED_CAMPAIGN = m5_campaign_text(**{'name = "Eclipse M5"': 'name = "Live M5 <b>bold</b>"'})
 
 
 def quick_store(folder: Path) -> Path:
