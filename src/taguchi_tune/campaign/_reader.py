@@ -11,8 +11,10 @@ import json
 import os
 import sqlite3
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -25,7 +27,7 @@ from taguchi_tune.campaign._records import (
 )
 from taguchi_tune.errors import InputError
 
-__all__ = ["StoreDamaged", "StoreReader"]
+__all__ = ["StoreDamaged", "StoreReader", "StoredRow"]
 
 R = TypeVar("R")
 
@@ -57,6 +59,45 @@ _EXPERIMENT_COLUMNS = (
     "e.metrics_json, e.message, e.attempts, e.traces IS NOT NULL AS has_traces, e.created_at, "
     "e.started_at, e.finished_at"
 )
+
+
+@dataclass(frozen=True)
+class StoredRow(Generic[R]):
+    """One stage or experiment row as the file holds it, decoded only when asked.
+
+    A reader that reads the same store again and again (the live view) keeps what each row
+    decoded to and decodes a row again only when its ``values`` changed (docs/store.md,
+    "Reading rows one by one"); a row that does not decode is damage of that row alone.
+
+    Attributes
+    ----------
+    id
+        The row's id (``stage.id`` or ``experiment.id``).
+    values
+        Every column read, as stored (an experiment's traces only as whether there are any):
+        equal values decode to equal records.
+    index
+        A stage row's index in the campaign (``stage.idx``), readable when the rest is not;
+        ``None`` for an experiment.
+    status
+        An experiment row's status as stored; ``""`` for a stage.
+    """
+
+    id: int
+    values: tuple[Any, ...]
+    index: int | None
+    status: str
+    _decode: Callable[[], R] = field(repr=False, compare=False)
+
+    def decode(self) -> R:
+        """The row's record.
+
+        Raises
+        ------
+        StoreDamaged
+            When the row cannot be decoded (the message names the row and the column).
+        """
+        return self._decode()
 
 
 class StoreReader:
@@ -119,10 +160,10 @@ class StoreReader:
             column = _bad_column(row)
             raise self._damaged(f"{what}{f', column {column}' if column else ''} cannot be "
                                 "read", exc) from None
-        for field, optional in _DOCUMENTS.get(type(record).__name__, ()):
-            value = getattr(record, field)
+        for document, optional in _DOCUMENTS.get(type(record).__name__, ()):
+            value = getattr(record, document)
             if not isinstance(value, dict) and not (optional and value is None):
-                raise self._damaged(f"{what}, the {field} document is "
+                raise self._damaged(f"{what}, the {document} document is "
                                     f"{type(value).__name__}, not a JSON object")
         return record
 
@@ -207,6 +248,41 @@ class StoreReader:
             f"{' WHERE ' + ' AND '.join(where) if where else ''} ORDER BY s.idx, e.seq"
         )
         return [self._experiment(row) for row in self._conn.execute(sql, params)]
+
+    def stage_rows(self) -> list[StoredRow[StageRecord]]:
+        """Every stage row in index order, each decoded on demand (:class:`StoredRow`)."""
+        rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
+        return [StoredRow(row["id"], tuple(row), row["idx"], "",
+                          partial(self._decode, StageRecord.from_row, row, _stage_label(row)))
+                for row in rows]
+
+    def experiment_rows(self, newer_than: int | None = None, recheck: Sequence[int] = ()
+                        ) -> list[StoredRow[ExperimentRecord]]:
+        """Experiment rows without their traces, each decoded on demand (:class:`StoredRow`).
+
+        Parameters
+        ----------
+        newer_than
+            ``None``: every row. Else only the rows that can differ from what a reader decoded
+            when ``newer_than`` was the highest id: rows with a higher id, rows not final, and
+            the rows of ``recheck``. A done or tripped experiment is final: the schema refuses
+            to change it (docs/store.md).
+        recheck
+            Ids read again in any case (rows that were not final when last read).
+        """
+        sql = f"SELECT {_EXPERIMENT_COLUMNS} FROM experiment e"
+        params: list[Any] = []
+        if newer_than is not None:
+            sql += (" WHERE e.id > ? OR e.status NOT IN ('done', 'tripped')"
+                    f" OR e.id IN ({', '.join('?' * len(recheck)) or 'NULL'})")
+            params = [newer_than, *recheck]
+        return [StoredRow(row["id"], tuple(row), None, row["status"],
+                          partial(self._experiment, row))
+                for row in self._conn.execute(sql, params).fetchall()]
+
+    def experiment_count(self) -> int:
+        """How many experiments the store holds (plain SQL: nothing is decoded)."""
+        return int(self._conn.execute("SELECT COUNT(*) FROM experiment").fetchone()[0])
 
     def counts(self) -> dict[str, int]:
         """Number of experiments in each status (every status present, zeros included)."""

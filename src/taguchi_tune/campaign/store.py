@@ -36,7 +36,7 @@ from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest
 from taguchi_tune.campaign import _schema
 from taguchi_tune.campaign._create import write_new_store
 from taguchi_tune.campaign._lock import StoreLock
-from taguchi_tune.campaign._reader import StoreReader
+from taguchi_tune.campaign._reader import StoredRow, StoreReader
 from taguchi_tune.campaign._records import (
     CampaignRecord,
     ExperimentRecord,
@@ -53,6 +53,7 @@ __all__ = [
     "StageRecord",
     "StoreReader",
     "StoreStateError",
+    "StoredRow",
 ]
 
 

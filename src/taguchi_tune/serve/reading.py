@@ -37,7 +37,6 @@ from typing import Any
 import numpy as np
 
 from taguchi_tune.campaign._lock import StoreLock
-from taguchi_tune.campaign._reader import _EXPERIMENT_COLUMNS, _stage_label
 from taguchi_tune.campaign._records import CampaignRecord, ExperimentRecord, StageRecord
 from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.errors import TaguchiTuneError
@@ -100,13 +99,13 @@ class Rows:
                 ) -> list[StageRecord]:
         out: list[StageRecord] = []
         kept: dict[tuple[Any, ...], StageRecord] = {}
-        for row in store._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall():
-            order[row["id"]] = row["idx"]  # a stage that does not decode still orders its rows
-            raw = tuple(row)
+        for row in store.stage_rows():
+            assert row.index is not None  # a stage row's
+            order[row.id] = row.index  # a stage that does not decode still orders its rows
+            raw = row.values
             record = self.stages.get(raw)
             if record is None:
-                record = _part(damage, lambda row=row: store._decode(
-                    StageRecord.from_row, row, _stage_label(row)), "the stages")
+                record = _part(damage, row.decode, "the stages")
                 if record is None:
                     continue  # a row that does not decode: named in damage, the rest shown
                 self.decoded += 1
@@ -120,34 +119,29 @@ class Rows:
         known = {} if every else self.experiments
         final = {i: v for i, v in known.items() if v[1].status in self._FINAL}
         others = [i for i in known if i not in final]
-        sql = f"SELECT {_EXPERIMENT_COLUMNS} FROM experiment e"
-        params: list[Any] = []
-        if not every:
-            # New rows, rows not final yet, and those that were not final at the last look.
-            sql += (" WHERE e.id > ? OR e.status NOT IN ('done', 'tripped')"
-                    f" OR e.id IN ({', '.join('?' * len(others)) or 'NULL'})")
-            params = [max(known, default=0), *others]
+        # Every row, or: new rows, rows not final yet, and those not final at the last look.
+        rows = (store.experiment_rows() if every else
+                store.experiment_rows(newer_than=max(known, default=0), recheck=others))
         kept = dict(final)
-        for row in store._conn.execute(sql, params).fetchall():
-            raw = tuple(row)
-            old = known.get(row["id"])
-            if old is not None and old[0] == raw:
-                kept[row["id"]] = old
+        for row in rows:
+            old = known.get(row.id)
+            if old is not None and old[0] == row.values:
+                kept[row.id] = old
                 continue
-            record = _part(damage, lambda row=row: store._experiment(row), "the experiments")
+            record = _part(damage, row.decode, "the experiments")
             if record is not None:
                 self.decoded += 1
-                kept[row["id"]] = (raw, record)
+                kept[row.id] = (row.values, record)
         return kept
 
     def read(self, store: CampaignStore, damage: list[str]
              ) -> tuple[list[StageRecord], list[ExperimentRecord]]:
         """The stages (index order) and experiments (stage, then plan order) of ``store``."""
-        # The open read-only connection: plain SQL, each row decoded by the store's reader.
+        # The store's rows as stored, each decoded by the store's reader only when it changed.
         order: dict[int, int] = {}
         stages = self._stages(store, damage, order)
         kept = self._experiments(store, damage, every=not self.experiments)
-        count = store._conn.execute("SELECT COUNT(*) FROM experiment").fetchone()[0]
+        count = store.experiment_count()
         if len(kept) > count:  # a kept row is gone: only a hand-edited store does that
             kept = self._experiments(store, damage, every=True)
         self.experiments = kept
