@@ -19,7 +19,7 @@ A task is a pure function of its :class:`Task`: same task, same result, on any w
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cache
 from importlib import resources
 from typing import Any
@@ -41,17 +41,17 @@ from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, Strategy, StudySpec
 from taguchi_tune.tuning.penalty import penalise
 from taguchi_tune.tuning.registry import StudyContext, build_strategy
+from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import Window
 
 __all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "task_campaign", "task_backend",
-           "heldout_sn",
-           "BASELINE_RUNS"]
+           "heldout_sn", "budgeted_strategy", "taguchi_stage_runs", "BASELINE_RUNS"]
 
 #: Experiments of a study's baseline (the starting gains at the three feedrates, Section 4).
 BASELINE_RUNS = 3
 
-#: Experiments per Taguchi stage: 9 rows x 3 feedrates + the confirmation x 3 (Table 3).
-TAGUCHI_STAGE_RUNS = 30
+#: Experiments between two points of a curve unless the study says (:func:`checkpoints`).
+CURVE_STEP = 30
 
 
 @dataclass(frozen=True)
@@ -207,24 +207,60 @@ def _study(config: CampaignConfig, plant: str) -> tuple[StudySpec, Gains, dict[A
 
 
 def strategy_options(strategy: str, options: Mapping[str, Any], budget: int,
-                     stage_runs: int = TAGUCHI_STAGE_RUNS,
+                     stage_runs: int | None = None,
                      baseline_runs: int = BASELINE_RUNS) -> dict[str, Any]:
     """The study section for a strategy at ``budget`` experiments (baseline included).
 
-    Taguchi stages cost ``stage_runs`` each (:data:`TAGUCHI_STAGE_RUNS` on an L9 at three
-    noise levels), so ``max_stages`` is what the budget allows; the peers get the budget after
-    the baseline (``baseline_runs``: one per noise level). The loop holds every strategy to the
-    budget in any case (:class:`~taguchi_tune.campaign.loop.LoopSettings`).
+    Taguchi stages cost ``stage_runs`` each (:func:`taguchi_stage_runs`), so ``max_stages`` is
+    what the budget allows (left as ``options`` say when ``stage_runs`` is ``None``); the peers
+    get the budget after the baseline (``baseline_runs``: one per noise level). The loop holds
+    every strategy to the budget in any case (:class:`~taguchi_tune.campaign.loop.LoopSettings`).
     """
     out = {k: v for k, v in options.items() if k != "options"}
     own = dict(options.get("options") or {})
     room = budget - baseline_runs
     if strategy == "taguchi":
-        out["max_stages"] = max(1, room // stage_runs)
+        if stage_runs is not None:
+            out["max_stages"] = max(1, room // stage_runs)
     else:
         own["budget"] = room
     out["options"] = own
     return out
+
+
+def taguchi_stage_runs(strategy: TaguchiStrategy, noise_levels: int) -> int:
+    """The most experiments one stage of ``strategy`` costs, from its own design and options.
+
+    Every row of its array and every candidate its confirmation can hold, each at every noise
+    level: the additive optimum (or the vertex that replaces it), the vertex beside it with
+    ``vertex = "both"``, and the interaction optimum when ``interactions`` are kept clear
+    (docs/campaigns.md, "Interactions"). The paper's four gains on an L9 at three feedrates:
+    (9 + 1) x 3 = 30.
+    """
+    confirmations = (2 if strategy.vertex == "both" else 1) + (1 if strategy.interactions else 0)
+    return (strategy.array.runs + confirmations) * noise_levels
+
+
+def budgeted_strategy(name: str, options: Mapping[str, Any], budget: int, spec: StudySpec,
+                      windows: Mapping[tuple[str, str], Window], design: str, seed: int,
+                      defaults: Mapping[str, Any] | None = None) -> Strategy:
+    """The strategy ``name`` built for a study of ``budget`` experiments (baseline included).
+
+    The peers get the budget after the baseline; a Taguchi strategy is built once as the
+    options give it, so that its array (chosen for the study's factors and the ``array``,
+    ``interactions`` and ``vertex`` options) prices a stage (:func:`taguchi_stage_runs`), and
+    again with ``max_stages`` what the budget allows.
+    """
+    n = len(spec.noise_levels)
+    context = StudyContext(windows, strategy_options(name, options, budget, baseline_runs=n),
+                           spec.name, design, seed,  # type: ignore[arg-type]
+                           dict(defaults or {}))
+    strategy = build_strategy(name, context)
+    if isinstance(strategy, TaguchiStrategy):
+        section = strategy_options(name, options, budget,
+                                   stage_runs=taguchi_stage_runs(strategy, n), baseline_runs=n)
+        strategy = build_strategy(name, replace(context, options=section))
+    return strategy
 
 
 @cache
@@ -235,9 +271,7 @@ def _doe1_start(campaign: str, axis: str) -> tuple[Gains, dict[Any, float]]:
     config = task_campaign(campaign)
     rep_axis = config.group_of(axis).representative
     spec, start, windows = _study(config, rep_axis)
-    strategy = build_strategy("taguchi", StudyContext(
-        windows, strategy_options("taguchi", {}, 123, 10 * len(spec.noise_levels),
-                                  len(spec.noise_levels)), spec.name, "per-axis", 0))
+    strategy = budgeted_strategy("taguchi", {}, 123, spec, windows, "per-axis", 0)
     outcome = _tune(campaign, spec, start, strategy, 123, "rep0/")
     return outcome.result.gains, {g: v for (_, g), v in outcome.finest_steps.items()}
 
@@ -293,29 +327,22 @@ def run_task(task: Task) -> TaskResult:
     config = task_campaign(task.campaign)
     seed = int(config.seed) * 1009 + 7919 * task.rep + 1
     defaults: dict[str, Any] = {}
+    options: Mapping[str, Any] = task.options
     if task.design == "axis":
         spec, start_gains, windows = _study(config, task.plant)
-        n = len(spec.noise_levels)
-        # An L9 stage and its confirmation at every noise level (the paper's 30 at three).
-        options = strategy_options(task.strategy, task.options, task.budget,
-                                   stage_runs=10 * n, baseline_runs=n)
         layout = "per-axis"
     else:
         spec, start_gains, windows, box = _doe2(config, task.campaign, task.design)
-        rows = 81 if task.design == "joint" else 9
-        options = strategy_options(task.strategy, task.options, task.budget,
-                                   stage_runs=(rows + 1) * len(spec.noise_levels),
-                                   baseline_runs=len(spec.noise_levels))
         if task.strategy == "taguchi":
             # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
             # paper's own moves for the demo; the study compares the default, as in DOE I).
             defaults = DOE2_TAGUCHI_OPTIONS
         else:
-            options["options"] = {"bounds": box} | dict(options["options"])
+            options = {**options, "options": {"bounds": box} | dict(options.get("options") or {})}
         layout = "joint" if task.design == "joint" else "per-axis"
-    strategy = build_strategy(task.strategy, StudyContext(windows, options, spec.name,
-                                                          layout, seed,  # type: ignore[arg-type]
-                                                          defaults))
+    # A Taguchi stage costs what its own array and confirmation cost (taguchi_stage_runs).
+    strategy = budgeted_strategy(task.strategy, options, task.budget, spec, windows, layout,
+                                 seed, defaults)
     outcome = _tune(task.campaign, spec, start_gains, strategy, task.budget, f"rep{task.rep}/")
     assert outcome.history is not None and outcome.baseline is not None
     measured = [outcome.baseline, *outcome.history.batches]
@@ -342,7 +369,7 @@ def run_task(task: Task) -> TaskResult:
                       tuple(curve), outcome.stop_reason)
 
 
-def checkpoints(budget: int, every: int = TAGUCHI_STAGE_RUNS,
+def checkpoints(budget: int, every: int = CURVE_STEP,
                 start: int = BASELINE_RUNS) -> tuple[int, ...]:
     """The curve's experiment counts: the baseline (``start`` experiments), then every
     ``every`` experiments, and the budget."""
