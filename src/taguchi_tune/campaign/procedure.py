@@ -150,7 +150,7 @@ def doe1_studies(config: CampaignConfig) -> list[Study]:
 
 
 def doe2_baseline(config: CampaignConfig) -> Gains:
-    """Every axis at its group's initial gains (the vendor's tuning, Table 1)."""
+    """Every axis at its group's initial gains (the campaign's starting point)."""
     return {a: dict(config.group_of(a).initial) for a in config.axis_names}
 
 

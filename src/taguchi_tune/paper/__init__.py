@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = ["CITATION", "FEEDRATE_PULSE_50MS", "FEEDRATE_M_PER_MIN", "TABLE1_GAINS",
-           "PAPER_FIG14", "PAPER_AVERAGES", "reference"]
+           "PAPER_FIG14", "PAPER_AVERAGES", "CAMPAIGN_FILE", "campaign_text", "reference"]
 
 CITATION = ("Lee & Kim (2000), Controller gain tuning of a simultaneous multi-axis PID control "
             "system using the Taguchi method, Control Engineering Practice 8, 949-958")
@@ -47,6 +47,17 @@ PAPER_AVERAGES: dict[str, Any] = {
     "axes": {a: {"sn_increase_db": sn, "mean_reduction_pct": red}
              for a, (sn, red) in PAPER_FIG14.items()},
 }
+
+
+#: The paper's campaign, packaged with the campaign layer (``campaign/data/``).
+CAMPAIGN_FILE = "eclipse_paper.toml"
+
+
+def campaign_text() -> str:
+    """The packaged paper campaign file's text (the demo's, a comparison study's default)."""
+    from importlib import resources
+
+    return (resources.files("taguchi_tune.campaign") / "data" / CAMPAIGN_FILE).read_text()
 
 
 def reference(source: str) -> dict[str, Any]:

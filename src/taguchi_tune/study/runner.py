@@ -21,7 +21,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache
-from importlib import resources
 from typing import Any
 
 import numpy as np
@@ -129,11 +128,12 @@ class TaskResult:
 
 @cache
 def paper_campaign() -> CampaignConfig:
-    """The packaged paper campaign (``campaign/data/eclipse_paper.toml``)."""
+    """The packaged paper campaign (:func:`taguchi_tune.paper.campaign_text`)."""
     import tomllib
 
-    text = (resources.files("taguchi_tune.campaign") / "data" / "eclipse_paper.toml").read_text()
-    return campaign_from_dict(tomllib.loads(text))
+    from taguchi_tune.paper import campaign_text
+
+    return campaign_from_dict(tomllib.loads(campaign_text()))
 
 
 @cache
