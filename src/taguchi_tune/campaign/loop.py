@@ -364,7 +364,7 @@ class StudyLoop:
         return traces or None
 
     def scored(self, head: str, m: Measurement, records: Sequence[ExperimentRecord]) -> str:
-        """``S/N X 31.20 dB (penalised: 1 of 3 tripped: feedrate 4000 (...))``."""
+        """``S/N X 31.20 dB (penalised: 1 of 3 tripped: feedrate 2000 (...))``."""
         text = f"{head} " + ", ".join(f"{a} {m.sn[a]:.2f} dB" for a in m.sn)
         trips = describe_trips(trips_in(records), len(records), self.settings.units)
         return text + (f" (penalised: {trips})" if trips else "")
