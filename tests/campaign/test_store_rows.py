@@ -29,14 +29,14 @@ def test_rows_decode_to_the_store_s_records(finished_store):
     try:
         stages = store.stage_rows()
         assert [r.decode() for r in stages] == store.stages()
-        assert [r.index for r in stages] == list(range(len(stages)))
+        assert [r.stage_index for r in stages] == list(range(len(stages)))
         rows = store.experiment_rows()
         by_id = {r.id: r.decode() for r in rows}
         assert sorted(by_id.values(), key=lambda e: e.id) == sorted(store.experiments(),
                                                                      key=lambda e: e.id)
         assert store.experiment_count() == len(rows) == len(by_id)
         assert all(r.status == by_id[r.id].status for r in rows)
-        assert all(isinstance(r, StoredRow) and r.index is None for r in rows)
+        assert all(isinstance(r, StoredRow) and r.stage_index is None for r in rows)
     finally:
         store.close()
 
@@ -94,8 +94,8 @@ def test_a_damaged_row_is_damage_of_that_row_alone(finished_store, tmp_path):
         stages = store.stage_rows()
         with pytest.raises(StoreDamaged, match=r"stage 1 \('[^']+'\), column plan_json"):
             stages[1].decode()
-        assert stages[1].index == 1  # its place is still known
-        assert [s.decode().index for s in stages if s.index != 1] == [
+        assert stages[1].stage_index == 1  # its place is still known
+        assert [s.decode().index for s in stages if s.stage_index != 1] == [
             i for i in range(len(stages)) if i != 1]
     finally:
         store.close()

@@ -11,10 +11,9 @@ import json
 import os
 import sqlite3
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -61,13 +60,13 @@ _EXPERIMENT_COLUMNS = (
 )
 
 
-@dataclass(frozen=True)
-class StoredRow(Generic[R]):
+class StoredRow(NamedTuple, Generic[R]):
     """One stage or experiment row as the file holds it, decoded only when asked.
 
-    A reader that reads the same store again and again (the live view) keeps what each row
-    decoded to and decodes a row again only when its ``values`` changed (docs/store.md,
-    "Reading rows one by one"); a row that does not decode is damage of that row alone.
+    A named tuple, cheap to make (the live view makes one per row at every look). A reader
+    that reads the same store again and again keeps what each row decoded to and decodes a
+    row again only when its ``values`` changed (docs/store.md, "Reading rows one by one"); a
+    row that does not decode is damage of that row alone.
 
     Attributes
     ----------
@@ -76,18 +75,20 @@ class StoredRow(Generic[R]):
     values
         Every column read, as stored (an experiment's traces only as whether there are any):
         equal values decode to equal records.
-    index
+    stage_index
         A stage row's index in the campaign (``stage.idx``), readable when the rest is not;
         ``None`` for an experiment.
     status
         An experiment row's status as stored; ``""`` for a stage.
+    reader
+        What :meth:`decode` calls (the store's own decoding of this row).
     """
 
     id: int
     values: tuple[Any, ...]
-    index: int | None
+    stage_index: int | None
     status: str
-    _decode: Callable[[], R] = field(repr=False, compare=False)
+    reader: Callable[[], R]
 
     def decode(self) -> R:
         """The row's record.
@@ -97,7 +98,7 @@ class StoredRow(Generic[R]):
         StoreDamaged
             When the row cannot be decoded (the message names the row and the column).
         """
-        return self._decode()
+        return self.reader()
 
 
 class StoreReader:
@@ -276,9 +277,10 @@ class StoreReader:
             sql += (" WHERE e.id > ? OR e.status NOT IN ('done', 'tripped')"
                     f" OR e.id IN ({', '.join('?' * len(recheck)) or 'NULL'})")
             params = [newer_than, *recheck]
-        return [StoredRow(row["id"], tuple(row), None, row["status"],
-                          partial(self._experiment, row))
-                for row in self._conn.execute(sql, params).fetchall()]
+        # By position (id first, status sixth in _EXPERIMENT_COLUMNS): a look makes one per row.
+        return [StoredRow(values[0], values, None, values[5], partial(self._experiment, row))
+                for row in self._conn.execute(sql, params).fetchall()
+                for values in (tuple(row),)]
 
     def experiment_count(self) -> int:
         """How many experiments the store holds (plain SQL: nothing is decoded)."""

@@ -100,8 +100,8 @@ class Rows:
         out: list[StageRecord] = []
         kept: dict[tuple[Any, ...], StageRecord] = {}
         for row in store.stage_rows():
-            assert row.index is not None  # a stage row's
-            order[row.id] = row.index  # a stage that does not decode still orders its rows
+            assert row.stage_index is not None  # a stage row has one
+            order[row.id] = row.stage_index  # a stage that does not decode still orders its rows
             raw = row.values
             record = self.stages.get(raw)
             if record is None:
