@@ -11,7 +11,6 @@ import json
 import os
 import sqlite3
 from collections.abc import Callable, Sequence
-from functools import partial
 from pathlib import Path
 from typing import Any, Generic, NamedTuple, TypeVar
 
@@ -80,15 +79,17 @@ class StoredRow(NamedTuple, Generic[R]):
         ``None`` for an experiment.
     status
         An experiment row's status as stored; ``""`` for a stage.
-    reader
-        What :meth:`decode` calls (the store's own decoding of this row).
+    row, reader
+        The row as read and the store's own decoding of such a row, ``reader(row)`` (one
+        reader for every row of a read, so a row costs two small objects).
     """
 
     id: int
     values: tuple[Any, ...]
     stage_index: int | None
     status: str
-    reader: Callable[[], R]
+    row: sqlite3.Row
+    reader: Callable[[sqlite3.Row], R]
 
     def decode(self) -> R:
         """The row's record.
@@ -98,7 +99,7 @@ class StoredRow(NamedTuple, Generic[R]):
         StoreDamaged
             When the row cannot be decoded (the message names the row and the column).
         """
-        return self.reader()
+        return self.reader(self.row)
 
 
 class StoreReader:
@@ -186,6 +187,9 @@ class StoreReader:
         rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
         return [self._decode(StageRecord.from_row, row, _stage_label(row)) for row in rows]
 
+    def _stage_record(self, row: sqlite3.Row) -> StageRecord:
+        return self._decode(StageRecord.from_row, row, _stage_label(row))
+
     def stage_by_index(self, index: int) -> StageRecord:
         """One stage by its 0-based index in the campaign (``KeyError`` if there is none)."""
         row = self._conn.execute("SELECT * FROM stage WHERE idx = ?", (index,)).fetchone()
@@ -253,8 +257,7 @@ class StoreReader:
     def stage_rows(self) -> list[StoredRow[StageRecord]]:
         """Every stage row in index order, each decoded on demand (:class:`StoredRow`)."""
         rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
-        return [StoredRow(row["id"], tuple(row), row["idx"], "",
-                          partial(self._decode, StageRecord.from_row, row, _stage_label(row)))
+        return [StoredRow(row["id"], tuple(row), row["idx"], "", row, self._stage_record)
                 for row in rows]
 
     def experiment_rows(self, newer_than: int | None = None, recheck: Sequence[int] = ()
@@ -278,7 +281,8 @@ class StoreReader:
                     f" OR e.id IN ({', '.join('?' * len(recheck)) or 'NULL'})")
             params = [newer_than, *recheck]
         # By position (id first, status sixth in _EXPERIMENT_COLUMNS): a look makes one per row.
-        return [StoredRow(values[0], values, None, values[5], partial(self._experiment, row))
+        read = self._experiment
+        return [StoredRow(values[0], values, None, values[5], row, read)
                 for row in self._conn.execute(sql, params).fetchall()
                 for values in (tuple(row),)]
 
