@@ -12,7 +12,7 @@ import os
 import sqlite3
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Generic, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from taguchi_tune.campaign._records import (
 )
 from taguchi_tune.errors import InputError
 
-__all__ = ["StoreDamaged", "StoreReader"]
+__all__ = ["StoreDamaged", "StoreReader", "StoredRow"]
 
 R = TypeVar("R")
 
@@ -57,6 +57,49 @@ _EXPERIMENT_COLUMNS = (
     "e.metrics_json, e.message, e.attempts, e.traces IS NOT NULL AS has_traces, e.created_at, "
     "e.started_at, e.finished_at"
 )
+
+
+class StoredRow(NamedTuple, Generic[R]):
+    """One stage or experiment row as the file holds it, decoded only when asked.
+
+    A named tuple, cheap to make (the live view makes one per row at every look). A reader
+    that reads the same store again and again keeps what each row decoded to and decodes a
+    row again only when its ``values`` changed (docs/store.md, "Reading rows one by one"); a
+    row that does not decode is damage of that row alone.
+
+    Attributes
+    ----------
+    id
+        The row's id (``stage.id`` or ``experiment.id``).
+    values
+        Every column read, as stored (an experiment's traces only as whether there are any):
+        equal values decode to equal records.
+    stage_index
+        A stage row's index in the campaign (``stage.idx``), readable when the rest is not;
+        ``None`` for an experiment.
+    status
+        An experiment row's status as stored; ``""`` for a stage.
+    row, reader
+        The row as read and the store's own decoding of such a row, ``reader(row)`` (one
+        reader for every row of a read, so a row costs two small objects).
+    """
+
+    id: int
+    values: tuple[Any, ...]
+    stage_index: int | None
+    status: str
+    row: sqlite3.Row
+    reader: Callable[[sqlite3.Row], R]
+
+    def decode(self) -> R:
+        """The row's record.
+
+        Raises
+        ------
+        StoreDamaged
+            When the row cannot be decoded (the message names the row and the column).
+        """
+        return self.reader(self.row)
 
 
 class StoreReader:
@@ -119,10 +162,10 @@ class StoreReader:
             column = _bad_column(row)
             raise self._damaged(f"{what}{f', column {column}' if column else ''} cannot be "
                                 "read", exc) from None
-        for field, optional in _DOCUMENTS.get(type(record).__name__, ()):
-            value = getattr(record, field)
+        for document, optional in _DOCUMENTS.get(type(record).__name__, ()):
+            value = getattr(record, document)
             if not isinstance(value, dict) and not (optional and value is None):
-                raise self._damaged(f"{what}, the {field} document is "
+                raise self._damaged(f"{what}, the {document} document is "
                                     f"{type(value).__name__}, not a JSON object")
         return record
 
@@ -143,6 +186,9 @@ class StoreReader:
         """All stages in index order (:class:`StoreDamaged` when one cannot be decoded)."""
         rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
         return [self._decode(StageRecord.from_row, row, _stage_label(row)) for row in rows]
+
+    def _stage_record(self, row: sqlite3.Row) -> StageRecord:
+        return self._decode(StageRecord.from_row, row, _stage_label(row))
 
     def stage_by_index(self, index: int) -> StageRecord:
         """One stage by its 0-based index in the campaign (``KeyError`` if there is none)."""
@@ -207,6 +253,42 @@ class StoreReader:
             f"{' WHERE ' + ' AND '.join(where) if where else ''} ORDER BY s.idx, e.seq"
         )
         return [self._experiment(row) for row in self._conn.execute(sql, params)]
+
+    def stage_rows(self) -> list[StoredRow[StageRecord]]:
+        """Every stage row in index order, each decoded on demand (:class:`StoredRow`)."""
+        rows = self._conn.execute("SELECT * FROM stage ORDER BY idx").fetchall()
+        return [StoredRow(row["id"], tuple(row), row["idx"], "", row, self._stage_record)
+                for row in rows]
+
+    def experiment_rows(self, newer_than: int | None = None, recheck: Sequence[int] = ()
+                        ) -> list[StoredRow[ExperimentRecord]]:
+        """Experiment rows without their traces, each decoded on demand (:class:`StoredRow`).
+
+        Parameters
+        ----------
+        newer_than
+            ``None``: every row. Else only the rows that can differ from what a reader decoded
+            when ``newer_than`` was the highest id: rows with a higher id, rows not final, and
+            the rows of ``recheck``. A done or tripped experiment is final: the schema refuses
+            to change it (docs/store.md).
+        recheck
+            Ids read again in any case (rows that were not final when last read).
+        """
+        sql = f"SELECT {_EXPERIMENT_COLUMNS} FROM experiment e"
+        params: list[Any] = []
+        if newer_than is not None:
+            sql += (" WHERE e.id > ? OR e.status NOT IN ('done', 'tripped')"
+                    f" OR e.id IN ({', '.join('?' * len(recheck)) or 'NULL'})")
+            params = [newer_than, *recheck]
+        # By position (id first, status sixth in _EXPERIMENT_COLUMNS): a look makes one per row.
+        read = self._experiment
+        return [StoredRow(values[0], values, None, values[5], row, read)
+                for row in self._conn.execute(sql, params).fetchall()
+                for values in (tuple(row),)]
+
+    def experiment_count(self) -> int:
+        """How many experiments the store holds (plain SQL: nothing is decoded)."""
+        return int(self._conn.execute("SELECT COUNT(*) FROM experiment").fetchone()[0])
 
     def counts(self) -> dict[str, int]:
         """Number of experiments in each status (every status present, zeros included)."""
