@@ -22,6 +22,7 @@ import numpy as np
 
 from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.report._format import ordered
+from taguchi_tune.report.svgplot import Line, LinePlot, Panel
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -118,11 +119,15 @@ def _few_ticks(*axes: Any) -> None:
         ax.locator_params(nbins=4)
 
 
-def svg_text(fig: Figure, ident: str) -> str:
+def svg_text(fig: Figure | LinePlot, ident: str) -> str:
     """The figure as an ``<svg>`` element to inline in HTML (no XML prologue or DOCTYPE).
 
     ``ident`` prefixes the element ids, so that the figures of one page never share an id.
+    A :class:`~taguchi_tune.report.svgplot.LinePlot` writes its own SVG (docs/report.md,
+    "Speed").
     """
+    if isinstance(fig, LinePlot):
+        return fig.svg(ident)
     buffer = io.StringIO()
     with _style():
         fig.savefig(buffer, format="svg")
@@ -134,10 +139,13 @@ def svg_text(fig: Figure, ident: str) -> str:
     return re.sub(r"url\(#([^)]+)\)", rf"url(#{ident}-\1)", text)
 
 
-def save_png(fig: Figure, path: Path) -> Path:
+def save_png(fig: Figure | LinePlot, path: Path) -> Path:
     """Write the figure as a PNG file (110 dpi: sharp on screen, quick to write), atomically."""
     from taguchi_tune.io.output import atomic_output
 
+    if isinstance(fig, LinePlot):
+        with _style():
+            fig = fig.figure()
     with _style(), atomic_output(path, binary=True) as handle:
         fig.savefig(handle, format="png", dpi=110)
     return path
@@ -316,11 +324,6 @@ def _layout(key: tuple[Any, ...], make: Callable[[], tuple[Figure, np.ndarray]]
     return fig, panels
 
 
-def _unit(units: Mapping[str, str], quantity: str, label: str) -> str:
-    unit = units.get(quantity)
-    return f"{label} ({text(unit)})" if unit else label
-
-
 def _third(runs: Sequence[TraceRun], axes: Sequence[str], names: TraceNames) -> str | None:
     """The third signal worth a panel: the velocity error, else the controller's output."""
     for role in ("velocity_error", "output"):
@@ -359,22 +362,28 @@ _TITLES = {"following_error": ("following error", "position"),
            "command": ("command and feedback", "position")}
 
 
-def _trace_layout(one_axis: bool, n_signals: int, n_runs: int) -> tuple[Figure, np.ndarray]:
-    # One axis: a panel per signal. Several axes: a row per signal, a column per run.
-    def make() -> tuple[Figure, np.ndarray]:
-        if one_axis:
-            fig = _figure(7.5, 2.5, bottom=0.17, top=0.84, wspace=0.3)
-            return fig, np.asarray(fig.subplots(1, n_signals, squeeze=False))
-        fig = _figure(7.5, 1.9 * n_signals + 0.4, left=0.13, bottom=0.1, top=0.88, hspace=0.3)
-        return fig, np.asarray(fig.subplots(n_signals, n_runs, squeeze=False, sharex="col",
-                                            sharey="row"))
+def _plain(value: str) -> str:
+    # A user string for a chart written as SVG directly (no mathtext: only control
+    # characters need showing as escapes; the SVG writer XML-escapes).
+    from taguchi_tune.io.names import terminal_text
 
-    return _layout(("traces", one_axis, n_signals, 0 if one_axis else n_runs), make)
+    return terminal_text(value)
+
+
+def _plain_label(noise: Mapping[str, float], units: Mapping[str, str] | None = None) -> str:
+    units = units or {}
+    return _plain(", ".join(f"{k} {v:g}" + (f" {units[k]}" if units.get(k) else "")
+                            for k, v in noise.items())) or "run"
+
+
+def _plain_unit(units: Mapping[str, str], quantity: str, label: str) -> str:
+    unit = units.get(quantity)
+    return f"{label} ({_plain(unit)})" if unit else label
 
 
 def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
                  units: Mapping[str, str] | None = None,
-                 names: TraceNames | None = None) -> Figure:
+                 names: TraceNames | None = None) -> LinePlot:
     """Command against feedback, the following error and the velocity error (or the output)
     against time at fixed gains, in the campaign's units, for any backend's traces.
 
@@ -382,72 +391,77 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
     noise level (the command dashed under the feedback). Several axes (Design of Experiment II,
     Figs. 12 and 13): one column per noise level, a row per signal, one line per axis. The
     backend's :class:`~taguchi_tune.backends.traces.TraceNames` say which stored trace is
-    which (docs/backends.md).
+    which (docs/backends.md). The chart is a :class:`~taguchi_tune.report.svgplot.LinePlot`
+    (written as SVG directly; ``.figure()`` for matplotlib, docs/report.md "Speed").
     """
     names = names or TraceNames.of(None)
     units = units or {}
     third = _third(runs, axes, names)
-    if len(axes) == 1:
+    one = len(axes) == 1
+    if one:
         signals = ["command", "following_error", *([third] if third else [])]
     else:
         signals = ["following_error", *([third] if third else [])]
+    n_rows, n_cols = (1, len(signals)) if one else (len(signals), len(runs))
+    panels = [[Panel() for _ in range(n_cols)] for _ in range(n_rows)]
+    legend: dict[str, tuple[str, str, bool, float]] = {}
     seconds = True
-    with _style():
-        fig, panels = _trace_layout(len(axes) == 1, len(signals), len(runs))
-        if len(axes) > 1:
-            for j, run in enumerate(runs):
-                panels[0, j].set_title(_label(run.noise, units) + _status(run))
+    if not one:
         for j, run in enumerate(runs):
-            for k, axis in enumerate(axes):
-                colour = _COLOURS[(k if len(axes) > 1 else j) % len(_COLOURS)]
-                label = text(axis) if len(axes) > 1 else _label(run.noise, units) + _status(run)
-                for i, role in enumerate(signals):
-                    ax = panels[0, i] if len(axes) == 1 else panels[i, j]
-                    lines = ([("command", "--", 0.6, None), ("feedback", "-", 1.0, label)]
-                             if role == "command" else [(role, "-", 1.0, label)])
-                    for part, style, alpha, name in lines:
-                        data = names.signal(run.arrays, axis, part)
-                        if data is None or len(data) == 0:
-                            continue
-                        t, in_s = names.time(run.arrays, len(data))
-                        seconds = seconds and in_s
-                        ax.plot(*decimate(t, data, _points(part, len(axes))), color=colour,
-                                linestyle=style, alpha=alpha,
-                                linewidth=0.8, label=name if i == 0 or len(axes) > 1 else None)
-        xlabel = "time (s)" if seconds else "sample"
-        for i, role in enumerate(signals):
-            head, quantity = _TITLES[role]
-            if role == "command":
-                head = "command (dashed) and feedback"
-            if len(axes) == 1:
-                panels[0, i].set_title(_unit(units, quantity, head))
-                panels[0, i].set_xlabel(xlabel)
-            else:
-                panels[i, 0].set_ylabel(_unit(units, quantity, head).replace(" (", "\n("))
-        if len(axes) == 1:
-            # Beside the title, not over a panel's data.
-            fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",
-                       ncols=min(len(runs), 4), frameon=False)
+            panels[0][j].title = _plain_label(run.noise, units) + _status(run)
+    for j, run in enumerate(runs):
+        for k, axis in enumerate(axes):
+            colour = _COLOURS[(k if not one else j) % len(_COLOURS)]
+            label = _plain(axis) if not one else _plain_label(run.noise, units) + _status(run)
+            for i, role in enumerate(signals):
+                panel = panels[0][i] if one else panels[i][j]
+                parts = ([("command", True, 0.6), ("feedback", False, 1.0)]
+                         if role == "command" else [(role, False, 1.0)])
+                for part, dashed, alpha in parts:
+                    data = names.signal(run.arrays, axis, part)
+                    if data is None or len(data) == 0:
+                        continue
+                    t, in_s = names.time(run.arrays, len(data))
+                    seconds = seconds and in_s
+                    x, y = decimate(t, data, _points(part, len(axes)))
+                    panel.lines.append(Line(x, y, colour, dashed, alpha))
+                    if not dashed and i == 0:
+                        legend.setdefault(label, (label, colour, False, 1.0))
+    xlabel = "time (s)" if seconds else "sample"
+    for i, role in enumerate(signals):
+        head, quantity = _TITLES[role]
+        if role == "command":
+            head = "command (dashed) and feedback"
+        if one:
+            panels[0][i].title = _plain_unit(units, quantity, head)
+            panels[0][i].xlabel = xlabel
         else:
-            for j in range(len(runs)):
-                panels[-1, j].set_xlabel(xlabel)
-            fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",
-                       ncols=min(len(axes), 8), frameon=False)
-        _few_ticks(*panels.ravel())
-        fig.suptitle(text(title), x=0.07, ha="left")
-    return fig
+            panels[i][0].ylabel = _plain_unit(units, quantity, head).replace(" (", "\n(")
+    if one:
+        size, margins = (7.5, 2.5), {"left": 0.08, "right": 0.98, "bottom": 0.17,
+                                     "top": 0.84, "wspace": 0.3, "hspace": 0.35}
+        cols = min(len(runs), 4)
+    else:
+        for j in range(n_cols):
+            panels[-1][j].xlabel = xlabel
+        size = (7.5, 1.9 * len(signals) + 0.4)
+        margins = {"left": 0.13, "right": 0.98, "bottom": 0.1, "top": 0.88, "wspace": 0.3,
+                   "hspace": 0.3}
+        cols = min(len(axes), 8)
+    return LinePlot(size[0], size[1], panels, margins, sharex=not one, sharey=not one,
+                    title=_plain(title), legend=list(legend.values()), legend_cols=cols)
 
 
 def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[TraceRun],
                        axes: Sequence[str], units: Mapping[str, str] | None = None,
                        names: TraceNames | None = None, final_label: str = "final gains"
-                       ) -> Figure:
+                       ) -> LinePlot:
     """The starting gains (grey) against the final ones (colour), one column per noise level.
 
     One axis: command and feedback (command dashed) above, the following error below. Several
     axes (a machine study): the largest following error of any axis at each sample, one row
     (each axis's own error is in the stages' figures; eight rows of two lines each were most
-    of a demo report's size).
+    of a demo report's size). A :class:`~taguchi_tune.report.svgplot.LinePlot`.
     """
     names = names or TraceNames.of(None)
     units = units or {}
@@ -455,54 +469,49 @@ def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[Tr
     rows: list[tuple[str, str]] = ([(axes[0], "command"), (axes[0], "following_error")]
                                    if len(axes) == 1 else [("", "largest_error")])
     machine = _LargestError(names, tuple(axes))
+    panels = [[Panel() for _ in levels] for _ in rows]
+    legend: dict[str, tuple[str, str, bool, float]] = {}
     seconds = True
-    with _style():
-        height = 0.8 + 1.6 * len(rows)
-        fig = _figure(7.5, height, left=0.12, bottom=0.75 / height, top=1 - 0.55 / height,
-                      hspace=0.35, wspace=0.25)
-        panels = np.asarray(fig.subplots(len(rows), len(levels), squeeze=False, sharex="col",
-                                         sharey="row"))
-        for j, level in enumerate(levels):
-            notes = []
-            for runs, colour, label in ((start, "0.55", "starting gains"),
-                                        (final, _COLOURS[0], final_label)):
-                run = next((r for r in runs if tuple(sorted(r.noise.items())) == level), None)
-                if run is None:
-                    continue
-                if run.status != "done":
-                    notes.append(f"{'start' if runs is start else 'final'} {run.status}"
-                                 + ("" if run.arrays else ", no trace"))
-                for i, (axis, role) in enumerate(rows):
-                    parts = ([("command", "--", 0.7, None), ("feedback", "-", 1.0, label)]
-                             if role == "command" else [(role, "-", 1.0, label)])
-                    for part, style, alpha, name in parts:
-                        data = (machine.signal(run.arrays) if part == "largest_error"
-                                else names.signal(run.arrays, axis, part))
-                        if data is None or len(data) == 0:
-                            continue
-                        t, in_s = names.time(run.arrays, len(data))
-                        seconds = seconds and in_s
-                        panels[i, j].plot(*decimate(t, data, _points(part, len(axes))),
-                                          color=colour, linestyle=style,
-                                          alpha=alpha, linewidth=0.8,
-                                          label=name if name and i == 0 else None)
-            panels[0, j].set_title(_label(dict(level), units)
-                                   + (f"\n({'; '.join(notes)})" if notes else ""))
-            panels[-1, j].set_xlabel("time (s)" if seconds else "sample")
-        for i, (_, role) in enumerate(rows):
-            head, quantity = _TITLES[role]
-            head = ("command (dashed) and feedback" if role == "command" else head)
-            panels[i, 0].set_ylabel(_unit(units, quantity, head).replace(" (", "\n("))
-        handles: dict[str, Any] = {}
-        for ax in panels[0]:
-            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-                handles.setdefault(lab, h)
-        # Below the panels: above them it would run into the column titles.
-        fig.legend(list(handles.values()), list(handles), loc="lower center", ncols=4,
-                   frameon=False)
-        _few_ticks(*panels.ravel())
-        fig.suptitle(text(title), x=0.07, ha="left")
-    return fig
+    for j, level in enumerate(levels):
+        notes = []
+        for runs, colour, label in ((start, "0.55", "starting gains"),
+                                    (final, _COLOURS[0], final_label)):
+            run = next((r for r in runs if tuple(sorted(r.noise.items())) == level), None)
+            if run is None:
+                continue
+            if run.status != "done":
+                notes.append(f"{'start' if runs is start else 'final'} {run.status}"
+                             + ("" if run.arrays else ", no trace"))
+            svg_colour = "#8c8c8c" if colour == "0.55" else colour
+            for i, (axis, role) in enumerate(rows):
+                parts = ([("command", True, 0.7), ("feedback", False, 1.0)]
+                         if role == "command" else [(role, False, 1.0)])
+                for part, dashed, alpha in parts:
+                    data = (machine.signal(run.arrays) if part == "largest_error"
+                            else names.signal(run.arrays, axis, part))
+                    if data is None or len(data) == 0:
+                        continue
+                    t, in_s = names.time(run.arrays, len(data))
+                    seconds = seconds and in_s
+                    x, y = decimate(t, data, _points(part, len(axes)))
+                    panels[i][j].lines.append(Line(x, y, svg_colour, dashed, alpha))
+                    if not dashed and i == 0:
+                        plain = _plain(label)
+                        legend.setdefault(plain, (plain, svg_colour, False, 1.0))
+        panels[0][j].title = (_plain_label(dict(level), units)
+                              + (f"\n({_plain('; '.join(notes))})" if notes else ""))
+        panels[-1][j].xlabel = "time (s)" if seconds else "sample"
+    for i, (_, role) in enumerate(rows):
+        head, quantity = _TITLES[role]
+        head = ("command (dashed) and feedback" if role == "command" else head)
+        panels[i][0].ylabel = _plain_unit(units, quantity, head).replace(" (", "\n(")
+    height = 0.8 + 1.6 * len(rows)
+    margins = {"left": 0.12, "right": 0.98, "bottom": 0.75 / height, "top": 1 - 0.55 / height,
+               "hspace": 0.35, "wspace": 0.25}
+    # The legend below the panels: above them it would run into the column titles.
+    return LinePlot(7.5, height, panels, margins, sharex=True, sharey=True,
+                    title=_plain(title), legend=list(legend.values()),
+                    legend_loc="lower center", legend_cols=4)
 
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
