@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from taguchi_tune.report.svgplot import LinePlot
+
 __all__ = ["Block", "Cell", "FigureBlock", "Heading", "ItemList", "Notice", "Paragraph",
            "Table", "cell"]
 
@@ -86,7 +88,8 @@ class Table:
 
 @dataclass(frozen=True)
 class FigureBlock:
-    """A figure, built only when rendered (``build`` returns a matplotlib Figure).
+    """A figure, built only when rendered (``build`` returns a matplotlib Figure, or a line
+    chart that writes its own SVG, :class:`~taguchi_tune.report.svgplot.LinePlot`).
 
     ``name`` is a stable, file-safe identifier (the PNG file name in Markdown, the id prefix of
     the inline SVG in HTML); ``kind`` names the figure type for tests and styling.
@@ -94,7 +97,7 @@ class FigureBlock:
 
     name: str
     caption: str
-    build: Callable[[], Figure] = field(compare=False)
+    build: Callable[[], Figure | LinePlot] = field(compare=False)
     kind: str = ""
 
 

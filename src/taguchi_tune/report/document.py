@@ -34,6 +34,7 @@ from taguchi_tune.report.blocks import (
     cell,
 )
 from taguchi_tune.report.model import MeasurementView, ReportModel, StageView, TraceRun
+from taguchi_tune.report.twin import twin_blocks
 from taguchi_tune.tuning.penalty import PENALTY_FACTOR
 from taguchi_tune.tuning.taguchi import StageDecision
 
@@ -458,6 +459,7 @@ def build_document(m: ReportModel) -> list[Block]:
     out += _overview(m) + _final(m) + _problems(m) + _windows(m) + _start_final(m)
     out += _measurements(m)
     out += _contour(m)
+    out += twin_blocks(m.twin)
     if m.stages:
         out.append(Heading(2, "Stages", "stages"))
         for s in m.stages:

@@ -20,7 +20,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from html import escape
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -170,8 +170,10 @@ class LinePlot:
         def py(v: np.ndarray) -> np.ndarray:
             return y1 - (np.asarray(v, float) - ya) * ((y1 - y0) / (yb - ya))
 
-        out = [f'<clipPath id="{clip}"><rect x="{_n(x0)}" y="{_n(y0)}" width="{_n(x1 - x0)}" '
-               f'height="{_n(y1 - y0)}"/></clipPath>']
+        out = [f'<g class="panel"><clipPath id="{clip}"><rect x="{_n(x0)}" y="{_n(y0)}" '
+               f'width="{_n(x1 - x0)}" height="{_n(y1 - y0)}"/></clipPath>'
+               f'<rect class="frame" x="{_n(x0)}" y="{_n(y0)}" width="{_n(x1 - x0)}" '
+               f'height="{_n(y1 - y0)}" fill="#ffffff"/>']
         xt, yt = ticks(xa, xb), ticks(ya, yb)
         # The y grid (axes.grid.axis = "y", alpha 0.3) under the data.
         grid = "".join(f"M{_n(x0)} {_n(float(y))}H{_n(x1)}" for y in py(yt))
@@ -224,6 +226,7 @@ class LinePlot:
             for k, line in enumerate(lines):
                 y = y0 - 3.0 - 8 * 0.24 - (len(lines) - 1 - k) * 8 * 1.2
                 out.append(_text((x0 + x1) / 2, y, line, 8, "middle", "title"))
+        out.append("</g>")
         return "".join(out)
 
     def _legend(self, w: float, h: float) -> str:
@@ -282,8 +285,8 @@ class LinePlot:
                 ax.set_xlim(xa, xb)
                 ax.set_ylim(ya, yb)
                 xt, yt = ticks(xa, xb), ticks(ya, yb)
-                ax.xaxis.set_major_locator(FixedLocator(xt))
-                ax.yaxis.set_major_locator(FixedLocator(yt))
+                ax.xaxis.set_major_locator(FixedLocator(xt.tolist()))
+                ax.yaxis.set_major_locator(FixedLocator(yt.tolist()))
                 show_x = not self.sharex or i == self.rows - 1
                 show_y = not self.sharey or j == 0
                 ax.xaxis.set_major_formatter(FixedFormatter(
@@ -298,8 +301,9 @@ class LinePlot:
         if self.legend:
             handles = [Line2D([], [], color=c, linestyle="--" if d else "-", alpha=a,
                               linewidth=0.8) for _, c, d, a in self.legend]
-            fig.legend(handles, [mpl(e[0]) for e in self.legend], loc=self.legend_loc,
-                       ncols=self.legend_cols, frameon=False)
+            where: dict[str, Any] = {"loc": self.legend_loc}
+            fig.legend(handles, [mpl(e[0]) for e in self.legend], ncols=self.legend_cols,
+                       frameon=False, **where)
         if self.title:
             fig.suptitle(mpl(self.title), x=self.title_x, ha="left")
         return fig
@@ -373,7 +377,7 @@ def tick_labels(values: np.ndarray) -> list[str]:
         labels = [f"{x:.{d}f}" for x in v]
         if all(abs(float(s) - x) <= 1e-6 * step for s, x in zip(labels, v, strict=True)):
             break
-    return [("0" if float(s) == 0 else s).replace("-", _MINUS) for s in labels]
+    return [(s.lstrip("-") if float(s) == 0 else s).replace("-", _MINUS) for s in labels]
 
 
 def _path(x: np.ndarray, y: np.ndarray) -> str:

@@ -226,6 +226,9 @@ class ReportModel:
         Which stored trace is which (the backend's ``describe()``, docs/backends.md).
     final_traces
         Per study, the runs of its starting and of its final gains at each noise level.
+    twin
+        The studies tuned on a twin (:class:`taguchi_tune.report.twin.TwinView`; empty for
+        any other campaign).
     """
 
     store_path: str
@@ -264,3 +267,4 @@ class ReportModel:
     best_gains_so_far: Mapping[str, Mapping[str, float]] | None
     traces: TraceNames = field(default_factory=lambda: TraceNames.of(None))
     final_traces: tuple[FinalTraces, ...] = ()
+    twin: tuple[Any, ...] = ()

@@ -163,6 +163,7 @@ def campaign_page(name: str, title: str, sections: Mapping[str, str], report: tu
         part("live-store"), part("live-head"), part("live-notices"),
         '<h2 id="live-stage-list">Stages</h2>', part("live-stages"),
         '<h2 id="live-sn-history">S/N per axis against experiments</h2>', part("live-sn"),
+        part("live-twin"), part("live-twin-sn"),
         '<h2 id="live-latest-run">Latest experiment</h2>', part("live-latest"),
         part("live-traces"),
         '<h2 id="live-trips">Trips and failures</h2>', part("live-problems"),

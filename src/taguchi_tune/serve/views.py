@@ -28,7 +28,16 @@ from taguchi_tune.campaign.engine import response_of
 from taguchi_tune.campaign.eta import Estimate
 from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.report._format import duration, gain, sig
-from taguchi_tune.report.blocks import Block, Cell, FigureBlock, Notice, Paragraph, Table, cell
+from taguchi_tune.report.blocks import (
+    Block,
+    Cell,
+    FigureBlock,
+    Heading,
+    Notice,
+    Paragraph,
+    Table,
+    cell,
+)
 from taguchi_tune.report.html import render_block
 from taguchi_tune.serve import figures
 from taguchi_tune.serve.reading import Look
@@ -363,8 +372,28 @@ def _problems(look: Look) -> list[Block]:
                   rows, "live-problems")]
 
 
+def _twin(look: Look) -> tuple[list[Block], list[Block]]:
+    """A twin campaign's batches (docs/report.md, "Twin"): the candidates' predicted against
+    measured S/N and each batch's decision with the strategy's fit line, as text blocks and
+    figure blocks; nothing for any other campaign. The report's own blocks (the fit of every
+    trace, which takes seconds, is the report part's)."""
+    from taguchi_tune.report._format import anchor
+    from taguchi_tune.report.twin import candidate_blocks, twin_studies
+
+    studies = twin_studies(look.stages, look.experiments)
+    if not studies:
+        return [], []
+    text: list[Block] = [Heading(2, "Twin: predicted against measured S/N", "live-twin-head")]
+    figs: list[Block] = []
+    for st in studies:
+        for b in candidate_blocks(st.study, st.batches, st.candidates,
+                                  f"live-twin-{anchor(st.study)}"):
+            (figs if isinstance(b, FigureBlock) else text).append(b)
+    return text, figs
+
+
 #: The sections that hold figures (drawn at their own pace: see :mod:`.watch`).
-FIGURE_SECTIONS = ("live-sn", "live-traces")
+FIGURE_SECTIONS = ("live-sn", "live-traces", "live-twin-sn")
 
 
 def text_sections(look: Look, eta: Estimate | None, cache: SvgCache) -> dict[str, str]:
@@ -377,13 +406,15 @@ def text_sections(look: Look, eta: Estimate | None, cache: SvgCache) -> dict[str
         "<p>No stage has started yet.</p>",
         "live-latest": _render(_latest(look), cache),
         "live-problems": _render(_problems(look), cache),
+        "live-twin": _render(_twin(look)[0], cache),
         "live-updated": escape(f"read {_now().isoformat(timespec='seconds')}"),
     }
 
 
 def figure_sections(look: Look, cache: SvgCache, budget: int | None) -> dict[str, str]:
     """The live sections that are figures (a tenth of a second each to draw): the S/N
-    history and the latest experiment's traces (:data:`FIGURE_SECTIONS`)."""
+    history, the latest experiment's traces and, for a twin campaign, its candidates'
+    predicted against measured S/N (:data:`FIGURE_SECTIONS`)."""
     points = sn_points(look)
     axes = _axes(look)
     sn: list[Block]
@@ -394,7 +425,8 @@ def figure_sections(look: Look, cache: SvgCache, budget: int | None) -> dict[str
                           lambda: figures.sn_history_figure(points, axes, budget), "sn-history")]
     else:
         sn = [Paragraph("No gain set is fully measured yet.")]
-    return {"live-sn": _render(sn, cache), "live-traces": _render(_latest_traces(look), cache)}
+    return {"live-sn": _render(sn, cache), "live-traces": _render(_latest_traces(look), cache),
+            "live-twin-sn": _render(_twin(look)[1], cache)}
 
 
 def campaign_sections(look: Look, eta: Estimate | None, cache: SvgCache,

@@ -1,0 +1,452 @@
+"""The report's Twin section: a campaign run with ``[doe1] strategy = "twin"`` (docs/twin.md §6).
+
+Per study tuned on a twin: the fit quality (the NRMSE of the following error on every move,
+held-out moves marked), the measured against the twin's following error on held-out moves, and
+the predicted against measured S/N of every candidate the strategy sent to the machine (a
+table and a figure), with each batch's decision in the strategy's own words. The candidates
+and decisions come from the store's typed ``TwinDecision`` records and the batches' plans; the
+fit is :func:`taguchi_tune.twin.fit.fit_traces` on every trace of the study, with the
+campaign's own twin options (the strategy's last refit). Fields a store written by an older
+version lacks are shown as a dash (docs/report.md, "Twin").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from taguchi_tune.report._format import anchor, gains_text, num
+from taguchi_tune.report.blocks import (
+    Block,
+    Cell,
+    FigureBlock,
+    Heading,
+    Notice,
+    Paragraph,
+    Table,
+    cell,
+)
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["TwinCandidate", "TwinMove", "TwinStudy", "TwinView", "candidate_blocks",
+           "load_twin_views", "twin_blocks", "twin_sn_figure", "twin_overlay_figure",
+           "twin_studies"]
+
+#: The decision kind of a twin batch (``TwinDecision.kind``).
+TWIN_KIND = "twin-batch"
+
+
+@dataclass(frozen=True)
+class TwinCandidate:
+    """One gain set the twin strategy sent to the machine.
+
+    Attributes
+    ----------
+    batch, stage, label
+        The batch number (1-based), its stage name and the candidate's label (``c1`` ...).
+    gains
+        The candidate's gains.
+    predicted_sn, half_width_db
+        The twin's offset-corrected S/N and the interval's half-width (``None``: not stored).
+    measured_sn
+        The machine's S/N (``-inf``: a run tripped; ``None``: not measured yet).
+    """
+
+    batch: int
+    stage: str
+    label: str
+    gains: Mapping[str, float]
+    predicted_sn: float | None
+    half_width_db: float | None
+    measured_sn: float | None
+
+
+@dataclass(frozen=True)
+class TwinMove:
+    """The fit quality on one logged move: its key, noise level, in the fit or held out."""
+
+    key: str
+    noise: Mapping[str, float]
+    in_fit: bool
+    nrmse: float
+
+
+@dataclass(frozen=True)
+class TwinView:
+    """One study tuned on a twin, as the report shows it.
+
+    Attributes
+    ----------
+    study, axis
+        The study's name (``"DOE-I M5"``) and its axis.
+    batches
+        Per batch: ``(stage name, the decision's describe() or "", confirmed or None, the
+        strategy's fit line or "")``.
+    candidates
+        Every candidate sent, in batch order.
+    fit_ok, fit_reason, law, mode, position_unit
+        The twin fitted to every trace of the study: fits or not, its one line, the control
+        law and model mode it used, the position unit (``None``/``""`` when it could not be
+        fitted: ``fit_reason`` says why).
+    parameters
+        ``(name, value, unit, fitted)`` of the fitted twin.
+    moves
+        The NRMSE of the following error on every move.
+    overlays
+        ``(label, t_s, measured error, twin error)`` on held-out moves (one per noise level).
+    """
+
+    study: str
+    axis: str
+    batches: tuple[tuple[str, str, bool | None, str], ...]
+    candidates: tuple[TwinCandidate, ...]
+    fit_ok: bool | None
+    fit_reason: str
+    law: str
+    mode: str
+    position_unit: str
+    parameters: tuple[tuple[str, float, str, bool], ...]
+    moves: tuple[TwinMove, ...]
+    overlays: tuple[tuple[str, np.ndarray, np.ndarray, np.ndarray], ...]
+
+
+def _float(value: Any) -> float | None:
+    if value is None:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def _is_twin(stage: Any) -> bool:
+    plan = stage.plan if isinstance(stage.plan, Mapping) else {}
+    kind = stage.decision.get("kind") if isinstance(stage.decision, Mapping) else None
+    return kind == TWIN_KIND or plan.get("strategy") == "twin"
+
+
+def _label_of(key: str) -> str:
+    # Candidate experiments are "<batch key>/<label>/n<level>" (docs/campaigns.md, keys).
+    parts = key.split("/")
+    return parts[-2] if len(parts) >= 2 else ""
+
+
+def _fit_options(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The campaign's twin options the fit uses (its defaults where the file sets none)."""
+    from taguchi_tune.tuning.twin import TwinOptions
+
+    raw = ((config.get("doe1") or {}).get("options") or {}) if isinstance(config, Mapping) \
+        else {}
+    try:
+        o = TwinOptions.model_validate(dict(raw))
+    except Exception:  # an option this version does not know: the defaults
+        o = TwinOptions()
+    return {k: getattr(o, k) for k in ("max_nrmse", "harmonics", "period", "max_fit_moves")
+            if hasattr(o, k)}
+
+
+_FITS: dict[tuple[Any, ...], tuple[Any, ...]] = {}
+
+
+def _fit(path: str, axis: str, version: tuple[Any, ...], options: Mapping[str, Any]
+         ) -> tuple[Any, ...]:
+    """(ok, reason, law, mode, unit, parameters, moves, overlays) of the twin fitted to every
+    trace of ``axis``; kept per store version, so a live page refits only when traces land."""
+    key = (os.path.realpath(path), axis, version, tuple(sorted(options.items())))
+    if key in _FITS:
+        return _FITS[key]
+    from taguchi_tune.errors import InputError
+    from taguchi_tune.twin.figure import held_out_overlays
+    from taguchi_tune.twin.fit import fit_traces
+    from taguchi_tune.twin.traces import read_traces
+
+    try:
+        traces = read_traces(path, axis)
+        twin = fit_traces(traces, **options)
+    except (InputError, ValueError) as exc:
+        out: tuple[Any, ...] = (None, f"no twin could be fitted: {exc}", "", "", "", (), (), ())
+    else:
+        q = twin.quality
+        params = tuple((str(p.get("name", "")), float(p.get("value", math.nan)),
+                        str(p.get("unit", "")), bool(p.get("fitted", False)))
+                       for p in twin.parameters())
+        moves = tuple(TwinMove(m.key, dict(m.noise), bool(m.in_fit), float(m.nrmse))
+                      for m in q.moves)
+        overlays = tuple(held_out_overlays(twin, traces))
+        out = (bool(twin.ok), str(q.reason), str(twin.law.name),
+               str(getattr(twin.model, "mode", "")), str(twin.position_unit), params, moves,
+               overlays)
+    if len(_FITS) > 16:
+        _FITS.clear()
+    _FITS[key] = out
+    return out
+
+
+@dataclass(frozen=True)
+class TwinStudy:
+    """The batches of one study tuned on a twin, read from its stage and experiment records
+    (no fit): what the live view shows as batches land.
+
+    Attributes
+    ----------
+    study, axis
+        The study's name and axis.
+    batches, candidates
+        As :class:`TwinView`'s.
+    version
+        Experiments planned and finished, and the last finish time (a fit is made again only
+        when it changes).
+    """
+
+    study: str
+    axis: str
+    batches: tuple[tuple[str, str, bool | None, str], ...]
+    candidates: tuple[TwinCandidate, ...]
+    version: tuple[Any, ...]
+
+
+def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[TwinStudy, ...]:
+    """The studies tuned on a twin among a store's stage and experiment records (empty for
+    any other campaign): every batch's decision and candidate, from the typed ``TwinDecision``
+    (read through its ``fields()``; a field an older store lacks is ``None``) and the batch's
+    plan while it is still being measured."""
+    from taguchi_tune.tuning.base import read_decision
+
+    twin_stages = [s for s in stages if _is_twin(s)]
+    if not twin_stages:
+        return ()
+    by_stage: dict[int, list[Any]] = {}
+    for e in experiments:
+        by_stage.setdefault(e.stage_id, []).append(e)
+    studies: dict[str, list[Any]] = {}
+    for s in twin_stages:
+        plan = s.plan if isinstance(s.plan, Mapping) else {}
+        studies.setdefault(str(plan.get("study_name") or s.study), []).append(s)
+    out = []
+    for study, members in studies.items():
+        records = [e for s in members for e in by_stage.get(s.id, [])]
+        axis = next((e.request.axes[0] for e in records if len(e.request.axes) == 1), "")
+        batches, candidates = [], []
+        for k, s in enumerate(members):
+            plan = s.plan if isinstance(s.plan, Mapping) else {}
+            try:
+                record = read_decision(s.decision) if isinstance(s.decision, Mapping) else None
+            except (KeyError, TypeError, ValueError):  # a damaged row: shown as pending
+                record = None
+            fields = record.fields() if record is not None and hasattr(record, "fields") else {}
+            predicted = dict(fields.get("predicted_sn") or plan.get("predicted_sn") or {})
+            measured = dict(fields.get("measured_sn") or {})
+            half = _float(fields.get("half_width_db", plan.get("half_width_db")))
+            confirmed = fields.get("confirmed")
+            batches.append((s.name, record.describe() if record is not None else "",
+                            bool(confirmed) if confirmed is not None else None,
+                            str(fields.get("fit") or plan.get("fit") or "")))
+            gains: dict[str, Mapping[str, float]] = {}
+            for e in by_stage.get(s.id, []):
+                gains.setdefault(_label_of(e.key), e.request.gains.get(axis, {}))
+            for label in dict.fromkeys([*predicted, *gains]):
+                candidates.append(TwinCandidate(
+                    k + 1, s.name, label, dict(gains.get(label, {})),
+                    _float(predicted.get(label)), half, _float(measured.get(label))))
+        finished = [e for e in experiments if e.status in ("done", "tripped")]
+        version = (len(experiments), len(finished),
+                   max((e.finished_at or "" for e in finished), default=""))
+        out.append(TwinStudy(study, axis, tuple(batches), tuple(candidates), version))
+    return tuple(out)
+
+
+def load_twin_views(store_path: str | os.PathLike[str]) -> tuple[TwinView, ...]:
+    """Every study of the store tuned on a twin, with the twin fitted to its traces (empty for
+    any other campaign)."""
+    from taguchi_tune.campaign.store import CampaignStore
+
+    path = os.fspath(store_path)
+    with CampaignStore.open(path, readonly=True) as store:
+        stages = store.stages()
+        if not any(_is_twin(s) for s in stages):
+            return ()
+        config = store.campaign().config or {}
+        studies = twin_studies(stages, store.experiments())
+    options = _fit_options(config)
+    views = []
+    for st in studies:
+        fit = _fit(path, st.axis, st.version, options) if st.axis else (
+            None, "no single-axis experiment to fit", "", "", "", (), (), ())
+        views.append(TwinView(st.study, st.axis, st.batches, st.candidates, *fit))
+    return tuple(views)
+
+
+# ---------------------------------------------------------------------------- figures
+def twin_sn_figure(candidates: Sequence[TwinCandidate], title: str) -> Figure:
+    """Predicted against measured S/N of every candidate: the identity line, each predicted
+    value's interval as a bar, one colour per batch; a tripped candidate (``-inf``) is drawn
+    at the bottom edge as a cross."""
+    from taguchi_tune.report.figures import _COLOURS, _figure, figure_style, text
+
+    with figure_style():
+        fig = _figure(7.5, 3.2, left=0.1, right=0.6, bottom=0.14, top=0.88)
+        ax = fig.subplots()
+        shown = [c for c in candidates if c.predicted_sn is not None
+                 and math.isfinite(c.predicted_sn)]
+        finite = [v for c in shown for v in (c.predicted_sn, c.measured_sn)
+                  if v is not None and math.isfinite(v)]
+        lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
+        pad = max((hi - lo) * 0.15, 0.5)
+        lo, hi = lo - pad, hi + pad
+        ax.plot([lo, hi], [lo, hi], color="0.6", linewidth=0.8, linestyle="--")
+        for batch in sorted({c.batch for c in shown}):
+            colour = _COLOURS[(batch - 1) % len(_COLOURS)]
+            mine = [c for c in shown if c.batch == batch]
+            ok = [c for c in mine if c.measured_sn is not None and math.isfinite(c.measured_sn)]
+            trip = [c for c in mine if c.measured_sn is not None
+                    and not math.isfinite(c.measured_sn)]
+            if ok:
+                ax.errorbar(np.array([c.predicted_sn for c in ok], float),
+                            np.array([c.measured_sn for c in ok], float),
+                            xerr=[c.half_width_db or 0.0 for c in ok], fmt="o", markersize=4,
+                            color=colour, elinewidth=0.8, capsize=2, label=f"batch {batch}")
+            if trip:
+                ax.plot(np.array([c.predicted_sn for c in trip], float),
+                        [lo + pad * 0.2] * len(trip), "x",
+                        color=colour, markersize=6,
+                        label=f"batch {batch}: tripped" if not ok else None)
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(lo, hi)
+        ax.set_xlabel("predicted S/N (dB)")
+        ax.set_ylabel("measured S/N (dB)")
+        ax.locator_params(nbins=5)
+        if shown:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.03, 1.0), frameon=False)
+        fig.suptitle(text(title), x=0.05, ha="left")
+    return fig
+
+
+def twin_overlay_figure(overlays: Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+                        unit: str, title: str) -> Any:
+    """Measured (solid) against the twin's (dashed) following error on held-out moves: one
+    panel per move, as a :class:`~taguchi_tune.report.svgplot.LinePlot`."""
+    from taguchi_tune.io.names import terminal_text
+    from taguchi_tune.report.figures import _COLOURS, decimate
+    from taguchi_tune.report.svgplot import Line, LinePlot, Panel
+
+    panels = []
+    for label, t, measured, model in overlays:
+        panels.append(Panel([Line(*decimate(t, measured), _COLOURS[0], label="measured"),
+                             Line(*decimate(t, model), _COLOURS[1], dashed=True, label="twin")],
+                            title=terminal_text(label), xlabel="time (s)",
+                            ylabel="following error" + (f" ({terminal_text(unit)})"
+                                                        if unit else "")))
+    height = 0.7 + 1.7 * len(panels)
+    margins = {"left": 0.1, "right": 0.98, "bottom": 0.55 / height, "top": 1 - 0.6 / height,
+               "wspace": 0.3, "hspace": 0.7}
+    return LinePlot(7.5, height, [[p] for p in panels], margins, title=terminal_text(title),
+                    legend=[("measured", _COLOURS[0], False, 1.0),
+                            ("twin", _COLOURS[1], True, 1.0)], legend_cols=2)
+
+
+# ----------------------------------------------------------------------------- blocks
+def _within(c: TwinCandidate) -> str:
+    if c.measured_sn is None:
+        return "pending"
+    if not math.isfinite(c.measured_sn):
+        return "tripped"
+    if c.predicted_sn is None or c.half_width_db is None:
+        return "\u2014"
+    return "yes" if abs(c.measured_sn - c.predicted_sn) <= c.half_width_db else "no"
+
+
+def _sn(value: float | None) -> str | None:
+    if value is not None and value == -math.inf:
+        return "-inf (tripped)"
+    return num(value)
+
+
+def twin_blocks(views: Sequence[TwinView]) -> list[Block]:
+    """The Twin section (empty when no study was tuned on a twin)."""
+    from functools import partial
+
+    if not views:
+        return []
+    out: list[Block] = [
+        Heading(2, "Twin", "twin"),
+        Paragraph("Studies tuned on a twin fitted to the campaign's own traces "
+                  "(docs/twin.md): how well the twin fitted every trace of the study (the "
+                  "NRMSE of the following error per move, on moves left out of the fit), its "
+                  "following error against the measured one on held-out moves, and the S/N it "
+                  "predicted for every candidate sent to the machine against the S/N measured "
+                  "there.")]
+    for v in views:
+        name = f"twin-{anchor(v.study)}"
+        out.append(Heading(3, f"{v.study}: twin", name))
+        if v.fit_ok is None:
+            out.append(Notice("warning", f"{v.axis or v.study}: {v.fit_reason}."))
+        else:
+            line = (f"The twin of {v.axis} fitted to every trace of the study ({v.law} law, "
+                    f"{v.mode} model) {'fits' if v.fit_ok else 'does not fit'}: "
+                    f"{v.fit_reason}.")
+            out.append(Paragraph(line) if v.fit_ok else Notice("warning", line))
+            held = [m for m in v.moves if not m.in_fit]
+            rows = tuple((cell(m.key), cell(", ".join(f"{k} {x:g}" for k, x in m.noise.items())),
+                          Cell("held out" if not m.in_fit else "fitted", not m.in_fit),
+                          cell(num(100 * m.nrmse, 1))) for m in v.moves)
+            out.append(Table(f"{v.study}: fit quality, NRMSE of the following error per move "
+                             f"({len(held)} held out)",
+                             ("move", "noise", "use", "NRMSE (%)"), rows, "twin-fit"))
+            if v.parameters:
+                out.append(Table(f"{v.study}: twin parameters",
+                                 ("parameter", "value", "unit", "fitted"),
+                                 tuple((cell(p), cell(f"{x:.6g}"), cell(u or "\u2014"),
+                                        cell("yes" if f else "no"))
+                                       for p, x, u, f in v.parameters), "twin-parameters"))
+            if v.overlays:
+                out.append(FigureBlock(f"{name}-overlays",
+                                       f"{v.study}: measured (solid) against twin (dashed) "
+                                       "following error on held-out moves",
+                                       partial(twin_overlay_figure, v.overlays,
+                                               v.position_unit,
+                                               f"{v.study}: twin on held-out moves"),
+                                       "twin-overlays"))
+        out += candidate_blocks(v.study, v.batches, v.candidates, name)
+    return out
+
+
+def candidate_blocks(study: str, batches: Sequence[tuple[str, str, bool | None, str]],
+                     candidates: Sequence[TwinCandidate], name: str) -> list[Block]:
+    """Predicted against measured S/N of every candidate (a table and a figure) and each
+    batch's decision with the strategy's fit line: the part of the Twin section that needs no
+    fit (the live view shows it as batches land, docs/report.md "Live view")."""
+    from functools import partial
+
+    out: list[Block] = []
+    if candidates:
+        rows = tuple((cell(c.batch), cell(c.label), cell(gains_text(c.gains)),
+                      cell(num(c.predicted_sn)), cell(num(c.half_width_db)),
+                      cell(_sn(c.measured_sn)), Cell(_within(c), _within(c) == "yes"))
+                     for c in candidates)
+        out.append(Table(f"{study}: predicted against measured S/N of every candidate "
+                         "sent to the machine",
+                         ("batch", "candidate", "gains", "predicted S/N (dB)",
+                          "interval \u00b1 (dB)", "measured S/N (dB)", "within"),
+                         rows, "twin-candidates"))
+        out.append(FigureBlock(f"{name}-sn", f"{study}: predicted against measured S/N "
+                               "(bars: the prediction's interval; crosses: a run tripped; "
+                               "dashed: equal)",
+                               partial(twin_sn_figure, tuple(candidates),
+                                       f"{study}: predicted against measured S/N"),
+                               "twin-sn"))
+    decided = [b for b in batches if b[1] or b[3]]
+    if decided:
+        out.append(Table(f"{study}: batch decisions",
+                         ("batch", "decision", "confirmed", "fit at the time"),
+                         tuple((cell(stage), cell(line or "pending"),
+                                cell("\u2014" if ok is None else ("yes" if ok else "no")),
+                                cell(fit or "\u2014")) for stage, line, ok, fit in decided),
+                         "twin-batches"))
+    return out
