@@ -35,7 +35,7 @@ from taguchi_tune.report.views import (
     StageView,
     TraceRun,
 )
-from taguchi_tune.tuning.base import read_decision
+from taguchi_tune.tuning.base import DecisionRecord, OtherDecision, read_decision
 from taguchi_tune.tuning.taguchi import StageDecision
 
 __all__ = [
@@ -123,6 +123,15 @@ def _run_rows(stage: StageRecord, records: list[ExperimentRecord], axes: tuple[s
     return out
 
 
+def _decision(data: Any) -> DecisionRecord | None:
+    """The stage's typed decision; a record this version cannot type (written by a version
+    with other fields) is kept as stored rather than stopping the report."""
+    try:
+        return read_decision(data)
+    except (KeyError, TypeError, ValueError):
+        return OtherDecision(dict(data or {}))
+
+
 def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRecord],
            confirmation: MeasurementView | None, sn_kind: str) -> StageView:
     plan = stage.plan or {}
@@ -140,7 +149,7 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
     preferred = {a: {f: int(v) for f, v in analysis[a]["optimum"]["levels"].items()}
                  for a in axes if analysis and a in analysis}
     runs = _run_rows(stage, records, axes, max(len(levels), 1), sn_kind)
-    decision = read_decision(stage.decision)
+    decision = _decision(stage.decision)
     best_traces: tuple[TraceRun, ...] = ()
     if isinstance(decision, StageDecision) and decision.chosen == "best-run":
         row = decision.best_run - 1
@@ -190,7 +199,7 @@ def _final_traces(store: CampaignStore, stages: list[StageRecord],
             continue
         start = by_stage[start_stage.id]
         decided = [d.gains for m in members
-                   if (d := read_decision(m.decision)) is not None and d.gains]
+                   if (d := _decision(m.decision)) is not None and d.gains]
         start_gains = (start_stage.plan or {}).get("gains") or {}
         final_gains = decided[-1] if decided else from_summary.get(s.study)
         final: list[ExperimentRecord] = []

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from taguchi_tune.backends.base import OUTCOME_STATUSES
 from taguchi_tune.report._format import anchor, gains_text, num
 from taguchi_tune.report.blocks import (
     Block,
@@ -56,7 +57,10 @@ class TwinCandidate:
     predicted_sn, half_width_db
         The twin's offset-corrected S/N and the interval's half-width (``None``: not stored).
     measured_sn
-        The machine's S/N (``-inf``: a run tripped; ``None``: not measured yet).
+        The machine's S/N (``-inf``: a run tripped; ``None``: not measured yet, or not in
+        the decision).
+    finished
+        Whether every experiment of the candidate finished.
     """
 
     batch: int
@@ -66,6 +70,7 @@ class TwinCandidate:
     predicted_sn: float | None
     half_width_db: float | None
     measured_sn: float | None
+    finished: bool = False
 
 
 @dataclass(frozen=True)
@@ -238,10 +243,19 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
             plan = s.plan if isinstance(s.plan, Mapping) else {}
             try:
                 record = read_decision(s.decision) if isinstance(s.decision, Mapping) else None
-            except (KeyError, TypeError, ValueError):  # a damaged row: shown as pending
+            except (KeyError, TypeError, ValueError):  # a record this version cannot type
                 record = None
-            fields = record.fields() if record is not None and hasattr(record, "fields") else {}
-            predicted = dict(fields.get("predicted_sn") or plan.get("predicted_sn") or {})
+            fields: Mapping[str, Any] = {}
+            if record is not None and hasattr(record, "fields"):
+                fields = record.fields()
+            elif isinstance(s.decision, Mapping):
+                # Its raw fields; the store writes a tripped candidate's -inf S/N as null.
+                raw = dict(s.decision)
+                raw["measured_sn"] = {k: -math.inf if v is None else v
+                                      for k, v in dict(raw.get("measured_sn") or {}).items()}
+                fields = raw
+            predicted = {**dict(plan.get("predicted_sn") or {}),
+                         **dict(fields.get("predicted_sn") or {})}
             measured = dict(fields.get("measured_sn") or {})
             half = _float(fields.get("half_width_db", plan.get("half_width_db")))
             confirmed = fields.get("confirmed")
@@ -249,12 +263,16 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
                             bool(confirmed) if confirmed is not None else None,
                             str(fields.get("fit") or plan.get("fit") or "")))
             gains: dict[str, Mapping[str, float]] = {}
+            pending: set[str] = set()
             for e in by_stage.get(s.id, []):
                 gains.setdefault(_label_of(e.key), e.request.gains.get(axis, {}))
+                if e.status not in OUTCOME_STATUSES:
+                    pending.add(_label_of(e.key))
             for label in dict.fromkeys([*predicted, *gains]):
                 candidates.append(TwinCandidate(
                     k + 1, s.name, label, dict(gains.get(label, {})),
-                    _float(predicted.get(label)), half, _float(measured.get(label))))
+                    _float(predicted.get(label)), half, _float(measured.get(label)),
+                    label not in pending and label in gains))
         finished = [e for e in experiments if e.status in ("done", "tripped")]
         version = (len(experiments), len(finished),
                    max((e.finished_at or "" for e in finished), default=""))
@@ -322,7 +340,7 @@ def twin_sn_figure(candidates: Sequence[TwinCandidate], title: str) -> Figure:
         ax.set_xlabel("predicted S/N (dB)")
         ax.set_ylabel("measured S/N (dB)")
         ax.locator_params(nbins=5)
-        if shown:
+        if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper left", bbox_to_anchor=(1.03, 1.0), frameon=False)
         fig.suptitle(text(title), x=0.05, ha="left")
     return fig
@@ -354,7 +372,7 @@ def twin_overlay_figure(overlays: Sequence[tuple[str, np.ndarray, np.ndarray, np
 # ----------------------------------------------------------------------------- blocks
 def _within(c: TwinCandidate) -> str:
     if c.measured_sn is None:
-        return "pending"
+        return "\u2014" if c.finished else "pending"
     if not math.isfinite(c.measured_sn):
         return "tripped"
     if c.predicted_sn is None or c.half_width_db is None:
