@@ -39,8 +39,19 @@ _MINUS = "\u2212"
 
 @dataclass(frozen=True)
 class Line:
-    """One polyline: data ``x``, ``y`` (already decimated), colour, dashed or not, alpha,
-    width in points, and its legend label (``None``: not in the legend)."""
+    """One polyline of a panel.
+
+    Attributes
+    ----------
+    x, y
+        The data (already decimated); a non-finite point breaks the line.
+    colour
+        An SVG colour (``#4C72B0``).
+    dashed, alpha, width
+        Dashed or solid, its opacity and its width in points.
+    label
+        Its legend label (``None``: not in the legend; the figure's legend lists entries).
+    """
 
     x: np.ndarray
     y: np.ndarray
@@ -53,7 +64,15 @@ class Line:
 
 @dataclass
 class Panel:
-    """One chart of the grid: its lines, title (may hold newlines) and axis labels."""
+    """One chart of the grid.
+
+    Attributes
+    ----------
+    lines
+        Its polylines, drawn in order.
+    title, xlabel, ylabel
+        Its title above and its axis labels (each may hold newlines).
+    """
 
     lines: list[Line] = field(default_factory=list)
     title: str = ""
@@ -76,11 +95,11 @@ class LinePlot:
     sharex, sharey
         Panels of a column share the x limits (tick labels on the bottom row only); panels of
         a row share the y limits (tick labels on the first column only).
-    title
-        The figure's title, left-aligned at ``title_x``.
-    legend
-        ``(label, colour, dashed, alpha)`` entries, in order; ``legend_loc`` is
-        ``"upper right"`` or ``"lower center"``, ``legend_cols`` the number of columns.
+    title, title_x
+        The figure's title, left-aligned at ``title_x`` (a fraction of the width).
+    legend, legend_loc, legend_cols
+        ``(label, colour, dashed, alpha)`` entries, in order; where the legend goes
+        (``"upper right"`` or ``"lower center"``) and its number of columns.
     """
 
     width_in: float
@@ -344,7 +363,18 @@ def _margin(r: tuple[float, float] | None) -> tuple[float, float]:
 
 
 def ticks(lo: float, hi: float) -> np.ndarray:
-    """The major ticks inside ``[lo, hi]``: matplotlib's default locator with four bins."""
+    """The major ticks inside an axis's limits: matplotlib's default locator, four bins.
+
+    Parameters
+    ----------
+    lo, hi
+        The axis's limits.
+
+    Returns
+    -------
+    numpy.ndarray
+        The tick values between them.
+    """
     from matplotlib.ticker import MaxNLocator
 
     values = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)

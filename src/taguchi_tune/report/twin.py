@@ -75,7 +75,17 @@ class TwinCandidate:
 
 @dataclass(frozen=True)
 class TwinMove:
-    """The fit quality on one logged move: its key, noise level, in the fit or held out."""
+    """The fit quality on one logged move.
+
+    Attributes
+    ----------
+    key, noise
+        The experiment's key and noise level.
+    in_fit
+        Whether the move was fitted (else held out).
+    nrmse
+        The NRMSE of the twin's following error on it (a fraction).
+    """
 
     key: str
     noise: Mapping[str, float]
@@ -218,10 +228,23 @@ class TwinStudy:
 
 
 def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[TwinStudy, ...]:
-    """The studies tuned on a twin among a store's stage and experiment records (empty for
-    any other campaign): every batch's decision and candidate, from the typed ``TwinDecision``
-    (read through its ``fields()``; a field an older store lacks is ``None``) and the batch's
-    plan while it is still being measured."""
+    """The studies tuned on a twin among a store's stage and experiment records.
+
+    Every batch's decision and candidates, from the typed ``TwinDecision`` (read through its
+    ``fields()``; what a record lacks comes from the batch's plan, else it is ``None``) and the
+    batch's plan while it is still being measured.
+
+    Parameters
+    ----------
+    stages, experiments
+        The store's stage and experiment records (``CampaignStore.stages()``,
+        ``.experiments()``, or a live look's).
+
+    Returns
+    -------
+    tuple of TwinStudy
+        Empty for a campaign no study of which was tuned on a twin.
+    """
     from taguchi_tune.tuning.base import read_decision
 
     twin_stages = [s for s in stages if _is_twin(s)]
@@ -303,9 +326,18 @@ def load_twin_views(store_path: str | os.PathLike[str]) -> tuple[TwinView, ...]:
 
 # ---------------------------------------------------------------------------- figures
 def twin_sn_figure(candidates: Sequence[TwinCandidate], title: str) -> Figure:
-    """Predicted against measured S/N of every candidate: the identity line, each predicted
-    value's interval as a bar, one colour per batch; a tripped candidate (``-inf``) is drawn
-    at the bottom edge as a cross."""
+    """Predicted against measured S/N of every candidate.
+
+    The identity line dashed, each predicted value's interval as a bar, one colour per batch;
+    a tripped candidate (``-inf``) is drawn at the bottom edge as a cross.
+
+    Parameters
+    ----------
+    candidates
+        The candidates (:class:`TwinCandidate`); those without a prediction are left out.
+    title
+        The figure's title.
+    """
     from taguchi_tune.report.figures import _COLOURS, _figure, figure_style, text
 
     with figure_style():
@@ -313,8 +345,11 @@ def twin_sn_figure(candidates: Sequence[TwinCandidate], title: str) -> Figure:
         ax = fig.subplots()
         shown = [c for c in candidates if c.predicted_sn is not None
                  and math.isfinite(c.predicted_sn)]
-        finite = [v for c in shown for v in (c.predicted_sn, c.measured_sn)
-                  if v is not None and math.isfinite(v)]
+        # Every point and the ends of every interval bar inside the chart.
+        finite = [v for c in shown for v in (
+            c.predicted_sn, c.measured_sn, (c.predicted_sn or 0.0) - (c.half_width_db or 0.0),
+            (c.predicted_sn or 0.0) + (c.half_width_db or 0.0))
+            if v is not None and math.isfinite(v)]
         lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
         pad = max((hi - lo) * 0.15, 0.5)
         lo, hi = lo - pad, hi + pad
@@ -348,8 +383,23 @@ def twin_sn_figure(candidates: Sequence[TwinCandidate], title: str) -> Figure:
 
 def twin_overlay_figure(overlays: Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
                         unit: str, title: str) -> Any:
-    """Measured (solid) against the twin's (dashed) following error on held-out moves: one
-    panel per move, as a :class:`~taguchi_tune.report.svgplot.LinePlot`."""
+    """Measured (solid) against the twin's (dashed) following error on held-out moves.
+
+    Parameters
+    ----------
+    overlays
+        ``(label, t_s, measured error, twin error)`` per move
+        (:func:`taguchi_tune.twin.figure.held_out_overlays`); one panel each.
+    unit
+        The position unit (the error axis's label).
+    title
+        The figure's title.
+
+    Returns
+    -------
+    LinePlot
+        The chart (:class:`~taguchi_tune.report.svgplot.LinePlot`).
+    """
     from taguchi_tune.io.names import terminal_text
     from taguchi_tune.report.figures import _COLOURS, decimate
     from taguchi_tune.report.svgplot import Line, LinePlot, Panel
@@ -437,9 +487,21 @@ def twin_blocks(views: Sequence[TwinView]) -> list[Block]:
 
 def candidate_blocks(study: str, batches: Sequence[tuple[str, str, bool | None, str]],
                      candidates: Sequence[TwinCandidate], name: str) -> list[Block]:
-    """Predicted against measured S/N of every candidate (a table and a figure) and each
-    batch's decision with the strategy's fit line: the part of the Twin section that needs no
-    fit (the live view shows it as batches land, docs/report.md "Live view")."""
+    """The part of the Twin section that needs no fit.
+
+    Predicted against measured S/N of every candidate (a table and a figure) and each batch's
+    decision with the strategy's fit line; the live view shows it as batches land
+    (docs/report.md, "Live view").
+
+    Parameters
+    ----------
+    study
+        The study's name (captions).
+    batches, candidates
+        As :class:`TwinStudy`'s.
+    name
+        The figure's file-safe name prefix.
+    """
     from functools import partial
 
     out: list[Block] = []
