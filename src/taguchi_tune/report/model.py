@@ -268,7 +268,7 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         When the file is not a taguchi-tune store (from :meth:`CampaignStore.open`).
     """
     from taguchi_tune.campaign.session import campaign_status
-    from taguchi_tune.report.twin import load_twin_views
+    from taguchi_tune.report.twin import twin_views
 
     with CampaignStore.open(store_path, readonly=True) as store:
         record = store.campaign()
@@ -340,5 +340,5 @@ def load_report_model(store_path: str | os.PathLike[str]) -> ReportModel:
         stopped_in=status.get("stopped_in"), next_step=status.get("next"),
         best_gains_so_far=status.get("best_gains_so_far"),
         traces=TraceNames.of(described), final_traces=finals,
-        twin=load_twin_views(store_path),
+        twin=twin_views(store_path, stage_records, experiments, config),
     )

@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["TwinCandidate", "TwinMove", "TwinStudy", "TwinView", "candidate_blocks",
            "load_twin_views", "twin_blocks", "twin_sn_figure", "twin_overlay_figure",
-           "twin_studies"]
+           "twin_studies", "twin_views"]
 
 #: The decision kind of a twin batch (``TwinDecision.kind``).
 TWIN_KIND = "twin-batch"
@@ -304,18 +304,51 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
 
 
 def load_twin_views(store_path: str | os.PathLike[str]) -> tuple[TwinView, ...]:
-    """Every study of the store tuned on a twin, with the twin fitted to its traces (empty for
-    any other campaign)."""
+    """Every study of a store tuned on a twin, with the twin fitted to its traces.
+
+    Parameters
+    ----------
+    store_path
+        The campaign store (read only).
+
+    Returns
+    -------
+    tuple of TwinView
+        Empty for any other campaign.
+    """
     from taguchi_tune.campaign.store import CampaignStore
 
-    path = os.fspath(store_path)
-    with CampaignStore.open(path, readonly=True) as store:
+    with CampaignStore.open(store_path, readonly=True) as store:
         stages = store.stages()
         if not any(_is_twin(s) for s in stages):
             return ()
-        config = store.campaign().config or {}
-        studies = twin_studies(stages, store.experiments())
-    options = _fit_options(config)
+        return twin_views(store_path, stages, store.experiments(), store.campaign().config)
+
+
+def twin_views(store_path: str | os.PathLike[str], stages: Sequence[Any],
+               experiments: Sequence[Any], config: Mapping[str, Any] | None
+               ) -> tuple[TwinView, ...]:
+    """:func:`load_twin_views` from records already read (the report model's).
+
+    Parameters
+    ----------
+    store_path
+        The store, for the fit (which reads its traces).
+    stages, experiments
+        Its stage and experiment records.
+    config
+        Its campaign configuration (the twin options of ``[doe1.options]``).
+
+    Returns
+    -------
+    tuple of TwinView
+        Empty for any other campaign.
+    """
+    studies = twin_studies(stages, experiments)
+    if not studies:
+        return ()
+    path = os.fspath(store_path)
+    options = _fit_options(config or {})
     views = []
     for st in studies:
         fit = _fit(path, st.axis, st.version, options) if st.axis else (
