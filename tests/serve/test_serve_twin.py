@@ -53,6 +53,11 @@ def _rows(page: Any) -> list[list[str]]:
         "rs => rs.map(r => Array.from(r.cells).map(c => c.innerText))")
 
 
+def _batches(page: Any) -> list[str]:
+    return page.eval_on_selector_all(
+        "#live-twin table.twin-batches tbody tr", "rs => rs.map(r => r.cells[1].innerText)")
+
+
 def test_the_twin_part_follows_the_batches_in_the_browser(twin_folder: Path) -> None:
     exe = _chromium()
     from playwright.sync_api import sync_playwright
@@ -67,18 +72,21 @@ def test_the_twin_part_follows_the_batches_in_the_browser(twin_folder: Path) -> 
         page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
         page.goto(f"http://{host}:{port}/c/twin.sqlite")
         page.evaluate("window.__same_page = true")
-        _until(page, lambda: len(_rows(page)) == len(BATCHES[0]), timeout=30)
-        assert page.locator("#live-twin-sn svg").count() == 1
+        _until(page, lambda: len(_rows(page)) == len(BATCHES[0])
+               and page.locator("#live-twin-sn svg").count() == 1, timeout=30)
         time.sleep(0.3)
-        add_batch(twin_folder / "twin.sqlite", 1)  # the next batch lands
-        _until(page, lambda: len(_rows(page)) == len(BATCHES[0]) + len(BATCHES[1]),
-               timeout=60)
+        add_batch(twin_folder / "twin.sqlite", 1)  # the next batch lands, then its decision
+
+        def decided() -> bool:
+            rows = _rows(page)
+            return (len(rows) == len(BATCHES[0]) + len(BATCHES[1])
+                    and all(r[5] not in ("", "\u2014") for r in rows)  # every one measured
+                    and len(_batches(page)) == 2)
+
+        _until(page, decided, timeout=60)
         rows = _rows(page)
         assert [r[:2] for r in rows[-2:]] == [["2", "c1"], ["2", "c2"]]
-        assert all(r[5] not in ("", "\u2014") for r in rows)  # every one measured
-        batches = page.eval_on_selector_all(
-            "#live-twin table.twin-batches tbody tr", "rs => rs.map(r => r.cells[1].innerText)")
-        assert len(batches) == 2 and batches[1].startswith("twin batch 2")
+        assert _batches(page)[1].startswith("twin batch 2")
         # The report part: the report's Twin section with the fit of every trace.
         _until(page, lambda: page.locator("#report table.twin-fit").count() == 1
                and page.locator("#report table.twin-candidates tbody tr").count() == len(rows),
