@@ -148,3 +148,12 @@ def test_the_markdown_png_is_drawn_by_matplotlib_from_the_same_chart(tmp_path) -
     fig = trace_figure("x", _runs(), ["M5"]).figure()
     ax = fig.axes[1]
     assert [t.get_text() for t in ax.get_yticklabels()] == tick_labels(ax.get_yticks())
+
+
+def test_ids_are_prefixed_and_every_reference_resolves() -> None:
+    import re
+
+    svg = svg_text(start_final_figure("M5", _runs(), _runs(), ["M5"]), "fig-q")
+    ids = set(re.findall(r'id="([^"]+)"', svg))
+    assert ids and all(i.startswith("fig-q-") for i in ids)
+    assert set(re.findall(r"url\(#([^)]+)\)", svg)) == ids  # every clip path used, none amiss

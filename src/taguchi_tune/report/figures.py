@@ -3,7 +3,9 @@
 One figure per concept of the paper: the final S/N increase and mean-y reduction per axis
 (Fig. 14), the S/N response graphs of a stage (Figs. 7 and 9), the position and velocity errors
 against time at fixed gains (Figs. 6, 8, 10, 12 and 13) and, for the machine, the tool path with
-its tilt and the tool-tip contour error along it (Fig. 11). Every figure is built on a bare
+its tilt and the tool-tip contour error along it (Fig. 11). The trace figures are line charts
+written as SVG directly (:class:`~taguchi_tune.report.svgplot.LinePlot`, drawn by matplotlib
+only for PNG files: docs/report.md, "Speed"); every other figure is built on a bare
 :class:`matplotlib.figure.Figure` (no global figure manager to leak into) in one shared style.
 """
 
@@ -276,18 +278,18 @@ def has_contour(run: TraceRun) -> bool:
     return CONTOUR_TRACES <= set(run.arrays)
 
 
-# Figures of one layout kept while a report renders (:func:`reused_layouts`): the trace
-# figures of a campaign share a handful of layouts, and a new Figure per trace spent most of
+# Figures of one layout kept while a report renders (:func:`reused_layouts`): the response
+# figures of a campaign share one layout, and a new Figure per figure spent most of
 # its time making axes and tick artists that the previous figure had already made.
 _LAYOUTS: list[dict[tuple[Any, ...], tuple[Figure, np.ndarray]] | None] = [None]
 
 
 @contextmanager
 def reused_layouts() -> Iterator[None]:
-    """Within this block the trace figures of one layout reuse one Figure and its axes.
+    """Within this block the response figures of one layout reuse one Figure and its axes.
 
     For a caller that renders each figure before it builds the next (the report): a figure
-    returned by :func:`trace_figure` is valid until the next one of its layout is built.
+    returned by :func:`response_figure` is valid until the next one of its layout is built.
     Nested blocks share the outer one's figures.
     """
     if _LAYOUTS[0] is not None:
