@@ -157,3 +157,32 @@ def test_ids_are_prefixed_and_every_reference_resolves() -> None:
     ids = set(re.findall(r'id="([^"]+)"', svg))
     assert ids and all(i.startswith("fig-q-") for i in ids)
     assert set(re.findall(r"url\(#([^)]+)\)", svg)) == ids  # every clip path used, none amiss
+
+
+def test_the_response_chart_draws_each_level_mean_and_circles_the_preferred(
+        traced_store) -> None:
+    from taguchi_tune.report.figures import response_figure
+    from taguchi_tune.report.model import load_report_model
+
+    stage = next(s for s in load_report_model(traced_store).stages if s.analysis)
+    axis = stage.axes[0]
+    doc = stage.analysis[axis]
+    svg = svg_text(response_figure(stage), "fig-r")
+    (panel,) = _panels(svg)
+    ay_s, ay_i, _ = _scale(panel, "ytick")
+    groups = panel.findall(".//s:g[@class='markers']", NS)
+    dots = [g for g in groups if g.get("fill") != "none"]
+    rings = [g for g in groups if g.get("fill") == "none"]
+    factors = [f for f in doc["response_table"]["sn"] if f in doc["optimum"]["levels"]]
+    assert len(dots) == len(rings) == len(factors)
+    labels = [t.text for t in panel.findall("s:text[@class='xtick']", NS)]
+    for factor, group, ring in zip(sorted(factors, key=labels.index), dots, rings,
+                                   strict=True):
+        means = doc["response_table"]["sn"][factor]
+        ys = [(float(c.get("cy", "nan")) - ay_i) / ay_s for c in group]
+        np.testing.assert_allclose(ys, means, atol=0.011 / abs(ay_s))
+        best = int(doc["optimum"]["levels"][factor]) - 1
+        (c,) = list(ring)
+        assert (float(c.get("cy", "nan")) - ay_i) / ay_s == pytest.approx(means[best],
+                                                                         abs=0.011 / abs(ay_s))
+        assert c.get("cx") == list(group)[best].get("cx")

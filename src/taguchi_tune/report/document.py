@@ -39,7 +39,7 @@ from taguchi_tune.tuning.penalty import PENALTY_FACTOR
 from taguchi_tune.tuning.taguchi import StageDecision
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
+    from taguchi_tune.report.svgplot import LinePlot
 
 __all__ = ["build_document"]
 
@@ -446,7 +446,7 @@ def _stage(s: StageView, m: ReportModel) -> list[Block]:
     return out
 
 
-def _response(s: StageView) -> Figure:
+def _response(s: StageView) -> LinePlot:
     fig = figures.response_figure(s)
     assert fig is not None  # only called for analysed stages
     return fig

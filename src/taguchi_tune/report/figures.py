@@ -186,63 +186,62 @@ def summary_figure(results: Sequence[AxisResult], averages: Mapping[str, float],
     return fig
 
 
-def response_figure(stage: StageView) -> Figure | None:
+def response_figure(stage: StageView) -> LinePlot | None:
     """Level averages of the S/N per factor (the paper's response graphs, Figs. 7 and 9).
 
     Taguchi's layout: the factors side by side on one chart, each with its levels, one line
     per axis (Design of Experiment II tunes every axis at once, each in its own window). The
     tick labels give the level values of a single axis, else the level numbers; the preferred
-    level is circled. ``None`` when the stage has not been analysed yet.
+    level is circled. ``None`` when the stage has not been analysed yet. A
+    :class:`~taguchi_tune.report.svgplot.LinePlot` (written as SVG directly).
     """
     if not stage.analysis:
         return None
     axes = [a for a in stage.axes if a in stage.analysis]
     factors = ordered(stage.analysis[axes[0]]["factors"])
     single = len(axes) == 1
-    with _style():
-        def make() -> tuple[Figure, np.ndarray]:
-            fig = _figure(7.5, 2.5, left=0.08, right=0.98, bottom=0.2, top=0.82)
-            return fig, np.asarray([fig.subplots()])
-
-        fig, (ax,) = _layout(("response",), make)
-        first = stage.analysis[axes[0]]
-        n_levels = [len(first["response_table"]["sn"].get(f, [])) for f in factors]
-        starts = np.concatenate([[0], np.cumsum(np.asarray(n_levels) + 1)])[:-1]
-        ticks: list[float] = []
-        labels: list[str] = []
-        for i, axis in enumerate(axes):
-            doc = stage.analysis[axis]
-            table = doc["response_table"]["sn"]
-            values = doc.get("level_values") or {}
-            best = doc["optimum"]["levels"]
-            colour = _COLOURS[i % len(_COLOURS)]
-            for f, (factor, x0) in enumerate(zip(factors, starts, strict=True)):
-                means = np.asarray(table.get(factor, []), dtype=float)
-                if means.size == 0 or factor not in best:
-                    continue  # a factor this axis did not have (a store from another tool)
-                x = x0 + np.arange(len(means), dtype=float)
-                ax.plot(x, means, marker="o", markersize=3, color=colour,
-                        label=text(axis) if f == 0 else None)
-                k = int(best[factor]) - 1
-                ax.plot([x[k]], [means[k]], marker="o", markersize=8, markerfacecolor="none",
-                        markeredgecolor="#C44E52", linestyle="none")
-                if i == 0:
-                    level_values = values.get(factor) if single else None
-                    ticks += list(x)
-                    labels += [f"{text(factor)}\n{v:g}" if level_values is not None else
-                               f"{text(factor)}{j + 1}"
-                               for j, v in enumerate(level_values or range(len(means)))]
-        for x0 in starts[1:]:
-            ax.axvline(x0 - 1, color="0.8", linewidth=0.8)
-        ax.set_xticks(ticks, labels)
-        ax.set_xlim(-0.5, starts[-1] + n_levels[-1] - 0.5)
-        ax.set_ylabel("mean S/N (dB)")
-        ax.locator_params(axis="y", nbins=5)
-        if not single:
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, 1.2), ncols=8, frameon=False)
-        fig.suptitle(f"{text(stage.name)}: S/N response (circled: preferred level)", x=0.08,
-                     ha="left", y=0.99)
-    return fig
+    first = stage.analysis[axes[0]]
+    n_levels = [len(first["response_table"]["sn"].get(f, [])) for f in factors]
+    starts = np.concatenate([[0], np.cumsum(np.asarray(n_levels) + 1)])[:-1]
+    panel = Panel(ylabel="mean S/N (dB)", ybins=5)
+    ticks_: list[tuple[float, str]] = []
+    legend: list[tuple[str, str, bool, float]] = []
+    rings: list[Line] = []
+    for i, axis in enumerate(axes):
+        doc = stage.analysis[axis]
+        table = doc["response_table"]["sn"]
+        values = doc.get("level_values") or {}
+        best = doc["optimum"]["levels"]
+        colour = _COLOURS[i % len(_COLOURS)]
+        drawn = False
+        for factor, x0 in zip(factors, starts, strict=True):
+            means = np.asarray(table.get(factor, []), dtype=float)
+            if means.size == 0 or factor not in best:
+                continue  # a factor this axis did not have (a store from another tool)
+            x = x0 + np.arange(len(means), dtype=float)
+            panel.lines.append(Line(x, means, colour, width=1.0, marker=3.0))
+            drawn = True
+            k = int(best[factor]) - 1
+            rings.append(Line(x[k:k + 1], means[k:k + 1], "#C44E52", marker=8.0, hollow=True,
+                              joined=False))
+            if i == 0:
+                level_values = values.get(factor) if single else None
+                ticks_ += [(float(xi), f"{_plain(factor)}\n{v:g}" if level_values is not None
+                            else f"{_plain(factor)}{j + 1}")
+                           for j, (xi, v) in enumerate(zip(
+                               x, level_values or range(len(means)), strict=False))]
+        if drawn and not single:
+            legend.append((_plain(axis), colour, False, 1.0))
+    panel.lines += rings  # the circles over the lines
+    panel.xticks = tuple(ticks_)
+    panel.xlim = (-0.5, float(starts[-1] + n_levels[-1] - 0.5))
+    panel.vlines = tuple(float(x0 - 1) for x0 in starts[1:])
+    margins = {"left": 0.08, "right": 0.98, "bottom": 0.2, "top": 0.82, "wspace": 0.3,
+               "hspace": 0.35}
+    return LinePlot(7.5, 2.5, [[panel]], margins,
+                    title=_plain(f"{stage.name}: S/N response (circled: preferred level)"),
+                    title_x=0.08, title_y=0.99, legend=legend, legend_loc="upper center",
+                    legend_cols=8)
 
 
 def text(value: str) -> str:

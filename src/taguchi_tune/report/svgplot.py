@@ -51,6 +51,9 @@ class Line:
         Dashed or solid, its opacity and its width in points.
     label
         Its legend label (``None``: not in the legend; the figure's legend lists entries).
+    marker, hollow, joined
+        A circle of this diameter in points at each point (0: none), drawn as a ring when
+        ``hollow``; whether the points are joined by the line.
     """
 
     x: np.ndarray
@@ -60,6 +63,9 @@ class Line:
     alpha: float = 1.0
     width: float = 0.8
     label: str | None = None
+    marker: float = 0.0
+    hollow: bool = False
+    joined: bool = True
 
 
 @dataclass
@@ -72,12 +78,23 @@ class Panel:
         Its polylines, drawn in order.
     title, xlabel, ylabel
         Its title above and its axis labels (each may hold newlines).
+    xticks, xlim
+        Named x ticks ``(value, label)`` (labels may hold newlines) and fixed x limits,
+        instead of the automatic ones (``None``).
+    vlines
+        Vertical separators (light grey, the panel's full height) at these x.
+    ybins
+        The y locator's bins (matplotlib's ``nbins``).
     """
 
     lines: list[Line] = field(default_factory=list)
     title: str = ""
     xlabel: str = ""
     ylabel: str = ""
+    xticks: tuple[tuple[float, str], ...] | None = None
+    xlim: tuple[float, float] | None = None
+    vlines: tuple[float, ...] = ()
+    ybins: int = 4
 
 
 @dataclass
@@ -95,11 +112,13 @@ class LinePlot:
     sharex, sharey
         Panels of a column share the x limits (tick labels on the bottom row only); panels of
         a row share the y limits (tick labels on the first column only).
-    title, title_x
-        The figure's title, left-aligned at ``title_x`` (a fraction of the width).
+    title, title_x, title_y
+        The figure's title, left-aligned at ``title_x``, its top at ``title_y`` (fractions
+        of the width and height).
     legend, legend_loc, legend_cols
         ``(label, colour, dashed, alpha)`` entries, in order; where the legend goes
-        (``"upper right"`` or ``"lower center"``) and its number of columns.
+        (``"upper right"`` or ``"lower center"`` of the figure, ``"upper center"``: just
+        above the panels) and its number of columns.
     """
 
     width_in: float
@@ -110,6 +129,7 @@ class LinePlot:
     sharey: bool = False
     title: str = ""
     title_x: float = 0.07
+    title_y: float = 0.98
     legend: list[tuple[str, str, bool, float]] = field(default_factory=list)
     legend_loc: str = "upper right"
     legend_cols: int = 1
@@ -154,8 +174,8 @@ class LinePlot:
             for i in range(self.rows):
                 joint = _join(yr[i])
                 yr[i] = [joint] * self.cols
-        return [[(_margin(xr[i][j]), _margin(yr[i][j])) for j in range(self.cols)]
-                for i in range(self.rows)]
+        return [[(self.panels[i][j].xlim or _margin(xr[i][j]), _margin(yr[i][j]))
+                 for j in range(self.cols)] for i in range(self.rows)]
 
     # ----------------------------------------------------------------------- SVG
     def svg(self, ident: str) -> str:
@@ -172,7 +192,8 @@ class LinePlot:
                                        xtick_labels=not self.sharex or i == self.rows - 1,
                                        ytick_labels=not self.sharey or j == 0))
         if self.title:
-            out.append(_text(self.title_x * w, 0.02 * h + 9.6 * 0.8, self.title, 9.6, "start"))
+            out.append(_text(self.title_x * w, (1 - self.title_y) * h + 9.6 * 0.8, self.title,
+                             9.6, "start"))
         out.append(self._legend(w, h))
         out.append("</g></svg>")
         return "".join(out)
@@ -193,15 +214,20 @@ class LinePlot:
                f'width="{_n(x1 - x0)}" height="{_n(y1 - y0)}"/></clipPath>'
                f'<rect class="frame" x="{_n(x0)}" y="{_n(y0)}" width="{_n(x1 - x0)}" '
                f'height="{_n(y1 - y0)}" fill="#ffffff"/>']
-        xt, yt = ticks(xa, xb), ticks(ya, yb)
+        xt, yt = _xticks(p, xa, xb), ticks(ya, yb, p.ybins)
         # The y grid (axes.grid.axis = "y", alpha 0.3) under the data.
         grid = "".join(f"M{_n(x0)} {_n(float(y))}H{_n(x1)}" for y in py(yt))
         if grid:
             out.append(f'<path d="{grid}" stroke="#b0b0b0" stroke-opacity="0.3" '
                        'stroke-width="0.8" fill="none"/>')
+        if p.vlines:
+            d = "".join(f"M{_n(float(x))} {_n(y0)}V{_n(y1)}" for x in px(np.array(p.vlines)))
+            out.append(f'<path d="{d}" stroke="#cccccc" stroke-width="0.8" fill="none"/>')
         out.append(f'<g clip-path="url(#{clip})" fill="none" stroke-linecap="butt">')
         for ln in p.lines:
-            d = _path(px(ln.x), py(ln.y))
+            if ln.marker:
+                out.append(_markers(px(ln.x), py(ln.y), ln))
+            d = _path(px(ln.x), py(ln.y)) if ln.joined else ""
             if not d:
                 continue
             dash = (f' stroke-dasharray="{_n(3.7 * ln.width)},{_n(1.6 * ln.width)}"'
@@ -216,9 +242,11 @@ class LinePlot:
                    'stroke="#000000" stroke-width="0.8" fill="none" stroke-linecap="square"/>')
         label_w = 0.0
         if xtick_labels:
-            for x, label in zip(px(xt), tick_labels(xt), strict=True):
-                out.append(_text(float(x), y1 + 2.5 + 3.5 + 7 * 0.76, label, 7, "middle",
-                                 "xtick"))
+            names = [lab for _, lab in p.xticks] if p.xticks is not None else tick_labels(xt)
+            for x, label in zip(px(xt), names, strict=True):
+                for k, part in enumerate(label.split("\n")):
+                    out.append(_text(float(x), y1 + 2.5 + 3.5 + 7 * 0.76 + k * 7 * 1.2, part,
+                                     7, "middle", "xtick"))
         if ytick_labels:
             labels = tick_labels(yt)
             for y, label in zip(py(yt), labels, strict=True):
@@ -264,7 +292,8 @@ class LinePlot:
         height = per_col * row_h
         pad = 0.5 * fs + 0.4 * fs
         left = (w - pad - total) if self.legend_loc == "upper right" else (w - total) / 2
-        top = pad if self.legend_loc == "upper right" else h - pad - height
+        top = {"upper right": pad, "lower center": h - pad - height,
+               "upper center": (1 - self.margins["top"]) * h - height - 2.0}[self.legend_loc]
         out = ['<g class="legend">']
         x = left
         for c, col in zip(widths, columns, strict=True):
@@ -298,18 +327,24 @@ class LinePlot:
             for j, p in enumerate(row):
                 ax = axs[i, j]
                 for ln in p.lines:
-                    ax.plot(ln.x, ln.y, color=ln.colour, linestyle="--" if ln.dashed else "-",
-                            alpha=ln.alpha, linewidth=ln.width)
+                    ax.plot(ln.x, ln.y, color=ln.colour, alpha=ln.alpha, linewidth=ln.width,
+                            linestyle=("--" if ln.dashed else "-") if ln.joined else "none",
+                            marker="o" if ln.marker else None, markersize=ln.marker,
+                            markerfacecolor="none" if ln.hollow else ln.colour,
+                            markeredgecolor=ln.colour)
+                for x in p.vlines:
+                    ax.axvline(x, color="0.8", linewidth=0.8)
                 (xa, xb), (ya, yb) = limits[i][j]
                 ax.set_xlim(xa, xb)
                 ax.set_ylim(ya, yb)
-                xt, yt = ticks(xa, xb), ticks(ya, yb)
+                xt, yt = _xticks(p, xa, xb), ticks(ya, yb, p.ybins)
                 ax.xaxis.set_major_locator(FixedLocator(xt.tolist()))
                 ax.yaxis.set_major_locator(FixedLocator(yt.tolist()))
                 show_x = not self.sharex or i == self.rows - 1
                 show_y = not self.sharey or j == 0
+                names = [lab for _, lab in p.xticks] if p.xticks is not None else tick_labels(xt)
                 ax.xaxis.set_major_formatter(FixedFormatter(
-                    tick_labels(xt) if show_x else [""] * len(xt)))
+                    [mpl(n) for n in names] if show_x else [""] * len(xt)))
                 ax.yaxis.set_major_formatter(FixedFormatter(
                     tick_labels(yt) if show_y else [""] * len(yt)))
                 if show_y and _offset(yt):
@@ -321,10 +356,12 @@ class LinePlot:
             handles = [Line2D([], [], color=c, linestyle="--" if d else "-", alpha=a,
                               linewidth=0.8) for _, c, d, a in self.legend]
             where: dict[str, Any] = {"loc": self.legend_loc}
+            if self.legend_loc == "upper center":  # just above the panels, as in the SVG
+                where = {"loc": "lower center", "bbox_to_anchor": (0.5, self.margins["top"])}
             fig.legend(handles, [mpl(e[0]) for e in self.legend], ncols=self.legend_cols,
                        frameon=False, **where)
         if self.title:
-            fig.suptitle(mpl(self.title), x=self.title_x, ha="left")
+            fig.suptitle(mpl(self.title), x=self.title_x, y=self.title_y, ha="left")
         return fig
 
 
@@ -362,13 +399,15 @@ def _margin(r: tuple[float, float] | None) -> tuple[float, float]:
     return lo, hi
 
 
-def ticks(lo: float, hi: float) -> np.ndarray:
+def ticks(lo: float, hi: float, nbins: int = 4) -> np.ndarray:
     """The major ticks inside an axis's limits: matplotlib's default locator, four bins.
 
     Parameters
     ----------
     lo, hi
         The axis's limits.
+    nbins
+        The locator's bins.
 
     Returns
     -------
@@ -377,9 +416,24 @@ def ticks(lo: float, hi: float) -> np.ndarray:
     """
     from matplotlib.ticker import MaxNLocator
 
-    values = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+    values = MaxNLocator(nbins=nbins, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
     tol = 1e-10 * max(abs(hi - lo), 1e-300)
     return np.asarray([v for v in values if lo - tol <= v <= hi + tol], float)
+
+
+def _xticks(p: Panel, lo: float, hi: float) -> np.ndarray:
+    if p.xticks is not None:
+        return np.asarray([v for v, _ in p.xticks], float)
+    return ticks(lo, hi)
+
+
+def _markers(x: np.ndarray, y: np.ndarray, ln: Line) -> str:
+    # matplotlib's marker size is the diameter; its edge (1 pt) is drawn around it.
+    r = _n(ln.marker / 2)
+    fill = "none" if ln.hollow else ln.colour
+    dots = "".join(f'<circle cx="{_n(float(a))}" cy="{_n(float(b))}" r="{r}"/>'
+                   for a, b in zip(x, y, strict=True) if math.isfinite(a) and math.isfinite(b))
+    return f'<g class="markers" fill="{fill}" stroke="{ln.colour}" stroke-width="1">{dots}</g>'
 
 
 def _scale(values: np.ndarray) -> int:
