@@ -43,19 +43,13 @@ def _page(store: object) -> str:
     return render_html(build_document(load_report_model(store)), "t")
 
 
-def test_figures_reused_by_layout_draw_what_new_ones_draw(traced_store, handmade_store,
-                                                          monkeypatch) -> None:
-    # The report keeps one figure per layout and empties it for the next (the speed-up of
-    # docs/report.md): every page is byte for byte the page of a new figure per figure.
-    import contextlib
-
-    import taguchi_tune.report.html as html
-
-    monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")  # no creation date in the SVGs
-    pages = {s: _page(s) for s in (traced_store, handmade_store)}
-    monkeypatch.setattr(html, "reused_layouts", contextlib.nullcontext)
-    for store, page in pages.items():
-        assert _page(store) == page
+def test_the_same_report_twice_is_the_same_page(traced_store, handmade_store,
+                                                monkeypatch) -> None:
+    # Stable figure ids and no creation date: a report made again from the same store is
+    # byte for byte the same page (diffable, cacheable by the live view).
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")
+    for store in (traced_store, handmade_store):
+        assert _page(store) == _page(store)
 
 
 def test_the_report_starts_no_process(traced_store, tmp_path, monkeypatch) -> None:

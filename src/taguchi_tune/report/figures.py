@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +38,6 @@ __all__ = [
     "has_contour",
     "has_errors",
     "response_figure",
-    "reused_layouts",
     "save_png",
     "start_final_figure",
     "summary_figure",
@@ -275,54 +274,6 @@ CONTOUR_TRACES = frozenset({"tool.x", "tool.y", "contour_error_mm"})
 def has_contour(run: TraceRun) -> bool:
     """Whether a run logged the machine's tool path and contour error."""
     return CONTOUR_TRACES <= set(run.arrays)
-
-
-# Figures of one layout kept while a report renders (:func:`reused_layouts`): the response
-# figures of a campaign share one layout, and a new Figure per figure spent most of
-# its time making axes and tick artists that the previous figure had already made.
-_LAYOUTS: list[dict[tuple[Any, ...], tuple[Figure, np.ndarray]] | None] = [None]
-
-
-@contextmanager
-def reused_layouts() -> Iterator[None]:
-    """Within this block the response figures of one layout reuse one Figure and its axes.
-
-    For a caller that renders each figure before it builds the next (the report): a figure
-    returned by :func:`response_figure` is valid until the next one of its layout is built.
-    Nested blocks share the outer one's figures.
-    """
-    if _LAYOUTS[0] is not None:
-        yield
-        return
-    _LAYOUTS[0] = {}
-    try:
-        yield
-    finally:
-        _LAYOUTS[0] = None
-
-
-def _layout(key: tuple[Any, ...], make: Callable[[], tuple[Figure, np.ndarray]]
-            ) -> tuple[Figure, np.ndarray]:
-    # A kept figure of this layout, emptied of the previous figure's data, labels and
-    # legends; or a new one from ``make``. Everything a builder sets, it sets again.
-    cache = _LAYOUTS[0]
-    if cache is not None and key in cache:
-        fig, panels = cache[key]
-        for ax in panels.ravel():
-            for artist in [*ax.lines, *ax.texts]:
-                artist.remove()
-            if ax.get_legend() is not None:
-                ax.get_legend().remove()
-            ax.set_title("")
-            ax.relim()
-            ax.autoscale()
-        for legend in list(fig.legends):
-            legend.remove()
-        return fig, panels
-    fig, panels = make()
-    if cache is not None:
-        cache[key] = (fig, panels)
-    return fig, panels
 
 
 def _third(runs: Sequence[TraceRun], axes: Sequence[str], names: TraceNames) -> str | None:

@@ -24,7 +24,7 @@ from taguchi_tune.report.blocks import (
     Paragraph,
     Table,
 )
-from taguchi_tune.report.figures import figure_style, reused_layouts, svg_text
+from taguchi_tune.report.figures import figure_style, svg_text
 
 __all__ = ["render_block", "render_html", "CSP", "CSS"]
 
@@ -154,7 +154,7 @@ def render_html(blocks: Sequence[Block], title: str, footer: str = "",
     # of a process whose native threads hold a lock can wait for ever, bench/report_time.py
     # measured spawned workers slower on a loaded machine), none to leave behind, and a
     # library's warning reaches the caller's handler (docs/report.md, "Speed").
-    with figure_style(), reused_layouts():
+    with figure_style():
         for i, b in enumerate(blocks):
             if on_block is not None:
                 on_block(b)

@@ -23,7 +23,7 @@ from taguchi_tune.report.blocks import (
     Paragraph,
     Table,
 )
-from taguchi_tune.report.figures import figure_style, reused_layouts, save_png
+from taguchi_tune.report.figures import figure_style, save_png
 
 __all__ = ["escape_md", "render_markdown"]
 
@@ -60,7 +60,7 @@ def render_markdown(blocks: Sequence[Block], figure_dir: Path, link_prefix: str)
     link_prefix
         How the Markdown file refers to that folder (relative, e.g. ``"report_files"``).
     """
-    with figure_style(), reused_layouts():  # each figure is written before the next is built
+    with figure_style():  # each figure is written before the next is built
         return _render(blocks, figure_dir, link_prefix)
 
 

@@ -1,7 +1,8 @@
-"""Line charts written as SVG directly: the report's trace figures (docs/report.md, "Speed").
+"""Line charts written as SVG directly: the report's trace figures and S/N response graphs
+(docs/report.md, "Speed").
 
 A trace figure is a grid of panels with a few polylines each, ticks, labels, titles and a
-legend. Drawn through matplotlib's SVG backend, three quarters of a demo report's time went to
+legend; a response graph one panel of level means with markers and named ticks. Drawn through matplotlib's SVG backend, three quarters of a demo report's time went to
 laying out and drawing the tick artists of such figures; here the same chart is computed once:
 the limits as matplotlib's autoscaling sets them (the data's range plus 5 % margins, shared by
 a column or a row where the panels share an axis), the ticks from matplotlib's own
