@@ -2,11 +2,12 @@
 (docs/report.md, "Speed").
 
 A trace figure is a grid of panels with a few polylines each, ticks, labels, titles and a
-legend; a response graph one panel of level means with markers and named ticks. Drawn through matplotlib's SVG backend, three quarters of a demo report's time went to
-laying out and drawing the tick artists of such figures; here the same chart is computed once:
+legend; a response graph one panel of level means with markers and named ticks. Drawn
+through matplotlib's SVG backend, most of a demo report's time went to laying out and
+drawing the tick artists of such figures; here the same chart is computed once:
 the limits as matplotlib's autoscaling sets them (the data's range plus 5 % margins, shared by
 a column or a row where the panels share an axis), the ticks from matplotlib's own
-:class:`~matplotlib.ticker.MaxNLocator` (four bins, as ``figures._few_ticks``), and the SVG
+:class:`~matplotlib.ticker.MaxNLocator` (four bins by default), and the SVG
 written in one pass. :meth:`LinePlot.figure` draws the very same chart (limits, ticks, lines,
 labels) with matplotlib, for the Markdown report's PNG files.
 
