@@ -390,8 +390,9 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
         else:
             panels[i][0].ylabel = _plain_unit(units, quantity, head).replace(" (", "\n(")
     if one:
-        size, margins = (7.5, 2.5), {"left": 0.08, "right": 0.98, "bottom": 0.17,
-                                     "top": 0.84, "wspace": 0.3, "hspace": 0.35}
+        # The legend in a row under the title, the panels' titles under it.
+        size, margins = (7.5, 2.8), {"left": 0.08, "right": 0.98, "bottom": 0.15,
+                                     "top": 0.77, "wspace": 0.3, "hspace": 0.35}
         cols = min(len(runs), 4)
     else:
         for j in range(n_cols):
@@ -401,7 +402,8 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
                    "hspace": 0.3}
         cols = min(len(axes), 8)
     return LinePlot(size[0], size[1], panels, margins, sharex=not one, sharey=not one,
-                    title=_plain(title), legend=list(legend.values()), legend_cols=cols)
+                    title=_plain(title), legend=list(legend.values()), legend_cols=cols,
+                    legend_loc="below title" if one else "upper right")
 
 
 def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[TraceRun],

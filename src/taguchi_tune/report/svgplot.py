@@ -120,7 +120,8 @@ class LinePlot:
     legend, legend_loc, legend_cols
         ``(label, colour, dashed, alpha)`` entries, in order; where the legend goes
         (``"upper right"`` or ``"lower center"`` of the figure, ``"upper center"``: just
-        above the panels) and its number of columns.
+        above the panels, ``"below title"``: right-aligned in a row under the title) and its
+        number of columns.
     """
 
     width_in: float
@@ -293,9 +294,12 @@ class LinePlot:
         row_h = fs * 1.5
         height = per_col * row_h
         pad = 0.5 * fs + 0.4 * fs
-        left = (w - pad - total) if self.legend_loc == "upper right" else (w - total) / 2
+        right = self.legend_loc in ("upper right", "below title")
+        left = (w - pad - total) if right else (w - total) / 2
         top = {"upper right": pad, "lower center": h - pad - height,
-               "upper center": (1 - self.margins["top"]) * h - height - 2.0}[self.legend_loc]
+               "upper center": (1 - self.margins["top"]) * h - height - 2.0,
+               # A row of its own under the title: beside it, a long title ran into it.
+               "below title": (1 - self.title_y) * h + 9.6 * 1.2}[self.legend_loc]
         out = ['<g class="legend">']
         x = left
         for c, col in zip(widths, columns, strict=True):
@@ -360,6 +364,9 @@ class LinePlot:
             where: dict[str, Any] = {"loc": self.legend_loc}
             if self.legend_loc == "upper center":  # just above the panels, as in the SVG
                 where = {"loc": "lower center", "bbox_to_anchor": (0.5, self.margins["top"])}
+            elif self.legend_loc == "below title":
+                below = self.title_y - 9.6 * 1.2 / (self.height_in * _PT)
+                where = {"loc": "upper right", "bbox_to_anchor": (1.0, below)}
             fig.legend(handles, [mpl(e[0]) for e in self.legend], ncols=self.legend_cols,
                        frameon=False, **where)
         if self.title:
