@@ -34,11 +34,12 @@ from taguchi_tune.report.blocks import (
     cell,
 )
 from taguchi_tune.report.model import MeasurementView, ReportModel, StageView, TraceRun
+from taguchi_tune.report.twin import twin_blocks
 from taguchi_tune.tuning.penalty import PENALTY_FACTOR
 from taguchi_tune.tuning.taguchi import StageDecision
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
+    from taguchi_tune.report.svgplot import LinePlot
 
 __all__ = ["build_document"]
 
@@ -445,7 +446,7 @@ def _stage(s: StageView, m: ReportModel) -> list[Block]:
     return out
 
 
-def _response(s: StageView) -> Figure:
+def _response(s: StageView) -> LinePlot:
     fig = figures.response_figure(s)
     assert fig is not None  # only called for analysed stages
     return fig
@@ -458,6 +459,7 @@ def build_document(m: ReportModel) -> list[Block]:
     out += _overview(m) + _final(m) + _problems(m) + _windows(m) + _start_final(m)
     out += _measurements(m)
     out += _contour(m)
+    out += twin_blocks(m.twin)
     if m.stages:
         out.append(Heading(2, "Stages", "stages"))
         for s in m.stages:
