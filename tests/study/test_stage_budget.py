@@ -34,6 +34,14 @@ def test_the_stage_cost_is_the_strategy_s_own(options, rows, stage, stages):
     assert strategy.max_stages == stages  # type: ignore[attr-defined]
 
 
+def test_a_best_known_run_at_ten_times_the_budget_builds():
+    # bench/compare.toml's long runs: 1203 experiments, (1203 - 3) // 30 = 40 stages.
+    config = paper_campaign()
+    spec, _, windows = _study(config, "M2")
+    strategy = budgeted_strategy("taguchi", {}, 1203, spec, windows, "per-axis", 0)
+    assert strategy.max_stages == 40  # type: ignore[attr-defined]
+
+
 def test_a_peer_gets_the_budget_after_the_baseline():
     config = paper_campaign()
     spec, _, windows = _study(config, "M5")

@@ -248,7 +248,8 @@ class TaguchiOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     array: str = "auto"
-    max_stages: int = Field(default=4, ge=1, le=20)
+    # A comparison's best-known run at ten times the paper's budget holds 40 stages.
+    max_stages: int = Field(default=4, ge=1, le=100)
     min_gain_db: float = Field(default=0.5, ge=0)
     rule: StageRule = Field(default_factory=StageRule)
     vertex: Literal["replace", "both", "off"] = "replace"
