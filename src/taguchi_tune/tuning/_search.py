@@ -16,6 +16,8 @@ the objective is finite and a pure function of the history, as it is for the Tag
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -25,7 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import Candidate, Gains, History, Measured, Measurement, StudySpec
-from taguchi_tune.tuning.penalty import penalise
+from taguchi_tune.tuning.penalty import penalty_value
 from taguchi_tune.tuning.windows import Window
 
 __all__ = ["Box", "Evaluated", "PeerOptions", "Slot", "best_measured", "evaluations", "spent"]
@@ -136,48 +138,167 @@ class Evaluated:
     row: int
 
 
-def _measured(history: History) -> dict[str, np.ndarray]:
-    """Every response of each axis measured in the study so far (the penalty's reference)."""
-    out = {}
-    for axis in history.spec.axes:
-        parts = [np.asarray(history.start.y[axis], dtype=float).ravel()]
-        parts += [np.asarray(m.y[axis], dtype=float).ravel() for m in history.batches]
-        out[axis] = np.concatenate(parts)
+class _Rows:
+    """One batch's (or the start's) scoring that does not depend on the rest of the history.
+
+    A row measured at every noise level on every axis has an objective of its own; a row with a
+    missing response is scored against the study's worst response per axis, which the later
+    batches can move, so only its per-axis S/N of the complete axes is kept. ``low`` and
+    ``high`` are, per axis, the smallest and largest finite ``|y|`` of the batch (what
+    :func:`~taguchi_tune.tuning.penalty.penalty_value` reads of the reference).
+    """
+
+    __slots__ = ("y", "complete", "sn", "value", "low", "high")
+
+    def __init__(self, spec: StudySpec, rows: Sequence[Mapping[str, Sequence[float]]],
+                 axes_y: Mapping[str, np.ndarray | Sequence[float]]) -> None:
+        self.y = rows
+        self.complete: list[bool] = []
+        self.sn: list[list[float | None]] = []
+        self.value: list[float | None] = []
+        for y in rows:
+            per_axis: list[float | None] = []
+            for a in spec.axes:
+                arr = np.array(y[a], dtype=float)
+                per_axis.append(spec.sn_of(arr) if np.isfinite(arr).all() else None)
+            whole = [v for v in per_axis if v is not None]
+            self.complete.append(len(whole) == len(per_axis))
+            self.sn.append(per_axis)
+            self.value.append(float(np.mean(whole)) if len(whole) == len(per_axis) else None)
+        self.low: dict[str, float] = {}
+        self.high: dict[str, float] = {}
+        for a in spec.axes:
+            ref = np.abs(np.asarray(axes_y[a], dtype=float).ravel())
+            ref = ref[np.isfinite(ref)]
+            if ref.size:
+                self.low[a], self.high[a] = float(ref.min()), float(ref.max())
+
+
+class _Memo(threading.local):
+    """Scored batches kept by identity, and the last history's evaluations (docs/campaigns.md).
+
+    The campaign loop extends its history by one :class:`Measured` at a time
+    (:meth:`History.then`) and every proposal of a peer re-reads all of it; this keeps what a
+    batch scores on its own, so a proposal scores only the batches it has not seen. Entries are
+    keyed by the object's identity and hold a reference to it (so the identity is not reused
+    while the entry lives); a history rebuilt from the store has new objects and is scored
+    from scratch, with the same arithmetic, so the same bits. One per thread (a threaded
+    worker runs several studies at once); :data:`MEMOISE` ``= False`` turns it off (the tests
+    compare both).
+    """
+
+    size = 4096
+
+    def __init__(self) -> None:
+        self.rows: OrderedDict[int, tuple[object, StudySpec, _Rows]] = OrderedDict()
+        self.last: tuple[History, list[Evaluated], dict[str, tuple[float, float]]] | None = None
+
+    def clear(self) -> None:
+        """Forget everything."""
+        self.rows.clear()
+        self.last = None
+
+    def scored(self, spec: StudySpec, owner: Measured | Measurement) -> _Rows:
+        """The batch-local scoring of ``owner`` (a batch, or the start)."""
+        entry = self.rows.get(id(owner)) if MEMOISE else None
+        if entry is not None and entry[0] is owner and entry[1] is spec:
+            self.rows.move_to_end(id(owner))
+            return entry[2]
+        if isinstance(owner, Measured):
+            rows: Sequence[Mapping[str, Sequence[float]]] = [
+                {a: owner.y[a][r] for a in spec.axes} for r in range(len(owner.batch.candidates))]
+            scored = _Rows(spec, rows, owner.y)
+        else:
+            scored = _Rows(spec, [owner.y], owner.y)
+        if MEMOISE:
+            self.rows[id(owner)] = (owner, spec, scored)
+            if len(self.rows) > self.size:
+                self.rows.popitem(last=False)
+        return scored
+
+
+#: Whether strategies keep what they derived from a history for the next, longer one (the
+#: scoring here, the peers' replays); off, every proposal derives everything from scratch.
+#: The results are the same bits either way (tests/tuning/test_peer_replay.py).
+MEMOISE = True
+
+_MEMO = _Memo()
+
+
+def _penalties(spec: StudySpec, ranges: Mapping[str, tuple[float, float]]) -> dict[str, float]:
+    """Per axis, what a missing response counts as, given the study's finite ``|y|`` range."""
+    # penalty_value reads only the smallest and largest finite magnitude of its reference, so
+    # the pair stands for every response measured; with nothing measured the rule of a
+    # reference of ones (the objective must stay finite) applies.
+    return {a: penalty_value(np.array(ranges[a]) if a in ranges else np.ones(1), spec.sn)
+            for a in spec.axes}
+
+
+def _merge(ranges: dict[str, tuple[float, float]], scored: _Rows) -> None:
+    for a, hi in scored.high.items():
+        lo = scored.low[a]
+        if a in ranges:
+            ranges[a] = (min(ranges[a][0], lo), max(ranges[a][1], hi))
+        else:
+            ranges[a] = (lo, hi)
+
+
+def _evaluated(spec: StudySpec, scored: _Rows, gains: Sequence[Gains], b: int,
+               penalty: Mapping[str, float]) -> list[Evaluated]:
+    out = []
+    for r, g in enumerate(gains):
+        value = scored.value[r]
+        if value is None:
+            sn = []
+            for a, s in zip(spec.axes, scored.sn[r], strict=True):
+                if s is None:
+                    arr = np.array(scored.y[r][a], dtype=float)
+                    arr[~np.isfinite(arr)] = penalty[a]
+                    s = spec.sn_of(arr)
+                sn.append(s)
+            value = float(np.mean(sn))
+        out.append(Evaluated(g, value, scored.complete[r], b, r))
     return out
-
-
-def _value(spec: StudySpec, y: Mapping[str, np.ndarray | Sequence[float]],
-           reference: Mapping[str, np.ndarray]) -> float:
-    sn = []
-    for axis in spec.axes:
-        ref = reference[axis]
-        if not np.isfinite(ref).any():  # a study where nothing held the axis yet
-            ref = np.ones(1)
-        arr, _ = penalise(y[axis], spec.sn, ref)
-        sn.append(spec.sn_of(arr))
-    return float(np.mean(sn))
 
 
 def evaluations(history: History) -> list[Evaluated]:
-    """Every candidate measured in the study (the start first), with its penalised objective."""
+    """Every candidate measured in the study (the start first), with its penalised objective.
+
+    A missing response counts as :func:`~taguchi_tune.tuning.penalty.penalise` says against
+    every response of its axis measured in the study so far (docs/campaigns.md, "Trips").
+    Batches already scored in this process are not scored again (:class:`_Memo`): the
+    objective is a pure function of the history either way, bit for bit.
+    """
     spec = history.spec
-    worst = _measured(history)
-    out = [Evaluated(history.start.gains, _value(spec, history.start.y, worst),
-                     all(np.isfinite(v).all() for v in
-                         (np.asarray(y, dtype=float) for y in history.start.y.values())), -1, 0)]
-    for b, m in enumerate(history.batches):
-        out.extend(_rows(spec, m, b, worst))
-    return out
-
-
-def _rows(spec: StudySpec, m: Measured, b: int,
-          worst: Mapping[str, np.ndarray]) -> list[Evaluated]:
-    rows = []
-    for r, c in enumerate(m.batch.candidates):
-        y = {a: m.y[a][r] for a in spec.axes}
-        complete = all(np.isfinite(y[a]).all() for a in spec.axes)
-        rows.append(Evaluated(c.gains, _value(spec, y, worst), complete, b, r))
-    return rows
+    memo = _MEMO
+    last = memo.last if MEMOISE else None
+    done: list[Evaluated] = []
+    ranges: dict[str, tuple[float, float]] = {}
+    seen = 0
+    if (last is not None and last[0].spec is spec and last[0].start is history.start
+            and len(last[0].batches) <= len(history.batches)
+            and all(x is y for x, y in zip(last[0].batches, history.batches, strict=False))):
+        seen, done, ranges = len(last[0].batches), last[1], dict(last[2])
+    new = [memo.scored(spec, m) for m in history.batches[seen:]]
+    if seen == 0:
+        start = memo.scored(spec, history.start)
+        _merge(ranges, start)
+    for scored in new:
+        _merge(ranges, scored)
+    penalty = _penalties(spec, ranges)
+    if seen and last is not None and _penalties(spec, last[2]) == penalty:
+        out = list(done)  # the penalty did not move: the earlier objectives stand
+    else:
+        out = _evaluated(spec, memo.scored(spec, history.start), [history.start.gains], -1,
+                         penalty)
+        for b, m in enumerate(history.batches[:seen]):
+            out += _evaluated(spec, memo.scored(spec, m), [c.gains for c in m.batch.candidates],
+                              b, penalty)
+    for b, (m, scored) in enumerate(zip(history.batches[seen:], new, strict=True), seen):
+        out += _evaluated(spec, scored, [c.gains for c in m.batch.candidates], b, penalty)
+    if MEMOISE:
+        memo.last = (history, out, ranges)
+    return list(out)
 
 
 def best_measured(history: History) -> Measurement:

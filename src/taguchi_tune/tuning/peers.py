@@ -34,6 +34,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from taguchi_tune.errors import InputError
+from taguchi_tune.tuning import _search
 from taguchi_tune.tuning._search import (
     Box,
     PeerOptions,
@@ -60,8 +61,32 @@ __all__ = ["PeerStrategy", "RandomStrategy", "NelderMeadStrategy", "OptunaStrate
 Slot = tuple[str, str]
 
 
-def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
+Key = tuple[tuple[str, str, float], ...]
+
+_KEYS: dict[int, tuple[Gains, Key]] = {}
+
+
+def _key(gains: Gains) -> Key:
     return tuple((a, g, float(v)) for a in sorted(gains) for g, v in sorted(gains[a].items()))
+
+
+def _measured_key(gains: Gains) -> Key:
+    """:func:`_key` of a measured candidate's gains, kept by identity (docs/campaigns.md).
+
+    Every proposal re-reads the history's gain sets; a candidate's gains are never changed
+    once measured (:class:`~taguchi_tune.tuning.base.Candidate` is frozen and nothing edits
+    its dictionary), so the key is kept with a reference to the dictionary it belongs to.
+    """
+    if not _search.MEMOISE:
+        return _key(gains)
+    hit = _KEYS.get(id(gains))
+    if hit is not None and hit[0] is gains:
+        return hit[1]
+    key = _key(gains)
+    if len(_KEYS) >= 1 << 16:
+        _KEYS.clear()
+    _KEYS[id(gains)] = (gains, key)
+    return key
 
 
 class PeerStrategy(Strategy):
@@ -156,20 +181,31 @@ class NelderMeadStrategy(PeerStrategy):
                  seed: int = 0, label: str = "", restarts: int = 8) -> None:
         super().__init__(windows, options, seed, label)
         self.restarts = restarts
+        self._points: dict[tuple[Key, bytes], tuple[Gains, Key]] = {}
 
     def _ask(self, history: History, room: int) -> list[Gains] | str:
         from scipy.optimize import minimize
 
-        known = {_key(e.gains): e.value for e in evaluations(history)}
+        known = {_measured_key(e.gains): e.value for e in evaluations(history)}
         base = history.start.gains
         box = self.box
+        points = self._points if _search.MEMOISE else {}
+        home = _key(base)
 
         def f(u: np.ndarray) -> float:
-            gains = box.gains(u, base)
-            k = _key(gains)
-            if k not in known:
-                raise _Ask(gains)
-            return -known[k]
+            # The replay asks the same points again at every proposal: the gains (and key) of
+            # a point depend only on its coordinates and the starting gains, so they are kept.
+            at = (home, np.asarray(u, dtype=float).tobytes())
+            hit = points.get(at)
+            if hit is None:
+                gains = box.gains(u, base)
+                hit = (gains, _key(gains))
+                if len(points) >= 1 << 16:
+                    points.clear()
+                points[at] = hit
+            if hit[1] not in known:
+                raise _Ask({a: dict(g) for a, g in hit[0].items()})
+            return -known[hit[1]]
 
         x0 = np.clip(box.point(base), 0.0, 1.0)
         scale = 1.0
@@ -228,7 +264,7 @@ class GPStrategy(PeerStrategy):
             n = self.refit_all_until + (n - self.refit_all_until) // self.refit_every \
                 * self.refit_every
         key = (n, x[:n].tobytes(), y[:n].tobytes())  # the data, not the count: stays pure
-        if key not in self._kernels:
+        if key not in self._kernels or not _search.MEMOISE:
             kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
                 length_scale=np.full(self.box.dim, 0.2), length_scale_bounds=(1e-3, 10.0),
                 nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
@@ -245,7 +281,7 @@ class GPStrategy(PeerStrategy):
 
         evals = evaluations(history)
         base = history.start.gains
-        known = {_key(e.gains) for e in evals}
+        known = {_measured_key(e.gains) for e in evals}
         n = len(history.batches)
         if n + 1 < self.n_startup:
             sobol = qmc.Sobol(self.box.dim, scramble=True, seed=self.seed)
@@ -346,9 +382,9 @@ class OptunaStrategy(PeerStrategy):
 
     def _ask(self, history: History, room: int) -> list[Gains] | str:
         base = history.start.gains
-        told = [(_key(e.gains), e.value) for e in evaluations(history)[1:]]
+        told = [(_measured_key(e.gains), e.value) for e in evaluations(history)[1:]]
         dists = self._distributions()
-        live = self._live
+        live = self._live if _search.MEMOISE else None
         # The live study is a cache of the replay, used only when it told a prefix of this
         # history and holds the trial asked next: the same asks and tells as a fresh replay.
         if live is not None and told[:len(live[1])] == live[1]:
