@@ -2,7 +2,7 @@
 """Time the comparison study of docs/results.md from a sample of its tasks, and extrapolate.
 
     python bench/study_time.py --json [--study bench/compare.toml] [--sample K] [--workers W]
-                               [--skip CATEGORY ...]
+                               [--skip CATEGORY ...] [--only CATEGORY ...] [--parent-threads]
 
 The study's tasks fall into categories of equal work (Design of Experiment I per method, the
 long best-known runs per method, Design of Experiment II per layout and method); every task of
@@ -14,6 +14,14 @@ extrapolates the whole study: the CPU seconds of all tasks (each category's mean
 count), and the wall time on ``W`` workers of a longest-first schedule of those means (what
 the study's Dask run approaches when nothing else runs; the scheduler's own overhead is not
 counted). Prints one JSON document with ``--json``.
+
+The tasks run in the environment of a Dask worker of ``taguchi-tune compare``: its nanny starts
+the worker with ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS`` and ``OPENBLAS_NUM_THREADS`` = 1
+(``distributed.nanny.pre-spawn-environ``), so the study's GP fits run on one BLAS thread; in a
+plain process OpenBLAS would use every core, which on this 2-core machine costs a GP task 3-4x
+the CPU (its threads spin) and is not what the study runs. ``--parent-threads`` keeps this
+process's own settings. ``--only`` times only the categories named (the others are listed as
+skipped); the extrapolation counts the timed categories only.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ from __future__ import annotations
 import argparse
 import heapq
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -28,6 +37,10 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from taguchi_tune.study.runner import Task
+
+#: What the nanny of a ``distributed`` worker sets before the worker imports numpy
+#: (``distributed.nanny.pre-spawn-environ``, the numeric-library part).
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
 
 def _category(task: Task) -> str:
@@ -51,8 +64,13 @@ def main() -> int:
     parser.add_argument("--sample", type=int, default=1, help="tasks timed per category")
     parser.add_argument("--workers", type=int, default=2, help="workers of the extrapolation")
     parser.add_argument("--skip", nargs="*", default=[], help="categories not timed")
+    parser.add_argument("--only", nargs="*", default=None, help="the only categories timed")
+    parser.add_argument("--parent-threads", action="store_true",
+                        help="keep this process's thread settings (not a Dask worker's)")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     args = parser.parse_args()
+    if not args.parent_threads:
+        os.environ.update(WORKER_ENV)  # before numpy loads its BLAS (imported below)
 
     from taguchi_tune.study.compare import load_study, study_tasks
     from taguchi_tune.study.runner import run_task
@@ -64,7 +82,7 @@ def main() -> int:
     rows: dict[str, dict[str, float]] = {}
     for cat, members in by_cat.items():
         row: dict[str, float] = {"tasks": len(members)}
-        if cat not in args.skip:
+        if cat not in args.skip and (args.only is None or cat in args.only):
             walls, cpus = [], []
             for task in members[: max(args.sample, 1)]:
                 w, c = time.perf_counter(), time.process_time()
@@ -83,6 +101,8 @@ def main() -> int:
         "tasks": len(tasks),
         "categories": rows,
         "skipped": [c for c in rows if c not in timed],
+        "environment": {k: os.environ.get(k) for k in WORKER_ENV},
+        "source": str(Path(sys.modules["taguchi_tune"].__file__ or "").parent),
         "extrapolated": {
             "tasks": len(cpu_durations),
             "cpu_s": round(sum(cpu_durations), 1),

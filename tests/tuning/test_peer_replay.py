@@ -142,3 +142,29 @@ def test_nothing_measured_yet_scores_against_ones():
     _search._MEMO.clear()
     (only,) = evaluations(History(SPEC, start))
     assert only.value == pytest.approx(_smaller([10, 10])) and not only.complete
+
+
+@pytest.mark.filterwarnings("ignore::sklearn.exceptions.ConvergenceWarning")
+@pytest.mark.parametrize(("n", "d"), [(30, 4), (90, 32)])
+def test_the_gp_likelihood_is_scikit_learns_bit_for_bit(n, d):
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+    rng = np.random.default_rng(n + d)
+    x = rng.random((n, d))
+    y = np.sin(x @ rng.normal(size=d)) + 0.05 * rng.normal(size=n)
+
+    def kernel():
+        return ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+            length_scale=np.full(d, 0.2), length_scale_bounds=(1e-3, 10.0),
+            nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
+
+    options = {"normalize_y": True, "n_restarts_optimizer": 1, "random_state": 3}
+    stock = GaussianProcessRegressor(kernel(), **options).fit(x, y)
+    short = peers._regressor(kernel(), **options).fit(x, y)
+    assert short.kernel_.theta.tobytes() == stock.kernel_.theta.tobytes()
+    assert short.log_marginal_likelihood_value_ == stock.log_marginal_likelihood_value_
+    for theta in rng.uniform(stock.kernel_.bounds[:, 0], stock.kernel_.bounds[:, 1], (3, d + 2)):
+        value, gradient = short.log_marginal_likelihood(theta, eval_gradient=True)
+        ref_value, ref_gradient = stock.log_marginal_likelihood(theta, eval_gradient=True)
+        assert value == ref_value and gradient.tobytes() == ref_gradient.tobytes()

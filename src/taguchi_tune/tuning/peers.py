@@ -26,6 +26,7 @@ exactly what an uninterrupted one would.
 from __future__ import annotations
 
 import logging
+import math
 import warnings
 from collections.abc import Mapping
 from typing import Any, Literal
@@ -228,6 +229,92 @@ class NelderMeadStrategy(PeerStrategy):
         return f"the simplex converged {self.restarts + 1} times on measured points"
 
 
+def _matern_kernel(theta: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``C * Matern(l, nu=2.5) + White`` on ``x`` and its gradient in log-hyperparameters.
+
+    The same arithmetic as scikit-learn's kernels (``ConstantKernel * Matern + WhiteKernel``,
+    anisotropic, every hyperparameter free) at ``theta = log([C, l_1 .. l_d, noise])``, in
+    the same order, so the same bits, without their per-call parameter bookkeeping
+    (``get_params`` and ``hyperparameters`` by introspection), which was half of a Design of
+    Experiment I fit (docs/benchmarks.md, "The comparison study").
+    """
+    from scipy.spatial.distance import pdist, squareform
+
+    n, d = x.shape
+    constant = np.exp(theta[0])
+    length_scale = np.squeeze(np.exp(theta[1:1 + d])).astype(float)
+    noise = np.exp(theta[1 + d])
+    dists = pdist(x / length_scale, metric="euclidean")
+    k = dists * math.sqrt(5)
+    k = (1.0 + k + k**2 / 3.0) * np.exp(-k)
+    k = squareform(k)
+    np.fill_diagonal(k, 1)
+    dd = (x[:, np.newaxis, :] - x[np.newaxis, :, :]) ** 2 / (length_scale**2)
+    tmp = np.sqrt(5 * dd.sum(-1))[..., np.newaxis]
+    # scikit-learn stacks [C * K_m, dK_m * C, White] with np.dstack of full arrays; each
+    # element is one product either way (C * x == full(C) * x, bit for bit), so the blocks
+    # are written into one C-ordered array of the same shape instead.
+    gradient = np.empty((n, n, d + 2))
+    gradient[:, :, 0] = constant * k
+    block = gradient[:, :, 1:d + 1]
+    np.multiply(5.0 / 3.0, dd, out=block)
+    block *= tmp + 1
+    block *= np.exp(-tmp)
+    block *= constant
+    gradient[:, :, d + 1] = noise * np.eye(n)
+    white = noise * np.eye(n)
+    return constant * k + white, gradient
+
+
+def _regressor(kernel: Any, **options: Any) -> Any:
+    """A scikit-learn Gaussian-process regressor whose likelihood fit uses :func:`_matern_kernel`.
+
+    Only the likelihood and its gradient at a trial ``theta`` (what the optimiser calls) take
+    the short path, and only for the kernel :class:`GPStrategy` builds; everything else is
+    scikit-learn's own. The rest of the likelihood is scikit-learn's code, step for step.
+    """
+    from scipy.linalg import cho_solve, cholesky
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, Product, Sum, WhiteKernel
+
+    class Regressor(GaussianProcessRegressor):
+        def log_marginal_likelihood(self, theta: Any = None, eval_gradient: bool = False,
+                                    clone_kernel: bool = True) -> Any:
+            kern = self.kernel_
+            x = self.X_train_
+            if not (eval_gradient and theta is not None and isinstance(kern, Sum)
+                    and isinstance(kern.k1, Product) and isinstance(kern.k2, WhiteKernel)
+                    and isinstance(kern.k1.k1, ConstantKernel)
+                    and isinstance(kern.k1.k2, Matern) and kern.k1.k2.nu == 2.5
+                    and np.ndim(x) == 2 and x.shape[1] > 1
+                    and np.size(kern.k1.k2.length_scale) == x.shape[1]
+                    and len(theta) == x.shape[1] + 2):
+                return super().log_marginal_likelihood(theta, eval_gradient, clone_kernel)
+            # With clone_kernel=False scikit-learn also sets kern.theta to the trial point;
+            # its fit overwrites it with the optimum before anything reads it, so that (the
+            # costly part) is skipped.
+            k, k_gradient = _matern_kernel(np.asarray(theta), x)
+            k[np.diag_indices_from(k)] += self.alpha
+            try:
+                chol = cholesky(k, lower=True, check_finite=False)
+            except np.linalg.LinAlgError:
+                return -np.inf, np.zeros_like(theta)
+            y_train = self.y_train_
+            if y_train.ndim == 1:
+                y_train = y_train[:, np.newaxis]
+            alpha = cho_solve((chol, True), y_train, check_finite=False)
+            dims = -0.5 * np.einsum("ik,ik->k", y_train, alpha)
+            dims -= np.log(np.diag(chol)).sum()
+            dims -= k.shape[0] / 2 * np.log(2 * np.pi)
+            inner = np.einsum("ik,jk->ijk", alpha, alpha)
+            k_inv = cho_solve((chol, True), np.eye(k.shape[0]), check_finite=False)
+            inner -= k_inv[..., np.newaxis]
+            gradient = 0.5 * np.einsum("ijl,jik->kl", inner, k_gradient)
+            return dims.sum(axis=-1), gradient.sum(axis=-1)
+
+    return Regressor(kernel, **options)
+
+
 class GPStrategy(PeerStrategy):
     """Gaussian-process Bayesian optimisation (expected improvement) on scikit-learn.
 
@@ -240,7 +327,9 @@ class GPStrategy(PeerStrategy):
     the last hyperparameters). A 32-gain likelihood fit on 160 points takes seconds here, one
     per trial would take the joint Design of Experiment II's 164 trials past an hour; periodic
     refits are what practical Bayesian-optimisation codes do at that size. Deterministic: the
-    hyperparameters of a trial depend only on the evaluations before it.
+    hyperparameters of a trial depend only on the evaluations before it, and the linear algebra
+    runs on one BLAS thread (as in a study's Dask worker), so the same bits on any machine with
+    the locked libraries (docs/benchmarks.md, "The comparison study").
     """
 
     name = "gp"
@@ -256,7 +345,6 @@ class GPStrategy(PeerStrategy):
 
     def _fitted_kernel(self, x: np.ndarray, y: np.ndarray) -> Any:
         """Maximum-likelihood kernel on the first ``n`` evaluations, ``n`` as the schedule says."""
-        from sklearn.gaussian_process import GaussianProcessRegressor
         from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
         n = len(y)
@@ -268,8 +356,8 @@ class GPStrategy(PeerStrategy):
             kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
                 length_scale=np.full(self.box.dim, 0.2), length_scale_bounds=(1e-3, 10.0),
                 nu=2.5) + WhiteKernel(1e-2, (1e-6, 1.0))
-            gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=2,
-                                          random_state=self.seed)
+            gp = _regressor(kernel, normalize_y=True, n_restarts_optimizer=2,
+                            random_state=self.seed)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 gp.fit(x[:n], y[:n])
@@ -277,18 +365,30 @@ class GPStrategy(PeerStrategy):
         return self._kernels[key]
 
     def _ask(self, history: History, room: int) -> list[Gains] | str:
-        from scipy.stats import norm, qmc
+        from scipy.stats import qmc
 
-        evals = evaluations(history)
-        base = history.start.gains
-        known = {_measured_key(e.gains) for e in evals}
         n = len(history.batches)
         if n + 1 < self.n_startup:
             sobol = qmc.Sobol(self.box.dim, scramble=True, seed=self.seed)
             points = sobol.random(self.n_startup)
-            return [self.box.gains(points[n], base)]
+            return [self.box.gains(points[n], history.start.gains)]
+        evals = evaluations(history)
+        from threadpoolctl import threadpool_limits
+
+        # One BLAS thread, as in a study's Dask worker (its nanny sets OPENBLAS_NUM_THREADS=1):
+        # at a few hundred points OpenBLAS's threads cost 3-4x the CPU of one and save no wall
+        # time, and its threaded Cholesky rounds differently, so with one thread everywhere
+        # the proposals no longer depend on the machine's cores (docs/benchmarks.md).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._acquire(evals, history, n)
+
+    def _acquire(self, evals: list[Any], history: History, n: int) -> list[Gains] | str:
+        """The unmeasured candidate of highest expected improvement."""
+        from scipy.stats import norm
         from sklearn.gaussian_process import GaussianProcessRegressor
 
+        base = history.start.gains
+        known = {_measured_key(e.gains) for e in evals}
         x = np.clip(np.array([self.box.point(e.gains) for e in evals]), 0.0, 1.0)
         y = np.array([e.value for e in evals])
         gp = GaussianProcessRegressor(self._fitted_kernel(x, y), normalize_y=True,
