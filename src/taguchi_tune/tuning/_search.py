@@ -191,7 +191,10 @@ class _Memo(threading.local):
 
     def __init__(self) -> None:
         self.rows: OrderedDict[int, tuple[object, StudySpec, _Rows]] = OrderedDict()
-        self.last: tuple[History, list[Evaluated], dict[str, tuple[float, float]]] | None = None
+        # The last history's spec, start and batches (not the history: its trace reader may
+        # hold a store), its evaluations and the finite |y| range per axis.
+        self.last: tuple[StudySpec, Measurement, tuple[Measured, ...], list[Evaluated],
+                         dict[str, tuple[float, float]]] | None = None
 
     def clear(self) -> None:
         """Forget everything."""
@@ -275,10 +278,10 @@ def evaluations(history: History) -> list[Evaluated]:
     done: list[Evaluated] = []
     ranges: dict[str, tuple[float, float]] = {}
     seen = 0
-    if (last is not None and last[0].spec is spec and last[0].start is history.start
-            and len(last[0].batches) <= len(history.batches)
-            and all(x is y for x, y in zip(last[0].batches, history.batches, strict=False))):
-        seen, done, ranges = len(last[0].batches), last[1], dict(last[2])
+    if (last is not None and last[0] is spec and last[1] is history.start
+            and len(last[2]) <= len(history.batches)
+            and all(x is y for x, y in zip(last[2], history.batches, strict=False))):
+        seen, done, ranges = len(last[2]), last[3], dict(last[4])
     new = [memo.scored(spec, m) for m in history.batches[seen:]]
     if seen == 0:
         start = memo.scored(spec, history.start)
@@ -286,7 +289,7 @@ def evaluations(history: History) -> list[Evaluated]:
     for scored in new:
         _merge(ranges, scored)
     penalty = _penalties(spec, ranges)
-    if seen and last is not None and _penalties(spec, last[2]) == penalty:
+    if seen and last is not None and _penalties(spec, last[4]) == penalty:
         out = list(done)  # the penalty did not move: the earlier objectives stand
     else:
         out = _evaluated(spec, memo.scored(spec, history.start), [history.start.gains], -1,
@@ -297,7 +300,7 @@ def evaluations(history: History) -> list[Evaluated]:
     for b, (m, scored) in enumerate(zip(history.batches[seen:], new, strict=True), seen):
         out += _evaluated(spec, scored, [c.gains for c in m.batch.candidates], b, penalty)
     if MEMOISE:
-        memo.last = (history, out, ranges)
+        memo.last = (spec, history.start, history.batches, out, ranges)
     return list(out)
 
 
