@@ -377,7 +377,7 @@ class GPStrategy(PeerStrategy):
 
         # One BLAS thread, as in a study's Dask worker (its nanny sets OPENBLAS_NUM_THREADS=1):
         # at a few hundred points OpenBLAS's threads cost 3-4x the CPU of one and save no wall
-        # time, and its threaded Cholesky rounds differently, so with one thread everywhere
+        # time, and its threaded routines can round differently, so with one thread everywhere
         # the proposals no longer depend on the machine's cores (docs/benchmarks.md).
         with threadpool_limits(limits=1, user_api="blas"):
             return self._acquire(evals, history, n)
