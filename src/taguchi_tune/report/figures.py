@@ -3,7 +3,9 @@
 One figure per concept of the paper: the final S/N increase and mean-y reduction per axis
 (Fig. 14), the S/N response graphs of a stage (Figs. 7 and 9), the position and velocity errors
 against time at fixed gains (Figs. 6, 8, 10, 12 and 13) and, for the machine, the tool path with
-its tilt and the tool-tip contour error along it (Fig. 11). Every figure is built on a bare
+its tilt and the tool-tip contour error along it (Fig. 11). The trace figures are line charts
+written as SVG directly (:class:`~taguchi_tune.report.svgplot.LinePlot`, drawn by matplotlib
+only for PNG files: docs/report.md, "Speed"); every other figure is built on a bare
 :class:`matplotlib.figure.Figure` (no global figure manager to leak into) in one shared style.
 """
 
@@ -12,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import io
 import re
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +24,7 @@ import numpy as np
 
 from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.report._format import ordered
+from taguchi_tune.report.svgplot import Line, LinePlot, Panel
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -35,7 +38,6 @@ __all__ = [
     "has_contour",
     "has_errors",
     "response_figure",
-    "reused_layouts",
     "save_png",
     "start_final_figure",
     "summary_figure",
@@ -118,11 +120,15 @@ def _few_ticks(*axes: Any) -> None:
         ax.locator_params(nbins=4)
 
 
-def svg_text(fig: Figure, ident: str) -> str:
+def svg_text(fig: Figure | LinePlot, ident: str) -> str:
     """The figure as an ``<svg>`` element to inline in HTML (no XML prologue or DOCTYPE).
 
     ``ident`` prefixes the element ids, so that the figures of one page never share an id.
+    A :class:`~taguchi_tune.report.svgplot.LinePlot` writes its own SVG (docs/report.md,
+    "Speed").
     """
+    if isinstance(fig, LinePlot):
+        return fig.svg(ident)
     buffer = io.StringIO()
     with _style():
         fig.savefig(buffer, format="svg")
@@ -134,10 +140,13 @@ def svg_text(fig: Figure, ident: str) -> str:
     return re.sub(r"url\(#([^)]+)\)", rf"url(#{ident}-\1)", text)
 
 
-def save_png(fig: Figure, path: Path) -> Path:
+def save_png(fig: Figure | LinePlot, path: Path) -> Path:
     """Write the figure as a PNG file (110 dpi: sharp on screen, quick to write), atomically."""
     from taguchi_tune.io.output import atomic_output
 
+    if isinstance(fig, LinePlot):
+        with _style():
+            fig = fig.figure()
     with _style(), atomic_output(path, binary=True) as handle:
         fig.savefig(handle, format="png", dpi=110)
     return path
@@ -176,63 +185,62 @@ def summary_figure(results: Sequence[AxisResult], averages: Mapping[str, float],
     return fig
 
 
-def response_figure(stage: StageView) -> Figure | None:
+def response_figure(stage: StageView) -> LinePlot | None:
     """Level averages of the S/N per factor (the paper's response graphs, Figs. 7 and 9).
 
     Taguchi's layout: the factors side by side on one chart, each with its levels, one line
     per axis (Design of Experiment II tunes every axis at once, each in its own window). The
     tick labels give the level values of a single axis, else the level numbers; the preferred
-    level is circled. ``None`` when the stage has not been analysed yet.
+    level is circled. ``None`` when the stage has not been analysed yet. A
+    :class:`~taguchi_tune.report.svgplot.LinePlot` (written as SVG directly).
     """
     if not stage.analysis:
         return None
     axes = [a for a in stage.axes if a in stage.analysis]
     factors = ordered(stage.analysis[axes[0]]["factors"])
     single = len(axes) == 1
-    with _style():
-        def make() -> tuple[Figure, np.ndarray]:
-            fig = _figure(7.5, 2.5, left=0.08, right=0.98, bottom=0.2, top=0.82)
-            return fig, np.asarray([fig.subplots()])
-
-        fig, (ax,) = _layout(("response",), make)
-        first = stage.analysis[axes[0]]
-        n_levels = [len(first["response_table"]["sn"].get(f, [])) for f in factors]
-        starts = np.concatenate([[0], np.cumsum(np.asarray(n_levels) + 1)])[:-1]
-        ticks: list[float] = []
-        labels: list[str] = []
-        for i, axis in enumerate(axes):
-            doc = stage.analysis[axis]
-            table = doc["response_table"]["sn"]
-            values = doc.get("level_values") or {}
-            best = doc["optimum"]["levels"]
-            colour = _COLOURS[i % len(_COLOURS)]
-            for f, (factor, x0) in enumerate(zip(factors, starts, strict=True)):
-                means = np.asarray(table.get(factor, []), dtype=float)
-                if means.size == 0 or factor not in best:
-                    continue  # a factor this axis did not have (a store from another tool)
-                x = x0 + np.arange(len(means), dtype=float)
-                ax.plot(x, means, marker="o", markersize=3, color=colour,
-                        label=text(axis) if f == 0 else None)
-                k = int(best[factor]) - 1
-                ax.plot([x[k]], [means[k]], marker="o", markersize=8, markerfacecolor="none",
-                        markeredgecolor="#C44E52", linestyle="none")
-                if i == 0:
-                    level_values = values.get(factor) if single else None
-                    ticks += list(x)
-                    labels += [f"{text(factor)}\n{v:g}" if level_values is not None else
-                               f"{text(factor)}{j + 1}"
-                               for j, v in enumerate(level_values or range(len(means)))]
-        for x0 in starts[1:]:
-            ax.axvline(x0 - 1, color="0.8", linewidth=0.8)
-        ax.set_xticks(ticks, labels)
-        ax.set_xlim(-0.5, starts[-1] + n_levels[-1] - 0.5)
-        ax.set_ylabel("mean S/N (dB)")
-        ax.locator_params(axis="y", nbins=5)
-        if not single:
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, 1.2), ncols=8, frameon=False)
-        fig.suptitle(f"{text(stage.name)}: S/N response (circled: preferred level)", x=0.08,
-                     ha="left", y=0.99)
-    return fig
+    first = stage.analysis[axes[0]]
+    n_levels = [len(first["response_table"]["sn"].get(f, [])) for f in factors]
+    starts = np.concatenate([[0], np.cumsum(np.asarray(n_levels) + 1)])[:-1]
+    panel = Panel(ylabel="mean S/N (dB)", ybins=5)
+    ticks_: list[tuple[float, str]] = []
+    legend: list[tuple[str, str, bool, float]] = []
+    rings: list[Line] = []
+    for i, axis in enumerate(axes):
+        doc = stage.analysis[axis]
+        table = doc["response_table"]["sn"]
+        values = doc.get("level_values") or {}
+        best = doc["optimum"]["levels"]
+        colour = _COLOURS[i % len(_COLOURS)]
+        drawn = False
+        for factor, x0 in zip(factors, starts, strict=True):
+            means = np.asarray(table.get(factor, []), dtype=float)
+            if means.size == 0 or factor not in best:
+                continue  # a factor this axis did not have (a store from another tool)
+            x = x0 + np.arange(len(means), dtype=float)
+            panel.lines.append(Line(x, means, colour, width=1.0, marker=3.0))
+            drawn = True
+            k = int(best[factor]) - 1
+            rings.append(Line(x[k:k + 1], means[k:k + 1], "#C44E52", marker=8.0, hollow=True,
+                              joined=False))
+            if i == 0:
+                level_values = values.get(factor) if single else None
+                ticks_ += [(float(xi), f"{_plain(factor)}\n{v:g}" if level_values is not None
+                            else f"{_plain(factor)}{j + 1}")
+                           for j, (xi, v) in enumerate(zip(
+                               x, level_values or range(len(means)), strict=False))]
+        if drawn and not single:
+            legend.append((_plain(axis), colour, False, 1.0))
+    panel.lines += rings  # the circles over the lines
+    panel.xticks = tuple(ticks_)
+    panel.xlim = (-0.5, float(starts[-1] + n_levels[-1] - 0.5))
+    panel.vlines = tuple(float(x0 - 1) for x0 in starts[1:])
+    margins = {"left": 0.08, "right": 0.98, "bottom": 0.2, "top": 0.82, "wspace": 0.3,
+               "hspace": 0.35}
+    return LinePlot(7.5, 2.5, [[panel]], margins,
+                    title=_plain(f"{stage.name}: S/N response (circled: preferred level)"),
+                    title_x=0.08, title_y=0.99, legend=legend, legend_loc="upper center",
+                    legend_cols=8)
 
 
 def text(value: str) -> str:
@@ -266,59 +274,6 @@ CONTOUR_TRACES = frozenset({"tool.x", "tool.y", "contour_error_mm"})
 def has_contour(run: TraceRun) -> bool:
     """Whether a run logged the machine's tool path and contour error."""
     return CONTOUR_TRACES <= set(run.arrays)
-
-
-# Figures of one layout kept while a report renders (:func:`reused_layouts`): the trace
-# figures of a campaign share a handful of layouts, and a new Figure per trace spent most of
-# its time making axes and tick artists that the previous figure had already made.
-_LAYOUTS: list[dict[tuple[Any, ...], tuple[Figure, np.ndarray]] | None] = [None]
-
-
-@contextmanager
-def reused_layouts() -> Iterator[None]:
-    """Within this block the trace figures of one layout reuse one Figure and its axes.
-
-    For a caller that renders each figure before it builds the next (the report): a figure
-    returned by :func:`trace_figure` is valid until the next one of its layout is built.
-    Nested blocks share the outer one's figures.
-    """
-    if _LAYOUTS[0] is not None:
-        yield
-        return
-    _LAYOUTS[0] = {}
-    try:
-        yield
-    finally:
-        _LAYOUTS[0] = None
-
-
-def _layout(key: tuple[Any, ...], make: Callable[[], tuple[Figure, np.ndarray]]
-            ) -> tuple[Figure, np.ndarray]:
-    # A kept figure of this layout, emptied of the previous figure's data, labels and
-    # legends; or a new one from ``make``. Everything a builder sets, it sets again.
-    cache = _LAYOUTS[0]
-    if cache is not None and key in cache:
-        fig, panels = cache[key]
-        for ax in panels.ravel():
-            for artist in [*ax.lines, *ax.texts]:
-                artist.remove()
-            if ax.get_legend() is not None:
-                ax.get_legend().remove()
-            ax.set_title("")
-            ax.relim()
-            ax.autoscale()
-        for legend in list(fig.legends):
-            legend.remove()
-        return fig, panels
-    fig, panels = make()
-    if cache is not None:
-        cache[key] = (fig, panels)
-    return fig, panels
-
-
-def _unit(units: Mapping[str, str], quantity: str, label: str) -> str:
-    unit = units.get(quantity)
-    return f"{label} ({text(unit)})" if unit else label
 
 
 def _third(runs: Sequence[TraceRun], axes: Sequence[str], names: TraceNames) -> str | None:
@@ -359,22 +314,28 @@ _TITLES = {"following_error": ("following error", "position"),
            "command": ("command and feedback", "position")}
 
 
-def _trace_layout(one_axis: bool, n_signals: int, n_runs: int) -> tuple[Figure, np.ndarray]:
-    # One axis: a panel per signal. Several axes: a row per signal, a column per run.
-    def make() -> tuple[Figure, np.ndarray]:
-        if one_axis:
-            fig = _figure(7.5, 2.5, bottom=0.17, top=0.84, wspace=0.3)
-            return fig, np.asarray(fig.subplots(1, n_signals, squeeze=False))
-        fig = _figure(7.5, 1.9 * n_signals + 0.4, left=0.13, bottom=0.1, top=0.88, hspace=0.3)
-        return fig, np.asarray(fig.subplots(n_signals, n_runs, squeeze=False, sharex="col",
-                                            sharey="row"))
+def _plain(value: str) -> str:
+    # A user string for a chart written as SVG directly (no mathtext: only control
+    # characters need showing as escapes; the SVG writer XML-escapes).
+    from taguchi_tune.io.names import terminal_text
 
-    return _layout(("traces", one_axis, n_signals, 0 if one_axis else n_runs), make)
+    return terminal_text(value)
+
+
+def _plain_label(noise: Mapping[str, float], units: Mapping[str, str] | None = None) -> str:
+    units = units or {}
+    return _plain(", ".join(f"{k} {v:g}" + (f" {units[k]}" if units.get(k) else "")
+                            for k, v in noise.items())) or "run"
+
+
+def _plain_unit(units: Mapping[str, str], quantity: str, label: str) -> str:
+    unit = units.get(quantity)
+    return f"{label} ({_plain(unit)})" if unit else label
 
 
 def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
                  units: Mapping[str, str] | None = None,
-                 names: TraceNames | None = None) -> Figure:
+                 names: TraceNames | None = None) -> LinePlot:
     """Command against feedback, the following error and the velocity error (or the output)
     against time at fixed gains, in the campaign's units, for any backend's traces.
 
@@ -382,72 +343,79 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
     noise level (the command dashed under the feedback). Several axes (Design of Experiment II,
     Figs. 12 and 13): one column per noise level, a row per signal, one line per axis. The
     backend's :class:`~taguchi_tune.backends.traces.TraceNames` say which stored trace is
-    which (docs/backends.md).
+    which (docs/backends.md). The chart is a :class:`~taguchi_tune.report.svgplot.LinePlot`
+    (written as SVG directly; ``.figure()`` for matplotlib, docs/report.md "Speed").
     """
     names = names or TraceNames.of(None)
     units = units or {}
     third = _third(runs, axes, names)
-    if len(axes) == 1:
+    one = len(axes) == 1
+    if one:
         signals = ["command", "following_error", *([third] if third else [])]
     else:
         signals = ["following_error", *([third] if third else [])]
+    n_rows, n_cols = (1, len(signals)) if one else (len(signals), len(runs))
+    panels = [[Panel() for _ in range(n_cols)] for _ in range(n_rows)]
+    legend: dict[str, tuple[str, str, bool, float]] = {}
     seconds = True
-    with _style():
-        fig, panels = _trace_layout(len(axes) == 1, len(signals), len(runs))
-        if len(axes) > 1:
-            for j, run in enumerate(runs):
-                panels[0, j].set_title(_label(run.noise, units) + _status(run))
+    if not one:
         for j, run in enumerate(runs):
-            for k, axis in enumerate(axes):
-                colour = _COLOURS[(k if len(axes) > 1 else j) % len(_COLOURS)]
-                label = text(axis) if len(axes) > 1 else _label(run.noise, units) + _status(run)
-                for i, role in enumerate(signals):
-                    ax = panels[0, i] if len(axes) == 1 else panels[i, j]
-                    lines = ([("command", "--", 0.6, None), ("feedback", "-", 1.0, label)]
-                             if role == "command" else [(role, "-", 1.0, label)])
-                    for part, style, alpha, name in lines:
-                        data = names.signal(run.arrays, axis, part)
-                        if data is None or len(data) == 0:
-                            continue
-                        t, in_s = names.time(run.arrays, len(data))
-                        seconds = seconds and in_s
-                        ax.plot(*decimate(t, data, _points(part, len(axes))), color=colour,
-                                linestyle=style, alpha=alpha,
-                                linewidth=0.8, label=name if i == 0 or len(axes) > 1 else None)
-        xlabel = "time (s)" if seconds else "sample"
-        for i, role in enumerate(signals):
-            head, quantity = _TITLES[role]
-            if role == "command":
-                head = "command (dashed) and feedback"
-            if len(axes) == 1:
-                panels[0, i].set_title(_unit(units, quantity, head))
-                panels[0, i].set_xlabel(xlabel)
-            else:
-                panels[i, 0].set_ylabel(_unit(units, quantity, head).replace(" (", "\n("))
-        if len(axes) == 1:
-            # Beside the title, not over a panel's data.
-            fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",
-                       ncols=min(len(runs), 4), frameon=False)
+            panels[0][j].title = _plain_label(run.noise, units) + _status(run)
+    for j, run in enumerate(runs):
+        for k, axis in enumerate(axes):
+            colour = _COLOURS[(k if not one else j) % len(_COLOURS)]
+            label = _plain(axis) if not one else _plain_label(run.noise, units) + _status(run)
+            for i, role in enumerate(signals):
+                panel = panels[0][i] if one else panels[i][j]
+                parts = ([("command", True, 0.6), ("feedback", False, 1.0)]
+                         if role == "command" else [(role, False, 1.0)])
+                for part, dashed, alpha in parts:
+                    data = names.signal(run.arrays, axis, part)
+                    if data is None or len(data) == 0:
+                        continue
+                    t, in_s = names.time(run.arrays, len(data))
+                    seconds = seconds and in_s
+                    x, y = decimate(t, data, _points(part, len(axes)))
+                    panel.lines.append(Line(x, y, colour, dashed, alpha))
+                    if not dashed and i == 0:
+                        legend.setdefault(label, (label, colour, False, 1.0))
+    xlabel = "time (s)" if seconds else "sample"
+    for i, role in enumerate(signals):
+        head, quantity = _TITLES[role]
+        if role == "command":
+            head = "command (dashed) and feedback"
+        if one:
+            panels[0][i].title = _plain_unit(units, quantity, head)
+            panels[0][i].xlabel = xlabel
         else:
-            for j in range(len(runs)):
-                panels[-1, j].set_xlabel(xlabel)
-            fig.legend(*panels[0, 0].get_legend_handles_labels(), loc="upper right",
-                       ncols=min(len(axes), 8), frameon=False)
-        _few_ticks(*panels.ravel())
-        fig.suptitle(text(title), x=0.07, ha="left")
-    return fig
+            panels[i][0].ylabel = _plain_unit(units, quantity, head).replace(" (", "\n(")
+    if one:
+        # The legend in a row under the title, the panels' titles under it.
+        size, margins = (7.5, 2.8), {"left": 0.08, "right": 0.98, "bottom": 0.15,
+                                     "top": 0.77, "wspace": 0.3, "hspace": 0.35}
+        cols = min(len(runs), 4)
+    else:
+        for j in range(n_cols):
+            panels[-1][j].xlabel = xlabel
+        size = (7.5, 1.9 * len(signals) + 0.4)
+        margins = {"left": 0.13, "right": 0.98, "bottom": 0.1, "top": 0.88, "wspace": 0.3,
+                   "hspace": 0.3}
+        cols = min(len(axes), 8)
+    return LinePlot(size[0], size[1], panels, margins, sharex=not one, sharey=not one,
+                    title=_plain(title), legend=list(legend.values()), legend_cols=cols,
+                    legend_loc="below title" if one else "upper right")
 
 
 def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[TraceRun],
                        axes: Sequence[str], units: Mapping[str, str] | None = None,
                        names: TraceNames | None = None, final_label: str = "final gains"
-                       ) -> Figure:
+                       ) -> LinePlot:
     """The starting gains (grey) against the final ones (colour), one column per noise level.
 
     One axis: command and feedback (command dashed) above, the following error below. Several
     axes (a machine study): the largest following error of any axis at each sample, one row
     (each axis's own error is in the stages' figures; eight rows of two lines each were most
-    of a demo report's size).
+    of a demo report's size). A :class:`~taguchi_tune.report.svgplot.LinePlot`.
     """
     names = names or TraceNames.of(None)
     units = units or {}
@@ -455,54 +423,49 @@ def start_final_figure(title: str, start: Sequence[TraceRun], final: Sequence[Tr
     rows: list[tuple[str, str]] = ([(axes[0], "command"), (axes[0], "following_error")]
                                    if len(axes) == 1 else [("", "largest_error")])
     machine = _LargestError(names, tuple(axes))
+    panels = [[Panel() for _ in levels] for _ in rows]
+    legend: dict[str, tuple[str, str, bool, float]] = {}
     seconds = True
-    with _style():
-        height = 0.8 + 1.6 * len(rows)
-        fig = _figure(7.5, height, left=0.12, bottom=0.75 / height, top=1 - 0.55 / height,
-                      hspace=0.35, wspace=0.25)
-        panels = np.asarray(fig.subplots(len(rows), len(levels), squeeze=False, sharex="col",
-                                         sharey="row"))
-        for j, level in enumerate(levels):
-            notes = []
-            for runs, colour, label in ((start, "0.55", "starting gains"),
-                                        (final, _COLOURS[0], final_label)):
-                run = next((r for r in runs if tuple(sorted(r.noise.items())) == level), None)
-                if run is None:
-                    continue
-                if run.status != "done":
-                    notes.append(f"{'start' if runs is start else 'final'} {run.status}"
-                                 + ("" if run.arrays else ", no trace"))
-                for i, (axis, role) in enumerate(rows):
-                    parts = ([("command", "--", 0.7, None), ("feedback", "-", 1.0, label)]
-                             if role == "command" else [(role, "-", 1.0, label)])
-                    for part, style, alpha, name in parts:
-                        data = (machine.signal(run.arrays) if part == "largest_error"
-                                else names.signal(run.arrays, axis, part))
-                        if data is None or len(data) == 0:
-                            continue
-                        t, in_s = names.time(run.arrays, len(data))
-                        seconds = seconds and in_s
-                        panels[i, j].plot(*decimate(t, data, _points(part, len(axes))),
-                                          color=colour, linestyle=style,
-                                          alpha=alpha, linewidth=0.8,
-                                          label=name if name and i == 0 else None)
-            panels[0, j].set_title(_label(dict(level), units)
-                                   + (f"\n({'; '.join(notes)})" if notes else ""))
-            panels[-1, j].set_xlabel("time (s)" if seconds else "sample")
-        for i, (_, role) in enumerate(rows):
-            head, quantity = _TITLES[role]
-            head = ("command (dashed) and feedback" if role == "command" else head)
-            panels[i, 0].set_ylabel(_unit(units, quantity, head).replace(" (", "\n("))
-        handles: dict[str, Any] = {}
-        for ax in panels[0]:
-            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-                handles.setdefault(lab, h)
-        # Below the panels: above them it would run into the column titles.
-        fig.legend(list(handles.values()), list(handles), loc="lower center", ncols=4,
-                   frameon=False)
-        _few_ticks(*panels.ravel())
-        fig.suptitle(text(title), x=0.07, ha="left")
-    return fig
+    for j, level in enumerate(levels):
+        notes = []
+        for runs, colour, label in ((start, "0.55", "starting gains"),
+                                    (final, _COLOURS[0], final_label)):
+            run = next((r for r in runs if tuple(sorted(r.noise.items())) == level), None)
+            if run is None:
+                continue
+            if run.status != "done":
+                notes.append(f"{'start' if runs is start else 'final'} {run.status}"
+                             + ("" if run.arrays else ", no trace"))
+            svg_colour = "#8c8c8c" if colour == "0.55" else colour
+            for i, (axis, role) in enumerate(rows):
+                parts = ([("command", True, 0.7), ("feedback", False, 1.0)]
+                         if role == "command" else [(role, False, 1.0)])
+                for part, dashed, alpha in parts:
+                    data = (machine.signal(run.arrays) if part == "largest_error"
+                            else names.signal(run.arrays, axis, part))
+                    if data is None or len(data) == 0:
+                        continue
+                    t, in_s = names.time(run.arrays, len(data))
+                    seconds = seconds and in_s
+                    x, y = decimate(t, data, _points(part, len(axes)))
+                    panels[i][j].lines.append(Line(x, y, svg_colour, dashed, alpha))
+                    if not dashed and i == 0:
+                        plain = _plain(label)
+                        legend.setdefault(plain, (plain, svg_colour, False, 1.0))
+        panels[0][j].title = (_plain_label(dict(level), units)
+                              + (f"\n({_plain('; '.join(notes))})" if notes else ""))
+        panels[-1][j].xlabel = "time (s)" if seconds else "sample"
+    for i, (_, role) in enumerate(rows):
+        head, quantity = _TITLES[role]
+        head = ("command (dashed) and feedback" if role == "command" else head)
+        panels[i][0].ylabel = _plain_unit(units, quantity, head).replace(" (", "\n(")
+    height = 0.8 + 1.6 * len(rows)
+    margins = {"left": 0.12, "right": 0.98, "bottom": 0.75 / height, "top": 1 - 0.55 / height,
+               "hspace": 0.35, "wspace": 0.25}
+    # The legend below the panels: above them it would run into the column titles.
+    return LinePlot(7.5, height, panels, margins, sharex=True, sharey=True,
+                    title=_plain(title), legend=list(legend.values()),
+                    legend_loc="lower center", legend_cols=4)
 
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS

@@ -11,6 +11,7 @@ actual tool tip (forward kinematics of the actual joint positions) from the comm
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -229,6 +230,47 @@ def _contours(
     return out
 
 
+def _index_y_axes(
+    actual: NDArray[np.float64], command: NDArray[np.float64],
+    scales: Sequence[tuple[float, float]],
+) -> list[float]:
+    """Per axis (rows of ``(8, n)`` logs), :func:`taguchi_tune.control.index_y` at once.
+
+    The same operations row by row (each row's sums are numpy's pairwise sums along a
+    contiguous row, as for the 1-D array there), so every value is index_y's, bit for bit
+    (tests/plant/eclipse/test_machine.py); one call instead of eight per run.
+    """
+    # C order, so that each row's sum runs along the row (pairwise), not across the rows
+    actual = np.ascontiguousarray(actual)
+    command = np.ascontiguousarray(command)
+    a = actual - actual[:, :1]
+    c = command - command[:, :1]
+    va = np.diff(a, axis=1, prepend=a[:, :1])
+    vc = np.diff(c, axis=1, prepend=c[:, :1])
+    position = np.sum(np.abs(a - c), axis=1)
+    speed = np.sum(np.abs(va - vc), axis=1)
+    n = a.shape[1]
+    return [float((position[i] / distance + speed[i] / abs(peak)) / n)
+            for i, (distance, peak) in enumerate(scales)]
+
+
+#: Per path object, its index scales: a campaign's machine stages run the model's few cached
+#: paths (one per feedrate) again and again. Keyed by identity (a weak reference checks that
+#: the object is still the one), as paths are frozen once built.
+_SCALES: dict[int, tuple[weakref.ref[JointPath], list[tuple[float, float]]]] = {}
+
+
+def _path_scales(path: JointPath) -> list[tuple[float, float]]:
+    hit = _SCALES.get(id(path))
+    if hit is not None and hit[0]() is path:
+        return hit[1]
+    value = _index_scales(path.counts)
+    if len(_SCALES) >= 64:
+        _SCALES.clear()
+    _SCALES[id(path)] = (weakref.ref(path), value)
+    return value
+
+
 def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
     """Per axis, the index y's L and |θ̇max| of a commanded path (counts, one column per axis).
 
@@ -336,19 +378,18 @@ def simulate_machine(
     contours = _contours(raw.log_pos.shape[2], raw, steps, [p for p, _ in inputs], model,
                          n_threads)
     results = []
-    scales: dict[int, list[tuple[float, float]]] = {}  # per path: the lanes of a stage share it
     for lane, (req, (path, _)) in enumerate(zip(requests, inputs, strict=True)):
         tripped = int(raw.status[lane]) != 0
         idx = np.arange(contours[lane].size) * _LOG_EVERY
         n_log = idx.size
         cmd = path.counts[idx].T
         act = raw.log_pos[lane, :, :n_log]
-        if id(path) not in scales:
-            scales[id(path)] = _index_scales(path.counts)
+        scales = _path_scales(path)  # per path: the lanes of a stage share it
         y, fmax, frms = {}, {}, {}
+        y_axes = (_index_y_axes(act, cmd, scales) if n_log else
+                  [index_y(act[i], cmd[i], *scales[i]) for i in range(n_axes)])
         for i, axis in enumerate(ACTUATED_AXES):
-            distance, peak = scales[id(path)][i]
-            y[axis] = index_y(act[i], cmd[i], distance, peak)
+            y[axis] = y_axes[i]
             if tripped:  # as for one axis: a run cut short never looks better than a full one
                 y[axis] = max(y[axis], TRIPPED_Y_FLOOR)
             n_s = max(raw.n_samples[lane, i], 1.0)
