@@ -201,12 +201,20 @@ def _fit(window: Window, levels: Sequence[float]) -> bool:
     return levels[0] >= window.lower and levels[-1] <= window.upper
 
 
-def _centered(window: Window, center: float, step: float) -> tuple[float, ...]:
-    """Levels of spacing ``step`` around ``center``, slid inside the bounds if needed."""
-    n = len(window.levels)
+def _centered(window: Window, center: float, step: float, n: int | None = None
+              ) -> tuple[float, ...]:
+    """``n`` levels (the window's count by default) of spacing ``step`` around ``center``, slid
+    inside the bounds if needed; a step too wide for the bounds is narrowed to fit them, so no
+    level ever leaves the factor's bounds."""
+    n = len(window.levels) if n is None else n
     grain = _grain(window)
     if grain is not None:
         step = max(step, grain)
+    if math.isfinite(window.lower) and math.isfinite(window.upper):
+        span = (window.upper - window.lower) / (n - 1)
+        if step > span:
+            # The widest spacing the bounds hold; on a grain, rounded down onto it.
+            step = span if grain is None else max(math.floor(span / grain + 1e-9) * grain, grain)
     start = center - step * (n - 1) / 2
     start = max(start, window.lower)
     start = min(start, window.upper - step * (n - 1))
@@ -468,4 +476,5 @@ def window_around(
         levels = _make_levels(proto, start, step, n)
         if _fit(proto, levels):
             return Window(name, levels, integer, lower, upper, resolution)
-    return Window(name, _centered(proto, value, step / 3.0), integer, lower, upper, resolution)
+    return Window(name, _centered(proto, value, step / 3.0, n), integer, lower, upper,
+                  resolution)
