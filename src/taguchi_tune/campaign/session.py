@@ -37,7 +37,7 @@ from taguchi_tune.campaign.store import CampaignStore
 from taguchi_tune.campaign.trips import describe_trips, stage_trips
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.tomlfile import TomlDocument
-from taguchi_tune.tuning.base import Strategy, read_decision
+from taguchi_tune.tuning.base import OtherDecision, Strategy, read_decision
 from taguchi_tune.tuning.registry import STUDY_KEYS, strategy_object
 
 __all__ = ["start_campaign", "resume_campaign", "campaign_status", "default_store_path",
@@ -314,6 +314,7 @@ def campaign_status(store_path: str | Path) -> dict[str, Any]:
                    "gain_db": None if (d := decisions[s.id]) is None else d.gain_db,
                    "gains": None if d is None else d.gains,
                    "decision": None if d is None else d.describe(),
+                   "decision_as_stored": isinstance(d, OtherDecision),
                    "tripped": describe_trips(trips[s.id][1], trips[s.id][0], units)}
                   for s in stages]
     if record.status == "complete" and record.summary is not None:

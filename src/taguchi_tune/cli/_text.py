@@ -116,6 +116,8 @@ def format_status(doc: Mapping[str, Any], store: str = "STORE") -> str:
         if isinstance(s.get("gain_db"), int | float):
             line += f"   gain {s['gain_db']:+.2f} dB"
         lines.append(line)
+        if s.get("decision_as_stored"):  # a record this release cannot type: say so
+            lines.append(f"           {s['decision']}")
         if s.get("tripped"):
             lines.append(f"           {s['tripped']}")
         if s.get("windows"):

@@ -125,11 +125,10 @@ def _run_rows(stage: StageRecord, records: list[ExperimentRecord], axes: tuple[s
 
 def _decision(data: Any) -> DecisionRecord | None:
     """The stage's typed decision; a record this version cannot type (written by a version
-    with other fields) is kept as stored rather than stopping the report."""
-    try:
-        return read_decision(data)
-    except (KeyError, TypeError, ValueError):
-        return OtherDecision(dict(data or {}))
+    with other fields) is kept as stored (:func:`~taguchi_tune.tuning.base.read_decision`)."""
+    if data is not None and not isinstance(data, (dict, DecisionRecord)):
+        return OtherDecision({"value": data}, "not a JSON object; shown as stored")
+    return read_decision(data)
 
 
 def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRecord],

@@ -291,15 +291,18 @@ class DecisionRecord(ABC):
 
 @dataclass(frozen=True)
 class OtherDecision(DecisionRecord):
-    """A stored decision of a kind this installation does not know (its strategy is missing)."""
+    """A stored decision this installation cannot type: its kind is unknown (its strategy is
+    missing), or its record is of a newer version or unreadable (``note`` says which)."""
 
     data: Mapping[str, Any]
+    note: str = ""
 
     kind: ClassVar[str] = "other"
 
     def describe(self) -> str:
-        """``decision of kind X``."""
-        return f"decision of kind {self.data.get('kind', 'unknown')}"
+        """``decision of kind X``, with the note when there is one."""
+        text = f"decision of kind {self.data.get('kind', 'unknown')}"
+        return f"{text} ({self.note})" if self.note else text
 
     def fields(self) -> dict[str, Any]:
         """The stored fields, as read."""
@@ -333,7 +336,11 @@ def read_decision(data: Mapping[str, Any] | DecisionRecord | None) -> DecisionRe
     """The typed record of a stored decision (``None`` for none).
 
     A decision without ``kind`` was written before records were typed: every such store holds
-    the Taguchi strategy's stage decision (the only strategy that stored decisions then).
+    the Taguchi strategy's stage decision (the only strategy that stored decisions then). A
+    record this release cannot type (a newer version, or fields it does not know) is kept as
+    stored, an :class:`OtherDecision` whose note says why: decisions are read only to show
+    them (status, summary, report, the live view); a strategy rebuilds its own from the
+    history, so a store written by a newer release still shows rather than stopping a reader.
     """
     if data is None or isinstance(data, DecisionRecord):
         return data
@@ -341,7 +348,17 @@ def read_decision(data: Mapping[str, Any] | DecisionRecord | None) -> DecisionRe
     if kind not in _DECISION_KINDS and kind in _DECISION_MODULES:
         importlib.import_module(_DECISION_MODULES[kind])
     cls = _DECISION_KINDS.get(kind)
-    return cls.from_json(data) if cls is not None else OtherDecision(dict(data))
+    if cls is None:
+        return OtherDecision(dict(data))
+    try:
+        return cls.from_json(data)
+    except (KeyError, TypeError, ValueError) as exc:
+        version = data.get("version")
+        if isinstance(version, int) and version > cls.version:
+            note = f"version {version}, written by a newer release; shown as stored"
+        else:
+            note = f"unreadable ({type(exc).__name__}: {exc}); shown as stored"
+        return OtherDecision(dict(data), note)
 
 
 @dataclass(frozen=True)
