@@ -10,6 +10,24 @@ from typing import Any
 
 CLI = [sys.executable, "-m", "taguchi_tune"]
 
+_PACED = """
+import sys, time
+from taguchi_tune.backends.analytic import AnalyticBackend
+from taguchi_tune.cli import main
+_run_one = AnalyticBackend.run_one
+def run_one(self, request):
+    time.sleep({pace})
+    return _run_one(self, request)
+AnalyticBackend.run_one = run_one
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def paced_cli(pace: float) -> list[str]:
+    """:data:`CLI` with every analytic experiment ``pace`` s longer: a campaign that a fast
+    machine finishes in a second stays running while a test starts a second process."""
+    return [sys.executable, "-c", _PACED.format(pace=float(pace))]
+
 
 def run_json(*args: str) -> Any:
     """Run ``taguchi-tune ARGS`` (which must succeed) and parse its JSON output."""

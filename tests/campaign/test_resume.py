@@ -7,7 +7,7 @@ import subprocess
 import time
 
 import pytest
-from cli_runs import CLI, done_count, run_json
+from cli_runs import CLI, done_count, paced_cli, run_json
 
 from taguchi_tune.campaign.session import campaign_status
 
@@ -57,8 +57,10 @@ def test_kill_nine_then_resume_equals_uninterrupted(request, tmp_path, campaign,
 
 def test_second_writer_is_refused(analytic_campaign, tmp_path):
     store = tmp_path / "busy.sqlite"
-    proc = subprocess.Popen([*CLI, "run", str(analytic_campaign), "--store", str(store),
-                             "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Paced, so that the writer is still running when the second process has started.
+    proc = subprocess.Popen([*paced_cli(0.05), "run", str(analytic_campaign), "--store",
+                             str(store), "--quiet"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
         while done_count(store) < 5:

@@ -63,8 +63,12 @@ def test_a_writer_starting_under_the_polls_waits_milliseconds(finished_store: Pa
         stats = json.loads(get(addr, "/api/c/quiet.sqlite")[2])["stats"]
         conn.close()
     assert stats["reads"] >= 5, stats  # the server was reading all along
-    assert stats["held_s_max"] < 0.5  # each read holds the store for milliseconds
-    assert max(waits) < 1.0 < READER_WAIT_S, waits  # far from the 30 s a writer would wait at most
+    # Each read holds the store for milliseconds, so a writer opening it waits as long. The
+    # bounds leave room for a loaded machine (a read once held 0.59 s at load 9); what they
+    # rule out is a writer that waits for the readers' lock to time out (READER_WAIT_S).
+    assert stats["held_s_max"] < 2.0, stats
+    assert sorted(waits)[len(waits) // 2] < 0.25, waits
+    assert max(waits) < 5.0 < READER_WAIT_S, waits
     assert sorted(p.name for p in tmp_path.iterdir()) == ["quiet.sqlite"]  # nothing left
 
 
