@@ -149,7 +149,11 @@ def test_a_stage_decision_round_trips_through_its_versioned_json():
     assert isinstance(old, StageDecision) and old.chosen == "best-run"
     assert old.describe() == d.describe() and old.gains == d.gains and old.gain_db == 3.2
     with pytest.raises(ValueError, match="version 2"):
-        read_decision(doc | {"version": 2})
+        StageDecision.from_json(doc | {"version": 2})
+    # A reader shows a newer record as stored and says so (status, report, the live view).
+    newer = read_decision(doc | {"version": 2})
+    assert isinstance(newer, OtherDecision) and newer.to_json()["version"] == 2
+    assert "version 2, written by a newer release" in newer.describe()
     other = read_decision({"kind": "from-a-plugin", "version": 3, "x": 1})
     assert isinstance(other, OtherDecision) and other.gain_db is None
     assert other.describe() == "decision of kind from-a-plugin"
