@@ -111,3 +111,38 @@ def test_a_tripped_move_is_neither_fitted_nor_law_checked(tmp_path: Path) -> Non
     twin = fit_twin(write_store(tmp_path / "trip.sqlite", tripped=frozenset({key})))
     assert twin.ok, twin.quality.reason
     assert key not in {m.key for m in twin.quality.moves}
+
+
+def test_servo_period_traces_are_drawn_on_their_own_time_base() -> None:
+    # The 50 ms log ("t", the errors) and the servo-period command and feedback of one run:
+    # each trace gets its own sample times, so the command ends at the stroke's end (not at
+    # its first 45 ms), and feedback is never derived from traces logged at other rates.
+    from taguchi_tune.backends.simulator import SERVO_PERIOD_S
+    from taguchi_tune.backends.traces import TraceNames
+    from taguchi_tune.control import Gains
+    from taguchi_tune.plant import AxisRequest
+
+    assert AxisRequest(motor="CSMG-04", gains=Gains(80, 4, 800, 100)).ts_s == SERVO_PERIOD_S
+    request = ExperimentRequest(key="k", axes=("M5",),
+                                gains={"M5": {"KP": 120.0, "KI": 2.0, "KL": 500.0, "KF": 900.0}},
+                                noise={"feedrate": 4000.0})
+    backend = SimulatorBackend(seed=1, servo_traces=True)
+    (_, out), = backend.iter_results([request])
+    assert out.traces is not None
+    names = TraceNames.of(backend.describe())
+    cmd = names.signal(out.traces, "M5", "command")
+    fb = names.signal(out.traces, "M5", "feedback")
+    err = names.signal(out.traces, "M5", "following_error")
+    assert cmd is not None and fb is not None and err is not None
+    assert len(fb) == len(cmd) != len(err)
+    t_cmd, seconds = names.time(out.traces, len(cmd))
+    t_err, _ = names.time(out.traces, len(err))
+    assert seconds and t_cmd[-1] == pytest.approx(out.metrics["motion_s"] - SERVO_PERIOD_S)
+    assert np.array_equal(t_err, out.traces["t"])
+    assert cmd.max() > 50 * np.abs(err).max()  # the whole stroke, in counts
+    # A store written before the servo traces were described: no period, no feedback name.
+    old = TraceNames.of({"traces": {"t": {"role": "time"}, "{axis}.command": {"role": "command"},
+                                    "{axis}.position_error": {"role": "following_error"}}})
+    assert old.signal(out.traces, "M5", "feedback") is None  # 50 ms error, 1 ms command
+    t_old, _ = old.time(out.traces, len(cmd))
+    assert t_old[0] == 0.0 and t_old[-1] == pytest.approx(out.traces["t"][-1])

@@ -36,6 +36,10 @@ from taguchi_tune.backends.traces import describe_traces
 from taguchi_tune.errors import InputError, warn_extreme
 from taguchi_tune.paper import FEEDRATE_M_PER_MIN, FEEDRATE_PULSE_50MS
 
+#: The servo period of the simulated axes (``AxisRequest.ts_s``'s default, the 1 ms position
+#: loop of docs/plant-model.md), the sample period of the ``servo_traces`` (tested equal).
+SERVO_PERIOD_S = 1e-3
+
 __all__ = ["EclipseSimulatorBackend", "SimulatorBackend", "EclipseSimulatorOptions",
            "SimulatorOptions", "DEFAULT_NOISE", "experiment_seed"]
 
@@ -133,7 +137,12 @@ class EclipseSimulatorBackend(ExperimentBackend):
                 # contour_error_mm, in mm and degrees).
                 **describe_traces({"t": "time", "{axis}.command": "command",
                                    "{axis}.position_error": "following_error",
-                                   "{axis}.velocity_error": "velocity_error"})}
+                                   "{axis}.velocity_error": "velocity_error",
+                                   **({"{axis}.feedback": "feedback", "{axis}.output": "output"}
+                                      if self.servo_traces else {})},
+                                  # servo_traces: command, feedback and output every servo
+                                  # period (the rest on "t", the 50 ms log)
+                                  period_s=SERVO_PERIOD_S if self.servo_traces else None)}
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse factors, axes, motors, noise and modes the simulator cannot run."""

@@ -118,19 +118,29 @@ class TraceNames:
             return found
         command = self._find(arrays, axis, "command")
         other = self._find(arrays, axis, "following_error" if role == "feedback" else "feedback")
-        if command is None or other is None:
-            return None
-        n = min(len(command), len(other))
-        return command[:n] - other[:n]
+        if command is None or other is None or len(command) != len(other):
+            return None  # absent, or logged at other rates: sample by sample they do not pair
+        return command - other
 
     def time(self, arrays: Mapping[str, np.ndarray], n: int) -> tuple[np.ndarray, bool]:
-        """The sample times of a run with ``n`` samples, and whether they are in seconds
-        (else sample numbers: a backend that gave neither a time trace nor its period)."""
+        """The sample times of a trace of ``n`` samples, and whether they are in seconds.
+
+        The stored time trace when it has ``n`` samples; else (a trace logged at another rate,
+        e.g. every servo period beside a 50 ms log) the backend's sample period; else, beside
+        a time trace of another length, ``n`` samples spread evenly over its span; else sample
+        numbers (a backend that gave neither a time trace nor its period).
+        """
+        logged = None
         for name, role in self.roles.items():
             if role == "time" and "{axis}" not in name and name in arrays:
-                return np.asarray(arrays[name], dtype=float), True
+                logged = np.asarray(arrays[name], dtype=float)
+                break
+        if logged is not None and len(logged) == n:
+            return logged, True
         if self.period_s is not None:
             return np.arange(n) * self.period_s, True
+        if logged is not None and len(logged) >= 2 and n >= 2:
+            return logged[0] + np.arange(n) * ((logged[-1] - logged[0]) / (n - 1)), True
         return np.arange(n, dtype=float), False
 
     def has(self, arrays: Mapping[str, np.ndarray], axis: str) -> bool:

@@ -100,15 +100,15 @@ def latest_trace_figure(title: str, arrays: Mapping[str, np.ndarray], axes: Sequ
             cmd, fb, err = (names.signal(arrays, axis, role)
                             for role in ("command", "feedback", "following_error"))
             colour = _COLOURS[i % len(_COLOURS)]
-            n = max((len(v) for v in (cmd, fb, err) if v is not None), default=0)
-            t, in_s = names.time(arrays, n)
-            seconds = seconds and in_s
-            if cmd is not None:
-                top.plot(*decimate(t, cmd), color=colour, linewidth=0.9)
-            if fb is not None:
-                top.plot(*decimate(t, fb), color=colour, linewidth=0.9, linestyle="--")
-            if err is not None:
-                bottom.plot(*decimate(t, err), color=colour, linewidth=0.8, label=text(axis))
+            for series, where, style in ((cmd, top, {"linewidth": 0.9}),
+                                         (fb, top, {"linewidth": 0.9, "linestyle": "--"}),
+                                         (err, bottom, {"linewidth": 0.8, "label": text(axis)})):
+                if series is None:
+                    continue
+                # Each trace on its own time base: a servo-period trace beside a 50 ms log.
+                t, in_s = names.time(arrays, len(series))
+                seconds = seconds and in_s
+                where.plot(*decimate(t, series), color=colour, **style)
         top.set_ylabel(f"position{suffix}")
         bottom.set_ylabel(f"following error{suffix}")
         bottom.set_xlabel("time (s)" if seconds else "sample")
