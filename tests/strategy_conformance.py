@@ -17,6 +17,7 @@ import sys
 import time
 import warnings
 from collections.abc import Iterator, Sequence
+from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -171,3 +172,18 @@ __all__ = ["BUDGET", "SAFETY", "FACTORS", "Candidate", "Recording", "campaign", 
 
 if __name__ == "__main__":
     _campaign_process(sys.argv[1], sys.argv[2])
+
+
+def canon(value: Any) -> Any:
+    """A proposal as plain, exactly comparable data (arrays as lists, floats bit for bit)."""
+    if is_dataclass(value) and not isinstance(value, type):
+        return {"type": type(value).__name__, **{k: canon(v) for k, v in asdict(value).items()}}
+    if isinstance(value, dict):
+        return {str(k): canon(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [canon(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return canon(value.tolist())
+    if isinstance(value, float | np.floating):
+        return float(value).hex() if math.isfinite(value) else repr(float(value))
+    return value

@@ -3,11 +3,10 @@ one proposal to the next changes no proposal, bit for bit, and the history's sco
 moving trip penalty matches a hand computation."""
 
 import math
-from dataclasses import asdict, is_dataclass
-from typing import Any
 
 import numpy as np
 import pytest
+from strategy_conformance import canon
 
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.tuning import _search, peers
@@ -29,20 +28,6 @@ SPEC = StudySpec("toy", "toy/X", ("X", "Y"), FACTORS, "feedrate", (1.0, 2.0), "a
 WINDOWS = {(a, f.name): Window.of(f, levels) for a in ("X", "Y")
            for f, levels in zip(FACTORS, ([40, 70, 100], [1.0, 2.0, 3.0]), strict=True)}
 
-
-def canon(value: Any) -> Any:
-    """A proposal as plain, exactly comparable data (floats bit for bit)."""
-    if is_dataclass(value) and not isinstance(value, type):
-        return {"type": type(value).__name__, **{k: canon(v) for k, v in asdict(value).items()}}
-    if isinstance(value, dict):
-        return {str(k): canon(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [canon(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return canon(value.tolist())
-    if isinstance(value, float | np.floating):
-        return float(value).hex() if math.isfinite(value) else repr(float(value))
-    return value
 
 
 PEERS = [("random", {}), ("nelder-mead", {}), ("optuna", {"sampler": "tpe"}),

@@ -18,19 +18,16 @@ must be:
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
 import sys
 import time
 import warnings
-from dataclasses import asdict, is_dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 import strategy_conformance as sc
 from cli_runs import done_count
@@ -42,20 +39,6 @@ sc.register_examples()
 NAMES = strategies()
 BASELINE = 3  # the starting gains at the three feedrates
 
-
-def canon(value: Any) -> Any:
-    """A proposal as plain, exactly comparable data (arrays as lists, floats bit for bit)."""
-    if is_dataclass(value) and not isinstance(value, type):
-        return {"type": type(value).__name__, **{k: canon(v) for k, v in asdict(value).items()}}
-    if isinstance(value, dict):
-        return {str(k): canon(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [canon(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return canon(value.tolist())
-    if isinstance(value, float | np.floating):
-        return float(value).hex() if math.isfinite(value) else repr(float(value))
-    return value
 
 
 def assert_on_grid(key: str, gains_by_axis: Any) -> None:
@@ -102,10 +85,12 @@ def test_pure(name):
     assert len(history.batches) >= 1, "the strategy measured nothing"
     for n, said in enumerate(proposals):
         part = history.upto(n)
-        assert canon(strategy.propose(part)) == canon(said), f"batch {n + 1}: not what it said"
+        assert sc.canon(strategy.propose(part)) == sc.canon(said), \
+            f"batch {n + 1}: not what it said"
         fresh = build_strategy(name, sc.context(options))
-        assert canon(fresh.propose(part)) == canon(said), f"batch {n + 1}: a fresh one differs"
-    assert canon(build_strategy(name, sc.context(options)).result(history)) == canon(
+        assert sc.canon(fresh.propose(part)) == sc.canon(said), \
+            f"batch {n + 1}: a fresh one differs"
+    assert sc.canon(build_strategy(name, sc.context(options)).result(history)) == sc.canon(
         strategy.result(history))
     # What it proposes is already inside the bounds and on the grid (not left to the engine).
     for proposal in proposals:
@@ -147,7 +132,7 @@ def test_safety_limits_on_every_request(name, tuned):
 
 
 def _experiments(result: tt.CampaignResult) -> list[tuple[Any, ...]]:
-    return sorted((e.key, canon(e.gains), canon(e.noise), e.status, canon(e.y), e.stage)
+    return sorted((e.key, sc.canon(e.gains), sc.canon(e.noise), e.status, sc.canon(e.y), e.stage)
                   for e in result.experiments)
 
 

@@ -32,11 +32,12 @@ from taguchi_tune.report.blocks import (
     Table,
     cell,
 )
+from taguchi_tune.twin.twin import MoveFit  # the fit quality of one logged move
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["TwinCandidate", "TwinMove", "TwinStudy", "TwinView", "candidate_blocks",
+__all__ = ["TwinCandidate", "TwinStudy", "TwinView", "candidate_blocks",
            "load_twin_views", "twin_blocks", "twin_sn_figure", "twin_overlay_figure",
            "twin_studies", "twin_views"]
 
@@ -74,26 +75,6 @@ class TwinCandidate:
 
 
 @dataclass(frozen=True)
-class TwinMove:
-    """The fit quality on one logged move.
-
-    Attributes
-    ----------
-    key, noise
-        The experiment's key and noise level.
-    in_fit
-        Whether the move was fitted (else held out).
-    nrmse
-        The NRMSE of the twin's following error on it (a fraction).
-    """
-
-    key: str
-    noise: Mapping[str, float]
-    in_fit: bool
-    nrmse: float
-
-
-@dataclass(frozen=True)
 class TwinView:
     """One study tuned on a twin, as the report shows it.
 
@@ -128,7 +109,7 @@ class TwinView:
     mode: str
     position_unit: str
     parameters: tuple[tuple[str, float, str, bool], ...]
-    moves: tuple[TwinMove, ...]
+    moves: tuple[MoveFit, ...]
     overlays: tuple[tuple[str, np.ndarray, np.ndarray, np.ndarray], ...]
 
 
@@ -192,8 +173,7 @@ def _fit(path: str, axis: str, version: tuple[Any, ...], options: Mapping[str, A
         params = tuple((str(p.get("name", "")), float(p.get("value", math.nan)),
                         str(p.get("unit", "")), bool(p.get("fitted", False)))
                        for p in twin.parameters())
-        moves = tuple(TwinMove(m.key, dict(m.noise), bool(m.in_fit), float(m.nrmse))
-                      for m in q.moves)
+        moves = tuple(q.moves)
         overlays = tuple(held_out_overlays(twin, traces))
         out = (bool(twin.ok), str(q.reason), str(twin.law.name),
                str(getattr(twin.model, "mode", "")), str(twin.position_unit), params, moves,
