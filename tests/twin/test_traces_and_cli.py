@@ -117,12 +117,13 @@ def test_servo_period_traces_are_drawn_on_their_own_time_base() -> None:
     # The 50 ms log ("t", the errors) and the servo-period command and feedback of one run:
     # each trace gets its own sample times, so the command ends at the stroke's end (not at
     # its first 45 ms), and feedback is never derived from traces logged at other rates.
-    from taguchi_tune.backends.simulator import SERVO_PERIOD_S
+    from taguchi_tune.backends.simulator import servo_period_s
     from taguchi_tune.backends.traces import TraceNames
     from taguchi_tune.control import Gains
     from taguchi_tune.plant import AxisRequest
 
-    assert AxisRequest(motor="CSMG-04", gains=Gains(80, 4, 800, 100)).ts_s == SERVO_PERIOD_S
+    period = servo_period_s()
+    assert AxisRequest(motor="CSMG-04", gains=Gains(80, 4, 800, 100)).ts_s == period == 1e-3
     request = ExperimentRequest(key="k", axes=("M5",),
                                 gains={"M5": {"KP": 120.0, "KI": 2.0, "KL": 500.0, "KF": 900.0}},
                                 noise={"feedrate": 4000.0})
@@ -137,7 +138,7 @@ def test_servo_period_traces_are_drawn_on_their_own_time_base() -> None:
     assert len(fb) == len(cmd) != len(err)
     t_cmd, seconds = names.time(out.traces, len(cmd))
     t_err, _ = names.time(out.traces, len(err))
-    assert seconds and t_cmd[-1] == pytest.approx(out.metrics["motion_s"] - SERVO_PERIOD_S)
+    assert seconds and t_cmd[-1] == pytest.approx(out.metrics["motion_s"] - period)
     assert np.array_equal(t_err, out.traces["t"])
     assert cmd.max() > 50 * np.abs(err).max()  # the whole stroke, in counts
     # A store written before the servo traces were described: no period, no feedback name.

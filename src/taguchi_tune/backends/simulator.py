@@ -36,10 +36,6 @@ from taguchi_tune.backends.traces import describe_traces
 from taguchi_tune.errors import InputError, warn_extreme
 from taguchi_tune.paper import FEEDRATE_M_PER_MIN, FEEDRATE_PULSE_50MS
 
-#: The servo period of the simulated axes (``AxisRequest.ts_s``'s default, the 1 ms position
-#: loop of docs/plant-model.md), the sample period of the ``servo_traces`` (tested equal).
-SERVO_PERIOD_S = 1e-3
-
 __all__ = ["EclipseSimulatorBackend", "SimulatorBackend", "EclipseSimulatorOptions",
            "SimulatorOptions", "DEFAULT_NOISE", "experiment_seed"]
 
@@ -142,7 +138,7 @@ class EclipseSimulatorBackend(ExperimentBackend):
                                       if self.servo_traces else {})},
                                   # servo_traces: command, feedback and output every servo
                                   # period (the rest on "t", the 50 ms log)
-                                  period_s=SERVO_PERIOD_S if self.servo_traces else None)}
+                                  period_s=servo_period_s() if self.servo_traces else None)}
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse factors, axes, motors, noise and modes the simulator cannot run."""
@@ -390,6 +386,15 @@ class EclipseSimulatorBackend(ExperimentBackend):
                 finally:  # the caller stopped early (an interrupt): simulate no more chunks
                     for future in futures:
                         future.cancel()
+
+
+def servo_period_s() -> float:
+    """The servo period of the simulated axes: the requests' ``ts_s`` (the 1 ms position loop
+    of docs/plant-model.md), the sample period of the ``servo_traces``."""
+    from taguchi_tune.plant import AxisRequest
+
+    (ts,) = (f.default for f in dataclasses.fields(AxisRequest) if f.name == "ts_s")
+    return float(ts)  # type: ignore[arg-type]
 
 
 def _machine_chunk(n_runs: int) -> int:
