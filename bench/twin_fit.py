@@ -10,8 +10,10 @@ Two kinds of store, made here unless given:
 
 For every axis: the fit (:func:`taguchi_tune.fit_twin`), its NRMSE on the held-out moves, and
 a pre-tune sweep of ``--sweep`` random gain sets around the campaign's first windows at every
-noise level (``Twin.sweep``), timed on one core. Targets (docs/twin.md): NRMSE <= 10 % on
-held-out moves; fit + sweep of >= 1000 gain sets <= 15 s per axis.
+noise level (``Twin.sweep``), timed on one core; then the strategy's pre-tune: the residual at
+the baseline's gains carried both ways (``Twin.with_residual``) and the same sweep through it.
+Targets (docs/twin.md): NRMSE <= 10 % on held-out moves; fit + sweep of >= 1000 gain sets <=
+15 s per axis.
 
 Usage: ``python bench/twin_fit.py --json [--figures DIR]``
 """
@@ -101,6 +103,16 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
     t1 = time.perf_counter()
     sweep = twin.sweep(gains)
     sweep_s = time.perf_counter() - t1
+    # The strategy's pre-tune: the residual at one measured gain set (the baseline's here;
+    # the strategy takes the best so far), then the sweep through it, carried both ways
+    # (two kernels a lane), timed in wall and CPU seconds.
+    moves = read_traces(store, axis).moves
+    t2, c2 = time.perf_counter(), time.process_time()
+    done = twin.with_residual(moves, moves[0].gains, carry="both")
+    residual_s, residual_cpu = time.perf_counter() - t2, time.process_time() - c2
+    t3, c3 = time.perf_counter(), time.process_time()
+    done.sweep(gains)
+    pretune_s, pretune_cpu = time.perf_counter() - t3, time.process_time() - c3
     q = twin.quality
     y_err, y_rank = _y_errors(store, axis, twin)
     doc: dict[str, Any] = {
@@ -114,6 +126,9 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
         "y_rank_correlation_held_out": y_rank,
         "sweep_lanes": n_sweep * len(twin.strokes), "sweep_s": sweep_s,
         "fit_plus_sweep_s": fit_s + sweep_s,
+        "residual_s": residual_s, "residual_cpu_s": residual_cpu,
+        "pretune_sweep_s": pretune_s, "pretune_sweep_cpu_s": pretune_cpu,
+        "fit_residual_pretune_s": fit_s + residual_s + pretune_s,
         "sweep_tripped_fraction": float(np.mean(sweep.tripped.any(axis=1))),
         "parameters": {p["name"]: [p["value"], p["unit"]] for p in twin.parameters()
                        if p["fitted"] or p["value"] != 0.0},

@@ -122,6 +122,21 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> Non
     assert abs(first["predicted_sn"][best] - first["measured_sn"][best]) <= first[
         "half_width_db"], first
     assert first["confirmed"] and "confirmed" in first["describe"]
+    # After a confirmation the twin asks the machine again only where it predicts a gain
+    # over the best measured set; it stops when it predicts none.
+    measured = [spec.sn_of(history.start.y["X"])]
+    previous_confirmed = False
+    for m in history.batches:
+        label = m.batch.candidates[0].label
+        plan = m.batch.plan
+        if previous_confirmed:
+            assert plan["predicted_sn"][label] > max(measured)
+        measured.append(spec.sn_of(m.y["X"][0]))
+        previous_confirmed = abs(measured[-1] - plan["predicted_sn"][label]) <= plan[
+            "half_width_db"]
+    assert (prop.next.reason.startswith("the machine confirmed the twin, and the twin "
+                                        "predicts nothing better")
+            or "budget" in prop.next.reason), prop.next.reason
     assert max(machine.max_fe) <= LIMIT and not any(
         m.tripped for m in history.batches)
     result = strategy.result(history)
@@ -203,11 +218,12 @@ def test_the_simulator_logs_servo_traces_for_a_twin_campaign(tmp_path: Any) -> N
 
 
 def test_identifies_on_the_taguchi_array_first_then_tunes_on_the_twin() -> None:
-    # With room for it, the first batch is the Taguchi rule's first L9 around the start (the
-    # moves the twin is identified on); the twin's batches follow, inside the bounds, safe.
+    # identify = "taguchi", with room for it: the first batch is the Taguchi rule's first L9
+    # around the start (the moves the twin is identified on); the twin's batches follow,
+    # inside the bounds, safe.
     spec, machine = _spec(), Machine()
     history = _start(spec, machine)
-    strategy = _strategy(budget=36, samples=300)
+    strategy = _strategy(budget=36, samples=300, identify="taguchi")
     first = strategy.propose(history).next
     assert isinstance(first, Batch) and "twin_identify" in first.plan
     assert len(first.candidates) == 9 and first.plan.get("strategy") != "twin"
@@ -261,6 +277,39 @@ def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip
     assert hi[kp] == pytest.approx((1.5 * 35.0 - 1.0) / (80.0 - 1.0))
 
 
+def test_a_gain_set_measured_far_worse_bounds_the_region_and_leaves_the_fit() -> None:
+    from types import SimpleNamespace
+
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(growth=2.0)
+    twin = SimpleNamespace(law=Law("linuxcnc_pid"), factor_map={"Pgain": "Pgain", "FF1": "FF1"})
+    box = strategy.box
+    kp = list(box.slots).index(("X", "Pgain"))
+    centre, span = box.point(START), np.ones(box.dim)
+    # A twin candidate at Pgain 60 the machine measured 3 dB below the start, the twin having
+    # predicted 10 dB above it: the S/N turned down past the gains held (an instability the
+    # family lacks). The region stops half way from the first window's top (35) to it.
+    far = Batch("trial", "twin 1", "doe1/X/w1", (Candidate({"X": {"Pgain": 60.0, "FF1": 0.9}},
+                                                           "c1"),),
+                {"strategy": "twin", "half_width_db": 0.5,
+                 "predicted_sn": {"c1": history.start.sn["X"] + 10.0}})
+    start_y = np.asarray(history.start.y["X"], dtype=float).reshape(1, -1)
+    worse = history.then(Measured(far, {"X": start_y * 10 ** (3 / 20)}, tripped=0,
+                                  keys=("w/a", "w/b", "w/c")))
+    _, hi = strategy._region(worse, centre, span, strategy.options.reach, twin)
+    assert hi[kp] == pytest.approx((0.5 * (35.0 + 60.0) - 1.0) / (80.0 - 1.0))
+    # Its moves are kept out of the next fit; a candidate measured within twice the
+    # interval is not.
+    assert strategy._unmodelled(worse) == {"w/a", "w/b", "w/c"}
+    near = Batch("trial", "twin 1", "doe1/X/w1", far.candidates,
+                 {"strategy": "twin", "half_width_db": 0.5,
+                  "predicted_sn": {"c1": history.start.sn["X"] - 3.5}})
+    fine = history.then(Measured(near, {"X": start_y * 10 ** (3 / 20)}, tripped=0,
+                                 keys=("w/a", "w/b", "w/c")))
+    assert strategy._unmodelled(fine) == set()
+
+
 def test_a_version_1_decision_still_reads_back() -> None:
     # Stores written before the candidates' gains and the fit's NRMSE were kept.
     import math
@@ -299,3 +348,16 @@ def test_the_region_grows_only_from_confirmed_candidates_with_anchor_confirmed()
                 {"strategy": "twin", "predicted_sn": {"c1": sn + 0.1}, "half_width_db": 0.5})
     confirmed = history.then(Measured(hit, measured.y, keys=measured.keys))
     assert strategy._confirmed_best(confirmed) == better
+
+
+def test_a_budget_too_small_for_the_identification_says_so() -> None:
+    # identify = "taguchi" with 12 experiments: the L9 (27) and a twin batch do not fit; the
+    # first twin batch says the identification was skipped, and why, in one line.
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    first = _strategy(budget=12, identify="taguchi", samples=200).propose(history).next
+    assert isinstance(first, Batch) and first.plan["strategy"] == "twin"
+    assert first.note.startswith("identification skipped: the budget of 12 experiments")
+    assert "\n" not in first.note
+    plain = _strategy(budget=12, samples=200).propose(history).next
+    assert isinstance(plain, Batch) and plain.note == ""

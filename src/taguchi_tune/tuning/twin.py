@@ -2,24 +2,32 @@
 (docs/twin.md §6).
 
 Every call refits the twin (:func:`taguchi_tune.twin.fit.fit_traces`) on the traces of every
-experiment of the history (baseline first), then:
+experiment of the history (baseline first; the moves of candidates the machine measured far
+below their prediction are left out: :meth:`TwinStrategy._unmodelled`), completes it with the
+**residual** measured at the best gain set so far (what the family does not model, carried to
+other gains through the loop and as measured, the worse of the two:
+:meth:`taguchi_tune.twin.twin.Twin.with_residual`), then:
 
-1. **Fit bad** (the twin says so in one line, or the backend logs no traces): the strategy
-   falls back to the model-free Taguchi rule (:class:`~taguchi_tune.tuning.taguchi.
-   TaguchiStrategy`) from the best measured gains for the rest of the budget, and says why.
-2. **Tune on the twin**: a dense random search of ``samples`` gain sets in a trust region (the
-   best measured gains ± ``reach`` first-window spans, inside the bounds and on the grid),
-   then as many again around its three best; every gain set at every noise level the study
-   measures, the same response and S/N. A gain set the twin predicts to trip, or to exceed the
-   campaign's following-error limit, is never sent.
+1. **Fit bad** (the twin says so in one line, or the backend logs no traces): when an earlier
+   batch's fit passed, that fit (on the traces it had) is kept and the plan says so;
+   otherwise the strategy falls back to the model-free Taguchi rule
+   (:class:`~taguchi_tune.tuning.taguchi.TaguchiStrategy`) from the best measured gains for
+   the rest of the budget, and says why.
+2. **Tune on the twin**: a dense random search of ``samples`` gain sets in a trust region
+   (every gain up to ``growth`` times its value in the best measured set, below any loop gain
+   that tripped or measured far worse; :meth:`TwinStrategy._region`), then as many again
+   around its three best; every gain set at every noise level the study measures, the same
+   response and S/N. A gain set the twin predicts to trip, or to exceed the campaign's
+   following-error limit, is never sent.
 3. **Send** the twin's ``batch`` best distinct gain sets to the machine; their predictions
    (offset-corrected by the twin's median error on the gain sets measured so far) and
    interval are kept in the batch's plan.
-4. **Stop** when the machine confirms the twin's best within its interval (``confirm_db`` or
-   twice the median deviation of the twin's errors so far, at most four times ``confirm_db``)
-   inside the trust region, or at the budget. Confirmed on the region's edge: the region
-   moves to the new best (times ``widen``); not confirmed: refit, the region half as wide.
-   A candidate nearer a gain set that tripped on the machine than the best measured one is
+4. **Decide** when the machine has measured them: confirmed within the interval
+   (``confirm_db`` or twice the median deviation of the twin's errors so far, at most four
+   times ``confirm_db``): search again from the new best, and **stop** when the twin predicts
+   nothing better than the best measured beyond its interval (``confirmed = "stop"``: stop
+   at once); not confirmed: refit, the region's growth shrinks; at the budget: stop. A
+   candidate nearer a gain set that tripped on the machine than the best measured one is
    never sent.
 
 Purity: the fit is deterministic (seeded starts, one BLAS thread), the random search is seeded
@@ -29,9 +37,10 @@ its batch's plan: a resumed campaign asks exactly what an uninterrupted one woul
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -72,8 +81,10 @@ class TwinOptions(BaseModel):
     identify
         ``"taguchi"``: the first batch is the Taguchi rule's first array around the start
         (the paper's L9: nine gain sets that hold the axis, at every noise level), the moves
-        the twin is identified on, when the budget leaves room for it and one twin batch;
-        ``"none"``: the twin is fitted on the baseline alone.
+        the twin is identified on, when the budget leaves room for it and one twin batch
+        (otherwise the first twin batch's note says it was skipped); ``"none"`` (default):
+        the twin is fitted on the baseline alone, its residual anchored there, and every
+        experiment after it is a twin candidate.
     batch
         Candidates sent to the machine per batch.
     samples
@@ -91,8 +102,13 @@ class TwinOptions(BaseModel):
         twin's family does not model the instability high gains reach, docs/twin.md §6);
         ``None``: the ``reach`` box.
     edge
-        A confirmation on the trust region's edge: ``"stop"`` (as inside it), or
-        ``"widen"``: the region moves to it (times ``widen``) and the search goes on.
+        With ``confirmed = "stop"``, a confirmation on the trust region's edge: ``"stop"``
+        (as inside it), or ``"widen"``: the region moves to it (times ``widen``) and the
+        search goes on.
+    confirmed
+        After a confirmation: ``"continue"``, search again from the best measured gains and
+        stop only when the twin predicts nothing better beyond its interval (or at the
+        budget); ``"stop"``: stop at the first confirmation.
     anchor
         What the loop gains' growth counts from: ``"best"``, the best measured gain set;
         ``"confirmed"``, the best among the start, the identification rows and the twin's
@@ -105,6 +121,11 @@ class TwinOptions(BaseModel):
         (at most four times it: twice the median deviation of the twin's errors).
     max_nrmse, harmonics, period, max_fit_moves
         Passed to the fit (docs/twin.md §4).
+    residual
+        How every prediction adds the following error the family does not model, as measured
+        at the best measured gain set (:meth:`taguchi_tune.twin.twin.Twin.with_residual`):
+        ``"loop"``, as an input disturbance through the loop; ``"measured"``, as measured;
+        ``"both"``, the worse prediction of the two; ``"none"``: the model alone.
     discrepancy, ridge
         How the machine corrects the twin's S/N: ``"linear"``, a correction linear in the
         gains fitted (ridge ``ridge`` on its slopes, dB per window span) to the measured
@@ -121,14 +142,15 @@ class TwinOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     budget: int = Field(default=36, ge=1)
-    identify: Literal["taguchi", "none"] = "taguchi"
+    identify: Literal["taguchi", "none"] = "none"
     batch: int = Field(default=1, ge=1, le=27)
     samples: int = Field(default=1500, ge=10, le=100_000)
     reach: float = Field(default=2.0, gt=0.0)
     widen: float = Field(default=1.0, ge=1.0)
-    growth: float | None = Field(default=2.0, gt=1.0)
+    growth: float | None = Field(default=1.5, gt=1.0)
     ff_growth: float | None = None
     edge: Literal["stop", "widen"] = "stop"
+    confirmed: Literal["stop", "continue"] = "continue"
     anchor: Literal["best", "confirmed"] = "best"
     recent_fit: int = Field(default=2, ge=0, le=8)
     discrepancy: Literal["linear", "offset"] = "offset"
@@ -138,6 +160,7 @@ class TwinOptions(BaseModel):
     harmonics: int = Field(default=4, ge=0, le=8)
     period: float | None = Field(default=None, gt=0.0)
     max_fit_moves: int = Field(default=12, ge=2)
+    residual: Literal["both", "loop", "measured", "none"] = "both"
     bounds: dict[str, tuple[float, float]] | None = None
 
 
@@ -160,8 +183,9 @@ class TwinDecision(DecisionRecord):
     confirmed
         Whether the machine measured the twin's best within the interval.
     next
-        ``"stop"``, ``"widen"`` (confirmed on the trust region's edge), ``"refit"`` or
-        ``"fallback"``; ``reason`` says why in words.
+        ``"stop"``, ``"continue"`` (confirmed: search again from the best), ``"widen"``
+        (confirmed on the trust region's edge), ``"refit"`` or ``"fallback"``; ``reason``
+        says why in words.
     candidates
         Per candidate label: the gains sent (version 2; empty when read from a version-1
         record).
@@ -278,20 +302,67 @@ class TwinStrategy(Strategy):
         return Proposal(batch, decisions)
 
     # ------------------------------------------------------------------ the twin
-    def _fit(self, history: History) -> Any:
+    def _fit(self, history: History, upto: int | None = None) -> Any:
+        """The twin fitted on the history's traces (those of its first ``upto`` batches),
+        completed by the residual at the best measured gains of the whole history."""
         from taguchi_tune.twin.fit import fit_traces
         from taguchi_tune.twin.traces import history_traces
 
         o = self.options
+        full = history
+        if upto is not None:
+            history = history.upto(upto)
         # After the identification, the twin's own candidates' moves (nearest the next
         # question) are always fitted: up to ``recent_fit`` batches of them.
         n = len(history.spec.noise_levels)
         twin_rows = [len(m.batch.candidates) for m in history.batches
                      if m.batch.plan.get("strategy") == "twin"][-o.recent_fit:]
         recent = n * sum(twin_rows) if o.recent_fit else 0
-        return fit_traces(history_traces(history), max_nrmse=o.max_nrmse,
-                          harmonics=o.harmonics, period=o.period,
-                          max_fit_moves=o.max_fit_moves, recent=recent)
+        traces = history_traces(history)
+        outside = self._unmodelled(history)
+        if outside:
+            traces = replace(traces, moves=tuple(m for m in traces.moves
+                                                 if m.key not in outside))
+        twin = fit_traces(traces, max_nrmse=o.max_nrmse, harmonics=o.harmonics,
+                          period=o.period, max_fit_moves=o.max_fit_moves, recent=recent)
+        if o.residual != "none" and twin.ok:
+            # What the family does not model, as the machine measured it at the best gains
+            # (docs/twin.md §4): the twin's predictions near them become the machine's.
+            best = best_measured(full).gains[full.spec.axes[0]]
+            with contextlib.suppress(InputError):
+                twin = twin.with_residual(history_traces(full).moves, best,
+                                          carry=o.residual)
+        return twin
+
+    def _kept_fit(self, history: History) -> int | None:
+        """How many batches the last twin batch's fit used (its plan's ``fit_upto``), when
+        that fit passed the gate; ``None`` before the first twin batch."""
+        for m in reversed(history.batches):
+            plan = m.batch.plan
+            if plan.get("strategy") == "twin":
+                upto = plan.get("fit_upto")
+                return None if upto is None else int(upto)
+        return None
+
+    def _unmodelled(self, history: History) -> set[str]:
+        """The experiments of the twin's candidates the machine measured far below the
+        prediction (more than twice the interval, or tripped): an instability the family does
+        not model (a resonance that chatters, docs/twin.md §6). Fitted, they would spoil the
+        model everywhere else; they bound the trust region instead (:meth:`_region`)."""
+        n = len(history.spec.noise_levels)
+        axis = history.spec.axes[0]
+        out: set[str] = set()
+        for m in history.batches:
+            plan = m.batch.plan
+            if plan.get("strategy") != "twin":
+                continue
+            hw = float(plan["half_width_db"])
+            for r, c in enumerate(m.batch.candidates):
+                pred = float(plan["predicted_sn"].get(c.label, math.nan))
+                got = history.spec.sn_of(m.y[axis][r])
+                if not got >= pred - 2.0 * hw:  # NaN-safe: a trip is -inf
+                    out.update(m.keys[r * n:(r + 1) * n])
+        return out
 
     def _predict(self, twin: Any, history: History, sets: Sequence[Gains]
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -435,8 +506,15 @@ class TwinStrategy(Strategy):
                                                                      0.0, 1.0)
         shrink = reach / o.reach
         feed = FEED_FORWARD.get(twin.law.name, frozenset())
-        tripped = [e.gains for e in evaluations(history) if not e.complete]
+        done = evaluations(history)
+        tripped = [e.gains for e in done if not e.complete]
         best = best_measured(history).gains
+        # A gain set the machine measured clearly below the best (twice the interval's
+        # floor) marks, like a trip, where the S/N turns down: past the best loop gains that
+        # is the stability boundary the family does not model (docs/twin.md §6).
+        top_value = max((e.value for e in done if e.complete), default=-math.inf)
+        worse = [e.gains for e in done
+                 if e.complete and e.value < top_value - 2.0 * o.confirm_db]
         if o.anchor == "confirmed":
             best = self._confirmed_best(history)
         hi = np.ones(self.box.dim)
@@ -456,6 +534,10 @@ class TwinStrategy(Strategy):
                 over = [t[a][f] for t in tripped if t[a][f] > top]
                 if over:
                     limit = min(limit, max(top, 0.9 * min(over)))
+                down = [w[a][f] for w in worse if w[a][f] > top]
+                if down:
+                    # Half way to it: the S/N turned down somewhere between.
+                    limit = min(limit, max(top, 0.5 * (top + min(down))))
             hi[i] = (limit - self.box.low[i]) / (self.box.high[i] - self.box.low[i])
         hi = np.clip(np.maximum(hi, centre), 0.0, 1.0)
         return np.zeros(self.box.dim), hi
@@ -496,10 +578,14 @@ class TwinStrategy(Strategy):
         hw = float(plan["half_width_db"])
         confirmed = bool(abs(measured[best] - pred[best]) <= hw)
         left = (self.options.budget - spent(history)) // len(spec.noise_levels)
-        if confirmed and not (plan.get("at_edge", False) and self.options.edge == "widen"):
+        if confirmed and self.options.confirmed == "stop" and not (
+                plan.get("at_edge", False) and self.options.edge == "widen"):
             nxt, reason = "stop", "the machine confirmed the twin's optimum"
         elif left < 1:
             nxt, reason = "stop", f"budget of {self.options.budget} experiments spent"
+        elif confirmed and self.options.confirmed == "continue":
+            nxt, reason = "continue", ("the machine confirmed the twin: refit, search again "
+                                       "from the best measured gains")
         elif why_not is not None:
             nxt, reason = "fallback", f"the refitted twin does not fit ({why_not}): Taguchi rule"
         elif confirmed:
@@ -563,6 +649,7 @@ class TwinStrategy(Strategy):
         if room < 1:
             return Proposal(Stop(f"budget of {self.options.budget} experiments spent"))
         why: str | None = None
+        skipped = ""
         if not history.batches and self.options.identify == "taguchi":
             try:
                 from taguchi_tune.twin.traces import history_traces
@@ -574,11 +661,26 @@ class TwinStrategy(Strategy):
                 ident = self._identify(history)
                 if ident is not None:
                     return ident
+                skipped = (f"identification skipped: the budget of {self.options.budget} "
+                           "experiments leaves no room for the Taguchi rule's first array "
+                           "and one twin batch; the twin is fitted on the baseline alone")
         twin = None
         try:
             if why is not None:
                 raise InputError(why)
             twin = self._fit(history)
+            fit_upto = len(history.batches)
+            fit_line = twin.quality.reason
+            kept = self._kept_fit(history)
+            if not twin.ok and kept is not None:
+                # The new moves spoil the refit (an unmodelled effect at the newest gains, or
+                # a held-out judge of a few moves): keep the fit the last batch passed with,
+                # on the traces it had, and say so. The machine still judges every batch.
+                again = self._fit(history, upto=kept)
+                if again.ok:
+                    fit_line = (f"refit not used ({twin.quality.reason}); the fit on the "
+                                f"first {kept} batches kept: {again.quality.reason}")
+                    twin, fit_upto = again, kept
             if not twin.ok:
                 why = twin.quality.reason
         except InputError as exc:
@@ -605,9 +707,19 @@ class TwinStrategy(Strategy):
                             decisions)
         hw = max(self.options.confirm_db,
                  min(2.0 * spread if math.isfinite(spread) else 0.0, 4.0 * self.options.confirm_db))
+        if decision is not None and decision.confirmed:
+            # The twin was right last time: ask the machine again only where it predicts a
+            # gain over the best measured gain set (within the interval a gain is still more
+            # likely than not, and the budget pays for it).
+            top = max(e.value for e in evaluations(history) if e.complete)
+            if chosen[0][1] <= top:  # (the search's S/N is corrected already)
+                return Proposal(Stop(
+                    f"the machine confirmed the twin, and the twin predicts nothing better "
+                    f"than the best measured {top:.2f} dB (best candidate "
+                    f"{chosen[0][1]:.2f} ± {hw:.2f} dB)"), decisions)
         t = sum(1 for m in history.batches if m.batch.plan.get("strategy") == "twin") + 1
         cands = tuple(Candidate(g, f"c{i + 1}") for i, (g, _) in enumerate(chosen))
-        plan = {"strategy": "twin", "round": t, "fit": twin.quality.reason,
+        plan = {"strategy": "twin", "round": t, "fit": fit_line, "fit_upto": fit_upto,
                 "reach": reach, "at_edge": edge,
                 "nrmse_median": twin.quality.nrmse_median, "mode": twin.model.mode,
                 "period": twin.model.period, "offset_db": offset, "half_width_db": hw,
@@ -615,7 +727,7 @@ class TwinStrategy(Strategy):
         if coef is not None:
             plan["discrepancy_db"] = [float(v) for v in coef]
         return Proposal(Batch("trial", f"{self.label} twin {t}".strip(), f"{spec.key}/w{t}",
-                              cands, plan), decisions)
+                              cands, plan, note=skipped), decisions)
 
     def result(self, history: History) -> Measurement:
         """The best fully measured gain set (never the twin's unmeasured prediction)."""

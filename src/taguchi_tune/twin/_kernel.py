@@ -14,9 +14,13 @@ The following error ``e[k] = c[k] − f[k]`` uses the feedback the backend logs 
 ``k``: the one the law read (``align = 0``: the simulator's encoder at the sample) or the one
 measured after it (``align = 1``: LinuxCNC's sampler, last in the servo thread). The kernel
 adds the position-periodic disturbance (:mod:`taguchi_tune.twin.model`), evaluated at the
-start of each period at the model's position and commanded direction. The kernel
-accumulates max |e| and Σe² over every period, and the paper's index y (docs/design.md §3.3)
-on every ``log_every``-th period, in the form :func:`taguchi_tune.control.metrics.index_y`
+start of each period at the model's position and commanded direction. The kernel adds the
+stroke's input **disturbance** per period (when given) to the ripple's, and the stroke's
+**residual** (when given: the following error the family does not model, as measured at one
+gain set, :meth:`taguchi_tune.twin.twin.Twin.with_residual`) to ``e[k]``; the logged feedback
+then reads ``c[k] − e[k]``. It accumulates max |e| and Σe² over every period, and the paper's
+index y (docs/design.md §3.3) on every ``log_every``-th period, in the form
+:func:`taguchi_tune.control.metrics.index_y`
 computes it: ``(Σ|e_i − e_0| / L + Σ|e_i − e_{i−1}| / v_max) / n``. A lane whose |e| exceeds
 ``fe_limit`` (0: none) or whose state is not finite trips and stops there.
 """
@@ -75,12 +79,16 @@ def run_twin_kernel(
     n_sub: int,
     log_every: int,
     align: int,
+    residual: np.ndarray,  # [T, N] following error the model lacks, per period; [T, 0]: none
+    disturbance: np.ndarray,  # [T, N] input disturbance per period (as the ripple); [T, 0]: none
     stats: np.ndarray,  # out [L, 5]: max|e|, sum e^2, periods run, y, tripped (0/1)
     trace: np.ndarray,  # out [L, N, 2] feedback as logged, law output; [L, 0, 2] for none
 ) -> None:
     """Simulate every lane; results in ``stats`` and (when it has room) ``trace``."""
     dt = ts / n_sub
     keep = trace.shape[1] > 0
+    n_res = residual.shape[1]
+    n_dis = disturbance.shape[1]
     st = np.zeros(N_LAW_STATE)
     for lane in range(tables.shape[0]):
         t = tables[lane]
@@ -126,6 +134,8 @@ def run_twin_kernel(
             dc = c - c_prev
             c_prev = c
             dist_k = _ripple(mp, p, 1.0 if dc > 0.0 else (-1.0 if dc < 0.0 else 0.0))
+            if k < n_dis:
+                dist_k += disturbance[t, k]
             u_out = u
             if omax > 0.0:
                 u = min(max(u, -omax), omax)
@@ -180,6 +190,11 @@ def run_twin_kernel(
             meas = _measure(xl, q)
             f = meas if align == 1 else fb_in
             e = c - f
+            if k < n_res:
+                # The machine's error the family does not model, as measured (docs/twin.md
+                # §4): in the metrics and the trip check, not fed back to the law.
+                e += residual[t, k]
+                f = c - e
             n_run = k + 1
             if keep:
                 trace[lane, k, 0] = f

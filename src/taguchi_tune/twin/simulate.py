@@ -66,11 +66,32 @@ class LaneResults:
     output: Array | None
 
 
+def _per_stroke(what: str, tables: Sequence[Array | None] | None, n_strokes: int,
+                n_max: int) -> Array:
+    """A ``[strokes, periods]`` table of per-period inputs (zero where ``None`` or after a
+    table's end; ``[strokes, 0]`` for none)."""
+    if tables is None:
+        return np.zeros((n_strokes, 0))
+    if len(tables) != n_strokes:
+        raise InputError(f"one {what} (or None) per stroke")
+    width = max((np.size(r) for r in tables if r is not None), default=0)
+    out = np.zeros((n_strokes, min(width, n_max)))
+    for i, r in enumerate(tables):
+        if r is not None:
+            r = np.asarray(r, dtype=np.float64).reshape(-1)[:out.shape[1]]
+            if not np.all(np.isfinite(r)):
+                raise InputError(f"the {what} of stroke {i} is not finite")
+            out[i, :r.size] = r
+    return out
+
+
 def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
               models: TwinModel | Sequence[TwinModel], strokes: Sequence[Stroke],
               lane_strokes: Sequence[int], *, align: int, fe_limit: float = 0.0,
               n_sub: int = 4, traces: bool = False,
-              integ0: Sequence[float] | None = None) -> LaneResults:
+              integ0: Sequence[float] | None = None,
+              residual: Sequence[Array | None] | None = None,
+              disturbance: Sequence[Array | None] | None = None) -> LaneResults:
     """Simulate lanes of (law parameters, model, stroke) in one compiled call.
 
     Parameters
@@ -91,6 +112,13 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
         Return every lane's feedback (as logged) and law output per period.
     integ0
         Per lane, the law's integrator state before the run (default 0: empty).
+    residual
+        Per stroke, a following error added to the model's every period (``None``: none;
+        shorter than the stroke: none after its end): the machine's error the family does not
+        model (:meth:`taguchi_tune.twin.twin.Twin.with_residual`).
+    disturbance
+        Per stroke, an input disturbance per period, in the ripple's units (a speed in the
+        velocity mode, an acceleration in the others; :mod:`taguchi_tune.twin.model`).
     """
     n = len(lane_params)
     if n == 0 or len(lane_strokes) != n:
@@ -131,11 +159,13 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
     i0 = np.zeros(n) if integ0 is None else np.asarray(integ0, dtype=np.float64).reshape(-1)
     if i0.shape != (n,) or not np.all(np.isfinite(i0)):
         raise InputError(f"integ0 must be {n} finite values")
+    res_tab = _per_stroke("residual", residual, len(strokes), n_max)
+    dis_tab = _per_stroke("disturbance", disturbance, len(strokes), n_max)
     stats = np.zeros((n, 5))
     trace = np.zeros((n, n_max if traces else 0, 2))
     run_twin_kernel(law.code, law_par, model_par, tab, cmd, steps, fb0, dist, vmax, i0,
                     float(fe_limit), float(ts), int(n_sub), int(log_every), int(align),
-                    stats, trace)
+                    res_tab, dis_tab, stats, trace)
     n_run = stats[:, 2].astype(np.int64)
     return LaneResults(
         max_following_error=stats[:, 0].copy(),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -137,6 +137,9 @@ class Twin:
         One logged command per noise level.
     quality
         The fit's quality on held-out moves (``quality.ok``).
+    residual
+        Per stroke, the measured following error the model does not reproduce (``None``:
+        the model alone; :meth:`with_residual`).
     """
 
     axis: str
@@ -153,6 +156,12 @@ class Twin:
     free: tuple[str, ...]
     quality: FitQuality
     n_sub: int = 4
+    residual: tuple[Array | None, ...] | None = None
+    residual_gains: Mapping[str, float] | None = None
+    disturbance: tuple[Array | None, ...] | None = None
+    #: The same twin with the residual carried the other way (:meth:`with_residual`,
+    #: ``carry = "both"``): :meth:`sweep` gives the worse of the two.
+    other: Twin | None = None
 
     @property
     def ok(self) -> bool:
@@ -206,7 +215,8 @@ class Twin:
         idx = list(range(len(self.strokes))) if noise is None else [self._stroke_index(noise)]
         res = run_lanes(self.law, [params] * len(idx), self.model, self.strokes, idx,
                         align=self.align, fe_limit=self.fe_limit, n_sub=self.n_sub,
-                        traces=True)
+                        traces=True, residual=self.residual,
+                        disturbance=self.disturbance)
         assert res.feedback is not None and res.output is not None
         runs = []
         for lane, i in enumerate(idx):
@@ -230,16 +240,146 @@ class Twin:
         lanes = [p for p in params for _ in range(n_lev)]
         tabs = [i for _ in params for i in range(n_lev)]
         res = run_lanes(self.law, lanes, self.model, self.strokes, tabs, align=self.align,
-                        fe_limit=self.fe_limit, n_sub=self.n_sub)
+                        fe_limit=self.fe_limit, n_sub=self.n_sub, residual=self.residual,
+                        disturbance=self.disturbance)
         shape = (len(params), n_lev)
         y = res.y.reshape(shape)
         tripped = res.tripped.reshape(shape)
+        fe_max = res.max_following_error.reshape(shape)
+        fe_rms = res.rms_following_error.reshape(shape)
+        if self.other is not None:
+            # Two hypotheses of where the unmodelled error enters: the worse of the two.
+            alt = self.other.sweep(gain_sets)
+            y, tripped = np.maximum(y, alt.y), tripped | alt.tripped
+            fe_max = np.maximum(fe_max, alt.max_following_error)
+            fe_rms = np.maximum(fe_rms, alt.rms_following_error)
         sn = np.array([-math.inf if tripped[i].any() else sn_smaller(y[i])
                        for i in range(len(params))])
-        return SweepResult(noise=self.noise_levels, y=y,
-                           max_following_error=res.max_following_error.reshape(shape),
-                           rms_following_error=res.rms_following_error.reshape(shape),
-                           tripped=tripped, sn=sn)
+        return SweepResult(noise=self.noise_levels, y=y, max_following_error=fe_max,
+                           rms_following_error=fe_rms, tripped=tripped, sn=sn)
+
+    def with_residual(self, moves: Sequence[Any], gains: Mapping[str, float] | None, *,
+                      through_loop: bool = True, regularisation: float = 1e-2,
+                      carry: str | None = None) -> Twin:
+        """The twin completed by what it does not model, measured at ``gains``.
+
+        The family is a smooth, low-order model; the machine's error also holds what repeats
+        along the stroke at a feedrate (friction varying along the travel, torque ripple,
+        cogging, run-out) and its measurement noise. Where the model's own error is large
+        (low gains, no feed-forward) that part is small and the fit does not see it; near the
+        optimum (high gains, the feed-forward cancelling the lag) it is most of the error, and
+        a twin without it predicts errors ten times too small (docs/twin.md §4, "The
+        residual"). Per noise level, with ``r = e_measured − e_model`` at ``gains``:
+
+        1. ``through_loop``: the input disturbance ``d`` (a speed in the velocity mode, an
+           acceleration otherwise, as the ripple) whose response through the model's closed
+           loop at ``gains`` best gives ``r``: Wiener deconvolution by the loop's impulse
+           response ``h`` (the linearised model: no dead band, friction, quantisation or
+           limits), ``D = H* R / (|H|² + λ max|H|²)``. A disturbance that enters at the
+           drive is attenuated by the loop gains and not cancelled by the feed-forward: it
+           carries to other gains as the machine's would.
+        2. What ``d`` leaves unexplained (measurement noise, the model's nonlinear
+           remainder) is added to every prediction's following error as measured (its
+           metrics and trip check, not the law's input).
+
+        At ``gains`` the twin then reproduces the machine's following error exactly.
+
+        Parameters
+        ----------
+        moves
+            The logged moves (:class:`taguchi_tune.twin.traces.Move`), e.g. ``traces.moves``.
+        gains
+            A fully measured gain set (every noise level finished); ``None``: none.
+        through_loop
+            Step 1 (``False``: the whole residual is added as measured, as in step 2).
+        carry
+            ``"loop"`` (step 1 and 2), ``"measured"`` (step 2 alone) or ``"both"``: the
+            loop's twin whose :meth:`sweep` gives the worse of the two at every gain set (a
+            disturbance that enters inside the drive's own speed loop is neither attenuated
+            by the position loop as much as step 1 assumes nor as little as step 2 does; a
+            tuner on a machine takes the cautious one). Overrides ``through_loop``.
+        regularisation
+            λ of the deconvolution.
+
+        Raises
+        ------
+        InputError
+            A noise level without a finished move at ``gains``, or a model that trips there.
+        """
+        base = replace(self, residual=None, residual_gains=None, disturbance=None,
+                       other=None)
+        if gains is None:
+            return base
+        if carry is not None:
+            if carry not in ("loop", "measured", "both"):
+                raise InputError(f"carry must be loop, measured or both, not {carry!r}")
+            loop = base.with_residual(moves, gains, through_loop=carry != "measured",
+                                      regularisation=regularisation)
+            if carry != "both":
+                return loop
+            return replace(loop, other=base.with_residual(moves, gains, through_loop=False))
+        want = {k: float(v) for k, v in gains.items()}
+        measured: list[Array] = []
+        model_error: list[Array] = []
+        for stroke in self.strokes:
+            key = _noise_key(stroke.noise)
+            move = next((m for m in reversed(list(moves)) if m.status == "done"
+                         and _noise_key(m.noise) == key
+                         and {k: float(v) for k, v in m.gains.items()} == want), None)
+            if move is None:
+                raise InputError(f"no finished move at gains {want} and noise "
+                                 f"{dict(stroke.noise)} to measure the twin's residual on")
+            run = base.simulate(want, stroke.noise)
+            assert isinstance(run, TwinRun)
+            if run.tripped:
+                raise InputError(f"the twin trips at gains {want} (noise "
+                                 f"{dict(stroke.noise)}) where the machine did not")
+            n = min(move.command.size, run.command.size)
+            measured.append(move.command[:n] - move.feedback[:n])
+            model_error.append(run.command[:n] - run.feedback[:n])
+        dist: tuple[Array | None, ...] | None = None
+        if through_loop:
+            dist = tuple(base._deconvolve(want, r - e, regularisation)
+                         for r, e in zip(measured, model_error, strict=True))
+            forced = replace(base, disturbance=dist).simulate(want)
+            assert isinstance(forced, list)
+            model_error = [run.command[:r.size] - run.feedback[:r.size]
+                           for run, r in zip(forced, measured, strict=True)]
+        residual = tuple(np.ascontiguousarray(m - e)
+                         for m, e in zip(measured, model_error, strict=True))
+        return replace(base, residual=residual, residual_gains=want, disturbance=dist)
+
+    def _deconvolve(self, gains: Mapping[str, float], r: Array, lam: float) -> Array:
+        """The input disturbance whose response through the linearised loop at ``gains``
+        best gives the following error ``r`` (see :meth:`with_residual`)."""
+        n = r.size
+        linear = replace(self.model, deadband=0.0, coulomb=0.0, quantum=0.0, out_max=0.0,
+                         accel_max=0.0, offset=0.0, load=0.0, period=0.0, ripple=())
+        still = Stroke(self.strokes[0].noise, np.zeros(n), 0.0, self.strokes[0].ts_s,
+                       self.strokes[0].log_every)
+        # An impulse large enough that the law's own quantisation (a DAC word's rounding)
+        # does not matter: its response's peak about a thousand position units.
+        amplitude = 1.0
+        h = np.zeros(n)
+        for _ in range(3):
+            impulse = np.zeros(n)
+            impulse[0] = amplitude
+            res = run_lanes(self.law, [self._law_params(gains)] * 2, linear, [still] * 2,
+                            [0, 1], align=self.align, n_sub=self.n_sub, traces=True,
+                            disturbance=[None, impulse])
+            assert res.feedback is not None
+            h = (res.feedback[0] - res.feedback[1]) / amplitude  # e = c − f, c still 0
+            peak = float(np.max(np.abs(h))) * amplitude
+            if not (math.isfinite(peak) and peak > 0.0) or 100.0 <= peak <= 1e4:
+                break
+            amplitude *= 1e3 / peak
+        if not np.all(np.isfinite(h)):
+            return np.zeros(n)
+        m = 1 << int(2 * n - 1).bit_length()
+        hf = np.fft.rfft(h, m)
+        power = np.abs(hf) ** 2
+        d = np.fft.irfft(np.conj(hf) * np.fft.rfft(r, m) / (power + lam * power.max()), m)
+        return np.ascontiguousarray(d[:n])
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the axis, the law, the parameters with units, the fit quality."""
