@@ -122,14 +122,14 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> Non
     assert abs(first["predicted_sn"][best] - first["measured_sn"][best]) <= first[
         "half_width_db"], first
     assert first["confirmed"] and "confirmed" in first["describe"]
-    # After a confirmation the twin asks the machine again only where it predicts a gain
-    # over the best measured set; it stops when it predicts none.
+    # After a confirmation (and min_rounds twin batches) the twin asks the machine again only
+    # where it predicts a gain over the best measured set; it stops when it predicts none.
     measured = [spec.sn_of(history.start.y["X"])]
     previous_confirmed = False
-    for m in history.batches:
+    for i, m in enumerate(history.batches):
         label = m.batch.candidates[0].label
         plan = m.batch.plan
-        if previous_confirmed:
+        if previous_confirmed and i >= strategy.options.min_rounds:
             assert plan["predicted_sn"][label] > max(measured)
         measured.append(spec.sn_of(m.y["X"][0]))
         previous_confirmed = abs(measured[-1] - plan["predicted_sn"][label]) <= plan[
@@ -247,18 +247,21 @@ def test_identifies_on_the_taguchi_array_first_then_tunes_on_the_twin() -> None:
     assert 27 + 3 * rounds <= 36
 
 
-def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip() -> None:
+def _region_case() -> tuple[History, TwinStrategy, Any, np.ndarray, np.ndarray]:
+    """The start measured, a strategy with ``growth = 2``, a stand-in twin (its law and factor
+    map are all the region reads), the start in box coordinates and unit spans."""
     from types import SimpleNamespace
 
-    spec, machine = _spec(), Machine()
-    history = _start(spec, machine)
+    history = _start(_spec(), Machine())
     strategy = _strategy(growth=2.0)
     twin = SimpleNamespace(law=Law("linuxcnc_pid"), factor_map={"Pgain": "Pgain", "FF1": "FF1"})
-    box = strategy.box
-    slots = list(box.slots)
+    return history, strategy, twin, strategy.box.point(START), np.ones(strategy.box.dim)
+
+
+def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip() -> None:
+    history, strategy, twin, centre, span = _region_case()
+    slots = list(strategy.box.slots)
     kp, ff = slots.index(("X", "Pgain")), slots.index(("X", "FF1"))
-    centre = box.point(START)
-    span = np.ones(box.dim)
     reach = strategy.options.reach
     _, hi = strategy._region(history, centre, span, reach, twin)
     # Pgain: twice the first window's top (35, above the start's 15); FF1 feeds the
@@ -278,15 +281,8 @@ def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip
 
 
 def test_a_gain_set_measured_far_worse_bounds_the_region_and_leaves_the_fit() -> None:
-    from types import SimpleNamespace
-
-    spec, machine = _spec(), Machine()
-    history = _start(spec, machine)
-    strategy = _strategy(growth=2.0)
-    twin = SimpleNamespace(law=Law("linuxcnc_pid"), factor_map={"Pgain": "Pgain", "FF1": "FF1"})
-    box = strategy.box
-    kp = list(box.slots).index(("X", "Pgain"))
-    centre, span = box.point(START), np.ones(box.dim)
+    history, strategy, twin, centre, span = _region_case()
+    kp = list(strategy.box.slots).index(("X", "Pgain"))
     # A twin candidate at Pgain 60 the machine measured 3 dB below the start, the twin having
     # predicted 10 dB above it: the S/N turned down past the gains held (an instability the
     # family lacks). The region stops half way from the first window's top (35) to it.

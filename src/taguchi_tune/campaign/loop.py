@@ -332,6 +332,11 @@ class StudyLoop:
             step = proposal.next
             if isinstance(step, Stop):
                 stop_reason = step.reason
+                # Why the study ends, unless it ran no batch (a measurement) or a decision
+                # just printed says so already.
+                if history.batches and not any(step.reason in d.record.describe()
+                                               for d in proposal.decisions):
+                    self.progress.note(f"stop: {step.reason}")
                 break
             cost = len(step.candidates) * len(spec.noise_levels)
             if budget is not None and len(spec.noise_levels) + runs + cost > budget:
@@ -359,9 +364,17 @@ class StudyLoop:
                             decisions=tuple(decisions), baseline=base)
 
     def _traces(self, key: str) -> Mapping[str, np.ndarray] | None:
-        """The stored traces of experiment ``key`` (``None`` when the backend logged none)."""
-        traces = self.store.traces(self.store.experiment(key).id)
-        return traces or None
+        """The stored traces of experiment ``key`` (``None`` when the backend logged none),
+        with its servo period where its metrics tell it (:data:`~taguchi_tune.tuning.base.
+        TraceSource`)."""
+        record = self.store.experiment(key)
+        traces = self.store.traces(record.id)
+        if not traces:
+            return None
+        n, motion = record.metrics.get("servo_periods_logged"), record.metrics.get("motion_s")
+        if record.status == "done" and n and motion and math.isfinite(float(motion)):
+            traces = dict(traces) | {"servo_period_s": np.array([float(motion) / float(n)])}
+        return traces
 
     def scored(self, head: str, m: Measurement, records: Sequence[ExperimentRecord]) -> str:
         """``S/N X 31.20 dB (penalised: 1 of 3 tripped: feedrate 2000 (...))``."""

@@ -50,6 +50,9 @@ __all__ = [
 #: :mod:`taguchi_tune.backends.traces`), or ``None`` when the backend logged none. A strategy
 #: that learns from the axis's response (the twin) reads the traces of the experiments of its
 #: history through it; the traces are stored, so the strategy stays a function of the history.
+#: A finished experiment that logged its servo periods also carries ``servo_period_s`` (one
+#: value: its motion time over the periods logged, from the stored metrics), for backends whose
+#: traces have no 50 ms time trace ``t`` (LinuxCNC).
 TraceSource = Callable[[str], Mapping[str, np.ndarray] | None]
 
 

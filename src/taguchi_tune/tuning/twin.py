@@ -109,6 +109,9 @@ class TwinOptions(BaseModel):
         After a confirmation: ``"continue"``, search again from the best measured gains and
         stop only when the twin predicts nothing better beyond its interval (or at the
         budget); ``"stop"``: stop at the first confirmation.
+    min_rounds
+        Twin batches measured before "nothing better predicted" may end the study (a twin
+        fitted on the baseline and one candidate rests on two gain sets).
     anchor
         What the loop gains' growth counts from: ``"best"``, the best measured gain set;
         ``"confirmed"``, the best among the start, the identification rows and the twin's
@@ -151,6 +154,7 @@ class TwinOptions(BaseModel):
     ff_growth: float | None = None
     edge: Literal["stop", "widen"] = "stop"
     confirmed: Literal["stop", "continue"] = "continue"
+    min_rounds: int = Field(default=3, ge=1, le=100)
     anchor: Literal["best", "confirmed"] = "best"
     recent_fit: int = Field(default=2, ge=0, le=8)
     discrepancy: Literal["linear", "offset"] = "offset"
@@ -707,10 +711,13 @@ class TwinStrategy(Strategy):
                             decisions)
         hw = max(self.options.confirm_db,
                  min(2.0 * spread if math.isfinite(spread) else 0.0, 4.0 * self.options.confirm_db))
-        if decision is not None and decision.confirmed:
+        rounds = sum(1 for m in history.batches if m.batch.plan.get("strategy") == "twin")
+        if decision is not None and decision.confirmed and rounds >= self.options.min_rounds:
             # The twin was right last time: ask the machine again only where it predicts a
             # gain over the best measured gain set (within the interval a gain is still more
-            # likely than not, and the budget pays for it).
+            # likely than not, and the budget pays for it). Before ``min_rounds`` batches the
+            # twin rests on too few gain sets for "nothing better" to end the study: its best
+            # candidate is sent anyway, and its traces teach the next fit.
             top = max(e.value for e in evaluations(history) if e.complete)
             if chosen[0][1] <= top:  # (the search's S/N is corrected already)
                 return Proposal(Stop(

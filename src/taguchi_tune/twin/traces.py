@@ -227,7 +227,8 @@ def history_traces(history: Any) -> AxisTraces:
     as :func:`read_traces` reads a store: what a strategy that fits the twin learns from.
 
     The study must be a single-axis one whose spec carries the campaign's ``[backend]`` table;
-    the servo period is the 50 ms log's period (``t``) over the servo periods per log point.
+    the servo period is the 50 ms log's period (``t``) over the servo periods per log point,
+    or, without ``t`` (LinuxCNC), the experiment's ``servo_period_s`` from its metrics.
     A tripped experiment (no measurement) is a ``tripped`` move.
 
     Raises
@@ -253,6 +254,7 @@ def history_traces(history: Any) -> AxisTraces:
     for m in history.batches:
         rows.append(([c.gains for c in m.batch.candidates], m.keys,
                      np.asarray(m.y[axis], dtype=float)))
+    log_period = float(backend.get("log_period_s", 0.05))
     moves, periods = [], []
     for gains, keys, y in rows:
         sets = gains if isinstance(gains, list) else [gains]
@@ -267,17 +269,22 @@ def history_traces(history: Any) -> AxisTraces:
             arrays = _arrays(where, axis, traces)
             done = bool(np.isfinite(y[row, j]))
             t = np.asarray(traces.get("t", ()), dtype=float)
+            servo = np.asarray(traces.get("servo_period_s", ()), dtype=float).reshape(-1)
             if done and t.size > 1:
                 per_log = max(1, round(arrays["command"].size / t.size))
                 periods.append(((float(t[1] - t[0])) / per_log, per_log))
+            elif done and servo.size == 1 and servo[0] > 0.0:
+                # No 50 ms time trace (LinuxCNC): the period from the experiment's metrics.
+                ts = float(servo[0])
+                periods.append((ts, max(1, round(log_period / ts))))
             moves.append(Move(key=key, status="done" if done else "tripped",
                               gains={k: float(v) for k, v in g[axis].items()},
                               noise={spec.noise_name: float(spec.noise_levels[j])},
                               command=arrays["command"], feedback=arrays["feedback"],
                               output=arrays.get("output")))
     if not periods:
-        raise InputError(f"{spec.name}: no finished experiment with a 50 ms log (t) to read "
-                         "the servo period from")
+        raise InputError(f"{spec.name}: no finished experiment with a 50 ms log (t) or a "
+                         "logged servo period to read the servo period from")
     ts = float(np.median([p[0] for p in periods]))
     log_every = int(np.median([p[1] for p in periods]))
     pos_unit = str(backend.get("position_unit", "counts")) if kind == "linuxcnc" else "counts"
