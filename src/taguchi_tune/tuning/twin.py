@@ -25,8 +25,9 @@ other gains through the loop and as measured, the worse of the two:
 4. **Decide** when the machine has measured them: confirmed within the interval
    (``confirm_db`` or twice the median deviation of the twin's errors so far, at most four
    times ``confirm_db``): search again from the new best, and **stop** when the twin predicts
-   nothing better than the best measured beyond its interval (``confirmed = "stop"``: stop
-   at once); not confirmed: refit, the region's growth shrinks; at the budget: stop. A
+   nothing better than the best measured, once ``min_rounds`` twin batches are measured
+   (``confirmed = "stop"``: stop at once); not confirmed: refit, the region's growth
+   shrinks; at the budget: stop. A
    candidate nearer a gain set that tripped on the machine than the best measured one is
    never sent.
 
@@ -37,7 +38,6 @@ its batch's plan: a resumed campaign asks exactly what an uninterrupted one woul
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -107,8 +107,9 @@ class TwinOptions(BaseModel):
         search goes on.
     confirmed
         After a confirmation: ``"continue"``, search again from the best measured gains and
-        stop only when the twin predicts nothing better beyond its interval (or at the
-        budget); ``"stop"``: stop at the first confirmation.
+        stop only when the twin predicts nothing better than the best measured (after
+        ``min_rounds`` twin batches), or at the budget; ``"stop"``: stop at the first
+        confirmation.
     min_rounds
         Twin batches measured before "nothing better predicted" may end the study (a twin
         fitted on the baseline and one candidate rests on two gain sets).
@@ -306,9 +307,10 @@ class TwinStrategy(Strategy):
         return Proposal(batch, decisions)
 
     # ------------------------------------------------------------------ the twin
-    def _fit(self, history: History, upto: int | None = None) -> Any:
+    def _fit(self, history: History, upto: int | None = None) -> tuple[Any, str]:
         """The twin fitted on the history's traces (those of its first ``upto`` batches),
-        completed by the residual at the best measured gains of the whole history."""
+        completed by the residual at the best measured gains of the whole history; and, when
+        the residual could not be measured, why (for the batch's fit line)."""
         from taguchi_tune.twin.fit import fit_traces
         from taguchi_tune.twin.traces import history_traces
 
@@ -329,14 +331,17 @@ class TwinStrategy(Strategy):
                                                  if m.key not in outside))
         twin = fit_traces(traces, max_nrmse=o.max_nrmse, harmonics=o.harmonics,
                           period=o.period, max_fit_moves=o.max_fit_moves, recent=recent)
+        note = ""
         if o.residual != "none" and twin.ok:
             # What the family does not model, as the machine measured it at the best gains
             # (docs/twin.md §4): the twin's predictions near them become the machine's.
             best = best_measured(full).gains[full.spec.axes[0]]
-            with contextlib.suppress(InputError):
+            try:
                 twin = twin.with_residual(history_traces(full).moves, best,
                                           carry=o.residual)
-        return twin
+            except InputError as exc:
+                note = f"; no residual ({exc}): the model alone"
+        return twin, note
 
     def _kept_fit(self, history: History) -> int | None:
         """How many batches the last twin batch's fit used (its plan's ``fit_upto``), when
@@ -672,18 +677,18 @@ class TwinStrategy(Strategy):
         try:
             if why is not None:
                 raise InputError(why)
-            twin = self._fit(history)
+            twin, note = self._fit(history)
             fit_upto = len(history.batches)
-            fit_line = twin.quality.reason
+            fit_line = twin.quality.reason + note
             kept = self._kept_fit(history)
             if not twin.ok and kept is not None:
                 # The new moves spoil the refit (an unmodelled effect at the newest gains, or
                 # a held-out judge of a few moves): keep the fit the last batch passed with,
                 # on the traces it had, and say so. The machine still judges every batch.
-                again = self._fit(history, upto=kept)
+                again, note = self._fit(history, upto=kept)
                 if again.ok:
                     fit_line = (f"refit not used ({twin.quality.reason}); the fit on the "
-                                f"first {kept} batches kept: {again.quality.reason}")
+                                f"first {kept} batches kept: {again.quality.reason}{note}")
                     twin, fit_upto = again, kept
             if not twin.ok:
                 why = twin.quality.reason
@@ -724,7 +729,7 @@ class TwinStrategy(Strategy):
                     f"the machine confirmed the twin, and the twin predicts nothing better "
                     f"than the best measured {top:.2f} dB (best candidate "
                     f"{chosen[0][1]:.2f} ± {hw:.2f} dB)"), decisions)
-        t = sum(1 for m in history.batches if m.batch.plan.get("strategy") == "twin") + 1
+        t = rounds + 1
         cands = tuple(Candidate(g, f"c{i + 1}") for i, (g, _) in enumerate(chosen))
         plan = {"strategy": "twin", "round": t, "fit": fit_line, "fit_upto": fit_upto,
                 "reach": reach, "at_edge": edge,

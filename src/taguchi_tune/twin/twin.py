@@ -294,10 +294,11 @@ class Twin:
             Step 1 (``False``: the whole residual is added as measured, as in step 2).
         carry
             ``"loop"`` (step 1 and 2), ``"measured"`` (step 2 alone) or ``"both"``: the
-            loop's twin whose :meth:`sweep` gives the worse of the two at every gain set (a
-            disturbance that enters inside the drive's own speed loop is neither attenuated
-            by the position loop as much as step 1 assumes nor as little as step 2 does; a
-            tuner on a machine takes the cautious one). Overrides ``through_loop``.
+            loop's twin whose :meth:`sweep` gives the worse of the two at every noise level
+            (:meth:`simulate` runs the loop's alone). A disturbance that enters inside the
+            drive's own speed loop is neither attenuated by the position loop as much as step
+            1 assumes nor as little as step 2 does; a tuner on a machine takes the cautious
+            one. Overrides ``through_loop``.
         regularisation
             λ of the deconvolution.
 
@@ -390,4 +391,6 @@ class Twin:
                 "mode": self.model.mode, "parameters": self.parameters(),
                 "noise_levels": [dict(n) for n in self.noise_levels],
                 "ts_s": self.strokes[0].ts_s, "position_unit": self.position_unit,
-                "output_unit": self.output_unit, "quality": self.quality.to_dict()}
+                "output_unit": self.output_unit, "quality": self.quality.to_dict(),
+                "residual_at": None if self.residual_gains is None else dict(
+                    self.residual_gains)}
