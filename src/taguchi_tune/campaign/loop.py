@@ -332,10 +332,10 @@ class StudyLoop:
             step = proposal.next
             if isinstance(step, Stop):
                 stop_reason = step.reason
-                # Why the study ends, unless it ran no batch (a measurement) or a decision
-                # just printed says so already.
-                if history.batches and not any(step.reason in d.record.describe()
-                                               for d in proposal.decisions):
+                # Why the study ends, unless it is a measurement alone or a decision just
+                # printed says so already.
+                if strategy.name != "measure" and not any(
+                        step.reason in d.record.describe() for d in proposal.decisions):
                     self.progress.note(f"stop: {step.reason}")
                 break
             cost = len(step.candidates) * len(spec.noise_levels)

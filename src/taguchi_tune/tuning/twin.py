@@ -626,20 +626,31 @@ class TwinStrategy(Strategy):
                 reach = max(reach / 2.0, self.options.reach / 4.0)
         return reach
 
-    def _identify(self, history: History) -> Proposal | None:
-        """The identification batch: the Taguchi rule's first array around the start, when
-        the budget holds it and one twin batch after it (``None`` otherwise)."""
+    def _identify(self, history: History, rows: int | None = None) -> Proposal | None:
+        """The identification batch: the Taguchi rule's first array around the start (its
+        last ``rows`` rows, the highest levels of its first factor, when given), when the
+        budget holds it and one twin batch after it (``None`` otherwise)."""
         n = len(history.spec.noise_levels)
         inner = TaguchiStrategy(self.windows, max_stages=1, label=self.label)
         step = inner.propose(History(history.spec, history.start, (), history.start_keys,
                                      history.traces)).next
-        if not isinstance(step, Batch) or (len(step.candidates) + self.options.batch) * n > (
-                self.options.budget):
+        if not isinstance(step, Batch):
             return None
-        plan = dict(step.plan) | {"twin_identify": "the Taguchi rule's first array: the "
-                                                   "moves the twin is identified on"}
-        return Proposal(Batch(step.role, step.name, step.key, step.candidates, plan, None,
-                              note="twin: identification on the Taguchi rule's first array"))
+        cands = step.candidates if rows is None else step.candidates[-rows:]
+        if (len(cands) + self.options.batch) * n > self.options.budget:
+            return None
+        what = ("the Taguchi rule's first array" if rows is None else
+                f"{len(cands)} of the Taguchi rule's first array's rows (the baseline's moves "
+                "are too few to fit the twin on)")
+        plan = dict(step.plan) | {"twin_identify": f"{what}: the moves the twin is "
+                                                   "identified on"}
+        if rows is not None:
+            # Not the array's analysis: a few of its gain sets, measured for their traces.
+            plan = {"twin_identify": plan["twin_identify"]}
+        return Proposal(Batch(step.role if rows is None else "trial", step.name if rows is None
+                              else f"{self.label} twin identification".strip(),
+                              step.key if rows is None else f"{history.spec.key}/w0", cands,
+                              plan, None, note=f"twin: identification on {what}"))
 
     def propose(self, history: History) -> Proposal:
         """The twin's next batch, the fallback's, or stop (see the module)."""
@@ -673,6 +684,16 @@ class TwinStrategy(Strategy):
                 skipped = (f"identification skipped: the budget of {self.options.budget} "
                            "experiments leaves no room for the Taguchi rule's first array "
                            "and one twin batch; the twin is fitted on the baseline alone")
+        if not history.batches and self.options.identify == "none":
+            from taguchi_tune.twin.fit import MIN_MOVES
+
+            # Too few noise levels for the baseline alone to fit on (two levels: two moves):
+            # as few of the first array's rows as make up the difference.
+            done = int(np.isfinite(np.asarray(history.start.y[spec.axes[0]], float)).sum())
+            if done < MIN_MOVES:
+                ident = self._identify(history, rows=-(-(MIN_MOVES - done) // n))
+                if ident is not None:
+                    return ident
         twin = None
         try:
             if why is not None:

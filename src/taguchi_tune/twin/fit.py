@@ -39,6 +39,8 @@ from taguchi_tune.twin.twin import FitQuality, MoveFit, Twin
 
 __all__ = ["STRUCTURES", "Structure", "fit_traces", "fit_twin", "law_check", "nrmse", "refit"]
 
+#: Finished moves a fit needs at least: two fitted, one held out (:func:`_split`).
+MIN_MOVES = 3
 #: Relative deviation of the replayed law from the logged output that still counts as the
 #: same law (LinuxCNC's sampler prints 6 decimals; the stores keep float64).
 LAW_TOLERANCE = 1e-3
@@ -268,7 +270,7 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
     if not fit_idx or not held_idx:
         raise InputError(f"{traces.store}: axis {traces.axis} has "
                          f"{sum(m.status == 'done' for m in traces.moves)} finished moves; the "
-                         "twin needs at least 3 (two to fit, one held out)")
+                         f"twin needs at least {MIN_MOVES} (two to fit, one held out)")
     moves = traces.moves
     fit_moves = [moves[i] for i in fit_idx]
     fit_i0 = [integ0[i] for i in fit_idx]

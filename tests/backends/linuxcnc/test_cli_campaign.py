@@ -103,3 +103,26 @@ def test_a_campaign_the_backend_cannot_run_is_one_line_and_writes_nothing(
     assert len(lines) == 1 and "factor Kv maps to no pid parameter of pid.x" in lines[0]
     assert not store.exists()
     assert not rtapi_running()
+
+
+def test_the_twin_tunes_on_the_hal_traces(tmp_path: Path) -> None:
+    # LinuxCNC logs no 50 ms time trace: the twin reads the servo period from the
+    # experiments' metrics (it fell back to the Taguchi rule on every LinuxCNC campaign
+    # before). Two feedrates give the baseline two moves, one short of a fit: one row of the
+    # first array is measured for its traces, then the twin's batches, each decided in one
+    # line, until the budget.
+    campaign = _campaign(tmp_path)
+    text = campaign.read_text().replace(
+        "max_stages = 1\n", 'strategy = "twin"\n[doe1.options]\nbudget = 6\nsamples = 300\n')
+    campaign.write_text(text)
+    store = tmp_path / "twin.sqlite"
+    result = _cli("run", str(campaign), "--store", str(store))
+    assert result.returncode == 0, result.stderr
+    out = result.stdout + result.stderr
+    assert "twin not used" not in out, out
+    assert "identification on 1 of the Taguchi rule's first array's rows" in out, out
+    assert "twin batch 2:" in out and "twin batch 3:" in out, out
+    assert "budget of 6 experiments spent" in out, out
+    status = json.loads(_cli("status", str(store), "--json").stdout)
+    assert status["complete"] is True
+    assert not rtapi_running()
