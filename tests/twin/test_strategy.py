@@ -94,10 +94,11 @@ def _strategy(**options: Any) -> TwinStrategy:
     return s
 
 
-def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> None:
+@pytest.mark.parametrize("stop_on", ["cautious", "either"])
+def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on: str) -> None:
     spec, machine = _spec(), Machine()
     history = _start(spec, machine)
-    strategy = _strategy(samples=300)
+    strategy = _strategy(samples=300, stop_on=stop_on)
     records: list[dict[str, Any]] = []
     while True:
         prop = strategy.propose(history)
@@ -113,7 +114,7 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate() -> Non
                 assert f.lower <= v <= f.upper
                 assert abs(v / f.resolution - round(v / f.resolution)) < 1e-9
         # Resume: a fresh strategy asks the same from the same history.
-        again = _strategy(samples=300).propose(history).next
+        again = _strategy(samples=300, stop_on=stop_on).propose(history).next
         assert isinstance(again, Batch) and again.candidates == batch.candidates
         history = history.then(machine.measure(spec, batch))
     assert records and records[0]["kind"] == "twin-batch"

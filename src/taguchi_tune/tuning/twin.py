@@ -113,6 +113,11 @@ class TwinOptions(BaseModel):
     min_rounds
         Twin batches measured before "nothing better predicted" may end the study (a twin
         fitted on the baseline and one candidate rests on two gain sets).
+    stop_on
+        Whose "nothing better" ends the study with ``residual = "both"``: ``"cautious"``,
+        the worse of the two hypotheses (the one the candidates are chosen on); ``"either"``:
+        while the loop's hypothesis alone still predicts a gain, its best candidate is sent
+        (when the cautious one predicts it safe).
     anchor
         What the loop gains' growth counts from: ``"best"``, the best measured gain set;
         ``"confirmed"``, the best among the start, the identification rows and the twin's
@@ -156,6 +161,7 @@ class TwinOptions(BaseModel):
     edge: Literal["stop", "widen"] = "stop"
     confirmed: Literal["stop", "continue"] = "continue"
     min_rounds: int = Field(default=3, ge=1, le=100)
+    stop_on: Literal["cautious", "either"] = "cautious"
     anchor: Literal["best", "confirmed"] = "best"
     recent_fit: int = Field(default=2, ge=0, le=8)
     discrepancy: Literal["linear", "offset"] = "offset"
@@ -745,6 +751,17 @@ class TwinStrategy(Strategy):
             # twin rests on too few gain sets for "nothing better" to end the study: its best
             # candidate is sent anyway, and its traces teach the next fit.
             top = max(e.value for e in evaluations(history) if e.complete)
+            if chosen[0][1] <= top and self.options.stop_on == "either" and (
+                    twin.other is not None):
+                # The cautious hypothesis sees nothing better; the loop's alone may: its best,
+                # if the cautious one predicts it safe, is the last question worth asking.
+                hopeful, _ = self._search(replace(twin, other=None), history,
+                                          min(self.options.batch, room), reach)
+                if hopeful and hopeful[0][1] > top:
+                    _, safe = self._predict(twin, history, [g for g, _ in hopeful])
+                    hopeful = [h for h, ok in zip(hopeful, safe, strict=True) if ok]
+                    if hopeful:
+                        chosen = hopeful
             if chosen[0][1] <= top:  # (the search's S/N is corrected already)
                 return Proposal(Stop(
                     f"the machine confirmed the twin, and the twin predicts nothing better "
