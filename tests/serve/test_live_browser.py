@@ -53,6 +53,18 @@ def _until(page: Any, condition: Any, timeout: float = 120.0) -> None:
         page.wait_for_timeout(100)
 
 
+def _watched_page(pw: Any, exe: str, height: int) -> tuple[Any, Any, list[str]]:
+    """Chromium on a 1280-wide page whose console errors, warnings and uncaught exceptions
+    are collected (the browser, the page, the list they go to)."""
+    browser = pw.chromium.launch(executable_path=exe, args=["--no-sandbox"])
+    page = browser.new_page(viewport={"width": 1280, "height": height})
+    problems: list[str] = []
+    page.on("console", lambda m: problems.append(f"{m.type}: {m.text}")
+            if m.type in ("error", "warning") else None)
+    page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
+    return browser, page, problems
+
+
 def test_the_page_follows_a_running_campaign(tmp_path: Path) -> None:
     exe = _chromium()
     from playwright.sync_api import sync_playwright
@@ -72,12 +84,7 @@ def test_the_page_follows_a_running_campaign(tmp_path: Path) -> None:
             time.sleep(0.05)
         with live_server(tmp_path, poll_s=0.2, duty=0.5, report_s=2.0) as (host, port), \
                 sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=exe, args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1280, "height": 2200})
-            problems: list[str] = []
-            page.on("console", lambda m: problems.append(f"{m.type}: {m.text}")
-                    if m.type in ("error", "warning") else None)
-            page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
+            browser, page, problems = _watched_page(pw, exe, 2200)
             page.goto(f"http://{host}:{port}/c/m5.sqlite")
             page.evaluate("window.__same_page = true")  # gone if the page were reloaded
             stages, done = _count(page, "stage-count"), _count(page, "experiment-count")

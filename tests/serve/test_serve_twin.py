@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 from serve_http import get, live_server
-from test_live_browser import _chromium, _until
+from test_live_browser import _chromium, _until, _watched_page
 from twin_report_stores import BATCHES, add_batch, write_twin_store
 
 
@@ -64,12 +64,7 @@ def test_the_twin_part_follows_the_batches_in_the_browser(twin_folder: Path) -> 
 
     with live_server(twin_folder, poll_s=0.2, duty=0.5, report_s=2.0) as (host, port), \
             sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=exe, args=["--no-sandbox"])
-        page = browser.new_page(viewport={"width": 1280, "height": 2000})
-        problems: list[str] = []
-        page.on("console", lambda m: problems.append(f"{m.type}: {m.text}")
-                if m.type in ("error", "warning") else None)
-        page.on("pageerror", lambda e: problems.append(f"uncaught: {e}"))
+        browser, page, problems = _watched_page(pw, exe, 2000)
         page.goto(f"http://{host}:{port}/c/twin.sqlite")
         page.evaluate("window.__same_page = true")
         _until(page, lambda: len(_rows(page)) == len(BATCHES[0])
