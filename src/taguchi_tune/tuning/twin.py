@@ -331,6 +331,9 @@ class TwinStrategy(Strategy):
                      if m.batch.plan.get("strategy") == "twin"][-o.recent_fit:]
         recent = n * sum(twin_rows) if o.recent_fit else 0
         traces = history_traces(history)
+        # The residual is measured on every move of the whole history, the left-out ones too
+        # (the best measured gain set may be one).
+        every = traces.moves if upto is None else history_traces(full).moves
         outside = self._unmodelled(history)
         if outside:
             traces = replace(traces, moves=tuple(m for m in traces.moves
@@ -343,8 +346,7 @@ class TwinStrategy(Strategy):
             # (docs/twin.md §4): the twin's predictions near them become the machine's.
             best = best_measured(full).gains[full.spec.axes[0]]
             try:
-                twin = twin.with_residual(history_traces(full).moves, best,
-                                          carry=o.residual)
+                twin = twin.with_residual(every, best, carry=o.residual)
             except InputError as exc:
                 note = f"; no residual ({exc}): the model alone"
         return twin, note

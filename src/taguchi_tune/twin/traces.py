@@ -143,13 +143,18 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None) -> 
     if any(abs(p - ts) > 1e-6 * ts for p in periods):
         raise InputError(f"{path}: axis {axis}: the servo period differs between experiments")
     pos_unit = str(backend.get("position_unit", "counts")) if kind == "linuxcnc" else "counts"
-    log_period = float(backend.get("log_period_s", 0.05))
     safety = config.get("safety") or {}
     fe_limit = float(safety.get("following_error_limit") or 0.0)
     return AxisTraces(store=path, axis=axis, backend=kind, law=Law(law_name), factor_map=mapping,
-                      moves=tuple(moves), ts_s=ts, log_every=max(1, round(log_period / ts)),
+                      moves=tuple(moves), ts_s=ts, log_every=_log_every(backend, ts),
                       align=align, fe_limit=fe_limit, position_unit=pos_unit,
                       output_unit=out_unit.replace("{pos}", pos_unit))
+
+
+def _log_every(backend: Mapping[str, Any], ts: float) -> int:
+    """Servo periods per point of the 50 ms log (the backend's ``log_period_s``, LinuxCNC's
+    option; 0.05 s elsewhere)."""
+    return max(1, round(float(backend.get("log_period_s", 0.05)) / ts))
 
 
 def _factor_map(path: str, kind: str, backend: Mapping[str, Any], axis: str,
@@ -254,7 +259,6 @@ def history_traces(history: Any) -> AxisTraces:
     for m in history.batches:
         rows.append(([c.gains for c in m.batch.candidates], m.keys,
                      np.asarray(m.y[axis], dtype=float)))
-    log_period = float(backend.get("log_period_s", 0.05))
     moves, periods = [], []
     for gains, keys, y in rows:
         sets = gains if isinstance(gains, list) else [gains]
@@ -276,7 +280,7 @@ def history_traces(history: Any) -> AxisTraces:
             elif done and servo.size == 1 and servo[0] > 0.0:
                 # No 50 ms time trace (LinuxCNC): the period from the experiment's metrics.
                 ts = float(servo[0])
-                periods.append((ts, max(1, round(log_period / ts))))
+                periods.append((ts, _log_every(backend, ts)))
             moves.append(Move(key=key, status="done" if done else "tripped",
                               gains={k: float(v) for k, v in g[axis].items()},
                               noise={spec.noise_name: float(spec.noise_levels[j])},
