@@ -78,7 +78,8 @@ class EclipseSimulatorBackend(ExperimentBackend):
         Store the 50 ms traces of every experiment (position and velocity error per axis;
         tool-tip contour error for machine runs).
     servo_traces
-        Also store, for axis runs, what a real backend logs every servo period, under
+        Also store what a real backend logs every servo period (every axis of a machine
+        run too), under
         LinuxCNC's names: ``AXIS.command``, ``AXIS.feedback`` (the encoder), ``AXIS.output``
         (the DAC word), with the metrics ``servo_periods_logged`` and ``motion_s`` (the
         traces the twin is fitted on, docs/twin.md).
@@ -299,7 +300,10 @@ class EclipseSimulatorBackend(ExperimentBackend):
                                connected=True, seed=experiment_seed(self.seed, r.key))
                 for r in requests]
         outcomes = []
-        for r, res in zip(requests, simulate_machine(sims, self.model), strict=True):
+        # servo_traces: the full-rate trace of every axis (encoder counts and DAC word each
+        # servo period); logging changes no result (tests/backends/test_simulator_traces.py).
+        runs = simulate_machine(sims, self.model, trace_every=1 if self.servo_traces else 0)
+        for r, res in zip(requests, runs, strict=True):
             metrics: dict[str, Any] = {
                 "max_following_error": res.max_following_error,
                 "rms_following_error": res.rms_following_error,
@@ -310,6 +314,11 @@ class EclipseSimulatorBackend(ExperimentBackend):
             traces = None
             if self.keep_traces:
                 traces = self._machine_traces(r, res)
+            if self.servo_traces:
+                servo, ts = self._machine_servo_traces(r, res)
+                traces = (traces or {}) | servo
+                n = int(next(iter(servo.values())).size)
+                metrics |= {"servo_periods_logged": n, "motion_s": float(n * ts)}
             if res.ok:
                 outcomes.append(ExperimentOutcome(status="done", y_axes=res.y, metrics=metrics,
                                                   traces=traces))
@@ -318,6 +327,27 @@ class EclipseSimulatorBackend(ExperimentBackend):
                     status="tripped", metrics=metrics | {"trip_axis": res.trip_axis},
                     traces=traces, message=f"{res.trip_axis} tripped: {res.trip_reason}"))
         return outcomes
+
+    def _machine_servo_traces(self, request: ExperimentRequest, res: Any
+                              ) -> tuple[dict[str, np.ndarray], float]:
+        """Every axis's command, encoder and DAC word every servo period, as LinuxCNC's
+        backend names them (what the twin of each axis is fitted on in Design of Experiment
+        II; a tripped run's up to the trip), and the servo period (s)."""
+        from taguchi_tune.plant.eclipse import ACTUATED_AXES
+
+        path = self.model.path(float(request.noise["feedrate_m_per_min"]))
+        n = int(res.trace.shape[1])
+        # The kernel traces every sample up to the longest lane's end; past this path's
+        # end (and past a trip) the rows are NaN: a run's own samples only.
+        finite = np.isfinite(res.trace[:, :n, 0]).all(axis=0)
+        n = int(np.argmin(finite)) if not finite.all() else n
+        n = min(n, path.counts.shape[0])
+        out: dict[str, np.ndarray] = {}
+        for i, axis in enumerate(ACTUATED_AXES):  # the kernel's order
+            out[f"{axis}.command"] = np.ascontiguousarray(path.counts[:n, i], dtype=np.float64)
+            out[f"{axis}.feedback"] = np.ascontiguousarray(res.trace[i, :n, 0], dtype=np.float64)
+            out[f"{axis}.output"] = np.ascontiguousarray(res.trace[i, :n, 1], dtype=np.float64)
+        return out, float(path.ts_s)
 
     def _machine_traces(self, request: ExperimentRequest, res: Any) -> dict[str, np.ndarray]:
         traces: dict[str, np.ndarray] = {"t": _f32(res.time_s),

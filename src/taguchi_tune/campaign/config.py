@@ -237,6 +237,24 @@ DOE2_TAGUCHI_OPTIONS: dict[str, Any] = {
 }
 
 
+#: Design of Experiment II's twin (the twin strategy's options there unless the file sets
+#: them; docs/twin.md §7): half the machine runs of the Taguchi strategy's two fine-tuning
+#: stages (2 x (9 + 1) x 3 = 60); no gate on the model alone, because on the machine path
+#: the axis's own lag is a small part of its following error (the loads the mechanism puts
+#: on the drive are most of it, and the residual carries them); a trust region of half a
+#: window span around the best measured gains, as a ball (the Design of Experiment I gains
+#: stand near the stability boundary, every loop gain raised at once trips where each alone
+#: holds, and a machine run that trips stops every axis); and 300 gain sets a search pass
+#: (a machine-path move is about six times a Design-of-Experiment-I stroke).
+DOE2_TWIN_OPTIONS: dict[str, Any] = {"budget": 30, "max_nrmse": 2.0, "growth": None,
+                                     "reach": 0.5, "shape": "ball", "samples": 300}
+
+
+def doe2_defaults(strategy: str) -> Mapping[str, Any]:
+    """The options ``strategy`` takes in Design of Experiment II unless the file sets them."""
+    return {"taguchi": DOE2_TAGUCHI_OPTIONS, "twin": DOE2_TWIN_OPTIONS}.get(strategy, {})
+
+
 class Doe2Config(_Strict):
     """Design of Experiment II: all axes together on the machine path (Section 5).
 
@@ -492,7 +510,7 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
 
 
 def _study_defaults(name: str, section: Doe1Config | Doe2Config) -> Mapping[str, Any]:
-    return DOE2_TAGUCHI_OPTIONS if name == "doe2" and section.strategy == "taguchi" else {}
+    return doe2_defaults(section.strategy) if name == "doe2" else {}
 
 
 def effective_section(name: Literal["doe1", "doe2"], section: Doe1Config | Doe2Config

@@ -26,10 +26,10 @@ from typing import Any, Literal
 
 from taguchi_tune.backends.base import ExperimentRequest
 from taguchi_tune.campaign.config import (
-    DOE2_TAGUCHI_OPTIONS,
     CampaignConfig,
     Doe1Config,
     Doe2Config,
+    doe2_defaults,
 )
 from taguchi_tune.campaign.requests import baseline_batch, batch_requests
 from taguchi_tune.control.factors import Factor
@@ -164,7 +164,8 @@ def _doe2_initial(config: CampaignConfig) -> Study:
 def _doe2_spec(config: CampaignConfig, name: str, key: str) -> StudySpec:
     noise_name, levels = _noise(config.doe2)
     return StudySpec(name, key, tuple(config.axis_names), config.factor_list, noise_name, levels,
-                     "machine", config.quality.sn)
+                     "machine", config.quality.sn, config.safety.following_error_limit or 0.0,
+                     config.backend.model_dump())
 
 
 def doe2_start(config: CampaignConfig,
@@ -220,7 +221,7 @@ def doe2_studies(config: CampaignConfig, doe1: Mapping[str, StudyOutcome]) -> li
                                                  if config.doe2.mode == "both"
                                                  else [config.doe2.mode])
     options = _section(config.doe2)
-    defaults = DOE2_TAGUCHI_OPTIONS if config.doe2.strategy == "taguchi" else {}
+    defaults = doe2_defaults(config.doe2.strategy)
     out = [_doe2_initial(config)]
     for mode in modes:
         key = LAYOUTS[mode]

@@ -28,9 +28,9 @@ import numpy as np
 from taguchi_tune.backends.base import ExperimentBackend
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import (
-    DOE2_TAGUCHI_OPTIONS,
     CampaignConfig,
     campaign_from_dict,
+    doe2_defaults,
 )
 from taguchi_tune.campaign.engine import loop_settings
 from taguchi_tune.campaign.loop import StudyLoop, response_of
@@ -344,11 +344,11 @@ def run_task(task: Task) -> TaskResult:
         layout = "per-axis"
     else:
         spec, start_gains, windows, box = _doe2(config, task.campaign, task.design)
-        if task.strategy == "taguchi":
-            # Design of Experiment II's default fine-tuning rule (the paper campaign pins the
-            # paper's own moves for the demo; the study compares the default, as in DOE I).
-            defaults = DOE2_TAGUCHI_OPTIONS
-        else:
+        # Design of Experiment II's defaults: the Taguchi strategy's fine-tuning rule (the
+        # paper campaign pins the paper's own moves for the demo; the study compares the
+        # default, as in DOE I), the twin's (docs/twin.md §7).
+        defaults = dict(doe2_defaults(task.strategy))
+        if task.strategy != "taguchi":
             options = {**options, "options": {"bounds": box} | dict(options.get("options") or {})}
         layout = "joint" if task.design == "joint" else "per-axis"
     # A Taguchi stage costs what its own array and confirmation cost (taguchi_stage_runs).

@@ -324,7 +324,8 @@ class OtherDecision(DecisionRecord):
 _DECISION_KINDS: dict[str, type[DecisionRecord]] = {}
 #: Kinds whose module registers them on import (the built-in strategies' records).
 _DECISION_MODULES = {"taguchi-stage": "taguchi_tune.tuning.taguchi",
-                     "twin-batch": "taguchi_tune.tuning.twin"}
+                     "twin-batch": "taguchi_tune.tuning.twin",
+                     "twin-axes-batch": "taguchi_tune.tuning.twin_axes"}
 
 R = TypeVar("R", bound=type[DecisionRecord])
 

@@ -100,7 +100,14 @@ class TwinOptions(BaseModel):
     growth
         How far past the gains the machine has held the twin may send a candidate (the
         twin's family does not model the instability high gains reach, docs/twin.md §6);
-        ``None``: the ``reach`` box.
+        1: no higher than the first window's top or the best measured value; ``None``: the
+        ``reach`` box.
+    shape
+        With ``growth = None``: ``"box"``, every gain up to ``reach`` spans from the best;
+        ``"ball"``, the gains within ``reach`` spans of it together (Euclidean, in window
+        spans): one gain may move to the box's edge, several together a shorter way. The
+        loop's margin shrinks with every loop gain raised at once, and a corner of the box
+        (every loop gain at its top) trips where each alone holds (docs/twin.md §7).
     edge
         With ``confirmed = "stop"``, a confirmation on the trust region's edge: ``"stop"``
         (as inside it), or ``"widen"``: the region moves to it (times ``widen``) and the
@@ -114,10 +121,10 @@ class TwinOptions(BaseModel):
         Twin batches measured before "nothing better predicted" may end the study (a twin
         fitted on the baseline and one candidate rests on two gain sets).
     stop_on
-        Whose "nothing better" ends the study with ``residual = "both"``: ``"cautious"``,
-        the worse of the two hypotheses (the one the candidates are chosen on); ``"either"``:
-        while the loop's hypothesis alone still predicts a gain, its best candidate is sent
-        (when the cautious one predicts it safe).
+        Whose "nothing better" ends the study with ``residual = "both"``: ``"either"``
+        (default): while the loop's hypothesis alone still predicts a gain, its best
+        candidate is sent (when the cautious one predicts it safe); ``"cautious"``: the
+        worse of the two hypotheses (the one the candidates are chosen on) ends it.
     anchor
         What the loop gains' growth counts from: ``"best"``, the best measured gain set;
         ``"confirmed"``, the best among the start, the identification rows and the twin's
@@ -156,12 +163,13 @@ class TwinOptions(BaseModel):
     samples: int = Field(default=1500, ge=10, le=100_000)
     reach: float = Field(default=2.0, gt=0.0)
     widen: float = Field(default=1.0, ge=1.0)
-    growth: float | None = Field(default=1.5, gt=1.0)
+    growth: float | None = Field(default=1.5, ge=1.0)
     ff_growth: float | None = None
     edge: Literal["stop", "widen"] = "stop"
+    shape: Literal["box", "ball"] = "box"
     confirmed: Literal["stop", "continue"] = "continue"
     min_rounds: int = Field(default=3, ge=1, le=100)
-    stop_on: Literal["cautious", "either"] = "cautious"
+    stop_on: Literal["cautious", "either"] = "either"
     anchor: Literal["best", "confirmed"] = "best"
     recent_fit: int = Field(default=2, ge=0, le=8)
     discrepancy: Literal["linear", "offset"] = "offset"
@@ -468,15 +476,24 @@ class TwinStrategy(Strategy):
             return raw + coef[0] + z @ coef[1:]
 
         rng = np.random.default_rng([self.seed, len(history.batches), 20])
-        pts = [centre] + list(rng.uniform(lo, hi, (o.samples, self.box.dim)))
+        if o.shape == "ball" and o.growth is None:
+            # Uniform in the ball: drawn in its box, kept inside (a 4-gain ball fills about
+            # a third of its box; enough draws that ``samples`` remain).
+            draws = rng.uniform(lo, hi, (8 * o.samples, self.box.dim))
+            inside = self._in_ball(draws, centre, scale, reach)
+            pts = [centre] + list(draws[inside][:o.samples])
+        else:
+            pts = [centre] + list(rng.uniform(lo, hi, (o.samples, self.box.dim)))
         sets = [self.box.gains(u, base) for u in pts]
         sn = corrected(sets)
         top = np.argsort(-sn)[:3]
         width = 0.1 * (hi - lo)
         more = [np.clip(pts[i] + rng.uniform(-width, width), lo, hi)
                 for i in top for _ in range(o.samples // 3)]
+        if o.shape == "ball" and o.growth is None:
+            more = [u for u in more if self._in_ball(u[None, :], centre, scale, reach)[0]]
         sets2 = [self.box.gains(u, base) for u in more]
-        sn2 = corrected(sets2)
+        sn2 = corrected(sets2) if sets2 else np.empty(0)
         allsets, allsn = sets + sets2, np.concatenate([sn, sn2])
         measured = {_key(e.gains) for e in evaluations(history)}
         # The machine's trips teach what the twin's family may not model (a resonance that
@@ -507,6 +524,13 @@ class TwinStrategy(Strategy):
             tol = 0.02 * (hi - lo)
             edge = bool(np.any(((u - lo <= tol) & (lo > 0.0)) | ((hi - u <= tol) & (hi < 1.0))))
         return chosen, edge
+
+    @staticmethod
+    def _in_ball(u: np.ndarray, centre: np.ndarray, scale: np.ndarray, reach: float
+                 ) -> np.ndarray:
+        """Which rows of ``u`` (box coordinates) lie within ``reach`` window spans of
+        ``centre`` (``shape = "ball"``)."""
+        return np.linalg.norm((u - centre) / scale, axis=1) <= reach * (1.0 + 1e-12)
 
     def _region(self, history: History, centre: np.ndarray, span: np.ndarray, reach: float,
                 twin: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -800,6 +824,11 @@ def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
 
 
 def _build(options: TwinOptions, context: StudyContext) -> Strategy:
+    if len({a for a, _ in context.windows}) > 1:
+        # Several axes in one experiment (Design of Experiment II): a twin per axis.
+        from taguchi_tune.tuning.twin_axes import AxesTwinStrategy
+
+        return AxesTwinStrategy(context.windows, options, context.seed, context.label)
     return TwinStrategy(context.windows, options, context.seed, context.label)
 
 
