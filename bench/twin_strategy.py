@@ -10,7 +10,12 @@ re-evaluated on held-out seeds (:func:`taguchi_tune.study.runner.heldout_sn`, 5 
 Prints JSON: per plant and method the held-out S/N of every repetition, median and spread,
 experiments spent, experiments tripped, and the twin's rounds and stop reasons.
 
-Usage: ``python bench/twin_strategy.py --json [--reps N] [--plants M5 ...]``
+``--plants machine``: Design of Experiment II on the connected machine in the paper's layout
+(docs/twin.md §7), all eight axes from the Design of Experiment I gains, the twin at
+``--doe2-budget`` (30) machine runs after the start against Taguchi's two fine-tuning stages
+(60) and Nelder-Mead at the twin's budget.
+
+Usage: ``python bench/twin_strategy.py --json [--reps N] [--plants M5 ... | machine]``
 """
 
 from __future__ import annotations
@@ -28,6 +33,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 
+def _design(plant: str) -> str:
+    return "paper" if plant == "machine" else "axis"
+
+
 def run_twin(plant: str, rep: int, budget: int, heldout: int,
              options: dict[str, Any] | None = None) -> dict[str, Any]:
     """One repetition of the twin strategy on ``plant`` through the comparison study's runner
@@ -37,7 +46,7 @@ def run_twin(plant: str, rep: int, budget: int, heldout: int,
     t0 = time.perf_counter()
     r = run_task(Task(method="twin", plant=plant, strategy="twin",
                       options={"options": dict(options or {})}, budget=budget + 3, rep=rep,
-                      heldout=heldout))
+                      heldout=heldout, design=_design(plant)))
     return {"plant": plant, "rep": rep, "method": "twin", "heldout_sn": r.heldout_sn,
             "heldout_tripped": r.heldout_tripped, "runs": r.experiments, "tripped": r.tripped,
             "stop": r.stop, "gains": r.gains, "wall_s": time.perf_counter() - t0}
@@ -49,8 +58,7 @@ def run_peer(plant: str, rep: int, strategy: str, budget: int, heldout: int) -> 
 
     t0 = time.perf_counter()
     r = run_task(Task(method=strategy, plant=plant, strategy=strategy, options={},
-                      budget=budget, rep=rep,
-                      heldout=heldout))
+                      budget=budget, rep=rep, heldout=heldout, design=_design(plant)))
     return {"plant": plant, "rep": rep, "method": f"{strategy}@{budget}",
             "heldout_sn": r.heldout_sn, "heldout_tripped": r.heldout_tripped,
             "runs": r.experiments,
@@ -64,7 +72,10 @@ def main() -> int:
     parser.add_argument("--first-rep", type=int, default=0, help="repetitions from this one")
     parser.add_argument("--budget", type=int, default=36, help="twin: experiments after the "
                         "baseline (36 + 3 = 39)")
-    parser.add_argument("--plants", nargs="+", default=["M2", "M5", "M7"])
+    parser.add_argument("--plants", nargs="+", default=["M2", "M5", "M7"],
+                        help="axes alone (DOE I), or machine (DOE II, the paper's layout)")
+    parser.add_argument("--doe2-budget", type=int, default=30, help="twin on the machine: "
+                        "machine runs after the start")
     parser.add_argument("--heldout", type=int, default=5)
     parser.add_argument("--no-peers", action="store_true")
     parser.add_argument("--harmonics", type=int, help="the twin's disturbance harmonics")
@@ -76,13 +87,16 @@ def main() -> int:
             opts = json.loads(args.options)
             if args.harmonics is not None:
                 opts["harmonics"] = args.harmonics
-            rows.append(run_twin(plant, rep, args.budget, args.heldout, opts))
+            budget = args.doe2_budget if plant == "machine" else args.budget
+            rows.append(run_twin(plant, rep, budget, args.heldout, opts))
             print(json.dumps({k: rows[-1][k] for k in ("plant", "rep", "heldout_sn", "runs",
                                                         "tripped", "stop", "wall_s")}),
                   file=sys.stderr, flush=True)
             if not args.no_peers:
-                rows.append(run_peer(plant, rep, "taguchi", 123, args.heldout))
-                rows.append(run_peer(plant, rep, "nelder-mead", args.budget + 3, args.heldout))
+                # Taguchi at the paper's budget: 4 stages of DOE I (123), DOE II's 2 (63).
+                paper = 63 if plant == "machine" else 123
+                rows.append(run_peer(plant, rep, "taguchi", paper, args.heldout))
+                rows.append(run_peer(plant, rep, "nelder-mead", budget + 3, args.heldout))
                 print(json.dumps([{k: r[k] for k in ("method", "heldout_sn", "runs")}
                                   for r in rows[-2:]]), file=sys.stderr, flush=True)
     summary: dict[str, Any] = {}

@@ -114,7 +114,8 @@ def resume(store: str | os.PathLike[str], *, backend: ExperimentBackend | None =
     return CampaignResult.from_store(store)
 
 
-def fit_twin(store: str | os.PathLike[str], axis: str | None = None, **options: Any) -> Twin:
+def fit_twin(store: str | os.PathLike[str], axis: str | None = None, runs: str = "axis",
+             **options: Any) -> Twin:
     """Fit a calibrated twin of one axis to a campaign store's logged traces (docs/twin.md).
 
     Parameters
@@ -124,6 +125,9 @@ def fit_twin(store: str | os.PathLike[str], axis: str | None = None, **options: 
         servo_traces = true``).
     axis
         The axis (default: the store's only one).
+    runs
+        ``"axis"``: its single-axis experiments (Design of Experiment I); ``"machine"``: its
+        moves in the machine runs (Design of Experiment II, docs/twin.md §7).
     options
         Fit options (:func:`taguchi_tune.twin.fit.fit_traces`).
 
@@ -140,7 +144,7 @@ def fit_twin(store: str | os.PathLike[str], axis: str | None = None, **options: 
     """
     from taguchi_tune.twin.fit import fit_twin as _fit
 
-    return _fit(os.fspath(store), axis, **options)
+    return _fit(os.fspath(store), axis, runs, **options)
 
 
 def __getattr__(name: str) -> Any:

@@ -78,3 +78,15 @@ def test_design_of_experiment_ii_runs_on_a_twin_per_axis(tmp_path: Path) -> None
     assert status.returncode == 0, status.stderr[-2000:]
     doc = json.loads(status.stdout)
     assert "Traceback" not in status.stderr and doc
+    # The twin of one axis of the machine runs: its moves on the machine path, not mixed
+    # with single-axis ones; without --machine-runs the one line says where they are.
+    from taguchi_tune.twin.traces import read_traces
+
+    traces = read_traces(store, "M3", runs="machine")
+    assert len(traces.moves) == len([e for e in experiments if e.request.mode == "machine"
+                                     and e.status in ("done", "tripped")])
+    assert {m.noise["feedrate_m_per_min"] for m in traces.moves} == {0.6, 1.2, 2.4}
+    bad = subprocess.run([sys.executable, "-m", "taguchi_tune", "twin", str(store), "--axis",
+                          "M3"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert "--machine-runs" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

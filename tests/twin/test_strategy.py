@@ -358,3 +358,28 @@ def test_a_budget_too_small_for_the_identification_says_so() -> None:
     assert "\n" not in first.note
     plain = _strategy(budget=12, samples=200).propose(history).next
     assert isinstance(plain, Batch) and plain.note == ""
+
+
+def test_a_ball_trust_region_keeps_every_candidate_within_reach_of_the_best() -> None:
+    # shape = "ball" (Design of Experiment II's default): the gains move together at most
+    # `reach` window spans (Euclidean) from the best measured set; one gain alone may go to
+    # the box's edge, several together a shorter way.
+    from taguchi_tune.tuning._search import best_measured
+
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(samples=200, growth=None, reach=0.5, shape="ball")
+    spans = {f: WINDOWS[("X", f)].levels[-1] - WINDOWS[("X", f)].levels[0]
+             for f in ("Pgain", "FF1")}
+    for _ in range(3):
+        prop = strategy.propose(history)
+        if isinstance(prop.next, Stop):
+            break
+        best = best_measured(history).gains["X"]
+        for c in prop.next.candidates:
+            z = [(c.gains["X"][f] - best[f]) / spans[f] for f in spans]
+            # Within the ball, up to the grid's rounding (half a resolution per gain).
+            slack = float(np.hypot(*[0.5 * f.resolution / spans[f.name] for f in FACTORS]))
+            assert float(np.hypot(*z)) <= 0.5 + slack, (c.gains, best)
+        history = history.then(machine.measure(spec, prop.next))
+    assert history.batches

@@ -1,4 +1,5 @@
-"""``taguchi-tune twin STORE [--axis X] [--figure F.png] [--json]``: fit an axis's twin.
+"""``taguchi-tune twin STORE [--axis X] [--machine-runs] [--figure F.png] [--json]``: fit an
+axis's twin.
 
 The twin (docs/twin.md) is fitted on the traces the campaign's backend logged; the command
 prints its parameters with units and the fit's quality on held-out moves, and draws measured
@@ -25,6 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "servo_traces = true. See docs/twin.md.")
     p.add_argument("store", help="campaign store (.sqlite)")
     p.add_argument("--axis", help="the axis (default: the store's only one)")
+    p.add_argument("--machine-runs", action="store_true",
+                   help="fit on the axis's moves in the machine runs (Design of Experiment "
+                   "II, every axis together on the machine path) instead of its single-axis "
+                   "experiments")
     p.add_argument("--figure", metavar="F.png",
                    help="write measured against twin following error (PNG or SVG)")
     p.add_argument("--force", action="store_true",
@@ -43,7 +48,7 @@ def _twin(args: argparse.Namespace) -> int:
 
         check_output(check_plot_path(args.figure), kind_of_suffix(args.figure, "png"),
                      inputs=[args.store], force=args.force)
-    traces = read_traces(args.store, args.axis)
+    traces = read_traces(args.store, args.axis, "machine" if args.machine_runs else "axis")
     twin = fit_traces(traces)
     if args.figure:
         from taguchi_tune.twin.figure import twin_figure

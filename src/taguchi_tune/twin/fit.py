@@ -467,7 +467,7 @@ def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def fit_twin(store: str | os.PathLike[str], axis: str | None = None,
+def fit_twin(store: str | os.PathLike[str], axis: str | None = None, runs: str = "axis",
              **options: Any) -> Twin:
     """Fit the twin of one axis of a campaign store (the front door's ``tt.fit_twin``).
 
@@ -478,6 +478,9 @@ def fit_twin(store: str | os.PathLike[str], axis: str | None = None,
         with ``[backend] servo_traces = true``).
     axis
         The axis (default: the store's only one).
+    runs
+        ``"axis"`` (its single-axis experiments) or ``"machine"`` (its moves in the machine
+        runs; :func:`taguchi_tune.twin.traces.read_traces`).
     options
         Passed to :func:`fit_traces` (``mode``, ``free``, ``max_nrmse`` ...).
 
@@ -488,4 +491,4 @@ def fit_twin(store: str | os.PathLike[str], axis: str | None = None,
     """
     from taguchi_tune.twin.traces import read_traces
 
-    return fit_traces(read_traces(store, axis), **options)
+    return fit_traces(read_traces(store, axis, runs), **options)

@@ -82,15 +82,24 @@ class AxisTraces:
         return {self.factor_map[k]: float(v) for k, v in gains.items()}
 
 
-def _axes_of(records: list[Any]) -> list[str]:
+def _axes_of(records: list[Any], runs: str = "axis") -> list[str]:
     axes: list[str] = []
     for r in records:
-        if r.request.mode == "axis" and len(r.request.axes) == 1 and r.request.axes[0] not in axes:
-            axes.append(r.request.axes[0])
+        if r.request.mode != runs or (runs == "axis" and len(r.request.axes) != 1):
+            continue
+        axes += [a for a in r.request.axes if a not in axes]
     return axes
 
 
-def read_traces(store_path: str | os.PathLike[str], axis: str | None = None) -> AxisTraces:
+def _of(record: Any, axis: str, runs: str) -> bool:
+    """Whether ``record`` is one of ``axis``'s moves of the kind ``runs`` reads."""
+    if runs == "machine":
+        return record.request.mode == "machine" and axis in record.request.axes
+    return record.request.mode == "axis" and record.request.axes == (axis,)
+
+
+def read_traces(store_path: str | os.PathLike[str], axis: str | None = None,
+                runs: str = "axis") -> AxisTraces:
     """Read one axis's servo-period traces from a campaign store.
 
     Parameters
@@ -100,6 +109,11 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None) -> 
     axis
         The axis; default: the only axis with single-axis experiments (several: an error
         naming them).
+    runs
+        ``"axis"``: the axis's single-axis experiments (Design of Experiment I);
+        ``"machine"``: its moves in the machine runs (Design of Experiment II, every axis
+        together on the machine path: a twin of the axis as the assembled machine loads it,
+        docs/twin.md §7). The two are not mixed: the mechanism's loads differ.
 
     Raises
     ------
@@ -113,15 +127,22 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None) -> 
     with CampaignStore.open(path, readonly=True) as store:
         config = store.campaign().config
         records = [r for r in store.experiments() if r.status in ("done", "tripped")]
-        axes = _axes_of(records)
+        if runs not in ("axis", "machine"):
+            raise InputError(f"runs must be 'axis' or 'machine', not {runs!r}")
+        axes = _axes_of(records, runs)
+        what = "single-axis experiments" if runs == "axis" else "machine runs"
         if axis is None:
             if len(axes) != 1:
-                raise InputError(f"{path}: the store has single-axis experiments on "
-                                 f"{', '.join(axes) or 'no axis'}; name one with --axis")
+                hint = ("" if axes or runs == "machine" or not _axes_of(records, "machine")
+                        else " (it has machine runs: --machine-runs)")
+                raise InputError(f"{path}: the store has {what} on "
+                                 f"{', '.join(axes) or 'no axis'}; name one with --axis{hint}")
             axis = axes[0]
         elif axis not in axes:
-            raise InputError(f"{path}: unknown axis {axis!r} (axes with experiments: "
-                             f"{', '.join(axes) or 'none'})")
+            hint = ("" if runs == "machine" or axis not in _axes_of(records, "machine")
+                    else f"; {axis} has machine runs: --machine-runs")
+            raise InputError(f"{path}: unknown axis {axis!r} (axes with {what}: "
+                             f"{', '.join(axes) or 'none'}{hint})")
         backend = dict(config.get("backend", {}))
         kind = str(backend.get("kind", ""))
         if kind not in _BACKENDS:
@@ -131,7 +152,7 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None) -> 
         mapping = _factor_map(path, kind, backend, axis, config.get("factors", {}), law_name)
         moves, periods = [], []
         for r in records:
-            if r.request.mode != "axis" or r.request.axes != (axis,):
+            if not _of(r, axis, runs):
                 continue
             traces = store.traces(r.id)
             moves.append(_move(path, r, axis, traces))
