@@ -360,15 +360,17 @@ def test_a_budget_too_small_for_the_identification_says_so() -> None:
     assert isinstance(plain, Batch) and plain.note == ""
 
 
-def test_a_ball_trust_region_keeps_every_candidate_within_reach_of_the_best() -> None:
+@pytest.mark.parametrize("growth", [None, 1.5])
+def test_a_ball_trust_region_keeps_every_candidate_within_reach_of_the_best(
+        growth: float | None) -> None:
     # shape = "ball" (Design of Experiment II's default): the gains move together at most
     # `reach` window spans (Euclidean) from the best measured set; one gain alone may go to
-    # the box's edge, several together a shorter way.
+    # the box's edge, several together a shorter way; with a growth region too.
     from taguchi_tune.tuning._search import best_measured
 
     spec, machine = _spec(), Machine()
     history = _start(spec, machine)
-    strategy = _strategy(samples=200, growth=None, reach=0.5, shape="ball")
+    strategy = _strategy(samples=200, growth=growth, reach=0.5, shape="ball")
     spans = {f: WINDOWS[("X", f)].levels[-1] - WINDOWS[("X", f)].levels[0]
              for f in ("Pgain", "FF1")}
     for _ in range(3):

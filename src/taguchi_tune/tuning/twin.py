@@ -103,11 +103,11 @@ class TwinOptions(BaseModel):
         1: no higher than the first window's top or the best measured value; ``None``: the
         ``reach`` box.
     shape
-        With ``growth = None``: ``"box"``, every gain up to ``reach`` spans from the best;
-        ``"ball"``, the gains within ``reach`` spans of it together (Euclidean, in window
-        spans): one gain may move to the box's edge, several together a shorter way. The
-        loop's margin shrinks with every loop gain raised at once, and a corner of the box
-        (every loop gain at its top) trips where each alone holds (docs/twin.md §7).
+        ``"box"``: the region above; ``"ball"``: also within ``reach`` window spans of the
+        best measured gains together (Euclidean, in window spans): one gain may move to the
+        region's edge, several together a shorter way. The loop's margin shrinks with every
+        loop gain raised at once, and a corner of the box (every loop gain at its top) trips
+        where each alone holds (docs/twin.md §7).
     edge
         With ``confirmed = "stop"``, a confirmation on the trust region's edge: ``"stop"``
         (as inside it), or ``"widen"``: the region moves to it (times ``widen``) and the
@@ -476,7 +476,7 @@ class TwinStrategy(Strategy):
             return raw + coef[0] + z @ coef[1:]
 
         rng = np.random.default_rng([self.seed, len(history.batches), 20])
-        if o.shape == "ball" and o.growth is None:
+        if o.shape == "ball":
             # Uniform in the ball: drawn in its box, kept inside (a 4-gain ball fills about
             # a third of its box; enough draws that ``samples`` remain).
             draws = rng.uniform(lo, hi, (8 * o.samples, self.box.dim))
@@ -490,7 +490,7 @@ class TwinStrategy(Strategy):
         width = 0.1 * (hi - lo)
         more = [np.clip(pts[i] + rng.uniform(-width, width), lo, hi)
                 for i in top for _ in range(o.samples // 3)]
-        if o.shape == "ball" and o.growth is None:
+        if o.shape == "ball":
             more = [u for u in more if self._in_ball(u[None, :], centre, scale, reach)[0]]
         sets2 = [self.box.gains(u, base) for u in more]
         sn2 = corrected(sets2) if sets2 else np.empty(0)
