@@ -13,13 +13,15 @@ backend calls them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["QUANTITY", "ROLES", "STANDARD", "TraceNames", "describe_traces"]
+__all__ = ["QUANTITY", "ROLES", "STANDARD", "TraceNames", "describe_traces",
+           "servo_period_s"]
 
 #: What a trace can be (the report plots command, feedback and following error; the others
 #: where a backend logs them).
@@ -43,6 +45,17 @@ STANDARD: dict[str, str] = {
     "{axis}.velocity_error": "velocity_error",
     "{axis}.output": "output",
 }
+
+
+def servo_period_s(metrics: Mapping[str, Any]) -> float | None:
+    """The servo period an experiment's metrics tell (``motion_s`` over
+    ``servo_periods_logged``, what a backend that logs every servo period records), or
+    ``None`` when they tell none. Only a finished experiment's counts: a tripped one logged
+    fewer periods than its planned motion time."""
+    n, motion = metrics.get("servo_periods_logged"), metrics.get("motion_s")
+    if not n or not motion or not math.isfinite(float(motion)):
+        return None
+    return float(motion) / float(n)
 
 
 def describe_traces(names: Mapping[str, str], period_s: float | None = None) -> dict[str, Any]:

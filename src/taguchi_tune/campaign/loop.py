@@ -33,6 +33,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.traces import servo_period_s
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.procedure import Study, StudyOutcome
 from taguchi_tune.campaign.progress import Progress, QuietProgress
@@ -371,9 +372,9 @@ class StudyLoop:
         traces = self.store.traces(record.id)
         if not traces:
             return None
-        n, motion = record.metrics.get("servo_periods_logged"), record.metrics.get("motion_s")
-        if record.status == "done" and n and motion and math.isfinite(float(motion)):
-            traces = dict(traces) | {"servo_period_s": np.array([float(motion) / float(n)])}
+        period = servo_period_s(record.metrics) if record.status == "done" else None
+        if period is not None:
+            traces = dict(traces) | {"servo_period_s": np.array([period])}
         return traces
 
     def scored(self, head: str, m: Measurement, records: Sequence[ExperimentRecord]) -> str:

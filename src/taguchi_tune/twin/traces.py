@@ -12,7 +12,6 @@ experiment and the trace.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from taguchi_tune.backends.traces import servo_period_s
 from taguchi_tune.errors import InputError
 from taguchi_tune.twin.laws import LAWS, Law
 
@@ -197,13 +197,12 @@ def _factor_map(path: str, kind: str, backend: Mapping[str, Any], axis: str,
 def _period(path: str, record: Any) -> float:
     """The servo period of a finished experiment (a tripped one logged fewer periods than its
     planned motion time, so only ``done`` ones tell)."""
-    m = record.metrics
-    n, motion = m.get("servo_periods_logged"), m.get("motion_s")
-    if not n or not motion or not math.isfinite(float(motion)):
+    period = servo_period_s(record.metrics)
+    if period is None:
         raise InputError(f"{path}: experiment {record.key} logs no servo period (motion_s, "
                          "servo_periods_logged): a store without servo-period traces; on the "
                          "simulator set [backend] servo_traces = true")
-    return float(motion) / float(n)
+    return period
 
 
 def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray]) -> dict[str, Array]:
