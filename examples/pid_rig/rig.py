@@ -16,13 +16,19 @@ The drive is a first-order velocity lag with a one-sample delay, a constant velo
 load the integrator has to reject) and Coulomb-like stiction below a breakaway speed; the
 encoder reads 1 um. The axis moves a stroke up and down on a trapezoidal profile at the
 request's ``feedrate`` (mm/min, the noise factor). The reply is the index of aggregate position
-and velocity errors of Lee & Kim (2000), logged every 10 ms, with L the total moving distance:
+and velocity errors of Lee & Kim (2000), from the encoder logged every 10 ms (xa), with L the
+total moving distance:
 
     y = (1/n) * ( sum|xa - xc| / L + sum|va - vc| / |vmax| )
 
 and the max / RMS following error (mm). A following error beyond the request's
 ``safety.following_error_limit`` (mm) trips the axis: the output is disabled, status "tripped".
-Only the standard library is used, so it starts fast.
+
+Every servo period it returns the command, the feedback the law read and the law's output
+(``X.command``, ``X.feedback``, ``X.output`` against ``t``): the report plots them, and the twin
+strategy fits the axis from them, since the campaign declares the law (``law =
+"linuxcnc_pid"`` with ``error_previous_target = 0``: this rig takes the error against the
+present command). Only the standard library is used, so it starts fast.
 """
 
 from __future__ import annotations
@@ -85,6 +91,8 @@ def run_axis(axis: str, gains: dict[str, float], feed_mm_min: float,
     delayed = 0.0
     log_c: list[float] = []
     log_a: list[float] = []
+    servo_fb: list[float] = []
+    servo_out: list[float] = []
     sq = peak = 0.0
     for k, cmd in enumerate(command):
         feedback = round(x / ENCODER_MM) * ENCODER_MM
@@ -96,6 +104,8 @@ def run_axis(axis: str, gains: dict[str, float], feed_mm_min: float,
         acc_cmd = (vel_cmd - prev_vel_cmd) / PERIOD_S
         prev_cmd, prev_vel_cmd = cmd, vel_cmd
         output = pgain * error + igain * error_i + ff1 * vel_cmd + ff2 * acc_cmd
+        servo_fb.append(feedback)
+        servo_out.append(output)
         # The drive acts on last period's output (the servo thread's write-to-read delay).
         demand, delayed = delayed, output
         if abs(demand) < BREAKAWAY_MM_S and abs(v) < BREAKAWAY_MM_S:
@@ -110,10 +120,13 @@ def run_axis(axis: str, gains: dict[str, float], feed_mm_min: float,
         if fe_limit is not None and fe > fe_limit:
             return {"status": "tripped", "message": f"following error {fe:.3f} mm > "
                     f"{fe_limit:g} mm at t = {k * PERIOD_S:.3f} s: output disabled",
-                    "metrics": {"max_following_error": peak}}
+                    "metrics": {"max_following_error": peak},
+                    "traces": servo_traces(axis, command, servo_fb, servo_out)}
         if k % LOG_EVERY == 0:
+            # What the rig can measure: the encoder's reading of this period (the one the law
+            # read) against this period's command, not the carriage's position.
             log_c.append(cmd)
-            log_a.append(x)
+            log_a.append(feedback)
     n = len(log_c)
     dt = LOG_EVERY * PERIOD_S
     vel_error = [0.0] + [((log_c[i] - log_c[i - 1]) - (log_a[i] - log_a[i - 1])) / dt
@@ -123,10 +136,16 @@ def run_axis(axis: str, gains: dict[str, float], feed_mm_min: float,
     return {"y": (pos + vel) / n,
             "metrics": {"max_following_error": peak,
                         "rms_following_error": math.sqrt(sq / len(command))},
-            # The logged signals, shown by the report (position in mm, velocity in mm/s).
-            "traces": {"t": [i * dt for i in range(n)], f"{axis}.command": log_c,
-                       f"{axis}.position_error": [c - a for c, a in zip(log_c, log_a)],
-                       f"{axis}.velocity_error": vel_error}}
+            "traces": servo_traces(axis, command, servo_fb, servo_out)}
+
+
+def servo_traces(axis: str, command: list[float], feedback: list[float],
+                 output: list[float]) -> dict[str, list[float]]:
+    """The logged signals of every servo period until the end (or the trip): position in mm,
+    the output in mm/s (what the report plots and the twin fits)."""
+    n = len(feedback)
+    return {"t": [k * PERIOD_S for k in range(n)], f"{axis}.command": command[:n],
+            f"{axis}.feedback": feedback, f"{axis}.output": output}
 
 
 def main() -> int:

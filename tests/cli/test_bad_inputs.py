@@ -244,7 +244,7 @@ CASES = [
          r"report 'overshoot' \(they report y\)"),
     Case("run-units-misspelt", _campaign("[doe1]\n", '[units]\npostion = "mm"\n\n[doe1]\n'),
          ("run", "c.toml"), r"c\.toml, line \d+, key 'units\.postion': unknown unit key "
-         r"'postion' \(the keys are position, velocity and the noise factors: feedrate, "
+         r"'postion' \(the keys are position, velocity, output and the noise factors: feedrate, "
          r"feedrate_m_per_min\)"),
     Case("run-units-unknown-noise", _campaign("[doe1]\n", '[units]\nload = "kg"\n\n[doe1]\n'),
          ("run", "c.toml"), r"key 'units\.load': unknown unit key 'load'"),
@@ -318,15 +318,15 @@ CASES = [
     # The twin strategy fits servo-period traces: a backend that logs none is refused at load.
     Case("run-twin-manual", _campaign(EXTERNAL, 'kind = "manual"', text=_twin_text),
          ("run", "c.toml"), r"c\.toml, line 57, key 'doe1\.strategy': strategy twin fits the "
-         r"servo-period traces of the linuxcnc or simulator backend; the manual backend logs "
-         r"none"),
+         r"servo-period traces of the simulator, linuxcnc or external backend; the manual "
+         r"backend logs none"),
     Case("run-twin-analytic", _campaign(EXTERNAL, 'kind = "analytic"', text=_twin_text),
          ("run", "c.toml"), r"c\.toml, line 57, key 'doe1\.strategy': .*the analytic backend "
          r"logs none"),
     Case("run-twin-external", _campaign(EXTERNAL, 'kind = "external"\ncommand = "true"',
                                         text=_twin_text),
-         ("run", "c.toml"), r"c\.toml, line 58, key 'doe1\.strategy': .*the external backend "
-         r"logs none"),
+         ("run", "c.toml"), r"c\.toml, line \d+, key 'backend\.command': strategy twin "
+         r"\(\[doe1\]\) fits the program's servo-period traces: declare the controller law"),
     Case("run-twin-servo-traces-off",
          _campaign("unit_variation = true ", "servo_traces = false\nunit_variation = true ",
                    text=_twin_text),

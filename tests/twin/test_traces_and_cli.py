@@ -53,8 +53,12 @@ def test_unknown_axis_and_backend(store: Path, tmp_path: Path) -> None:
         read_traces(store, "Y")
     config = {**CONFIG, "backend": {"kind": "external", "command": ["x"]}}
     other = write_store(tmp_path / "ext.sqlite", config=config)
-    with pytest.raises(InputError, match="not 'external'"):
+    with pytest.raises(InputError, match="the external program declares no controller law"):
         read_traces(other)
+    config = {**CONFIG, "backend": {"kind": "manual"}}
+    manual = write_store(tmp_path / "manual.sqlite", config=config)
+    with pytest.raises(InputError, match="not of the manual backend"):
+        read_traces(manual)
 
 
 def test_simulator_logs_servo_period_traces_when_asked() -> None:

@@ -6,6 +6,12 @@ stdout: ``{"y": 0.034}`` or ``{"y": {"M5": 0.03, ...}}``, optionally ``"status":
 "tripped" | "failed"``, ``"metrics": {...}``, ``"message": "..."`` and ``"traces": {name:
 [numbers]}``. Anything the program has to say to a person goes to stderr.
 
+A campaign may declare the controller law the program's factors feed (``[backend] law``, one of
+the twin's laws, docs/twin.md §1) with its servo period: the program then returns, with each
+experiment, the command, the feedback the law read and the law's output of every servo period
+(``{axis}.command``, ``{axis}.feedback``, ``{axis}.output``), and the twin strategy fits the
+axis from them (docs/backends.md, "Servo traces for the twin").
+
 Every failure of one experiment (cannot start, timeout, non-zero exit, no or bad JSON, missing or
 non-finite y) becomes a *failed* outcome whose message names the problem and quotes the last line
 of stderr; nothing raises. On a timeout the whole process group is killed, so helpers that the
@@ -25,7 +31,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend
 from taguchi_tune.backends.registry import BackendContext, register
@@ -33,7 +39,7 @@ from taguchi_tune.backends.traces import STANDARD, describe_traces
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.names import resolve_from
 
-__all__ = ["ExternalProgramBackend", "parse_reply"]
+__all__ = ["DeclaredLaw", "ExternalOptions", "ExternalProgramBackend", "parse_reply"]
 
 
 class _BadReply(Exception):
@@ -130,6 +136,22 @@ def _parse(stdout: str, request: ExperimentRequest) -> ExperimentOutcome:
     return ExperimentOutcome("done", y, y_axes, metrics, traces, message)
 
 
+class DeclaredLaw(BaseModel):
+    """The controller law an external program's factors feed, as the campaign declares it."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    #: Fixed settings of the law that are not factors (its defaults otherwise).
+    settings: dict[str, float] = Field(default_factory=dict)
+    #: Campaign factor -> law parameter, where the names differ.
+    parameters: dict[str, str] = Field(default_factory=dict)
+
+    def parameter(self, factor: str) -> str:
+        """The law parameter a factor sets."""
+        return self.parameters.get(factor, factor)
+
+
 class ExternalProgramBackend(SingleRunBackend):
     """Run each experiment as a subprocess speaking JSON on stdin/stdout.
 
@@ -149,6 +171,9 @@ class ExternalProgramBackend(SingleRunBackend):
         Working directory of the program (default: the current one).
     env
         Variables added to (or replacing those of) the current environment.
+    law
+        The controller law the factors feed (``None``: not declared; the twin cannot read the
+        program's traces).
     """
 
     name = "external"
@@ -161,8 +186,10 @@ class ExternalProgramBackend(SingleRunBackend):
         cwd: str | os.PathLike[str] | None = None,
         env: Mapping[str, str] | None = None,
         grace_s: float = 5.0,
+        law: DeclaredLaw | None = None,
     ) -> None:
         super().__init__(workers)
+        self.law = law
         self.command = shlex.split(command) if isinstance(command, str) else list(command)
         if not self.command:
             raise ValueError("the external program's command is empty")
@@ -174,20 +201,39 @@ class ExternalProgramBackend(SingleRunBackend):
         self.env = None if env is None else {**os.environ, **env}
 
     def describe(self) -> dict[str, Any]:
-        """Command, timeout, workers and the trace names a program may return (docs/backends.md)."""
+        """Command, timeout, workers, the declared law and the trace names a program may return
+        (docs/backends.md)."""
+        details = [["program", shlex.join(self.command)],
+                   ["working directory", self.cwd or os.getcwd()],
+                   ["timeout", f"{self.timeout_s:g} s"]]
+        law = {}
+        if self.law is not None:
+            law = {"law": self.law.model_dump()}
+            details.append(["controller law", self.law.name])
         return {**super().describe(), "plant": f"the program {self.command[0]}",
-                "command": self.command, "timeout_s": self.timeout_s,
-                "details": [["program", shlex.join(self.command)],
-                            ["working directory", self.cwd or os.getcwd()],
-                            ["timeout", f"{self.timeout_s:g} s"]],
-                **describe_traces(STANDARD)}
+                "command": self.command, "timeout_s": self.timeout_s, "details": details,
+                **law, **describe_traces(STANDARD)}
 
     def check(self, requests: Sequence[ExperimentRequest]) -> None:
         """Refuse a program that cannot be started (missing, not executable) before any run.
 
         Factors, axes, noise and safety limits are the program's to interpret: it receives
-        them all in every request (docs/backends.md) and must refuse what it cannot do.
+        them all in every request (docs/backends.md) and must refuse what it cannot do. Where
+        the campaign declares the law the factors feed, every factor must set one of the law's
+        parameters.
         """
+        if self.law is not None:
+            from taguchi_tune.twin.laws import LAWS
+
+            known = LAWS[self.law.name]
+            for factor in sorted({f for r in requests for g in r.gains.values() for f in g}):
+                target = self.law.parameter(factor)
+                if target not in known:
+                    raise InputError(
+                        f"factor {factor!r} sets {target!r}, which the declared {self.law.name} "
+                        f"law does not have (its parameters: {', '.join(known)}; map it with "
+                        f"[backend] parameters = {{{factor} = \"...\"}})",
+                        about=("backend", "law"))
         program = self.command[0]
         if self.cwd is not None and not os.path.isdir(self.cwd):
             raise InputError(f"the external program's working directory {self.cwd} does not "
@@ -298,6 +344,18 @@ class ExternalOptions(BaseModel):
     workers: int = Field(default=1, ge=1, le=64)
     #: Working directory (default: the campaign file's folder).
     cwd: str | None = None
+    #: The controller law the factors feed (docs/twin.md §1): what the twin strategy
+    #: simulates, from the servo-period traces the program then returns.
+    law: Literal["linuxcnc_pid", "mmc", "pidf"] | None = None
+    #: Fixed settings of the law that are not factors (``{maxoutput = 10}``).
+    law_settings: dict[str, float] = Field(default_factory=dict)
+    #: Campaign factor -> law parameter, where the names differ (``{KP = "Pgain"}``).
+    parameters: dict[str, str] = Field(default_factory=dict)
+    #: The program's servo period, s: the period of its servo traces (with ``law``).
+    servo_period_s: float | None = Field(default=None, gt=0, le=1.0)
+    #: The period of the log the program takes its index y from, s (the twin takes its own
+    #: index from the same log).
+    log_period_s: float = Field(default=0.05, gt=0, le=10.0)
 
     @field_validator("env")
     @classmethod
@@ -325,6 +383,46 @@ class ExternalOptions(BaseModel):
             raise ValueError("the command is empty")
         return value
 
+    @field_validator("law_settings", "parameters")
+    @classmethod
+    def _of_the_law(cls, value: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        law = info.data.get("law")
+        if not value:
+            return value
+        if law is None:
+            raise ValueError(f"{info.field_name} names parameters of a controller law: "
+                             "declare it with law = \"linuxcnc_pid\", \"mmc\" or \"pidf\"")
+        from taguchi_tune.twin.laws import LAWS
+
+        names = list(value) if info.field_name == "law_settings" else list(value.values())
+        bad = [n for n in names if n not in LAWS[law]]
+        if bad:
+            raise ValueError(f"the {law} law has no parameter {bad[0]!r} (its parameters: "
+                             f"{', '.join(LAWS[law])})")
+        return value
+
+    @model_validator(mode="after")
+    def _law(self) -> ExternalOptions:
+        if self.law is None:
+            if self.servo_period_s is not None:
+                raise ValueError("servo_period_s is the period of the servo traces of a "
+                                 "declared law: declare it with law = ...")
+            return self
+        if self.servo_period_s is None:
+            raise ValueError(f"law = {self.law!r} needs the program's servo period: "
+                             "servo_period_s = 0.001 (the period of its servo traces)")
+        if self.log_period_s < self.servo_period_s:
+            raise ValueError(f"log_period_s ({self.log_period_s:g} s) is shorter than the "
+                             f"servo period ({self.servo_period_s:g} s)")
+        return self
+
+    def declared_law(self) -> DeclaredLaw | None:
+        """The declared law, or ``None``."""
+        if self.law is None:
+            return None
+        return DeclaredLaw(name=self.law, settings=self.law_settings,
+                           parameters=self.parameters)
+
 
 def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgramBackend:
     # A relative program path or working directory names a place inside the campaign file's
@@ -342,7 +440,8 @@ def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgram
     except InputError as exc:
         raise InputError(exc.detail, about=("backend", "cwd")) from None
     return ExternalProgramBackend(parts, timeout_s=options.timeout_s, workers=options.workers,
-                                  cwd=cwd, env=options.env, grace_s=options.grace_s)
+                                  cwd=cwd, env=options.env, grace_s=options.grace_s,
+                                  law=options.declared_law())
 
 
 register("external", ExternalOptions, _build,

@@ -497,13 +497,14 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
     if not config.doe1.enabled and not config.doe2.enabled:
         raise InputError("the campaign plans no experiment: enable [doe1] or [doe2]",
                          _where(doc, ("doe1", "enabled")))
-    # [units]: display units of the position, the velocity and each noise factor; any other
-    # key (a typo, a noise factor the campaign does not have) would be silently ignored.
+    # [units]: display units of the position, the velocity, the controller's output (traces
+    # of that quantity) and each noise factor; any other key (a typo, a noise factor the
+    # campaign does not have) would be silently ignored.
     noise = [*config.doe1.noise, *config.doe2.noise]
     for key in config.units:
-        if key not in ("position", "velocity", *noise):
-            raise InputError(f"unknown unit key {key!r} (the keys are position, velocity and "
-                             f"the noise factors: {', '.join(noise)})",
+        if key not in ("position", "velocity", "output", *noise):
+            raise InputError(f"unknown unit key {key!r} (the keys are position, velocity, "
+                             f"output and the noise factors: {', '.join(noise)})",
                              _where(doc, ("units", key)))
     check_strategies(config, doc)
     lookup_backend_options(config, doc)

@@ -833,8 +833,10 @@ def _build(options: TwinOptions, context: StudyContext) -> Strategy:
 
 
 #: The backend kinds whose traces the twin reads (:mod:`taguchi_tune.twin.traces`), and the
-#: ``[backend]`` key that turns on their servo-period log where the kind has one.
-TRACED_BACKENDS: dict[str, str | None] = {"linuxcnc": None, "simulator": "servo_traces"}
+#: ``[backend]`` key that turns on their servo-period log where the kind has one; an external
+#: program's traces are read where its campaign declares the law (``[backend] law``).
+TRACED_BACKENDS: dict[str, str | None] = {"linuxcnc": None, "simulator": "servo_traces",
+                                          "external": None}
 
 
 def traced_backend(table: Mapping[str, Any], study: str) -> dict[str, Any]:
@@ -843,7 +845,8 @@ def traced_backend(table: Mapping[str, Any], study: str) -> dict[str, Any]:
     A twin fitted on nothing would only ever fall back to the Taguchi rule, so a campaign
     whose backend logs no servo-period traces is refused when it is loaded, before a store
     exists. The built-in simulator logs them when its ``servo_traces`` key is left out (it is
-    written into the table, so the store records what ran).
+    written into the table, so the store records what ran); an external program must declare
+    the controller law its factors feed (``law``, with its ``servo_period_s``).
 
     Parameters
     ----------
@@ -855,14 +858,20 @@ def traced_backend(table: Mapping[str, Any], study: str) -> dict[str, Any]:
     Raises
     ------
     InputError
-        A backend kind the twin cannot read (about ``study.strategy``), or the simulator's
-        ``servo_traces = false`` (about that key).
+        A backend kind the twin cannot read (about ``study.strategy``), the simulator's
+        ``servo_traces = false`` (about that key), an external program without a declared law
+        (about ``backend.command``).
     """
     kind = str(table.get("kind", "simulator"))
     if kind not in TRACED_BACKENDS:
-        raise InputError(f"strategy twin fits the servo-period traces of the "
-                         f"{' or '.join(TRACED_BACKENDS)} backend; the {kind} backend logs none "
-                         "the twin can read (choose another strategy)", about=(study, "strategy"))
+        raise InputError(f"strategy twin fits the servo-period traces of the simulator, "
+                         f"linuxcnc or external backend; the {kind} backend logs none the twin "
+                         "can read (choose another strategy)", about=(study, "strategy"))
+    if kind == "external" and not table.get("law"):
+        raise InputError(f"strategy twin ([{study}]) fits the program's servo-period traces: "
+                         "declare the controller law its factors feed, law = "
+                         "\"linuxcnc_pid\", \"mmc\" or \"pidf\", with servo_period_s "
+                         "(docs/backends.md)", about=("backend", "command"))
     key = TRACED_BACKENDS[kind]
     out = dict(table)
     if key is not None:

@@ -40,7 +40,9 @@ __all__ = ["run_twin_kernel"]
 
 @numba.njit(cache=True, inline="always")
 def _measure(x: float, q: float) -> float:
-    return math.floor(x / q) * q if q > 0.0 else x
+    # A millionth of a count of tolerance: a count scaled to mm (0.001) is not exact in
+    # binary, and x / q of a position on a count must not floor to the one below.
+    return math.floor(x / q + 1e-6) * q if q > 0.0 else x
 
 
 @numba.njit(cache=True, inline="always")

@@ -159,9 +159,33 @@ def _split(moves: Sequence[Move], max_fit: int, recent: int = 0
 
 
 def _quantum(moves: Sequence[Move]) -> float:
-    """1 when every logged feedback is a whole number (encoder counts), else 0."""
+    """The feedback's quantisation step: the encoder's count in the backend's position unit.
+
+    1 when every logged feedback is a whole number (encoder counts); otherwise the smallest
+    step between logged values when every value is a whole multiple of it (a count scaled to
+    mm, as LinuxCNC's encoder and most rigs log it: 0.001 mm, 1/2000 mm), to a millionth of
+    a count; else 0 (no quantisation seen).
+    """
     fb = np.concatenate([m.feedback for m in moves])
-    return 1.0 if np.all(fb == np.round(fb)) else 0.0
+    if np.all(fb == np.round(fb)):
+        return 1.0
+    span = float(np.max(fb) - np.min(fb))
+    steps = np.abs(np.diff(fb))
+    steps = steps[steps > 1e-9 * max(span, 1e-300)]
+    if span <= 0.0 or steps.size == 0:
+        return 0.0
+    q = float(np.min(steps))
+    if q > span / 100.0:
+        return 0.0  # too coarse to be an encoder's count over these moves
+    counts = fb / q
+    if np.max(np.abs(counts - np.round(counts))) > 1e-6 * max(1.0, float(np.max(np.abs(
+            counts))) * 1e-9) + 1e-3:
+        return 0.0
+    # The count as the whole number of them that fits the span best (the smallest step may
+    # carry a rounding error of its own).
+    whole = np.round(counts)
+    big = np.argmax(np.abs(whole))
+    return float(fb[big] / whole[big]) if whole[big] != 0 else q
 
 
 def _gain_guess(moves: Sequence[Move], ts: float) -> tuple[float, float]:
@@ -422,7 +446,11 @@ def _least_squares(residuals_of: Any, base: TwinModel, free: tuple[str, ...],
             g = free.index("gain")
             for x in pool[1:]:
                 x[g] = first[g]
-    costs = [float(np.sum(residuals(x) ** 2)) for x in pool]
+    with np.errstate(over="ignore", invalid="ignore"):
+        # A random start may give a model whose loop diverges: an infinite cost, not a warning
+        # to the user (the best starts go on).
+        costs = [float(np.sum(residuals(x) ** 2)) for x in pool]
+    costs = [c if math.isfinite(c) else math.inf for c in costs]
     best = None
     for i in np.argsort(costs)[: max(1, starts)]:
         sol = least_squares(residuals, np.clip(pool[int(i)], 0.0, 1.0), bounds=(0.0, 1.0),

@@ -4,10 +4,12 @@ Per axis experiment (docs/twin.md §4): the gains and noise level of its request
 servo period, ``AXIS.command``, ``AXIS.feedback`` and (where logged) ``AXIS.output``; the
 period is the logged motion time over the logged periods (``motion_s`` /
 ``servo_periods_logged``, as the LinuxCNC backend and the simulator with ``servo_traces`` record
-them). Which controller law the factors feed comes from the backend kind: LinuxCNC's ``pid``
-(the factor -> pid parameter map of ``[backend.axes.X] parameters``), the paper's MMC filter on
-the simulator. Anything missing or damaged is one :class:`InputError` naming the store, the
-experiment and the trace.
+them), or the ``servo_period_s`` an external program's campaign declares. Which controller law
+the factors feed comes from the backend: LinuxCNC's ``pid`` (the factor -> pid parameter map of
+``[backend.axes.X] parameters``), the paper's MMC filter on the simulator, and for an external
+program the law its ``[backend] law`` declares (with ``law_settings`` and ``parameters``).
+Anything missing or damaged is one :class:`InputError` naming the store, the experiment and the
+trace.
 """
 
 from __future__ import annotations
@@ -30,8 +32,44 @@ Array = NDArray[np.float64]
 
 #: Backend kind -> (law, default alignment of the logged feedback, output unit template).
 #: Alignment 1: the feedback logged with period k is measured after the law ran (LinuxCNC's
-#: sampler runs last in the thread); 0: it is the one the law read (the simulator's encoder).
-_BACKENDS = {"linuxcnc": ("linuxcnc_pid", 1, "{pos}/s"), "simulator": ("mmc", 0, "DAC word")}
+#: sampler runs last in the thread); 0: it is the one the law read (the simulator's encoder,
+#: and what the protocol asks of an external program, docs/backends.md). An external
+#: program's law is the one its campaign declares (``None`` here).
+_BACKENDS: dict[str, tuple[str | None, int, str]] = {
+    "linuxcnc": ("linuxcnc_pid", 1, "{pos}/s"), "simulator": ("mmc", 0, "DAC word"),
+    "external": (None, 0, "{out}")}
+
+
+def _backend_law(where: str, backend: Mapping[str, Any]) -> tuple[Law, int, str]:
+    """The law a store's or study's backend applies the gains with, the feedback alignment
+    and the output unit template.
+
+    Raises
+    ------
+    InputError
+        A backend the twin does not read, or an external program without a declared law.
+    """
+    kind = str(backend.get("kind", ""))
+    if kind not in _BACKENDS:
+        raise InputError(f"{where}: the twin reads the traces of the simulator and linuxcnc "
+                         f"backends and of external programs that declare their law, not of "
+                         f"the {kind or 'unnamed'} backend")
+    name, align, out_unit = _BACKENDS[kind]
+    if name is None:
+        name = backend.get("law")
+        if not name:
+            raise InputError(f"{where}: the external program declares no controller law "
+                             "([backend] law), so the twin cannot read its traces")
+        return Law(str(name), dict(backend.get("law_settings") or {})), align, out_unit
+    return Law(name), align, out_unit
+
+
+def _declared_period(backend: Mapping[str, Any]) -> float | None:
+    """An external program's declared servo period (``None`` for the other backends, whose
+    experiments log it)."""
+    if backend.get("kind") != "external" or not backend.get("servo_period_s"):
+        return None
+    return float(backend["servo_period_s"])
 
 
 @dataclass(frozen=True)
@@ -145,31 +183,40 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None,
                              f"{', '.join(axes) or 'none'}{hint})")
         backend = dict(config.get("backend", {}))
         kind = str(backend.get("kind", ""))
-        if kind not in _BACKENDS:
-            raise InputError(f"{path}: the twin reads stores of the {' and '.join(_BACKENDS)} "
-                             f"backends, not {kind!r}")
-        law_name, align, out_unit = _BACKENDS[kind]
-        mapping = _factor_map(path, kind, backend, axis, config.get("factors", {}), law_name)
+        law, align, out_unit = _backend_law(path, backend)
+        mapping = _factor_map(path, kind, backend, axis, config.get("factors", {}), law.name)
+        declared = _declared_period(backend)
         moves, periods = [], []
         for r in records:
             if not _of(r, axis, runs):
                 continue
             traces = store.traces(r.id)
-            moves.append(_move(path, r, axis, traces))
+            moves.append(_move(path, r, axis, traces, declared))
             if r.status == "done":
-                periods.append(_period(path, r))
+                periods.append(declared or _period(path, r))
     if not moves or not periods:
         raise InputError(f"{path}: axis {axis} has no experiments with traces")
     ts = float(np.median(periods))
     if any(abs(p - ts) > 1e-6 * ts for p in periods):
         raise InputError(f"{path}: axis {axis}: the servo period differs between experiments")
-    pos_unit = str(backend.get("position_unit", "counts")) if kind == "linuxcnc" else "counts"
+    pos_unit, output = _units(backend, config.get("units") or {})
     safety = config.get("safety") or {}
     fe_limit = float(safety.get("following_error_limit") or 0.0)
-    return AxisTraces(store=path, axis=axis, backend=kind, law=Law(law_name), factor_map=mapping,
+    return AxisTraces(store=path, axis=axis, backend=kind, law=law, factor_map=mapping,
                       moves=tuple(moves), ts_s=ts, log_every=_log_every(backend, ts),
                       align=align, fe_limit=fe_limit, position_unit=pos_unit,
-                      output_unit=out_unit.replace("{pos}", pos_unit))
+                      output_unit=out_unit.replace("{pos}", pos_unit).replace("{out}", output))
+
+
+def _units(backend: Mapping[str, Any], units: Mapping[str, Any]) -> tuple[str, str]:
+    """The position and output units of a backend's traces: LinuxCNC's ``position_unit``,
+    an external program's campaign ``[units]``, the simulator's counts."""
+    kind = backend.get("kind")
+    if kind == "linuxcnc":
+        return str(backend.get("position_unit", "counts")), ""
+    if kind == "external":
+        return str(units.get("position", "position unit")), str(units.get("output", "output"))
+    return "counts", ""
 
 
 def _log_every(backend: Mapping[str, Any], ts: float) -> int:
@@ -185,6 +232,8 @@ def _factor_map(path: str, kind: str, backend: Mapping[str, Any], axis: str,
     explicit: Mapping[str, str] = {}
     if kind == "linuxcnc":
         explicit = (backend.get("axes", {}).get(axis) or {}).get("parameters") or {}
+    elif kind == "external":
+        explicit = backend.get("parameters") or {}
     for name in factors:
         target = explicit.get(name, name)
         if target not in known:
@@ -215,7 +264,8 @@ def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray]) -> dict[str
                 continue
             raise InputError(f"{where}: no trace {axis}.{name} (the twin needs the command and "
                              "feedback of every servo period; on the simulator set [backend] "
-                             "servo_traces = true)")
+                             "servo_traces = true; an external program returns them, "
+                             "docs/backends.md)")
         arr = np.asarray(values, dtype=np.float64).reshape(-1)
         if not np.all(np.isfinite(arr)):
             bad = int(np.flatnonzero(~np.isfinite(arr))[0])
@@ -230,9 +280,27 @@ def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray]) -> dict[str
     return arrays
 
 
-def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray]) -> Move:
+def _check_declared(where: str, traces: Mapping[str, np.ndarray], n: int,
+                    declared: float | None) -> None:
+    """An external program's time trace, where it logs one per servo period, steps by the
+    servo period its campaign declares (a program that logs every 10 ms under a 1 ms
+    declaration would have the twin simulate the wrong loop)."""
+    if declared is None:
+        return
+    t = np.asarray(traces.get("t", ()), dtype=np.float64).reshape(-1)
+    if t.size == n and n > 1:
+        step = float(np.median(np.diff(t)))
+        if not abs(step - declared) <= 1e-3 * declared:
+            raise InputError(f"{where}: t steps by {step:g} s, but the campaign declares "
+                             f"servo_period_s = {declared:g} s (the servo traces must hold "
+                             "every servo period)")
+
+
+def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray],
+          declared: float | None = None) -> Move:
     where = f"{path}: experiment {record.key}"
     arrays = _arrays(where, axis, traces)
+    _check_declared(where, traces, arrays["command"].size, declared)
     n = arrays["command"].size
     logged = record.metrics.get("servo_periods_logged")
     if record.status == "done" and logged is not None and int(logged) != n:
@@ -268,12 +336,10 @@ def history_traces(history: Any) -> AxisTraces:
     axis = spec.axes[0]
     backend = dict(spec.backend)
     kind = str(backend.get("kind", ""))
-    if kind not in _BACKENDS:
-        raise InputError(f"{spec.name}: the twin reads the traces of the "
-                         f"{' and '.join(_BACKENDS)} backends, not {kind or 'this one'!r}")
-    law_name, align, out_unit = _BACKENDS[kind]
+    law, align, out_unit = _backend_law(spec.name, backend)
     mapping = _factor_map(spec.name, kind, backend, axis,
-                          {f.name: None for f in spec.factors}, law_name)
+                          {f.name: None for f in spec.factors}, law.name)
+    declared = _declared_period(backend)
     rows = [(history.start.gains, history.start_keys,
              np.asarray(history.start.y[axis], dtype=float).reshape(1, -1))]
     for m in history.batches:
@@ -291,10 +357,14 @@ def history_traces(history: Any) -> AxisTraces:
                                  "feedback of every servo period; on the simulator set "
                                  "[backend] servo_traces = true)")
             arrays = _arrays(where, axis, traces)
+            _check_declared(where, traces, arrays["command"].size, declared)
             done = bool(np.isfinite(y[row, j]))
             t = np.asarray(traces.get("t", ()), dtype=float)
             servo = np.asarray(traces.get("servo_period_s", ()), dtype=float).reshape(-1)
-            if done and t.size > 1:
+            if done and declared is not None:
+                # An external program: the period its campaign declares, the log its own.
+                periods.append((declared, _log_every(backend, declared)))
+            elif done and t.size > 1:
                 per_log = max(1, round(arrays["command"].size / t.size))
                 periods.append(((float(t[1] - t[0])) / per_log, per_log))
             elif done and servo.size == 1 and servo[0] > 0.0:
@@ -311,8 +381,9 @@ def history_traces(history: Any) -> AxisTraces:
                          "logged servo period to read the servo period from")
     ts = float(np.median([p[0] for p in periods]))
     log_every = int(np.median([p[1] for p in periods]))
-    pos_unit = str(backend.get("position_unit", "counts")) if kind == "linuxcnc" else "counts"
-    return AxisTraces(store=spec.name, axis=axis, backend=kind, law=Law(law_name),
+    pos_unit, output = _units(backend, {})
+    return AxisTraces(store=spec.name, axis=axis, backend=kind, law=law,
                       factor_map=mapping, moves=tuple(moves), ts_s=ts, log_every=log_every,
                       align=align, fe_limit=float(spec.following_error_limit),
-                      position_unit=pos_unit, output_unit=out_unit.replace("{pos}", pos_unit))
+                      position_unit=pos_unit,
+                      output_unit=out_unit.replace("{pos}", pos_unit).replace("{out}", output))
