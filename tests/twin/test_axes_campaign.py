@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from paper_campaign import paper_campaign_text
 
 from taguchi_tune.campaign.store import CampaignStore
@@ -90,3 +91,33 @@ def test_design_of_experiment_ii_runs_on_a_twin_per_axis(tmp_path: Path) -> None
                           "M3"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     assert "--machine-runs" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    # The report's Twin section: a part per axis, its own candidates of every joint batch,
+    # predicted and measured as the batch's plan and decision hold them.
+    from taguchi_tune.report import write_report
+    from taguchi_tune.report.twin import load_twin_views
+
+    views = {v.axis: v for v in load_twin_views(store)}
+    assert set(views) == set(axes) and all(v.runs == "machine" for v in views.values())
+    first_stage = twin[0]
+    record = first_stage.decision
+    for axis, part in axes.items():
+        v = views[axis]
+        assert v.study.endswith(f" {axis}") and v.study.startswith("DOE-II")
+        if "held" in part:
+            assert any("held at its best measured gains" in b[1] for b in v.batches)
+            continue
+        mine = [c for c in v.candidates if c.batch == 1]
+        assert [c.label for c in mine] == part["labels"]
+        rows = [e for e in experiments if e.stage_id == first_stage.id]
+        for r, c in enumerate(mine):
+            assert c.predicted_sn == pytest.approx(part["plan"]["predicted_sn"][c.label])
+            joint = [e for e in rows if e.key.split("/")[-2] == f"c{r + 1}"]
+            assert c.gains == joint[0].request.gains[axis]
+            if record and axis in record["axes"]:
+                # The measured S/N recomputed from the stored y of the axis.
+                y = np.array([e.y_axes[axis] for e in joint])
+                assert c.measured_sn == pytest.approx(-10 * np.log10(np.mean(y * y)))
+    html = write_report(store, tmp_path / "r.html").read_text(encoding="utf-8")
+    assert html.count("predicted against measured S/N of every candidate") >= len(
+        [a for a, p in axes.items() if "held" not in p])
+    assert "--machine-runs" in html

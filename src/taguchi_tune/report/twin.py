@@ -1,4 +1,4 @@
-"""The report's Twin section: a campaign run with ``[doe1] strategy = "twin"`` (docs/twin.md §6).
+"""The report's Twin section: a campaign run with ``strategy = "twin"`` (docs/twin.md §6-7).
 
 Per study tuned on a twin: the fit quality (the NRMSE of the following error on every move,
 held-out moves marked), the measured against the twin's following error on held-out moves, and
@@ -8,6 +8,12 @@ and decisions come from the store's typed ``TwinDecision`` records and the batch
 fit is :func:`taguchi_tune.twin.fit.fit_traces` on every trace of the study, with the
 campaign's own twin options (the strategy's last refit). Fields a store written by an older
 version lacks are shown as a dash (docs/report.md, "Twin").
+
+A Design-of-Experiment-II study on the twin (``[doe2] strategy = "twin"``) shows per axis the
+same candidates and decisions, read from each joint batch's plan (``axes``: that axis's own
+batch) and the batch's ``AxesTwinDecision``; its twins are not refitted for the report (eight
+fits on every machine run): each batch's fit line is the strategy's own, and ``taguchi-tune
+twin STORE --axis A --machine-runs`` fits one.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ __all__ = ["TwinCandidate", "TwinStudy", "TwinView", "candidate_blocks",
 
 #: The decision kind of a twin batch (``TwinDecision.kind``).
 TWIN_KIND = "twin-batch"
+#: The plan marker of a Design-of-Experiment-II joint twin batch (``AxesTwinStrategy``).
+JOINT = "twin-axes"
 
 
 @dataclass(frozen=True)
@@ -97,6 +105,9 @@ class TwinView:
         The NRMSE of the following error on every move.
     overlays
         ``(label, t_s, measured error, twin error)`` on held-out moves (one per noise level).
+    runs
+        ``"axis"``: a single-axis study; ``"machine"``: one axis of a Design-of-Experiment-II
+        study (no refit: the fields above are empty).
     """
 
     study: str
@@ -111,6 +122,7 @@ class TwinView:
     parameters: tuple[tuple[str, float, str, bool], ...]
     moves: tuple[MoveFit, ...]
     overlays: tuple[tuple[str, np.ndarray, np.ndarray, np.ndarray], ...]
+    runs: str = "axis"
 
 
 def _float(value: Any) -> float | None:
@@ -123,9 +135,19 @@ def _float(value: Any) -> float | None:
 
 
 def _is_twin(stage: Any) -> bool:
+    """A single-axis twin batch, or a Design-of-Experiment-II joint one."""
+    return _is_single(stage) or _is_joint(stage)
+
+
+def _is_single(stage: Any) -> bool:
     plan = stage.plan if isinstance(stage.plan, Mapping) else {}
     kind = stage.decision.get("kind") if isinstance(stage.decision, Mapping) else None
     return kind == TWIN_KIND or plan.get("strategy") == "twin"
+
+
+def _is_joint(stage: Any) -> bool:
+    plan = stage.plan if isinstance(stage.plan, Mapping) else {}
+    return plan.get("strategy") == JOINT and isinstance(plan.get("axes"), Mapping)
 
 
 def _label_of(key: str) -> str:
@@ -198,6 +220,8 @@ class TwinStudy:
     version
         Experiments planned and finished, and the last finish time (a fit is made again only
         when it changes).
+    runs
+        ``"axis"`` or ``"machine"`` (one axis of a Design-of-Experiment-II study).
     """
 
     study: str
@@ -205,6 +229,7 @@ class TwinStudy:
     batches: tuple[tuple[str, str, bool | None, str], ...]
     candidates: tuple[TwinCandidate, ...]
     version: tuple[Any, ...]
+    runs: str = "axis"
 
 
 def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[TwinStudy, ...]:
@@ -227,12 +252,16 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
     """
     from taguchi_tune.tuning.base import read_decision
 
-    twin_stages = [s for s in stages if _is_twin(s)]
-    if not twin_stages:
+    twin_stages = [s for s in stages if _is_single(s)]
+    joint_stages = [s for s in stages if _is_joint(s)]
+    if not twin_stages and not joint_stages:
         return ()
     by_stage: dict[int, list[Any]] = {}
     for e in experiments:
         by_stage.setdefault(e.stage_id, []).append(e)
+    finished = [e for e in experiments if e.status in ("done", "tripped")]
+    version = (len(experiments), len(finished),
+               max((e.finished_at or "" for e in finished), default=""))
     studies: dict[str, list[Any]] = {}
     for s in twin_stages:
         plan = s.plan if isinstance(s.plan, Mapping) else {}
@@ -276,11 +305,82 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
                     k + 1, s.name, label, dict(gains.get(label, {})),
                     _float(predicted.get(label)), half, _float(measured.get(label)),
                     label not in pending and label in gains))
-        finished = [e for e in experiments if e.status in ("done", "tripped")]
-        version = (len(experiments), len(finished),
-                   max((e.finished_at or "" for e in finished), default=""))
         out.append(TwinStudy(study, axis, tuple(batches), tuple(candidates), version))
+    joint: dict[str, list[Any]] = {}
+    for s in joint_stages:
+        plan = s.plan if isinstance(s.plan, Mapping) else {}
+        joint.setdefault(str(plan.get("study_name") or s.study), []).append(s)
+    for study, members in joint.items():
+        axes = list(dict.fromkeys(a for s in members for a in s.plan["axes"]))
+        for axis in axes:
+            batches, candidates = _joint_axis(members, axis, by_stage)
+            out.append(TwinStudy(f"{study} {axis}", axis, batches, candidates, version,
+                                 runs="machine"))
     return tuple(out)
+
+
+def _axis_record(stage: Any, axis: str) -> Any:
+    """``axis``'s own record in a joint batch's ``AxesTwinDecision`` (``None``: none)."""
+    from taguchi_tune.tuning.base import read_decision
+
+    if not isinstance(stage.decision, Mapping):
+        return None
+    try:
+        record = read_decision(stage.decision)
+    except (KeyError, TypeError, ValueError):  # a record this version cannot type
+        return None
+    return getattr(record, "axes", {}).get(axis)
+
+
+def _joint_axis(members: Sequence[Any], axis: str, by_stage: Mapping[int, Sequence[Any]]
+                ) -> tuple[tuple[tuple[str, str, bool | None, str], ...],
+                           tuple[TwinCandidate, ...]]:
+    """One axis's batches and candidates in a Design-of-Experiment-II twin study: each joint
+    batch's row ``r < rows`` carries the axis's own ``r``-th candidate (``labels[r]``); a
+    held axis has a line saying why, once."""
+    batches: list[tuple[str, str, bool | None, str]] = []
+    candidates: list[TwinCandidate] = []
+    held_said = False
+    k = 0
+    for s in members:
+        part = s.plan["axes"].get(axis)
+        if not isinstance(part, Mapping):
+            continue
+        if "held" in part:
+            if not held_said:
+                batches.append((s.name, f"{axis} held at its best measured gains: "
+                                f"{part['held']}", None, ""))
+                held_said = True
+            continue
+        own = part.get("plan") if isinstance(part.get("plan"), Mapping) else {}
+        labels = [str(x) for x in part.get("labels") or []]
+        rows = int(part.get("rows") or len(labels))
+        record = _axis_record(s, axis)
+        fields: Mapping[str, Any] = record.fields() if hasattr(record, "fields") else {}
+        predicted = {**dict(own.get("predicted_sn") or {}),
+                     **dict(fields.get("predicted_sn") or {})}
+        measured = dict(fields.get("measured_sn") or {})
+        half = _float(fields.get("half_width_db", own.get("half_width_db")))
+        confirmed = fields.get("confirmed")
+        k += 1
+        batches.append((s.name, record.describe() if record is not None else "",
+                        bool(confirmed) if confirmed is not None else None,
+                        str(fields.get("fit") or own.get("fit") or "")))
+        gains: dict[str, Mapping[str, float]] = {}
+        pending: set[str] = set()
+        for e in by_stage.get(s.id, []):
+            joint_label = _label_of(e.key)
+            r = int(joint_label[1:]) - 1 if joint_label[1:].isdigit() else -1
+            if not 0 <= r < min(rows, len(labels)):
+                continue  # a row that repeats another of the axis's candidates
+            gains.setdefault(labels[r], e.request.gains.get(axis, {}))
+            if e.status not in OUTCOME_STATUSES:
+                pending.add(labels[r])
+        for label in dict.fromkeys([*predicted, *labels[:rows]]):
+            candidates.append(TwinCandidate(
+                k, s.name, label, dict(gains.get(label, {})), _float(predicted.get(label)),
+                half, _float(measured.get(label)), label not in pending and label in gains))
+    return tuple(batches), tuple(candidates)
 
 
 def load_twin_views(store_path: str | os.PathLike[str]) -> tuple[TwinView, ...]:
@@ -331,9 +431,16 @@ def twin_views(store_path: str | os.PathLike[str], stages: Sequence[Any],
     options = _fit_options(config or {})
     views = []
     for st in studies:
-        fit = _fit(path, st.axis, st.version, options) if st.axis else (
-            None, "no single-axis experiment to fit", "", "", "", (), (), ())
-        views.append(TwinView(st.study, st.axis, st.batches, st.candidates, *fit))
+        if st.runs == "machine":
+            # Eight axes, each refitted on every machine run, would make the report wait
+            # minutes: the strategy's own fit lines stand in (see the module).
+            fit: tuple[Any, ...] = (None, "", "", "", "", (), (), ())
+        elif st.axis:
+            fit = _fit(path, st.axis, st.version, options)
+        else:
+            fit = (None, "no single-axis experiment to fit", "", "", "", (), (), ())
+        views.append(TwinView(st.study, st.axis, st.batches, st.candidates, *fit,
+                              runs=st.runs))
     return tuple(views)
 
 
@@ -466,7 +573,14 @@ def twin_blocks(views: Sequence[TwinView]) -> list[Block]:
     for v in views:
         name = f"twin-{anchor(v.study)}"
         out.append(Heading(3, f"{v.study}: twin", name))
-        if v.fit_ok is None:
+        if v.runs == "machine":
+            out.append(Paragraph(
+                f"Design of Experiment II: the twin of {v.axis} as the assembled machine "
+                "loads it, refitted by its strategy on every machine run before each joint "
+                "batch (each batch's fit line below); taguchi-tune twin STORE --axis "
+                f"{v.axis} --machine-runs fits it on every machine run and plots it "
+                "(docs/twin.md §7)."))
+        elif v.fit_ok is None:
             out.append(Notice("warning", f"{v.axis or v.study}: {v.fit_reason}."))
         else:
             line = (f"The twin of {v.axis} fitted to every trace of the study ({v.law} law, "
