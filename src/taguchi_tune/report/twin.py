@@ -313,9 +313,9 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
     for study, members in joint.items():
         axes = list(dict.fromkeys(a for s in members for a in s.plan["axes"]))
         for axis in axes:
-            batches, candidates = _joint_axis(members, axis, by_stage)
-            out.append(TwinStudy(f"{study} {axis}", axis, batches, candidates, version,
-                                 runs="machine"))
+            axis_batches, axis_candidates = _joint_axis(members, axis, by_stage)
+            out.append(TwinStudy(f"{study} {axis}", axis, axis_batches, axis_candidates,
+                                 version, runs="machine"))
     return tuple(out)
 
 
@@ -352,7 +352,7 @@ def _joint_axis(members: Sequence[Any], axis: str, by_stage: Mapping[int, Sequen
                                 f"{part['held']}", None, ""))
                 held_said = True
             continue
-        own = part.get("plan") if isinstance(part.get("plan"), Mapping) else {}
+        own: Mapping[str, Any] = part["plan"] if isinstance(part.get("plan"), Mapping) else {}
         labels = [str(x) for x in part.get("labels") or []]
         rows = int(part.get("rows") or len(labels))
         record = _axis_record(s, axis)
@@ -439,8 +439,9 @@ def twin_views(store_path: str | os.PathLike[str], stages: Sequence[Any],
             fit = _fit(path, st.axis, st.version, options)
         else:
             fit = (None, "no single-axis experiment to fit", "", "", "", (), (), ())
-        views.append(TwinView(st.study, st.axis, st.batches, st.candidates, *fit,
-                              runs=st.runs))
+        ok, reason, law, mode, unit, params, moves, overlays = fit
+        views.append(TwinView(st.study, st.axis, st.batches, st.candidates, ok, reason, law,
+                              mode, unit, params, moves, overlays, runs=st.runs))
     return tuple(views)
 
 
