@@ -11,7 +11,9 @@ Two kinds of store, made here unless given:
 For every axis: the fit (:func:`taguchi_tune.fit_twin`), its NRMSE on the held-out moves, and
 a pre-tune sweep of ``--sweep`` random gain sets around the campaign's first windows at every
 noise level (``Twin.sweep``), timed on one core; then the strategy's pre-tune: the residual at
-the baseline's gains carried both ways (``Twin.with_residual``) and the same sweep through it.
+the baseline's gains carried both ways (``Twin.with_residual``) and the same sweep through it,
+on one thread and on every core (``threads``: numba's thread count), with the ratio and a check
+that both give the same result bit for bit.
 Targets (docs/twin.md): NRMSE <= 10 % on held-out moves; fit + sweep of >= 1000 gain sets <=
 15 s per axis.
 
@@ -101,7 +103,7 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
     fit_s = time.perf_counter() - t0
     gains = _random_gains(store, axis, n_sweep)
     t1 = time.perf_counter()
-    sweep = twin.sweep(gains)
+    sweep = twin.sweep(gains, threads=1)
     sweep_s = time.perf_counter() - t1
     # The strategy's pre-tune: the residual at one measured gain set (the baseline's here;
     # the strategy takes the best so far), then the sweep through it, carried both ways
@@ -111,8 +113,15 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
     done = twin.with_residual(moves, moves[0].gains, carry="both")
     residual_s, residual_cpu = time.perf_counter() - t2, time.process_time() - c2
     t3, c3 = time.perf_counter(), time.process_time()
-    done.sweep(gains)
+    one = done.sweep(gains, threads=1)
     pretune_s, pretune_cpu = time.perf_counter() - t3, time.process_time() - c3
+    from taguchi_tune.plant._lanes import max_threads
+
+    t4 = time.perf_counter()
+    every = done.sweep(gains)
+    threaded_s = time.perf_counter() - t4
+    same = all(np.array_equal(getattr(one, k), getattr(every, k), equal_nan=True)
+               for k in ("y", "max_following_error", "rms_following_error", "tripped", "sn"))
     q = twin.quality
     y_err, y_rank = _y_errors(store, axis, twin)
     doc: dict[str, Any] = {
@@ -129,6 +138,9 @@ def bench_axis(store: Path, axis: str, n_sweep: int, figures: Path | None) -> di
         "residual_s": residual_s, "residual_cpu_s": residual_cpu,
         "pretune_sweep_s": pretune_s, "pretune_sweep_cpu_s": pretune_cpu,
         "fit_residual_pretune_s": fit_s + residual_s + pretune_s,
+        "pretune_threads": max_threads(), "pretune_threaded_s": threaded_s,
+        "pretune_threaded_speedup": pretune_s / threaded_s,
+        "pretune_threaded_identical": same,
         "sweep_tripped_fraction": float(np.mean(sweep.tripped.any(axis=1))),
         "parameters": {p["name"]: [p["value"], p["unit"]] for p in twin.parameters()
                        if p["fitted"] or p["value"] != 0.0},

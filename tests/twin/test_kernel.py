@@ -89,3 +89,25 @@ def test_bounds_are_physical() -> None:
         TwinModel(mode="hydraulic")
     with pytest.raises(InputError, match="unknown twin parameter"):
         TwinModel().with_values({"inertia": 1.0})
+
+
+def test_lanes_give_the_same_results_on_any_number_of_threads() -> None:
+    # Independent lanes: a lane's result is the same whichever thread ran it and whatever
+    # shared its call, including lanes that trip and lanes of different lengths.
+    strokes = [stroke(1000.0), stroke(3000.0), stroke(6000.0, accel=2000.0)]
+    rng = np.random.default_rng(4)
+    lanes = [{"Pgain": float(rng.uniform(0.5, 60.0)), "Igain": float(rng.uniform(0, 50)),
+              "FF1": float(rng.uniform(0, 1.2))} for _ in range(60)]
+    tabs = [i % 3 for i in range(60)]
+    model = TwinModel(tau1=0.01, deadband=0.05, quantum=0.001)
+    runs = [run_lanes(PID, lanes, model, strokes, tabs, align=0, fe_limit=2.0, traces=True,
+                      threads=t) for t in (1, 2, 3)]
+    assert runs[0].tripped.any() and not runs[0].tripped.all()
+    for other in runs[1:]:
+        for name in ("max_following_error", "rms_following_error", "y", "tripped", "n_run",
+                     "feedback", "output"):
+            assert np.array_equal(getattr(runs[0], name), getattr(other, name),
+                                  equal_nan=True), name
+    alone = run_lanes(PID, lanes[7:8], model, strokes, tabs[7:8], align=0, fe_limit=2.0,
+                      threads=1)
+    assert alone.y[0] == runs[1].y[7]

@@ -20,7 +20,7 @@ from taguchi_tune.plant import _layout as P
 from taguchi_tune.plant._kernel import BLOCK_COLUMNS, MAX_AXES, STATUS_NAMES, run_kernel
 from taguchi_tune.plant._numerics import discretize_segments
 
-__all__ = ["LaneTraces", "run_lanes"]
+__all__ = ["LaneTraces", "deal_lanes", "max_threads", "run_lanes"]
 
 Array = NDArray[np.float64]
 
@@ -61,7 +61,9 @@ class LaneTraces:
         return STATUS_NAMES[int(self.status[lane])]
 
 
-def _max_threads() -> int:
+def max_threads() -> int:
+    """The threads a batched kernel call uses by default: numba's thread count
+    (``NUMBA_NUM_THREADS``; the simulator's and the twin's kernels)."""
     import numba
 
     return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
@@ -131,7 +133,7 @@ def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
     return phi, gam
 
 
-def _deal(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: int
+def deal_lanes(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: int
           ) -> list[NDArray[np.int64]]:
     """Deal the lanes, longest first, each to the thread with the fewest samples so far (the
     threads then get nearly equal work, also for a few lanes of three lengths, as a machine
@@ -312,7 +314,7 @@ def run_lanes(
     trip_axis = np.zeros(n_lanes, dtype=np.int64)
 
     coupled, plant, seg_phi, seg_gam = _shared_plants(tab, par, isc, ck, cc, ts_s / n_sub)
-    n_threads = max(1, min(_max_threads() if threads is None else int(threads), n_lanes))
+    n_threads = max(1, min(max_threads() if threads is None else int(threads), n_lanes))
     args = (tab, cmd, steps, par, gn, isc, ext, ck, cc, coupled, plant, seg_phi, seg_gam,
             int(segment_steps), sd, float(ts_s),
             int(n_sub), int(log_every), int(trace_every), log_pos, log_load, trace, stats,
@@ -325,7 +327,7 @@ def run_lanes(
 
         with ThreadPoolExecutor(max_workers=n_threads) as pool:
             jobs = [pool.submit(run_kernel, part, *args)
-                    for part in _deal(order, steps, n_threads)]
+                    for part in deal_lanes(order, steps, n_threads)]
             for job in jobs:
                 job.result()
     return LaneTraces(

@@ -66,6 +66,7 @@ def _ripple(mp: np.ndarray, x: float, direction: float) -> float:
 
 @numba.njit(cache=True, nogil=True)
 def run_twin_kernel(
+    lanes: np.ndarray,  # [<= L] the lanes this call runs (a thread's share)
     law_code: int,
     law_par: np.ndarray,  # [L, N_LAW_PARAMS]
     model_par: np.ndarray,  # [L, N_MODEL_PARAMS]
@@ -86,13 +87,16 @@ def run_twin_kernel(
     stats: np.ndarray,  # out [L, 5]: max|e|, sum e^2, periods run, y, tripped (0/1)
     trace: np.ndarray,  # out [L, N, 2] feedback as logged, law output; [L, 0, 2] for none
 ) -> None:
-    """Simulate every lane; results in ``stats`` and (when it has room) ``trace``."""
+    """Simulate the lanes ``lanes``; results in their rows of ``stats`` and (when it has room)
+    ``trace``. Lanes are independent (each its own state), so threads that run disjoint
+    ``lanes`` of one call write disjoint rows, and a lane's result does not depend on which
+    others share its call."""
     dt = ts / n_sub
     keep = trace.shape[1] > 0
     n_res = residual.shape[1]
     n_dis = disturbance.shape[1]
     st = np.zeros(N_LAW_STATE)
-    for lane in range(tables.shape[0]):
+    for lane in lanes:
         t = tables[lane]
         mp = model_par[lane]
         lp = law_par[lane]

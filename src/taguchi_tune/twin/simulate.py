@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from taguchi_tune.errors import InputError
+from taguchi_tune.plant._lanes import deal_lanes, max_threads
 from taguchi_tune.twin._kernel import run_twin_kernel
 from taguchi_tune.twin.laws import Law
 from taguchi_tune.twin.model import TwinModel
@@ -91,7 +92,8 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
               n_sub: int = 4, traces: bool = False,
               integ0: Sequence[float] | None = None,
               residual: Sequence[Array | None] | None = None,
-              disturbance: Sequence[Array | None] | None = None) -> LaneResults:
+              disturbance: Sequence[Array | None] | None = None,
+              threads: int | None = None) -> LaneResults:
     """Simulate lanes of (law parameters, model, stroke) in one compiled call.
 
     Parameters
@@ -119,6 +121,10 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
     disturbance
         Per stroke, an input disturbance per period, in the ripple's units (a speed in the
         velocity mode, an acceleration in the others; :mod:`taguchi_tune.twin.model`).
+    threads
+        Worker threads (default: numba's thread count, ``NUMBA_NUM_THREADS``, as the
+        simulator's kernel); the lanes are dealt longest first to the least loaded thread.
+        Every lane's result is the same for any number of threads.
     """
     n = len(lane_params)
     if n == 0 or len(lane_strokes) != n:
@@ -163,9 +169,24 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
     dis_tab = _per_stroke("disturbance", disturbance, len(strokes), n_max)
     stats = np.zeros((n, 5))
     trace = np.zeros((n, n_max if traces else 0, 2))
-    run_twin_kernel(law.code, law_par, model_par, tab, cmd, steps, fb0, dist, vmax, i0,
-                    float(fe_limit), float(ts), int(n_sub), int(log_every), int(align),
-                    res_tab, dis_tab, stats, trace)
+    args = (law.code, law_par, model_par, tab, cmd, steps, fb0, dist, vmax, i0,
+            float(fe_limit), float(ts), int(n_sub), int(log_every), int(align),
+            res_tab, dis_tab, stats, trace)
+    lane_steps = steps[tab]
+    order = np.argsort(-lane_steps, kind="stable").astype(np.int64)
+    n_threads = max(1, min(max_threads() if threads is None else int(threads), n))
+    # Below a few lanes a thread costs more than it saves.
+    n_threads = min(n_threads, max(1, n // 4))
+    if n_threads == 1:
+        run_twin_kernel(order, *args)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=n_threads) as pool:
+            jobs = [pool.submit(run_twin_kernel, part, *args)
+                    for part in deal_lanes(order, lane_steps, n_threads)]
+            for job in jobs:
+                job.result()
     n_run = stats[:, 2].astype(np.int64)
     return LaneResults(
         max_following_error=stats[:, 0].copy(),

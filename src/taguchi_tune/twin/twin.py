@@ -232,16 +232,18 @@ class Twin:
                 output=res.output[lane, :n].copy()))
         return runs if noise is None else runs[0]
 
-    def sweep(self, gain_sets: Sequence[Mapping[str, float]]) -> SweepResult:
+    def sweep(self, gain_sets: Sequence[Mapping[str, float]],
+              threads: int | None = None) -> SweepResult:
         """Every gain set at every noise level in one kernel call; S/N smaller-the-better of y
-        over the levels (``-inf`` where a level trips)."""
+        over the levels (``-inf`` where a level trips). ``threads``: the kernel's worker
+        threads (default: numba's thread count; the result is the same for any)."""
         params = [self._law_params(g) for g in gain_sets]
         n_lev = len(self.strokes)
         lanes = [p for p in params for _ in range(n_lev)]
         tabs = [i for _ in params for i in range(n_lev)]
         res = run_lanes(self.law, lanes, self.model, self.strokes, tabs, align=self.align,
                         fe_limit=self.fe_limit, n_sub=self.n_sub, residual=self.residual,
-                        disturbance=self.disturbance)
+                        disturbance=self.disturbance, threads=threads)
         shape = (len(params), n_lev)
         y = res.y.reshape(shape)
         tripped = res.tripped.reshape(shape)
@@ -249,7 +251,7 @@ class Twin:
         fe_rms = res.rms_following_error.reshape(shape)
         if self.other is not None:
             # Two hypotheses of where the unmodelled error enters: the worse of the two.
-            alt = self.other.sweep(gain_sets)
+            alt = self.other.sweep(gain_sets, threads)
             y, tripped = np.maximum(y, alt.y), tripped | alt.tripped
             fe_max = np.maximum(fe_max, alt.max_following_error)
             fe_rms = np.maximum(fe_rms, alt.rms_following_error)

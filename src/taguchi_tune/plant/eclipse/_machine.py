@@ -24,7 +24,7 @@ from taguchi_tune.control import Gains, index_y
 from taguchi_tune.errors import InputError
 from taguchi_tune.paper import TABLE1_GAINS
 from taguchi_tune.plant._catalogue import pack_axis
-from taguchi_tune.plant._lanes import LaneTraces, _max_threads, run_lanes
+from taguchi_tune.plant._lanes import LaneTraces, max_threads, run_lanes
 from taguchi_tune.plant._simulate import TRIPPED_Y_FLOOR
 from taguchi_tune.plant.eclipse._contour import contour_error_mm
 from taguchi_tune.plant.eclipse._geometry import ACTUATED_AXES, AXIS_GROUPS
@@ -374,7 +374,7 @@ def simulate_machine(
         n_sub=_N_SUB, log_every=_LOG_EVERY, trace_every=trace_every, threads=threads,
         tables=tables,
     )
-    n_threads = _max_threads() if threads is None else max(int(threads), 1)
+    n_threads = max_threads() if threads is None else max(int(threads), 1)
     contours = _contours(raw.log_pos.shape[2], raw, steps, [p for p, _ in inputs], model,
                          n_threads)
     results = []
