@@ -74,6 +74,10 @@ def test_design_of_experiment_ii_runs_on_a_twin_per_axis(tmp_path: Path) -> None
         decided = [st.decision for st in twin if st.decision]
         assert decided and decided[0]["kind"] == "twin-axes-batch"
         assert set(decided[0]["axes"]) == set(axes)
+        # Every axis's record speaks of the study's budget, not of its own share of it.
+        reasons = [str(r.get("reason", "")) for d in decided for r in d["axes"].values()]
+        assert not [r for r in reasons if "experiments spent" in r], reasons
+        assert any("machine runs spent" in r for r in reasons), reasons
     status = subprocess.run([sys.executable, "-m", "taguchi_tune", "status", str(store),
                              "--json"], capture_output=True, text=True, timeout=300)
     assert status.returncode == 0, status.stderr[-2000:]

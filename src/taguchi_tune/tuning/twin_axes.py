@@ -203,6 +203,18 @@ class AxesTwinStrategy(Strategy):
                 return part
         return None
 
+    def _in_study_terms(self, record: DecisionRecord, share: int, n: int) -> DecisionRecord:
+        """An axis's record as the study reads it: its strategy's "budget of ``share``
+        experiments spent" is the study's budget of machine runs (the axis's share of it)."""
+        from taguchi_tune.tuning.twin import TwinDecision
+
+        if isinstance(record, TwinDecision) and record.reason.startswith(
+                f"budget of {share} experiments"):
+            return replace(record, reason=(
+                f"budget of {self.options.budget} machine runs spent (the last {n} kept to "
+                "measure the held gains together)"))
+        return record
+
     def _measured_together(self, history: History, gains: Gains) -> bool:
         sets = [history.start.gains] + [c.gains for m in history.batches
                                          for c in m.batch.candidates]
@@ -228,7 +240,8 @@ class AxesTwinStrategy(Strategy):
             strategy = self._axis_strategy(axis, share)
             prop = strategy.propose(own)
             for d in prop.decisions:
-                concluded.setdefault(d.batch, {})[axis] = d.record
+                concluded.setdefault(d.batch, {})[axis] = self._in_study_terms(
+                    d.record, share, len(spec.noise_levels))
             if isinstance(prop.next, Stop):
                 best = strategy.result(own).gains[axis]
                 reason = prop.next.reason
