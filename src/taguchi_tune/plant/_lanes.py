@@ -10,7 +10,9 @@ and the timeline of one sample.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,7 +22,7 @@ from taguchi_tune.plant import _layout as P
 from taguchi_tune.plant._kernel import BLOCK_COLUMNS, MAX_AXES, STATUS_NAMES, run_kernel
 from taguchi_tune.plant._numerics import discretize_segments
 
-__all__ = ["LaneTraces", "deal_lanes", "max_threads", "run_lanes"]
+__all__ = ["LaneTraces", "deal_lanes", "max_threads", "run_lanes", "run_on_threads"]
 
 Array = NDArray[np.float64]
 
@@ -145,6 +147,27 @@ def deal_lanes(order: NDArray[np.int64], steps: NDArray[np.int64], n_threads: in
         parts[i].append(lane)
         total[i] += int(steps[lane])
     return [np.array(p, dtype=np.int64) for p in parts if p]
+
+
+def run_on_threads(kernel: Callable[..., None], steps: NDArray[np.int64], n_threads: int,
+                   *args: Any) -> None:
+    """Run ``kernel(lanes, *args)`` over every lane on ``n_threads`` threads.
+
+    The lanes (``steps``: the samples of each) are dealt longest first to the least loaded
+    thread (:func:`deal_lanes`); each thread's call gets its own lane indices and writes only
+    their rows of the outputs in ``args`` (a ``nogil`` kernel: the threads run at once).
+    """
+    order = np.argsort(-steps, kind="stable").astype(np.int64)
+    if n_threads <= 1:
+        kernel(order, *args)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n_threads) as pool:
+        jobs = [pool.submit(kernel, part, *args)
+                for part in deal_lanes(order, steps, n_threads)]
+        for job in jobs:
+            job.result()
 
 
 #: Largest ``K[a, a] ts^2 / J_load`` the per-sample coupling takes: (omega ts)^2 of the load
@@ -319,17 +342,7 @@ def run_lanes(
             int(segment_steps), sd, float(ts_s),
             int(n_sub), int(log_every), int(trace_every), log_pos, log_load, trace, stats,
             status, trip_step, trip_axis, BLOCK_COLUMNS)
-    order = np.argsort(-steps, kind="stable").astype(np.int64)
-    if n_threads == 1:
-        run_kernel(order, *args)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=n_threads) as pool:
-            jobs = [pool.submit(run_kernel, part, *args)
-                    for part in deal_lanes(order, steps, n_threads)]
-            for job in jobs:
-                job.result()
+    run_on_threads(run_kernel, steps, n_threads, *args)
     return LaneTraces(
         log_pos=log_pos, log_load=log_load, trace=trace[:, :, :n_trace],
         max_abs_error=stats[..., 0], sum_sq_error=stats[..., 1], n_samples=stats[..., 2],

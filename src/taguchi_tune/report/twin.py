@@ -286,14 +286,8 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
                 raw["measured_sn"] = {k: -math.inf if v is None else v
                                       for k, v in dict(raw.get("measured_sn") or {}).items()}
                 fields = raw
-            predicted = {**dict(plan.get("predicted_sn") or {}),
-                         **dict(fields.get("predicted_sn") or {})}
-            measured = dict(fields.get("measured_sn") or {})
-            half = _float(fields.get("half_width_db", plan.get("half_width_db")))
-            confirmed = fields.get("confirmed")
-            batches.append((s.name, record.describe() if record is not None else "",
-                            bool(confirmed) if confirmed is not None else None,
-                            str(fields.get("fit") or plan.get("fit") or "")))
+            predicted, measured, half, line = _batch_line(s.name, plan, fields, record)
+            batches.append(line)
             gains: dict[str, Mapping[str, float]] = {}
             pending: set[str] = set()
             for e in by_stage.get(s.id, []):
@@ -317,6 +311,23 @@ def twin_studies(stages: Sequence[Any], experiments: Sequence[Any]) -> tuple[Twi
             out.append(TwinStudy(f"{study} {axis}", axis, axis_batches, axis_candidates,
                                  version, runs="machine"))
     return tuple(out)
+
+
+def _batch_line(name: str, plan: Mapping[str, Any], fields: Mapping[str, Any], record: Any
+                ) -> tuple[dict[str, Any], dict[str, Any], float | None,
+                           tuple[str, str, bool | None, str]]:
+    """A twin batch's predicted and measured S/N per candidate, the interval's half-width,
+    and its line (stage, decision, confirmed, fit): the decision's fields first, its plan
+    where the record lacks them."""
+    predicted = {**dict(plan.get("predicted_sn") or {}),
+                 **dict(fields.get("predicted_sn") or {})}
+    measured = dict(fields.get("measured_sn") or {})
+    half = _float(fields.get("half_width_db", plan.get("half_width_db")))
+    confirmed = fields.get("confirmed")
+    return predicted, measured, half, (
+        name, record.describe() if record is not None else "",
+        bool(confirmed) if confirmed is not None else None,
+        str(fields.get("fit") or plan.get("fit") or ""))
 
 
 def _axis_record(stage: Any, axis: str) -> Any:
@@ -357,15 +368,9 @@ def _joint_axis(members: Sequence[Any], axis: str, by_stage: Mapping[int, Sequen
         rows = int(part.get("rows") or len(labels))
         record = _axis_record(s, axis)
         fields: Mapping[str, Any] = record.fields() if hasattr(record, "fields") else {}
-        predicted = {**dict(own.get("predicted_sn") or {}),
-                     **dict(fields.get("predicted_sn") or {})}
-        measured = dict(fields.get("measured_sn") or {})
-        half = _float(fields.get("half_width_db", own.get("half_width_db")))
-        confirmed = fields.get("confirmed")
+        predicted, measured, half, line = _batch_line(s.name, own, fields, record)
         k += 1
-        batches.append((s.name, record.describe() if record is not None else "",
-                        bool(confirmed) if confirmed is not None else None,
-                        str(fields.get("fit") or own.get("fit") or "")))
+        batches.append(line)
         gains: dict[str, Mapping[str, float]] = {}
         pending: set[str] = set()
         for e in by_stage.get(s.id, []):

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from taguchi_tune.errors import InputError
-from taguchi_tune.plant._lanes import deal_lanes, max_threads
+from taguchi_tune.plant._lanes import max_threads, run_on_threads
 from taguchi_tune.twin._kernel import run_twin_kernel
 from taguchi_tune.twin.laws import Law
 from taguchi_tune.twin.model import TwinModel
@@ -172,21 +172,9 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
     args = (law.code, law_par, model_par, tab, cmd, steps, fb0, dist, vmax, i0,
             float(fe_limit), float(ts), int(n_sub), int(log_every), int(align),
             res_tab, dis_tab, stats, trace)
-    lane_steps = steps[tab]
-    order = np.argsort(-lane_steps, kind="stable").astype(np.int64)
     n_threads = max(1, min(max_threads() if threads is None else int(threads), n))
     # Below a few lanes a thread costs more than it saves.
-    n_threads = min(n_threads, max(1, n // 4))
-    if n_threads == 1:
-        run_twin_kernel(order, *args)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(max_workers=n_threads) as pool:
-            jobs = [pool.submit(run_twin_kernel, part, *args)
-                    for part in deal_lanes(order, lane_steps, n_threads)]
-            for job in jobs:
-                job.result()
+    run_on_threads(run_twin_kernel, steps[tab], min(n_threads, max(1, n // 4)), *args)
     n_run = stats[:, 2].astype(np.int64)
     return LaneResults(
         max_following_error=stats[:, 0].copy(),
