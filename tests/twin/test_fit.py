@@ -11,6 +11,7 @@ from twin_stores import FEEDRATES, TRUE_MODEL, write_store
 from taguchi_tune.errors import InputError
 from taguchi_tune.twin import Twin, fit_twin, read_traces
 from taguchi_tune.twin.fit import nrmse
+from taguchi_tune.twin.model import TwinModel
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +41,23 @@ def test_fit_recovers_the_parameters_of_its_own_simulation(twin: Twin) -> None:
     held = twin.quality.held_out
     assert {m.noise["feedrate"] for m in held} == set(FEEDRATES)  # every level held out
     assert len(held) == 9 and not any(m.in_fit for m in held)
+
+
+def test_a_discrete_drive_with_its_droop_after_the_lag_is_found(tmp_path: Path) -> None:
+    # LinuxCNC's own simulated axis (examples/linuxcnc/axis.hal): pid -> lowpass -> deadzone
+    # -> integ, each once a servo period; the dead band acts on the lagged speed. The fit
+    # must find that structure (one step a period, the dead band after the lag) and its
+    # values: the HAL's lowpass gain 0.0952 a period is tau = 10 ms.
+    hal = TwinModel(mode="velocity", gain=1.0, tau1=0.01, deadband=0.2, deadband_after=1.0)
+    twin = fit_twin(write_store(tmp_path / "hal.sqlite", model=hal, n_sub=1))
+    assert twin.ok, twin.quality.reason
+    assert twin.n_sub == 1 and twin.model.deadband_after == 1.0
+    assert twin.model.gain == pytest.approx(1.0, rel=0.005)
+    assert twin.model.tau1 + twin.model.tau2 == pytest.approx(0.01, rel=0.03)
+    assert twin.model.deadband == pytest.approx(0.2, rel=0.03)
+    assert twin.quality.nrmse_median < 0.01
+    labels = [name for name, _ in twin.quality.structures]
+    assert "velocity (one step a period, dead band after the lags)" in labels
 
 
 def test_a_model_that_cannot_fit_says_so(store: Path) -> None:

@@ -94,8 +94,12 @@ def test_at_the_anchor_the_twin_is_the_machine(twin: Twin) -> None:
     done = twin.with_residual(moves, ANCHOR)
     runs = done.simulate(ANCHOR)
     assert isinstance(runs, list)
+    # The residual is measured with the model run from where each anchor move started (its
+    # first logged feedback); the twin's runs start at rest on the command, as these moves
+    # did. A backend that logs the feedback after the law (align 1, as here) logs the first
+    # one a period late: the two starts differ by that period's motion (a nanometre here).
     for run, e in zip(runs, _error(moves), strict=True):
-        np.testing.assert_allclose(run.command - run.feedback, e, atol=1e-9)
+        np.testing.assert_allclose(run.command - run.feedback, e, atol=1e-5)
     with pytest.raises(InputError, match="no finished move at gains"):
         twin.with_residual(moves, {"Pgain": 30.0, "FF1": 0.9})
 

@@ -160,7 +160,7 @@ def test_a_backend_the_twin_does_not_read_falls_back() -> None:
     history = _start(_spec({"kind": "manual"}), machine)
     prop = _strategy(budget=36).propose(history)
     assert isinstance(prop.next, Batch)
-    assert "not 'manual'" in prop.next.plan["twin_fallback"]
+    assert "not of the manual backend" in prop.next.plan["twin_fallback"]
 
 
 @pytest.mark.parametrize(("options", "word"), [({"nope": 1}, "nope"), ({"batch": 0}, "batch"),

@@ -47,14 +47,15 @@ def strokes() -> list[Stroke]:
 def write_store(path: Path, *, model: TwinModel = TRUE_MODEL, noise_mm: float = 2e-4,
                 edit: Callable[[str, dict[str, np.ndarray]], None] | None = None,
                 config: Mapping[str, Any] | None = None,
-                tripped: frozenset[str] = frozenset()) -> Path:
-    """A finished store of 27 experiments (9 gain sets x 3 feedrates) on ``model``; the keys in
-    ``tripped`` are recorded tripped, their output cut to 0 halfway (the drive disabled)."""
+                tripped: frozenset[str] = frozenset(), n_sub: int = 4) -> Path:
+    """A finished store of 27 experiments (9 gain sets x 3 feedrates) on ``model`` (simulated
+    with ``n_sub`` sub-steps a period); the keys in ``tripped`` are recorded tripped, their
+    output cut to 0 halfway (the drive disabled)."""
     law = Law("linuxcnc_pid")
     sk = strokes()
     lanes = [(g, i) for g in GAINS for i in range(len(sk))]
     res = run_lanes(law, [g for g, _ in lanes], model, sk, [i for _, i in lanes], align=1,
-                    traces=True)
+                    traces=True, n_sub=n_sub)
     assert res.feedback is not None
     rng = np.random.default_rng(5)
     store = CampaignStore.create(path, "twin test", dict(config or CONFIG), "# generated")

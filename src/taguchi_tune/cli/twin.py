@@ -68,16 +68,20 @@ def _twin(args: argparse.Namespace) -> int:
 
 
 def _text(twin: Any, store: str, n_moves: int) -> str:
-    lines = [f"twin of {twin.axis} from {store}: {twin.law.name} law on a {twin.model.mode} "
-             f"model, servo period {twin.strokes[0].ts_s * 1e3:g} ms, {n_moves} moves"]
-    for p in twin.parameters():
-        if not p["fitted"] and p["value"] == 0.0:
-            continue
+    from taguchi_tune.twin.fit import structure_label
+
+    mode, _, details = structure_label(twin.model, twin.n_sub).partition(" (")
+    lines = [f"twin of {twin.axis} from {store}: {twin.law.name} law on a {mode} model"
+             f"{' (' + details if details else ''}, servo period "
+             f"{twin.strokes[0].ts_s * 1e3:g} ms, {n_moves} moves"]
+    shown = [p for p in twin.parameters() if p["fitted"] or p["value"] != 0.0]
+    width = max((len(p["name"]) for p in shown), default=9)
+    for p in shown:
         tag = "fitted" if p["fitted"] else "fixed"
-        lines.append(f"  {p['name']:<9} {p['value']:>14.6g}  {p['unit']:<18} {tag}")
+        lines.append(f"  {p['name']:<{width}} {p['value']:>14.6g}  {p['unit']:<18} {tag}")
     fixed = {k: v for k, v in twin.law.params.items() if k not in twin.factor_map.values()}
     if fixed:
-        lines.append("  law settings found in the traces: "
+        lines.append("  law settings (declared, or found in the traces): "
                      + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()))
     q = twin.quality
     if q.law_check is not None:

@@ -46,6 +46,16 @@ def _measure(x: float, q: float) -> float:
 
 
 @numba.njit(cache=True, inline="always")
+def _dead(r: float, db: float) -> float:
+    """A dead band of half-width ``db``: 0 within it, ``r ∓ db`` beyond."""
+    if r > db:
+        return r - db
+    if r < -db:
+        return r + db
+    return 0.0
+
+
+@numba.njit(cache=True, inline="always")
 def _ripple(mp: np.ndarray, x: float, direction: float) -> float:
     """The position-periodic disturbance at position ``x``, moving in ``direction`` (±1, 0)."""
     lam = mp[PERIOD_INDEX]
@@ -105,6 +115,7 @@ def run_twin_kernel(
         kpv, kiv, amax, coul, visc = mp[6], mp[7], mp[8], mp[9], mp[10]
         omax, res_hz, zeta, q, delay = mp[11], mp[12], mp[13], mp[14], mp[15]
         load = mp[16]
+        db_after = mp[17] > 0.5
         a1 = 1.0 - math.exp(-dt / tau1) if tau1 > 0.0 else 1.0
         a2 = 1.0 - math.exp(-dt / tau2) if tau2 > 0.0 else 1.0
         w = 2.0 * math.pi * res_hz
@@ -115,6 +126,7 @@ def run_twin_kernel(
         vl = 0.0
         v1 = 0.0
         v = 0.0
+        vm = 0.0
         xi = 0.0
         acc = 0.0
         u_old = 0.0
@@ -157,16 +169,15 @@ def run_twin_kernel(
                     acmd = gain * ub + offset
                 else:
                     r = gain * ub + offset + (dist_k if mode == 0 else 0.0)
-                    if r > db:
-                        r -= db
-                    elif r < -db:
-                        r += db
-                    else:
-                        r = 0.0
+                    if not (mode == 0 and db_after):
+                        r = _dead(r, db)
                     if mode == 0:
                         v1 += a1 * (r - v1)
                         v += a2 * (v1 - v)
-                        p += v * dt
+                        # The dead band on the lagged speed (deadband_after): the motor's
+                        # droop, not the drive's input's; the lag's state is not dropped.
+                        vm = _dead(v, db) if db_after else v
+                        p += vm * dt
                         acmd = 0.0
                     else:
                         ev = r - v
@@ -187,8 +198,9 @@ def run_twin_kernel(
                     else:
                         v = 0.0
                     p += v * dt
+                    vm = v
                 if w > 0.0:
-                    vl += (w * w * (p - xl) + 2.0 * zeta * w * (v - vl)) * dt
+                    vl += (w * w * (p - xl) + 2.0 * zeta * w * (vm - vl)) * dt
                     xl += vl * dt
                 else:
                     xl = p

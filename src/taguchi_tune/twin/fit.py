@@ -238,6 +238,19 @@ STRUCTURES = (
 )
 
 
+def _label(st: Structure, model: TwinModel) -> str:
+    return structure_label(model, st.n_sub)
+
+
+def structure_label(model: TwinModel, n_sub: int) -> str:
+    """A fitted structure's name: its mode, with "one step a period" where it is discrete
+    and "dead band after the lags" where the droop acts on the motor's speed, in brackets."""
+    default = next((s.n_sub for s in STRUCTURES if s.mode == model.mode), n_sub)
+    details = (["one step a period"] if n_sub == 1 != default else []) + (
+        ["dead band after the lags"] if model.deadband_after else [])
+    return model.mode + (f" ({', '.join(details)})" if details else "")
+
+
 def fit_traces(traces: AxisTraces, **options: Any) -> Twin:
     """Fit the model family to one axis's traces; the twin says whether it fits.
 
@@ -338,8 +351,23 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
         if model.mode == "velocity" and model.tau2 > model.tau1:  # lags in series commute
             model = model.with_values({"tau1": model.tau2, "tau2": model.tau1})
         tried.append((cost, st, model))
+        if model.mode == "velocity" and "deadband" in st.free:
+            # Two questions of structure, each started from this optimum (one start: kept
+            # only where it fits better): where the droop acts, on the drive's input or on
+            # the lagged motor speed; and whether the drive is continuous (sub-steps) or a
+            # per-period discrete chain, as a HAL's lowpass -> deadzone -> integ is, which
+            # only one step a period reproduces to the micrometre.
+            for n, after in ((st.n_sub, 1.0), (1, 0.0), (1, 1.0)):
+                start = model.with_values({"deadband_after": after})
+                alt, alt_cost = _least_squares(lambda m, n=n: residuals_of(m, n), start,
+                                               st.free, bounds, k0, 1, max_nfev, start)
+                if alt.tau2 > alt.tau1:
+                    alt = alt.with_values({"tau1": alt.tau2, "tau2": alt.tau1})
+                tried.append((alt_cost, replace(st, n_sub=n), alt))
     cost, chosen, model = min(tried, key=lambda t: t[0])
     n_sub, free = chosen.n_sub, chosen.free
+    if model.deadband_after:
+        free = (*free, "deadband_after")  # chosen by the fit
     ripple_doc: dict[str, float] = {}
     if harmonics > 0:
         smooth = model
@@ -372,13 +400,17 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                             nrmse=nrmse(e, m.command - m.feedback)))
     fits.sort(key=lambda f: [m.key for m in moves].index(f.key))
     quality = replace(_judge(fits, dev, max_nrmse, law, time.perf_counter() - t0),
-                      structures=tuple((st.mode, c) for c, st, _ in tried),
+                      structures=tuple((_label(st, m), c) for c, st, m in tried),
                       ripple=ripple_doc)
     levels: dict[tuple[tuple[str, float], ...], Stroke] = {}
     for m in moves:
         key = tuple(sorted(m.noise.items()))
         if m.status == "done" and key not in levels:
-            levels[key] = Stroke(noise=m.noise, command=m.command, fb0=float(m.feedback[0]),
+            # The twin's runs start at rest on the command (no following error), not where
+            # this one logged move happened to rest: that depends on the gains before it (a
+            # dead band holds the axis anywhere within deadband / Pgain of the command), and
+            # other gains would start from another gain set's resting error.
+            levels[key] = Stroke(noise=m.noise, command=m.command, fb0=float(m.command[0]),
                                  ts_s=traces.ts_s, log_every=traces.log_every)
     ordered = tuple(levels[k] for k in sorted(levels))
     factors = tuple(traces.factor_map)

@@ -8,7 +8,9 @@ over ``n_sub`` sub-steps, the first ``delay`` periods of it still the previous o
 
 - ``"velocity"``: a velocity-mode drive, ``r = gain·u + offset`` with a velocity dead band
   (Coulomb friction seen as velocity droop: ``|r| <= deadband`` gives 0, else ``r ∓ deadband``)
-  through one or two first-order lags ``tau1``, ``tau2`` (0: none) to the motor speed;
+  through one or two first-order lags ``tau1``, ``tau2`` (0: none) to the motor speed; with
+  ``deadband_after = 1`` the dead band acts on the lagged speed instead (a droop of the
+  motor's speed, after the drive's lag, as a HAL chain ``lowpass -> deadzone`` has it);
 - ``"speed_pi"``: the same reference into a speed PI loop (``kpv``, ``kiv``) whose acceleration
   command, limited to ``accel_max`` and lagged by ``tau1``, drives a mass with Coulomb
   (``coulomb``, with sticking at rest) and viscous (``viscous``) friction and a constant
@@ -86,6 +88,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("delay", "periods", 0.0, 1.0, "delay of the output, in control periods"),
     ParamSpec("load", "{pos}/s^2", -math.inf, math.inf,
               "constant load (gravity) as an acceleration (speed_pi and torque modes)"),
+    ParamSpec("deadband_after", "1", 0.0, 1.0,
+              "velocity mode: 1 puts the dead band after the lags (on the motor's speed), "
+              "0 before them (on the drive's input)"),
 )
 #: Harmonics of the position-periodic disturbance the kernel simulates at most.
 MAX_HARMONICS = 8
@@ -123,6 +128,7 @@ class TwinModel:
     quantum: float = 0.0
     delay: float = 0.0
     load: float = 0.0
+    deadband_after: float = 0.0
     #: Spatial period of the position-periodic disturbance, in ``{pos}`` (0: none).
     period: float = 0.0
     #: ``(a_h, b_h, c_h, d_h)`` of harmonics ``h = 1, 2, ...`` flattened (see the module).

@@ -322,8 +322,7 @@ class Twin:
                 return loop
             return replace(loop, other=base.with_residual(moves, gains, through_loop=False))
         want = {k: float(v) for k, v in gains.items()}
-        measured: list[Array] = []
-        model_error: list[Array] = []
+        anchors = []
         for stroke in self.strokes:
             key = _noise_key(stroke.noise)
             move = next((m for m in reversed(list(moves)) if m.status == "done"
@@ -332,7 +331,17 @@ class Twin:
             if move is None:
                 raise InputError(f"no finished move at gains {want} and noise "
                                  f"{dict(stroke.noise)} to measure the twin's residual on")
-            run = base.simulate(want, stroke.noise)
+            anchors.append(move)
+        # The model runs each anchor move from where that move started (its logged resting
+        # feedback), so that the residual holds what the model lacks, not the difference
+        # between that start and the predictions' (at rest on the command, docs/twin.md §4).
+        anchored = replace(base, strokes=tuple(
+            replace(s, fb0=float(m.feedback[0])) for s, m in zip(self.strokes, anchors,
+                                                                   strict=True)))
+        measured: list[Array] = []
+        model_error: list[Array] = []
+        for stroke, move in zip(self.strokes, anchors, strict=True):
+            run = anchored.simulate(want, stroke.noise)
             assert isinstance(run, TwinRun)
             if run.tripped:
                 raise InputError(f"the twin trips at gains {want} (noise "
@@ -344,7 +353,7 @@ class Twin:
         if through_loop:
             dist = tuple(base._deconvolve(want, r - e, regularisation)
                          for r, e in zip(measured, model_error, strict=True))
-            forced = replace(base, disturbance=dist).simulate(want)
+            forced = replace(anchored, disturbance=dist).simulate(want)
             assert isinstance(forced, list)
             model_error = [run.command[:r.size] - run.feedback[:r.size]
                            for run, r in zip(forced, measured, strict=True)]
