@@ -231,6 +231,10 @@ class Structure:
     n_sub: int
 
 
+#: A per-period discrete variant of the velocity structure replaces the best continuous fit
+#: only at this fraction of its cost or less (:func:`_fit_traces`).
+DISCRETE_GAIN = 0.8
+
 #: What :func:`fit_traces` tries by default; the one with the lower fit residual is kept.
 STRUCTURES = (
     Structure("velocity", ("gain", "offset", "tau1", "tau2", "deadband", "delay"), 4),
@@ -333,7 +337,8 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
             parts.append(np.where(np.isfinite(r), r, 10.0) / math.sqrt(r.size))
         return np.concatenate(parts)
 
-    tried = []
+    tried: list[tuple[float, Structure, TwinModel]] = []
+    variants: list[tuple[float, Structure, TwinModel]] = []
     for st in structures:
         base = TwinModel(mode=st.mode, gain=max(k0, 1e-12), quantum=_quantum(moves),
                          kpv=300.0 if st.mode == "speed_pi" else 0.0)
@@ -352,19 +357,24 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
             model = model.with_values({"tau1": model.tau2, "tau2": model.tau1})
         tried.append((cost, st, model))
         if model.mode == "velocity" and "deadband" in st.free:
-            # Two questions of structure, each started from this optimum (one start: kept
-            # only where it fits better): where the droop acts, on the drive's input or on
-            # the lagged motor speed; and whether the drive is continuous (sub-steps) or a
-            # per-period discrete chain, as a HAL's lowpass -> deadzone -> integ is, which
-            # only one step a period reproduces to the micrometre.
-            for n, after in ((st.n_sub, 1.0), (1, 0.0), (1, 1.0)):
+            # Is the drive a per-period discrete chain (a HAL's lowpass -> deadzone -> integ,
+            # a drive model at the servo rate), with the droop on its input or on the lagged
+            # motor speed? Only one step a period reproduces such a chain to the micrometre.
+            # Each refitted from this optimum (one start, a quarter of the sub-steps' cost)
+            # and kept only where it fits clearly better (a fifth lower cost): a continuous
+            # axis keeps its continuous model.
+            for after in (0.0, 1.0):
                 start = model.with_values({"deadband_after": after})
-                alt, alt_cost = _least_squares(lambda m, n=n: residuals_of(m, n), start,
-                                               st.free, bounds, k0, 1, max_nfev, start)
+                alt, alt_cost = _least_squares(lambda m: residuals_of(m, 1), start, st.free,
+                                               bounds, k0, 1, max_nfev, start)
                 if alt.tau2 > alt.tau1:
                     alt = alt.with_values({"tau1": alt.tau2, "tau2": alt.tau1})
-                tried.append((alt_cost, replace(st, n_sub=n), alt))
+                variants.append((alt_cost, replace(st, n_sub=1), alt))
     cost, chosen, model = min(tried, key=lambda t: t[0])
+    better = [v for v in variants if v[0] <= DISCRETE_GAIN * cost]
+    if better:
+        cost, chosen, model = min(better, key=lambda t: t[0])
+    tried += variants
     n_sub, free = chosen.n_sub, chosen.free
     if model.deadband_after:
         free = (*free, "deadband_after")  # chosen by the fit

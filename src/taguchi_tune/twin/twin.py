@@ -399,7 +399,7 @@ class Twin:
                 "law_settings": {k: v for k, v in self.law.full().items()
                                  if k not in self.factor_map.values()},
                 "factors": dict(self.factor_map),
-                "mode": self.model.mode, "parameters": self.parameters(),
+                "mode": self.model.mode, "n_sub": self.n_sub, "parameters": self.parameters(),
                 "noise_levels": [dict(n) for n in self.noise_levels],
                 "ts_s": self.strokes[0].ts_s, "position_unit": self.position_unit,
                 "output_unit": self.output_unit, "quality": self.quality.to_dict(),
