@@ -484,6 +484,15 @@ class TwinStrategy(Strategy):
             pts = [centre] + list(draws[inside][:o.samples])
         else:
             pts = [centre] + list(rng.uniform(lo, hi, (o.samples, self.box.dim)))
+        # One gain at a time across the region from the best measured, the others held: the
+        # optimum often lies along one gain from it (a higher KP with the feed-forward
+        # already matched), on a ridge that random draws in four dimensions rarely hit.
+        lines = [np.where(np.arange(self.box.dim) == i, v, centre)
+                 for i in range(self.box.dim)
+                 for v in np.linspace(lo[i], hi[i], LINE_POINTS)]
+        if o.shape == "ball":
+            lines = [u for u in lines if self._in_ball(u[None, :], centre, scale, reach)[0]]
+        pts += lines
         sets = [self.box.gains(u, base) for u in pts]
         sn = corrected(sets)
         top = np.argsort(-sn)[:3]
@@ -817,6 +826,10 @@ class TwinStrategy(Strategy):
                 "fits": [r["fit"] for r in rounds],
                 "fallback": None if k is None else history.batches[k].batch.plan["twin_fallback"],
                 "experiments": spent(history)}
+
+
+#: Points per gain of the search's one-gain-at-a-time lines through the best measured gains.
+LINE_POINTS = 17
 
 
 def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:

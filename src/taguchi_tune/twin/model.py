@@ -19,8 +19,8 @@ over ``n_sub`` sub-steps, the first ``delay`` periods of it still the previous o
 
 Optionally the feedback sees the load through a two-mass resonance (``res_hz``, ``res_zeta``:
 the load follows the motor through a spring-damper mode) and is quantised to ``quantum``
-(``floor(x / q + 1e-6)·q``, an encoder's counts, to a millionth of a count). Every parameter has a unit and physical bounds
-(:data:`PARAMS`); :class:`TwinModel` validates them.
+(``floor(x / q + 1e-6)·q``, an encoder's counts, to a millionth of a count). Every parameter
+has a unit and physical bounds (:data:`PARAMS`); :class:`TwinModel` validates them.
 
 A **position-periodic disturbance** (docs/twin.md §2) repeats along the stroke: harmonics
 ``h = 1..H`` of a spatial ``period`` (e.g. one screw revolution), each with a part that does not
