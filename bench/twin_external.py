@@ -7,7 +7,7 @@ stiction and a 1 um encoder, run as a subprocess per experiment), its campaign a
 with is the one measured at its final gains, so repetitions differ by the strategy's own seed
 (the campaign's ``seed``); Taguchi's rule has none and runs once.
 
-    python bench/twin_external.py [--seeds 5] [--budget 123] [--twin-budget 36]
+    python bench/twin_external.py [--seeds 5] [--budget 120] [--twin-budget 36] [--methods ...]
 
 prints JSON: per method, every run's final S/N, experiments and trips, and the median, IQR
 and min-max over the seeds (docs/results.md, "The twin on an external program").
@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=int, default=120,
                     help="the peers' budget after the 3 baseline experiments (default 120)")
     ap.add_argument("--twin-budget", type=int, default=36)
+    ap.add_argument("--methods", nargs="+", default=["twin", "taguchi", "nelder-mead", "optuna"],
+                    help="which methods to run (default: all four)")
     args = ap.parse_args(argv)
     methods: dict[str, dict[str, Any]] = {
         "twin": {"strategy": "twin", "options": {"budget": args.twin_budget}},
@@ -87,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp) / "pid_rig"
         shutil.copytree(EXAMPLE, folder)
         for name, doe1 in methods.items():
+            if name not in args.methods:
+                continue
             seeds = [1] if name == "taguchi" else out["seeds"]
             runs = []
             for seed in seeds:
