@@ -64,15 +64,18 @@ TWIN = ('noise = { feedrate = [1000, 4000] }\nstrategy = "twin"\n'
      "log_period_s \\(0.0001 s\\) is shorter than the servo period"),
 ])
 def test_a_wrong_law_declaration_is_one_line_and_nothing_written(
-        tmp_path: Path, edit: dict[str, str], key: str, message: str) -> None:
+        tmp_path: Path, edit: dict[str, str], key: str, message: str,
+        capsys: pytest.CaptureFixture[str]) -> None:
     import re
+
+    from taguchi_tune.cli import main
 
     toml = _rig(tmp_path, edit, doe1=TWIN)
     store = tmp_path / "s.sqlite"
-    proc = cli("run", str(toml), "--store", str(store))
-    assert proc.returncode == 2, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert main(["run", str(toml), "--store", str(store)]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
     assert re.search(rf"campaign\.toml, line \d+, key '{re.escape(key)}': {message}", lines[0]), \
         lines[0]
     assert not store.exists()

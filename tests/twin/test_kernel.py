@@ -97,9 +97,12 @@ def test_lanes_give_the_same_results_on_any_number_of_threads() -> None:
     strokes = [stroke(1000.0), stroke(3000.0), stroke(6000.0, accel=2000.0)]
     rng = np.random.default_rng(4)
     lanes = [{"Pgain": float(rng.uniform(0.5, 60.0)), "Igain": float(rng.uniform(0, 50)),
-              "FF1": float(rng.uniform(0, 1.2))} for _ in range(60)]
-    tabs = [i % 3 for i in range(60)]
+              "FF1": float(rng.uniform(0, 1.2))} for _ in range(120)]
+    tabs = [i % 3 for i in range(120)]
     model = TwinModel(tau1=0.01, deadband=0.05, quantum=0.001)
+    from taguchi_tune.twin.simulate import LANES_PER_THREAD
+
+    assert len(lanes) >= 3 * LANES_PER_THREAD  # three threads really run
     runs = [run_lanes(PID, lanes, model, strokes, tabs, align=0, fe_limit=2.0, traces=True,
                       threads=t) for t in (1, 2, 3)]
     assert runs[0].tripped.any() and not runs[0].tripped.all()

@@ -14,7 +14,10 @@ from taguchi_tune.twin._kernel import run_twin_kernel
 from taguchi_tune.twin.laws import Law
 from taguchi_tune.twin.model import TwinModel
 
-__all__ = ["Stroke", "LaneResults", "run_lanes"]
+__all__ = ["LANES_PER_THREAD", "Stroke", "LaneResults", "run_lanes"]
+
+#: Fewest lanes a thread of :func:`run_lanes` gets (below it, fewer threads).
+LANES_PER_THREAD = 32
 
 Array = NDArray[np.float64]
 
@@ -173,8 +176,10 @@ def run_lanes(law: Law, lane_params: Sequence[Mapping[str, float]],
             float(fe_limit), float(ts), int(n_sub), int(log_every), int(align),
             res_tab, dis_tab, stats, trace)
     n_threads = max(1, min(max_threads() if threads is None else int(threads), n))
-    # Below a few lanes a thread costs more than it saves.
-    run_on_threads(run_twin_kernel, steps[tab], min(n_threads, max(1, n // 4)), *args)
+    # A thread pool per call costs more than it saves below a few dozen lanes a thread (the
+    # fit's calls: a dozen moves each, hundreds of calls); the sweeps have thousands.
+    run_on_threads(run_twin_kernel, steps[tab], min(n_threads, max(1, n // LANES_PER_THREAD)),
+                   *args)
     n_run = stats[:, 2].astype(np.int64)
     return LaneResults(
         max_following_error=stats[:, 0].copy(),
