@@ -163,7 +163,7 @@ def _quantum(moves: Sequence[Move]) -> float:
 
     1 when every logged feedback is a whole number (encoder counts); otherwise the smallest
     step between logged values when every value is a whole multiple of it (a count scaled to
-    mm, as LinuxCNC's encoder and most rigs log it: 0.001 mm, 1/2000 mm), to a millionth of
+    mm, as LinuxCNC's encoder and most rigs log it: 0.001 mm, 1/2000 mm), to a thousandth of
     a count; else 0 (no quantisation seen).
     """
     fb = np.concatenate([m.feedback for m in moves])
@@ -178,9 +178,8 @@ def _quantum(moves: Sequence[Move]) -> float:
     if q > span / 100.0:
         return 0.0  # too coarse to be an encoder's count over these moves
     counts = fb / q
-    if np.max(np.abs(counts - np.round(counts))) > 1e-6 * max(1.0, float(np.max(np.abs(
-            counts))) * 1e-9) + 1e-3:
-        return 0.0
+    if np.max(np.abs(counts - np.round(counts))) > 1e-3:
+        return 0.0  # not every value within a thousandth of a count of a whole one
     # The count as the whole number of them that fits the span best (the smallest step may
     # carry a rounding error of its own).
     whole = np.round(counts)
