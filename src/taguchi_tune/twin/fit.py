@@ -241,8 +241,12 @@ STRUCTURES = (
 )
 
 
-def _label(st: Structure, model: TwinModel) -> str:
-    return structure_label(model, st.n_sub)
+def _ordered_lags(model: TwinModel) -> TwinModel:
+    """A velocity model with its longer lag first (lags in series commute: one order names
+    the fit)."""
+    if model.mode == "velocity" and model.tau2 > model.tau1:
+        return model.with_values({"tau1": model.tau2, "tau2": model.tau1})
+    return model
 
 
 def structure_label(model: TwinModel, n_sub: int) -> str:
@@ -352,8 +356,7 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                                      None)
         if first_free != st.free:
             model, cost = _least_squares(res, model, st.free, bounds, k0, 1, max_nfev, model)
-        if model.mode == "velocity" and model.tau2 > model.tau1:  # lags in series commute
-            model = model.with_values({"tau1": model.tau2, "tau2": model.tau1})
+        model = _ordered_lags(model)
         tried.append((cost, st, model))
         if model.mode == "velocity" and "deadband" in st.free:
             # Is the drive a per-period discrete chain (a HAL's lowpass -> deadzone -> integ,
@@ -366,9 +369,7 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                 start = model.with_values({"deadband_after": after})
                 alt, alt_cost = _least_squares(lambda m: residuals_of(m, 1), start, st.free,
                                                bounds, k0, 1, max_nfev, start)
-                if alt.tau2 > alt.tau1:
-                    alt = alt.with_values({"tau1": alt.tau2, "tau2": alt.tau1})
-                variants.append((alt_cost, replace(st, n_sub=1), alt))
+                variants.append((alt_cost, replace(st, n_sub=1), _ordered_lags(alt)))
     cost, chosen, model = min(tried, key=lambda t: t[0])
     better = [v for v in variants if v[0] <= DISCRETE_GAIN * cost]
     if better:
@@ -409,7 +410,7 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
                             nrmse=nrmse(e, m.command - m.feedback)))
     fits.sort(key=lambda f: [m.key for m in moves].index(f.key))
     quality = replace(_judge(fits, dev, max_nrmse, law, time.perf_counter() - t0),
-                      structures=tuple((_label(st, m), c) for c, st, m in tried),
+                      structures=tuple((structure_label(m, st.n_sub), c) for c, st, m in tried),
                       ripple=ripple_doc)
     levels: dict[tuple[tuple[str, float], ...], Stroke] = {}
     for m in moves:

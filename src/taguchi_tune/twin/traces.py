@@ -30,19 +30,18 @@ __all__ = ["Move", "AxisTraces", "history_traces", "read_traces"]
 
 Array = NDArray[np.float64]
 
-#: Backend kind -> (law, default alignment of the logged feedback, output unit template).
-#: Alignment 1: the feedback logged with period k is measured after the law ran (LinuxCNC's
-#: sampler runs last in the thread); 0: it is the one the law read (the simulator's encoder,
-#: and what the protocol asks of an external program, docs/backends.md). An external
-#: program's law is the one its campaign declares (``None`` here).
-_BACKENDS: dict[str, tuple[str | None, int, str]] = {
-    "linuxcnc": ("linuxcnc_pid", 1, "{pos}/s"), "simulator": ("mmc", 0, "DAC word"),
-    "external": (None, 0, "{out}")}
+#: Backend kind -> (law, default alignment of the logged feedback). Alignment 1: the
+#: feedback logged with period k is measured after the law ran (LinuxCNC's sampler runs last
+#: in the thread); 0: it is the one the law read (the simulator's encoder, and what the
+#: protocol asks of an external program, docs/backends.md). An external program's law is the
+#: one its campaign declares (``None`` here).
+_BACKENDS: dict[str, tuple[str | None, int]] = {
+    "linuxcnc": ("linuxcnc_pid", 1), "simulator": ("mmc", 0), "external": (None, 0)}
 
 
-def _backend_law(where: str, backend: Mapping[str, Any]) -> tuple[Law, int, str]:
-    """The law a store's or study's backend applies the gains with, the feedback alignment
-    and the output unit template.
+def _backend_law(where: str, backend: Mapping[str, Any]) -> tuple[Law, int]:
+    """The law a store's or study's backend applies the gains with, and the feedback
+    alignment.
 
     Raises
     ------
@@ -54,14 +53,14 @@ def _backend_law(where: str, backend: Mapping[str, Any]) -> tuple[Law, int, str]
         raise InputError(f"{where}: the twin reads the traces of the simulator and linuxcnc "
                          f"backends and of external programs that declare their law, not of "
                          f"the {kind or 'unnamed'} backend")
-    name, align, out_unit = _BACKENDS[kind]
+    name, align = _BACKENDS[kind]
     if name is None:
         name = backend.get("law")
         if not name:
             raise InputError(f"{where}: the external program declares no controller law "
                              "([backend] law), so the twin cannot read its traces")
-        return Law(str(name), dict(backend.get("law_settings") or {})), align, out_unit
-    return Law(name), align, out_unit
+        return Law(str(name), dict(backend.get("law_settings") or {})), align
+    return Law(name), align
 
 
 def _declared_period(backend: Mapping[str, Any]) -> float | None:
@@ -183,7 +182,7 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None,
                              f"{', '.join(axes) or 'none'}{hint})")
         backend = dict(config.get("backend", {}))
         kind = str(backend.get("kind", ""))
-        law, align, out_unit = _backend_law(path, backend)
+        law, align = _backend_law(path, backend)
         mapping = _factor_map(path, kind, backend, axis, config.get("factors", {}), law.name)
         declared = _declared_period(backend)
         moves, periods = [], []
@@ -199,24 +198,26 @@ def read_traces(store_path: str | os.PathLike[str], axis: str | None = None,
     ts = float(np.median(periods))
     if any(abs(p - ts) > 1e-6 * ts for p in periods):
         raise InputError(f"{path}: axis {axis}: the servo period differs between experiments")
-    pos_unit, output = _units(backend, config.get("units") or {})
+    pos_unit, out_unit = _units(backend, config.get("units") or {})
     safety = config.get("safety") or {}
     fe_limit = float(safety.get("following_error_limit") or 0.0)
     return AxisTraces(store=path, axis=axis, backend=kind, law=law, factor_map=mapping,
                       moves=tuple(moves), ts_s=ts, log_every=_log_every(backend, ts),
                       align=align, fe_limit=fe_limit, position_unit=pos_unit,
-                      output_unit=out_unit.replace("{pos}", pos_unit).replace("{out}", output))
+                      output_unit=out_unit)
 
 
 def _units(backend: Mapping[str, Any], units: Mapping[str, Any]) -> tuple[str, str]:
-    """The position and output units of a backend's traces: LinuxCNC's ``position_unit``,
-    an external program's campaign ``[units]``, the simulator's counts."""
+    """The position and output units of a backend's traces: LinuxCNC's ``position_unit``
+    and a speed of it, an external program's campaign ``[units]``, the simulator's counts
+    and DAC word."""
     kind = backend.get("kind")
     if kind == "linuxcnc":
-        return str(backend.get("position_unit", "counts")), ""
+        pos = str(backend.get("position_unit", "counts"))
+        return pos, f"{pos}/s"
     if kind == "external":
         return str(units.get("position", "position unit")), str(units.get("output", "output"))
-    return "counts", ""
+    return "counts", "DAC word"
 
 
 def _log_every(backend: Mapping[str, Any], ts: float) -> int:
@@ -254,8 +255,10 @@ def _period(path: str, record: Any) -> float:
     return period
 
 
-def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray]) -> dict[str, Array]:
-    """The command, feedback and output of one experiment, checked (finite, one length)."""
+def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray],
+            declared: float | None = None) -> dict[str, Array]:
+    """The command, feedback and output of one experiment, checked (finite, one length, and
+    against an external program's ``declared`` servo period)."""
     arrays: dict[str, Array] = {}
     for name in ("command", "feedback", "output"):
         values = traces.get(f"{axis}.{name}")
@@ -277,6 +280,7 @@ def _arrays(where: str, axis: str, traces: Mapping[str, np.ndarray]) -> dict[str
         raise InputError(f"{where}: the traces of {axis} differ in length")
     if n < 10:
         raise InputError(f"{where}: only {n} periods logged")
+    _check_declared(where, traces, n, declared)
     return arrays
 
 
@@ -299,8 +303,7 @@ def _check_declared(where: str, traces: Mapping[str, np.ndarray], n: int,
 def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray],
           declared: float | None = None) -> Move:
     where = f"{path}: experiment {record.key}"
-    arrays = _arrays(where, axis, traces)
-    _check_declared(where, traces, arrays["command"].size, declared)
+    arrays = _arrays(where, axis, traces, declared)
     n = arrays["command"].size
     logged = record.metrics.get("servo_periods_logged")
     if record.status == "done" and logged is not None and int(logged) != n:
@@ -336,7 +339,7 @@ def history_traces(history: Any) -> AxisTraces:
     axis = spec.axes[0]
     backend = dict(spec.backend)
     kind = str(backend.get("kind", ""))
-    law, align, out_unit = _backend_law(spec.name, backend)
+    law, align = _backend_law(spec.name, backend)
     mapping = _factor_map(spec.name, kind, backend, axis,
                           {f.name: None for f in spec.factors}, law.name)
     declared = _declared_period(backend)
@@ -356,8 +359,7 @@ def history_traces(history: Any) -> AxisTraces:
                 raise InputError(f"{where} logged no traces (the twin needs the command and "
                                  "feedback of every servo period; on the simulator set "
                                  "[backend] servo_traces = true)")
-            arrays = _arrays(where, axis, traces)
-            _check_declared(where, traces, arrays["command"].size, declared)
+            arrays = _arrays(where, axis, traces, declared)
             done = bool(np.isfinite(y[row, j]))
             t = np.asarray(traces.get("t", ()), dtype=float)
             servo = np.asarray(traces.get("servo_period_s", ()), dtype=float).reshape(-1)
@@ -381,9 +383,8 @@ def history_traces(history: Any) -> AxisTraces:
                          "logged servo period to read the servo period from")
     ts = float(np.median([p[0] for p in periods]))
     log_every = int(np.median([p[1] for p in periods]))
-    pos_unit, output = _units(backend, {})
+    pos_unit, out_unit = _units(backend, {})
     return AxisTraces(store=spec.name, axis=axis, backend=kind, law=law,
                       factor_map=mapping, moves=tuple(moves), ts_s=ts, log_every=log_every,
                       align=align, fe_limit=float(spec.following_error_limit),
-                      position_unit=pos_unit,
-                      output_unit=out_unit.replace("{pos}", pos_unit).replace("{out}", output))
+                      position_unit=pos_unit, output_unit=out_unit)
