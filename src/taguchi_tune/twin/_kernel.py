@@ -23,6 +23,17 @@ index y (docs/design.md §3.3) on every ``log_every``-th period, in the form
 :func:`taguchi_tune.control.metrics.index_y`
 computes it: ``(Σ|e_i − e_0| / L + Σ|e_i − e_{i−1}| / v_max) / n``. A lane whose |e| exceeds
 ``fe_limit`` (0: none) or whose state is not finite trips and stops there.
+
+Layout (docs/twin.md §3): a thread advances a *block* of up to :data:`W` lanes of one model
+mode together, one column each, in the structure-of-arrays rows of
+:mod:`taguchi_tune.twin._block`, whose passes LLVM vectorises; the scalar code here does what
+is per lane or irregular (the command tables, the position-periodic disturbance, traces, the
+end of a lane). A lane that trips or ends leaves the block at once and the next lane of the
+thread's list takes its column; when none is left the block shrinks, so a finished lane costs
+no more time. Every column does the arithmetic of the one-lane-at-a-time kernel it replaced,
+in the same order (``fastmath=False``: no FMA contraction), so every lane's outputs are
+bit-identical to it (``tests/twin/test_kernel_reference.py``; ``bench/twin_kernel.py`` keeps
+that kernel and times the two).
 """
 
 from __future__ import annotations
@@ -32,30 +43,22 @@ import math
 import numba
 import numpy as np
 
-from taguchi_tune.twin.laws import N_LAW_STATE, law_reset, law_step
+from taguchi_tune.twin import _block as B
+from taguchi_tune.twin._block import W
+from taguchi_tune.twin.laws import N_LAW_PARAMS, N_LAW_STATE, law_reset, law_step
 from taguchi_tune.twin.model import MAX_HARMONICS, PERIOD_INDEX
 
-__all__ = ["run_twin_kernel"]
+__all__ = ["run_twin_kernel", "W"]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 def _measure(x: float, q: float) -> float:
     # A millionth of a count of tolerance: a count scaled to mm (0.001) is not exact in
     # binary, and x / q of a position on a count must not floor to the one below.
     return math.floor(x / q + 1e-6) * q if q > 0.0 else x
 
 
-@numba.njit(cache=True, inline="always")
-def _dead(r: float, db: float) -> float:
-    """A dead band of half-width ``db``: 0 within it, ``r ∓ db`` beyond."""
-    if r > db:
-        return r - db
-    if r < -db:
-        return r + db
-    return 0.0
-
-
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 def _ripple(mp: np.ndarray, x: float, direction: float) -> float:
     """The position-periodic disturbance at position ``x``, moving in ``direction`` (±1, 0)."""
     lam = mp[PERIOD_INDEX]
@@ -74,7 +77,186 @@ def _ripple(mp: np.ndarray, x: float, direction: float) -> float:
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+# Per-column integers (gint[c, :]): the lane, its command table, the period k, periods to run.
+_LANE, _TAB, _K, _N = range(4)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _load(S: np.ndarray, c: int, lane: int, law_code: int, law_par: np.ndarray,
+          model_par: np.ndarray, c0: float, fb0: float, integ0: float, ts: float, n_sub: int,
+          log_every: int, st: np.ndarray) -> None:
+    """Column ``c`` takes ``lane``: its parameters, and its state at rest before the run."""
+    mp = model_par[lane]
+    lp = law_par[lane]
+    dt = ts / n_sub
+    tau1, tau2 = mp[3], mp[4]
+    S[B.GAIN * W + c] = mp[1]
+    S[B.OFFSET * W + c] = mp[2]
+    S[B.A1 * W + c] = 1.0 - math.exp(-dt / tau1) if tau1 > 0.0 else 1.0
+    S[B.A2 * W + c] = 1.0 - math.exp(-dt / tau2) if tau2 > 0.0 else 1.0
+    S[B.DB * W + c] = mp[5]
+    S[B.KPV * W + c] = mp[6]
+    S[B.KIV * W + c] = mp[7]
+    S[B.AMAX * W + c] = mp[8]
+    S[B.COUL * W + c] = mp[9]
+    S[B.VISC * W + c] = mp[10]
+    S[B.OMAX * W + c] = mp[11]
+    S[B.OMEGA * W + c] = 2.0 * math.pi * mp[12]
+    S[B.ZETA * W + c] = mp[13]
+    S[B.Q * W + c] = mp[14]
+    S[B.D_SUB * W + c] = mp[15] * n_sub
+    S[B.LOAD * W + c] = mp[16]
+    S[B.DB_AFTER * W + c] = 1.0 if mp[17] > 0.5 else 0.0
+    for i in range(N_LAW_PARAMS):
+        S[(B.LP + i) * W + c] = lp[i]
+    S[B.SCALE * W + c] = 2.0 ** lp[5] if law_code == 1 else 1.0
+    for r in (B.VL, B.V1, B.V, B.VM, B.XI, B.ACC, B.E_MAX, B.E_SQ, B.Y_POS, B.Y_VEL,
+              B.E_FIRST, B.E_LAST, B.N_LOG, B.LOG_LEFT, B.DIST, B.RES, B.HAS_RES):
+        S[r * W + c] = 0.0
+    S[B.P * W + c] = fb0
+    S[B.XL * W + c] = fb0
+    meas = _measure(fb0, mp[14])
+    S[B.MEAS * W + c] = meas
+    S[B.C_PREV * W + c] = c0
+    law_reset(law_code, st, c0, meas)
+    st[2] = integ0
+    # The output that held the axis at rest before the run: the law's output at rest.
+    S[B.U_OLD * W + c] = law_step(law_code, lp, st.copy(), c0, meas, ts)
+    for i in range(N_LAW_STATE):
+        S[(B.ST + i) * W + c] = st[i]
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _move(S: np.ndarray, gint: np.ndarray, src: int, dst: int) -> None:
+    """Compaction: column ``src`` (the last one in use) takes the place of ``dst``."""
+    for r in range(B.N_ROWS):
+        S[r * W + dst] = S[r * W + src]
+    gint[dst, :] = gint[src, :]
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _finish(S: np.ndarray, c: int, lane: int, t: int, n_run: int, tripped: float,
+            dist: np.ndarray, vmax: np.ndarray, stats: np.ndarray, trace: np.ndarray) -> None:
+    """The lane of column ``c`` ends after ``n_run`` periods: its results."""
+    stats[lane, 0] = S[B.E_MAX * W + c]
+    stats[lane, 1] = S[B.E_SQ * W + c]
+    stats[lane, 2] = n_run
+    stats[lane, 3] = ((S[B.Y_POS * W + c] / dist[t] + S[B.Y_VEL * W + c] / vmax[t])
+                      / max(S[B.N_LOG * W + c], 1.0))
+    stats[lane, 4] = tripped
+    if trace.shape[1] > 0:
+        for k in range(n_run, trace.shape[1]):
+            trace[lane, k, 0] = np.nan
+            trace[lane, k, 1] = np.nan
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+def _run_mode(
+    lanes: np.ndarray, mode: int, law_code: int, law_par: np.ndarray, model_par: np.ndarray,
+    tables: np.ndarray, commands: np.ndarray, n_steps: np.ndarray, fb0: np.ndarray,
+    dist: np.ndarray, vmax: np.ndarray, integ0: np.ndarray, fe_limit: float, ts: float,
+    n_sub: int, log_every: int, align: int, residual: np.ndarray, disturbance: np.ndarray,
+    stats: np.ndarray, trace: np.ndarray,
+) -> None:
+    """The lanes ``lanes``, all of model mode ``mode``, a block at a time."""
+    dt = ts / n_sub
+    keep = trace.shape[1] > 0
+    n_res = residual.shape[1]
+    n_dis = disturbance.shape[1]
+    S = np.zeros(B.N_ROWS * W)
+    gint = np.zeros((W, 4), dtype=np.int64)
+    st = np.zeros(N_LAW_STATE)
+    n_lanes = lanes.size
+    nxt = 0
+    n_act = 0
+    ripple = False  # some column has a position-periodic disturbance
+    while True:
+        # --- refill the block from the lane list, compact it when the list is done ---
+        c = 0
+        changed = False
+        while c < W:
+            if c < n_act and gint[c, _LANE] >= 0:
+                c += 1
+            elif nxt < n_lanes:
+                lane = lanes[nxt]
+                nxt += 1
+                t = tables[lane]
+                _load(S, c, lane, law_code, law_par, model_par, commands[t, 0], fb0[t],
+                      integ0[lane], ts, n_sub, log_every, st)
+                gint[c, _LANE] = lane
+                gint[c, _TAB] = t
+                gint[c, _K] = 0
+                gint[c, _N] = n_steps[t]
+                changed = True
+                if c >= n_act:
+                    n_act = c + 1
+                c += 1
+            elif c < n_act:  # done, nothing to refill with: the last column moves here
+                n_act -= 1
+                changed = True
+                if c != n_act:
+                    _move(S, gint, n_act, c)
+            else:
+                break
+        if n_act == 0:
+            break
+        if changed:
+            ripple = False
+            for c in range(n_act):
+                if model_par[gint[c, _LANE], PERIOD_INDEX] > 0.0:
+                    ripple = True
+        # --- per column: this period's command, disturbance and residual ---
+        for c in range(n_act):
+            t = gint[c, _TAB]
+            k = gint[c, _K]
+            cmd = commands[t, k]
+            S[B.CMD * W + c] = cmd
+            S[B.FB_IN * W + c] = S[B.MEAS * W + c]
+            dc = cmd - S[B.C_PREV * W + c]
+            S[B.C_PREV * W + c] = cmd
+            d = 0.0
+            if ripple:
+                d = _ripple(model_par[gint[c, _LANE]], S[B.P * W + c],
+                            1.0 if dc > 0.0 else (-1.0 if dc < 0.0 else 0.0))
+            if k < n_dis:
+                d += disturbance[t, k]
+            S[B.DIST * W + c] = d
+            if k < n_res:
+                S[B.RES * W + c] = residual[t, k]
+                S[B.HAS_RES * W + c] = 1.0
+            else:
+                S[B.HAS_RES * W + c] = 0.0
+        # --- the law, the model's sub-steps, the measurement: every column ---
+        if law_code == 0:
+            B.pid_pass(S, n_act, ts)
+        elif law_code == 1:
+            B.mmc_pass(S, n_act)
+        else:
+            B.pidf_pass(S, n_act, ts)
+        B.limit_pass(S, n_act)
+        if mode == 0:
+            B.velocity_substeps(S, n_act, n_sub, dt)
+        elif mode == 1:
+            B.speed_pi_substeps(S, n_act, n_sub, dt)
+        else:
+            B.torque_substeps(S, n_act, n_sub, dt)
+        B.measure_pass(S, n_act, align, fe_limit, float(log_every))
+        # --- per column: trace, the end of a lane ---
+        for c in range(n_act):
+            lane = gint[c, _LANE]
+            k = gint[c, _K]
+            if keep:
+                trace[lane, k, 0] = S[B.F * W + c]
+                trace[lane, k, 1] = S[B.U_OUT * W + c]
+            tripped = S[B.TRIP * W + c]
+            if tripped != 0.0 or k + 1 >= gint[c, _N]:
+                _finish(S, c, lane, gint[c, _TAB], k + 1, tripped, dist, vmax, stats, trace)
+                gint[c, _LANE] = -1
+            else:
+                gint[c, _K] = k + 1
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def run_twin_kernel(
     lanes: np.ndarray,  # [<= L] the lanes this call runs (a thread's share)
     law_code: int,
@@ -100,147 +282,12 @@ def run_twin_kernel(
     """Simulate the lanes ``lanes``; results in their rows of ``stats`` and (when it has room)
     ``trace``. Lanes are independent (each its own state), so threads that run disjoint
     ``lanes`` of one call write disjoint rows, and a lane's result does not depend on which
-    others share its call."""
-    dt = ts / n_sub
-    keep = trace.shape[1] > 0
-    n_res = residual.shape[1]
-    n_dis = disturbance.shape[1]
-    st = np.zeros(N_LAW_STATE)
-    for lane in lanes:
-        t = tables[lane]
-        mp = model_par[lane]
-        lp = law_par[lane]
-        mode = int(mp[0])
-        gain, offset, tau1, tau2, db = mp[1], mp[2], mp[3], mp[4], mp[5]
-        kpv, kiv, amax, coul, visc = mp[6], mp[7], mp[8], mp[9], mp[10]
-        omax, res_hz, zeta, q, delay = mp[11], mp[12], mp[13], mp[14], mp[15]
-        load = mp[16]
-        db_after = mp[17] > 0.5
-        a1 = 1.0 - math.exp(-dt / tau1) if tau1 > 0.0 else 1.0
-        a2 = 1.0 - math.exp(-dt / tau2) if tau2 > 0.0 else 1.0
-        w = 2.0 * math.pi * res_hz
-        d_sub = delay * n_sub
-        c0 = commands[t, 0]
-        p = fb0[t]
-        xl = p
-        vl = 0.0
-        v1 = 0.0
-        v = 0.0
-        vm = 0.0
-        xi = 0.0
-        acc = 0.0
-        u_old = 0.0
-        meas = _measure(p, q)
-        law_reset(law_code, st, c0, meas)
-        st[2] = integ0[lane]
-        # The output that held the axis at rest before the run: the law's output at rest.
-        u_old = law_step(law_code, lp, st.copy(), c0, meas, ts)
-        e_max = 0.0
-        e_sq = 0.0
-        y_pos = 0.0
-        y_vel = 0.0
-        e_first = 0.0
-        e_last = 0.0
-        n_log = 0
-        tripped = 0.0
-        n_run = 0
-        c_prev = c0
-        for k in range(n_steps[t]):
-            c = commands[t, k]
-            fb_in = meas
-            u = law_step(law_code, lp, st, c, fb_in, ts)
-            dc = c - c_prev
-            c_prev = c
-            dist_k = _ripple(mp, p, 1.0 if dc > 0.0 else (-1.0 if dc < 0.0 else 0.0))
-            if k < n_dis:
-                dist_k += disturbance[t, k]
-            u_out = u
-            if omax > 0.0:
-                u = min(max(u, -omax), omax)
-            for j in range(n_sub):
-                if j + 1 <= d_sub:
-                    ub = u_old
-                elif j < d_sub:
-                    frac = d_sub - j
-                    ub = frac * u_old + (1.0 - frac) * u
-                else:
-                    ub = u
-                if mode == 2:
-                    acmd = gain * ub + offset
-                else:
-                    r = gain * ub + offset + (dist_k if mode == 0 else 0.0)
-                    if not (mode == 0 and db_after):
-                        r = _dead(r, db)
-                    if mode == 0:
-                        v1 += a1 * (r - v1)
-                        v += a2 * (v1 - v)
-                        # The dead band on the lagged speed (deadband_after): the motor's
-                        # droop, not the drive's input's; the lag's state is not dropped.
-                        vm = _dead(v, db) if db_after else v
-                        p += vm * dt
-                        acmd = 0.0
-                    else:
-                        ev = r - v
-                        xi += kiv * ev * dt
-                        if amax > 0.0:
-                            xi = min(max(xi, -amax), amax)
-                        acmd = kpv * ev + xi
-                if mode != 0:
-                    if amax > 0.0:
-                        acmd = min(max(acmd, -amax), amax)
-                    acc += a1 * (acmd - acc)
-                    v += (acc + load + dist_k - visc * v) * dt
-                    fdt = coul * dt
-                    if v > fdt:
-                        v -= fdt
-                    elif v < -fdt:
-                        v += fdt
-                    else:
-                        v = 0.0
-                    p += v * dt
-                    vm = v
-                if w > 0.0:
-                    vl += (w * w * (p - xl) + 2.0 * zeta * w * (vm - vl)) * dt
-                    xl += vl * dt
-                else:
-                    xl = p
-            u_old = u
-            meas = _measure(xl, q)
-            f = meas if align == 1 else fb_in
-            e = c - f
-            if k < n_res:
-                # The machine's error the family does not model, as measured (docs/twin.md
-                # §4): in the metrics and the trip check, not fed back to the law.
-                e += residual[t, k]
-                f = c - e
-            n_run = k + 1
-            if keep:
-                trace[lane, k, 0] = f
-                trace[lane, k, 1] = u_out
-            if not math.isfinite(e):
-                tripped = 1.0
-                break
-            ae = abs(e)
-            if ae > e_max:
-                e_max = ae
-            e_sq += e * e
-            if k % log_every == 0:
-                if n_log == 0:
-                    e_first = e
-                else:
-                    y_vel += abs(e - e_last)
-                y_pos += abs(e - e_first)
-                e_last = e
-                n_log += 1
-            if fe_limit > 0.0 and ae > fe_limit:
-                tripped = 1.0
-                break
-        stats[lane, 0] = e_max
-        stats[lane, 1] = e_sq
-        stats[lane, 2] = n_run
-        stats[lane, 3] = (y_pos / dist[t] + y_vel / vmax[t]) / max(n_log, 1)
-        stats[lane, 4] = tripped
-        if keep:
-            for k in range(n_run, trace.shape[1]):
-                trace[lane, k, 0] = np.nan
-                trace[lane, k, 1] = np.nan
+    others share its call or its block. The lanes of each model mode run in blocks of their
+    own (a block's sub-step pass is one mode's), in the order given."""
+    modes = model_par[lanes, 0]
+    for mode in range(3):
+        part = lanes[modes == mode]
+        if part.size:
+            _run_mode(part, mode, law_code, law_par, model_par, tables, commands, n_steps,
+                      fb0, dist, vmax, integ0, fe_limit, ts, n_sub, log_every, align,
+                      residual, disturbance, stats, trace)
