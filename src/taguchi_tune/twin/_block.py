@@ -184,6 +184,17 @@ def _resonance(S: np.ndarray, c: int, p: float, vm: float, dt: float) -> None:
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+def _advance(S: np.ndarray, c: int, v: float, vm: float, dt: float) -> None:
+    # The sub-step's end: speed v, the motor moving at vm (v in the mass modes, v after its
+    # dead band in the velocity mode), the position, the load the feedback sees.
+    p = S[P * W + c] + vm * dt
+    S[V * W + c] = v
+    S[VM * W + c] = vm
+    S[P * W + c] = p
+    _resonance(S, c, p, vm, dt)
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
 def velocity_substeps(S: np.ndarray, n: int, n_sub: int, dt: float) -> None:
     """The velocity-mode drive, ``n_sub`` sub-steps of every column: dead band before or
     after one or two lags (docs/twin.md §2)."""
@@ -201,13 +212,8 @@ def velocity_substeps(S: np.ndarray, n: int, n_sub: int, dt: float) -> None:
             v = S[V * W + c]
             v += S[A2 * W + c] * (v1 - v)
             vd = _dead(v, db)
-            vm = vd if after else v
-            p = S[P * W + c] + vm * dt
             S[V1 * W + c] = v1
-            S[V * W + c] = v
-            S[VM * W + c] = vm
-            S[P * W + c] = p
-            _resonance(S, c, p, vm, dt)
+            _advance(S, c, v, vd if after else v, dt)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
@@ -223,18 +229,15 @@ def _mass(S: np.ndarray, c: int, acmd: float, dt: float) -> None:
     v += (acc + S[LOAD * W + c] + S[DIST * W + c] - S[VISC * W + c] * v) * dt
     fdt = S[COUL * W + c] * dt
     v = v - fdt if v > fdt else (v + fdt if v < -fdt else 0.0)
-    p = S[P * W + c] + v * dt
     S[ACC * W + c] = acc
-    S[V * W + c] = v
-    S[VM * W + c] = v
-    S[P * W + c] = p
-    _resonance(S, c, p, v, dt)
+    _advance(S, c, v, v, dt)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
-def speed_pi_substeps(S: np.ndarray, n: int, n_sub: int, dt: float) -> None:
-    """The speed_pi mode: a speed PI loop (its integrator limited like the acceleration)
-    driving the mass."""
+def mass_substeps(S: np.ndarray, n: int, n_sub: int, dt: float, speed_loop: bool) -> None:
+    """The speed_pi mode (``speed_loop``: a speed PI loop, its integrator limited like the
+    acceleration, driving the mass) or the torque mode (the output is an acceleration command
+    on the mass), ``n_sub`` sub-steps of every column."""
     for j in range(n_sub):
         jf = float(j)
         for c in range(n):
@@ -242,22 +245,14 @@ def speed_pi_substeps(S: np.ndarray, n: int, n_sub: int, dt: float) -> None:
             r = S[GAIN * W + c] * ub + S[OFFSET * W + c] + 0.0
             r = _dead(r, S[DB * W + c])
             ev = r - S[V * W + c]
-            xi = S[XI * W + c] + S[KIV * W + c] * ev * dt
+            xi = S[XI * W + c]
+            t = xi + S[KIV * W + c] * ev * dt
             amax = S[AMAX * W + c]
-            t = min(max(xi, -amax), amax)
-            xi = t if amax > 0.0 else xi
-            S[XI * W + c] = xi
-            _mass(S, c, S[KPV * W + c] * ev + xi, dt)
-
-
-@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
-def torque_substeps(S: np.ndarray, n: int, n_sub: int, dt: float) -> None:
-    """The torque mode: the output is an acceleration command on the mass."""
-    for j in range(n_sub):
-        jf = float(j)
-        for c in range(n):
-            ub = _held(S, c, jf)
-            _mass(S, c, S[GAIN * W + c] * ub + S[OFFSET * W + c], dt)
+            lim = min(max(t, -amax), amax)
+            t = lim if amax > 0.0 else t
+            S[XI * W + c] = t if speed_loop else xi
+            torque = S[GAIN * W + c] * ub + S[OFFSET * W + c]
+            _mass(S, c, S[KPV * W + c] * ev + t if speed_loop else torque, dt)
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")

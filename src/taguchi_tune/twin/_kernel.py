@@ -236,10 +236,8 @@ def _run_mode(
         B.limit_pass(S, n_act)
         if mode == 0:
             B.velocity_substeps(S, n_act, n_sub, dt)
-        elif mode == 1:
-            B.speed_pi_substeps(S, n_act, n_sub, dt)
         else:
-            B.torque_substeps(S, n_act, n_sub, dt)
+            B.mass_substeps(S, n_act, n_sub, dt, mode == 1)
         B.measure_pass(S, n_act, align, fe_limit, float(log_every))
         # --- per column: trace, the end of a lane ---
         for c in range(n_act):
