@@ -205,6 +205,13 @@ def test_outcomes_round_trip_as_json_and_traces_exactly(store):
     for name, values in traces.items():
         assert back[name].dtype == values.dtype and back[name].shape == values.shape
         np.testing.assert_array_equal(back[name], values)
+    # What was recorded is the store's: neither the caller's arrays nor a read alias it.
+    kept = {name: values.copy() for name, values in traces.items()}
+    traces["t"][0] = 99.0
+    back["m"][0, 0] = 99.0
+    again = store.traces(rec.id)
+    for name, values in kept.items():
+        np.testing.assert_array_equal(again[name], values)
 
 
 def test_experiments_in_stage_then_plan_order_with_filters_and_counts(store):

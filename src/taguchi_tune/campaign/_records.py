@@ -74,6 +74,27 @@ _TRACES_MAGIC = b"TTTR1\n"
 _TRACE_LEVEL = 1
 
 
+def trace_arrays(traces: Mapping[str, np.ndarray] | None) -> dict[str, np.ndarray] | None:
+    """The arrays a trace document holds: each as a C-ordered copy (at least 1-D), or ``None``
+    when there are none. :func:`decode_traces` of :func:`encode_traces` gives these back, bit
+    for bit, dtype and shape included.
+
+    Raises
+    ------
+    TypeError
+        When an array holds Python objects.
+    """
+    if not traces:
+        return None
+    out: dict[str, np.ndarray] = {}
+    for name, values in traces.items():
+        array = np.array(np.ascontiguousarray(values), copy=True)
+        if array.dtype.hasobject:
+            raise TypeError(f"trace {name!r} holds Python objects; traces are numeric arrays")
+        out[str(name)] = array
+    return out
+
+
 def encode_traces(traces: Mapping[str, np.ndarray] | None) -> bytes | None:
     """Traces as one zlib-compressed document, or ``None``.
 
@@ -83,15 +104,13 @@ def encode_traces(traces: Mapping[str, np.ndarray] | None) -> bytes | None:
     the campaign's hot path (one zip member and ``.npy`` header per array there), needs no
     pickling to read, and the traces (float32 at the 50 ms log) compress as well.
     """
-    if not traces:
+    arrays = trace_arrays(traces)
+    if arrays is None:
         return None
     header: list[list[Any]] = []
     parts: list[bytes] = []
-    for name, values in traces.items():
-        array = np.ascontiguousarray(values)
-        if array.dtype.hasobject:
-            raise TypeError(f"trace {name!r} holds Python objects; traces are numeric arrays")
-        header.append([str(name), array.dtype.str, list(array.shape)])
+    for name, array in arrays.items():
+        header.append([name, array.dtype.str, list(array.shape)])
         parts.append(array.tobytes())
     head = json.dumps(header, separators=(",", ":")).encode()
     document = b"".join([_TRACES_MAGIC, len(head).to_bytes(4, "little"), head, *parts])

@@ -4,11 +4,12 @@ For runs that keep nothing (each task of a comparison study, docs/results.md; th
 own tests), so that they go through the very loop a campaign runs (keys, safety limits, retries,
 the reading of the response; :mod:`taguchi_tune.campaign.loop`). It keeps what the SQLite store
 keeps, in the same form: requests, metrics and documents go through the same JSON encoding
-(:func:`~taguchi_tune.campaign._records.dump_json`) and traces through the same trace document
-(:func:`~taguchi_tune.campaign._records.encode_traces`), so a record read back is the record the
-SQLite store would give (tested by one conformance suite over both,
-``tests/campaign/test_store_conformance.py``). Nothing survives the process: there is no
-crash recovery and no lock, and it is for one thread.
+(:func:`~taguchi_tune.campaign._records.dump_json`) and traces as the arrays of the same trace
+document (:func:`~taguchi_tune.campaign._records.trace_arrays`: what the SQLite store's
+compressed document decodes to, kept uncompressed here because a study's tasks write thousands
+and read few), so a record read back is the record the SQLite store would give (tested by
+one conformance suite over both, ``tests/campaign/test_store_conformance.py``). Nothing
+survives the process: there is no crash recovery and no lock, and it is for one thread.
 """
 
 from __future__ import annotations
@@ -27,10 +28,9 @@ from taguchi_tune.campaign._records import (
     CampaignRecord,
     ExperimentRecord,
     StageRecord,
-    decode_traces,
     dump_json,
-    encode_traces,
     load_json,
+    trace_arrays,
 )
 from taguchi_tune.campaign.store import StoreStateError
 from taguchi_tune.errors import InputError
@@ -76,7 +76,7 @@ class InMemoryStore:
         self._by_key: dict[str, int] = {}
         self._requests: dict[int, str] = {}  # id -> the request's JSON text (the planning key)
         self._plans: dict[int, str] = {}  # stage id -> its plan's JSON text
-        self._traces: dict[int, bytes] = {}
+        self._traces: dict[int, dict[str, np.ndarray]] = {}
 
     def _now(self) -> str:
         return self._clock().isoformat()
@@ -293,16 +293,16 @@ class InMemoryStore:
         now = self._now()
         if e.started_at is None:
             e = replace(e, attempts=e.attempts + 1, started_at=now)
-        blob = encode_traces(outcome.traces)
-        if blob is not None:
-            self._traces[experiment_id] = blob
+        arrays = trace_arrays(outcome.traces)
+        if arrays is not None:
+            self._traces[experiment_id] = arrays
         self._experiments[experiment_id] = replace(
             e, status=outcome.status, y=None if outcome.y is None else float(outcome.y),
             y_axes=_json(outcome.y_axes), metrics=_json(outcome.metrics) or {},
-            message=outcome.message, has_traces=blob is not None, finished_at=now)
+            message=outcome.message, has_traces=arrays is not None, finished_at=now)
         return self._experiments[experiment_id]
 
     def traces(self, experiment_id: int) -> dict[str, np.ndarray]:
         """The traces recorded with an experiment (empty dict when there are none)."""
         self._get(experiment_id)
-        return decode_traces(self._traces.get(experiment_id))
+        return {name: a.copy() for name, a in self._traces.get(experiment_id, {}).items()}
