@@ -2,12 +2,14 @@
 held-out keys disjoint from tuning keys, equal budgets, summary statistics (docs/results.md)."""
 
 import json
+import os
 
 import numpy as np
 import pytest
 
 from taguchi_tune.errors import InputError
 from taguchi_tune.study.compare import (
+    local_cluster,
     markdown_table,
     run_study,
     study_from_dict,
@@ -35,9 +37,10 @@ def local(study):
 
 def test_two_dask_workers_give_the_in_process_results(study, local):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster, \
-            distributed.Client(cluster) as client:
+    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
+        # The kernels' threads share the cores among the workers (numba reads it at import).
+        threads = client.run(lambda: __import__("numba").config.NUMBA_NUM_THREADS)
+        assert sorted(threads.values()) == [max(1, (os.cpu_count() or 1) // 2)] * 2
         seen = []
         results = run_study(study_tasks(study), client,
                             lambda done, total, r: seen.append((done, total)))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -50,13 +49,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _client(args: argparse.Namespace) -> tuple[Any, Any]:
     if args.no_dask:
         return None, None
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from taguchi_tune.study.compare import local_cluster
 
     if args.scheduler:
         return Client(args.scheduler), None
-    n = args.workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0")
+    cluster = local_cluster(args.workers)
     return Client(cluster), cluster
 
 

@@ -30,6 +30,7 @@ of the study reached, long runs included) and the tripped experiments.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -45,8 +46,8 @@ from taguchi_tune.study.studyfile import (
     study_from_dict,
 )
 
-__all__ = ["DOE2_BUDGETS", "Method", "StudyFile", "load_study", "study_from_dict", "study_tasks",
-           "run_study", "summarise", "markdown_table"]
+__all__ = ["DOE2_BUDGETS", "Method", "StudyFile", "load_study", "local_cluster",
+           "study_from_dict", "study_tasks", "run_study", "summarise", "markdown_table"]
 
 
 def study_tasks(study: StudyFile) -> list[Task]:
@@ -81,6 +82,23 @@ def study_tasks(study: StudyFile) -> list[Task]:
                 tasks.append(Task(m.name, m.strategy, m.options, plant, study.best_budget,
                                   1000 + rep, study.heldout, (), campaign=study.campaign))
     return tasks
+
+
+def local_cluster(workers: int | None = None) -> Any:
+    """A ``dask.distributed`` LocalCluster for a study on this machine: ``workers`` processes
+    (default: one a core) of one task thread each, the kernels' threads sharing the cores
+    among them (``NUMBA_NUM_THREADS`` = cores // workers in each worker, read by numba at its
+    import there). Two workers of two kernel threads each on two cores spent a sixth of the
+    study's CPU in the system, handing the kernel's lanes between threads that had no core of
+    their own; every result is the same on any number of threads (docs/plant-model.md §7).
+    """
+    from distributed import LocalCluster
+
+    cores = os.cpu_count() or 1
+    n = workers or cores
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                        dashboard_address=":0",
+                        env={"NUMBA_NUM_THREADS": str(max(1, cores // n))})
 
 
 def run_study(tasks: Sequence[Task], client: Any = None,
