@@ -281,6 +281,29 @@ def test_the_trust_region_grows_over_the_gains_held_clean_and_stops_below_a_trip
     assert hi[kp] == pytest.approx((1.5 * 35.0 - 1.0) / (80.0 - 1.0))
 
 
+def test_the_region_halves_when_the_twin_promised_more_and_holds_when_it_promised_less(
+) -> None:
+    # A trust region shrinks when the step gave less than the model promised; a twin that was
+    # pessimistic (the machine measured its best above the interval) keeps the region.
+    history, strategy, _, _, _ = _region_case()
+    reach = strategy.options.reach
+    start_y = np.asarray(history.start.y["X"], dtype=float).reshape(1, -1)
+
+    def measured(db: float) -> History:
+        # The twin predicted the start's S/N + 1 dB, interval ±0.5 dB; the machine measured
+        # the start's S/N + db (y scaled: S/N smaller-the-better moves by -20 log10).
+        plan = {"strategy": "twin", "half_width_db": 0.5, "reach": reach, "fit": "ok",
+                "predicted_sn": {"c1": history.start.sn["X"] + 1.0}}
+        batch = Batch("trial", "twin 1", "doe1/X/w1",
+                      (Candidate({"X": {"Pgain": 20.0, "FF1": 0.9}}, "c1"),), plan)
+        return history.then(Measured(batch, {"X": start_y * 10 ** (-db / 20)}, tripped=0,
+                                     keys=("w/a", "w/b", "w/c")))
+
+    assert strategy._reach(measured(1.2)) == reach  # confirmed, inside the region
+    assert strategy._reach(measured(0.2)) == reach / 2  # 0.3 dB below the interval
+    assert strategy._reach(measured(3.0)) == reach  # 1.5 dB above it: the twin pessimistic
+
+
 def test_a_gain_set_measured_far_worse_bounds_the_region_and_leaves_the_fit() -> None:
     history, strategy, twin, centre, span = _region_case()
     kp = list(strategy.box.slots).index(("X", "Pgain"))

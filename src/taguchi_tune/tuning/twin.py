@@ -651,8 +651,11 @@ class TwinStrategy(Strategy):
 
     def _reach(self, history: History) -> float:
         """The trust region's half-width: ``reach`` spans, times ``widen`` after every round
-        whose best the machine confirmed on the region's edge, halved after every round it did not
-        confirm (down to a quarter of ``reach``); read back from the plans."""
+        whose best the machine confirmed on the region's edge, halved after every round whose
+        best it measured below the interval or tripped (down to a quarter of ``reach``); read
+        back from the plans. A best measured *above* its interval keeps the region: the twin
+        was pessimistic there, the step a success (a trust region shrinks when the model
+        promised more than the step gave, not less)."""
         reach = self.options.reach
         for r, m in enumerate(history.batches):
             plan = m.batch.plan
@@ -662,7 +665,7 @@ class TwinStrategy(Strategy):
             d = self._conclude(history.upto(r + 1), None, None)
             if d is not None and d.next == "widen":
                 reach *= self.options.widen
-            elif d is not None and not d.confirmed:
+            elif d is not None and not d.confirmed and not _beat(d):
                 # The twin was wrong that far out (a trip or a miss): trust it half as far.
                 reach = max(reach / 2.0, self.options.reach / 4.0)
         return reach
@@ -830,6 +833,12 @@ class TwinStrategy(Strategy):
 
 #: Points per gain of the search's one-gain-at-a-time lines through the best measured gains.
 LINE_POINTS = 17
+
+
+def _beat(d: TwinDecision) -> bool:
+    """Whether the machine measured the twin's best above its interval."""
+    best = next(iter(d.predicted_sn))
+    return bool(d.measured_sn[best] > d.predicted_sn[best] + d.half_width_db)
 
 
 def _key(gains: Gains) -> tuple[tuple[str, str, float], ...]:
