@@ -84,7 +84,7 @@ _LANE, _TAB, _K, _N = range(4)
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def _load(S: np.ndarray, c: int, lane: int, law_code: int, law_par: np.ndarray,
           model_par: np.ndarray, c0: float, fb0: float, integ0: float, ts: float, n_sub: int,
-          log_every: int, st: np.ndarray) -> None:
+          st: np.ndarray) -> None:
     """Column ``c`` takes ``lane``: its parameters, and its state at rest before the run."""
     mp = model_par[lane]
     lp = law_par[lane]
@@ -182,7 +182,7 @@ def _run_mode(
                 nxt += 1
                 t = tables[lane]
                 _load(S, c, lane, law_code, law_par, model_par, commands[t, 0], fb0[t],
-                      integ0[lane], ts, n_sub, log_every, st)
+                      integ0[lane], ts, n_sub, st)
                 gint[c, _LANE] = lane
                 gint[c, _TAB] = t
                 gint[c, _K] = 0
