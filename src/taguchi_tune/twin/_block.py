@@ -28,6 +28,8 @@ import math
 import numba
 import numpy as np
 
+from taguchi_tune.twin.laws import N_LAW_PARAMS, N_LAW_STATE
+
 #: Lanes of a block (the row stride).
 W = 8
 
@@ -36,16 +38,17 @@ W = 8
 P, XL, VL, V1, V, VM, XI, ACC, U_OLD, MEAS, C_PREV, FB_IN = range(12)
 # accumulators of the metrics
 E_MAX, E_SQ, Y_POS, Y_VEL, E_FIRST, E_LAST, N_LOG, LOG_LEFT = range(12, 20)
-# the law's state (taguchi_tune.twin.laws: N_LAW_STATE values)
-ST = 20  # 8 rows
+# the law's state (N_LAW_STATE rows from ST)
+ST = 20
+_IN = ST + N_LAW_STATE
 # this period's inputs (the scalar pre-pass) and outputs
-CMD, DIST, RES, HAS_RES, U, U_OUT, F, TRIP = range(28, 36)
+CMD, DIST, RES, HAS_RES, U, U_OUT, F, TRIP = range(_IN, _IN + 8)
 # model parameters (set when a lane is loaded)
-GAIN, OFFSET, A1, A2, DB, DB_AFTER, KPV, KIV, AMAX, COUL, VISC = range(36, 47)
-OMAX, OMEGA, ZETA, Q, D_SUB, LOAD = range(47, 53)
-# law parameters (taguchi_tune.twin.laws: N_LAW_PARAMS values), and the MMC filter's 2^shift
-LP = 53  # 17 rows
-SCALE = LP + 17
+GAIN, OFFSET, A1, A2, DB, DB_AFTER, KPV, KIV, AMAX, COUL, VISC = range(_IN + 8, _IN + 19)
+OMAX, OMEGA, ZETA, Q, D_SUB, LOAD = range(_IN + 19, _IN + 25)
+# the law's parameters (N_LAW_PARAMS rows from LP), and the MMC filter's 2^shift
+LP = _IN + 25
+SCALE = LP + N_LAW_PARAMS
 N_ROWS = SCALE + 1
 
 
