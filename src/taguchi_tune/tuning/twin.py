@@ -666,7 +666,8 @@ class TwinStrategy(Strategy):
             if d is not None and d.next == "widen":
                 reach *= self.options.widen
             elif d is not None and not d.confirmed and not _beat(d):
-                # The twin was wrong that far out (a trip or a miss): trust it half as far.
+                # The twin promised more than the machine gave that far out (a trip or a
+                # shortfall): trust it half as far.
                 reach = max(reach / 2.0, self.options.reach / 4.0)
         return reach
 
