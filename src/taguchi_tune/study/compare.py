@@ -88,9 +88,9 @@ def local_cluster(workers: int | None = None) -> Any:
     """A ``dask.distributed`` LocalCluster for a study on this machine: ``workers`` processes
     (default: one a core) of one task thread each, the kernels' threads sharing the cores
     among them (``NUMBA_NUM_THREADS`` = cores // workers in each worker, read by numba at its
-    import there). Two workers of two kernel threads each on two cores spent a sixth of the
-    study's CPU in the system, handing the kernel's lanes between threads that had no core of
-    their own; every result is the same on any number of threads (docs/plant-model.md §7).
+    import there): two workers of two kernel threads each would run four threads on two
+    cores. Every result is the same on any number of threads (docs/plant-model.md §7); the
+    study of docs/results.md ran in 576 s with it (794 s before, docs/benchmarks.md).
     """
     from distributed import LocalCluster
 
