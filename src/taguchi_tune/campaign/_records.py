@@ -75,9 +75,10 @@ _TRACE_LEVEL = 1
 
 
 def trace_arrays(traces: Mapping[str, np.ndarray] | None) -> dict[str, np.ndarray] | None:
-    """The arrays a trace document holds: each as a C-ordered copy (at least 1-D), or ``None``
-    when there are none. :func:`decode_traces` of :func:`encode_traces` gives these back, bit
-    for bit, dtype and shape included.
+    """The arrays a trace document holds: each C-ordered and at least 1-D (the caller's own
+    array where it already is one: copy it to keep it), or ``None`` when there are none.
+    :func:`decode_traces` of :func:`encode_traces` gives these back, bit for bit, dtype and
+    shape included.
 
     Raises
     ------
@@ -88,7 +89,7 @@ def trace_arrays(traces: Mapping[str, np.ndarray] | None) -> dict[str, np.ndarra
         return None
     out: dict[str, np.ndarray] = {}
     for name, values in traces.items():
-        array = np.array(np.ascontiguousarray(values), copy=True)
+        array = np.ascontiguousarray(values)
         if array.dtype.hasobject:
             raise TypeError(f"trace {name!r} holds Python objects; traces are numeric arrays")
         out[str(name)] = array

@@ -294,8 +294,8 @@ class InMemoryStore:
         if e.started_at is None:
             e = replace(e, attempts=e.attempts + 1, started_at=now)
         arrays = trace_arrays(outcome.traces)
-        if arrays is not None:
-            self._traces[experiment_id] = arrays
+        if arrays is not None:  # the store's own copy: the caller may reuse its arrays
+            self._traces[experiment_id] = {name: a.copy() for name, a in arrays.items()}
         self._experiments[experiment_id] = replace(
             e, status=outcome.status, y=None if outcome.y is None else float(outcome.y),
             y_axes=_json(outcome.y_axes), metrics=_json(outcome.metrics) or {},
