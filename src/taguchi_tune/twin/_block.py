@@ -53,6 +53,15 @@ N_ROWS = SCALE + 1
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
+def quantise(x: float, q: float) -> float:
+    """The feedback as an encoder reads it: ``floor(x / q + 1e-6)·q`` (a millionth of a count
+    of tolerance: a count scaled to mm, 0.001, is not exact in binary, and a position on a
+    count must not floor to the one below), ``x`` itself for ``q = 0``."""
+    t = np.floor(x / q + 1e-6) * q
+    return t if q > 0.0 else x
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, inline="always")
 def _lim(x: float, m: float) -> float:
     # laws._lim as a select: clamp to ±m, m = 0 meaning no limit.
     t = m if x > m else (-m if x < -m else x)
@@ -265,10 +274,7 @@ def measure_pass(S: np.ndarray, n: int, align: int, fe_limit: float, log_every: 
     y's log points, and whether the lane trips (``S[TRIP]``)."""
     for c in range(n):
         S[U_OLD * W + c] = S[U * W + c]
-        q = S[Q * W + c]
-        xl = S[XL * W + c]
-        t = np.floor(xl / q + 1e-6) * q
-        meas = t if q > 0.0 else xl
+        meas = quantise(S[XL * W + c], S[Q * W + c])
         S[MEAS * W + c] = meas
         cmd = S[CMD * W + c]
         f = meas if align == 1 else S[FB_IN * W + c]

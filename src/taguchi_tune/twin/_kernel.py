@@ -52,13 +52,6 @@ __all__ = ["run_twin_kernel", "W"]
 
 
 @numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
-def _measure(x: float, q: float) -> float:
-    # A millionth of a count of tolerance: a count scaled to mm (0.001) is not exact in
-    # binary, and x / q of a position on a count must not floor to the one below.
-    return math.floor(x / q + 1e-6) * q if q > 0.0 else x
-
-
-@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 def _ripple(mp: np.ndarray, x: float, direction: float) -> float:
     """The position-periodic disturbance at position ``x``, moving in ``direction`` (±1, 0)."""
     lam = mp[PERIOD_INDEX]
@@ -115,7 +108,7 @@ def _load(S: np.ndarray, c: int, lane: int, law_code: int, law_par: np.ndarray,
         S[r * W + c] = 0.0
     S[B.P * W + c] = fb0
     S[B.XL * W + c] = fb0
-    meas = _measure(fb0, mp[14])
+    meas = B.quantise(fb0, mp[14])
     S[B.MEAS * W + c] = meas
     S[B.C_PREV * W + c] = c0
     law_reset(law_code, st, c0, meas)
