@@ -15,6 +15,9 @@ experiments spent, experiments tripped, and the twin's rounds and stop reasons.
 ``--doe2-budget`` (30) machine runs after the start against Taguchi's two fine-tuning stages
 (60) and Nelder-Mead at the twin's budget.
 
+``--moves '[{"kind": "step", "amplitude": 2000}]'``: the twin with identification moves run at
+the baseline gains after the baseline (their experiments count in the budget).
+
 Usage: ``python bench/twin_strategy.py --json [--reps N] [--plants M5 ... | machine]``
 """
 
@@ -38,14 +41,19 @@ def _design(plant: str) -> str:
 
 
 def run_twin(plant: str, rep: int, budget: int, heldout: int,
-             options: dict[str, Any] | None = None) -> dict[str, Any]:
+             options: dict[str, Any] | None = None,
+             moves: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     """One repetition of the twin strategy on ``plant`` through the comparison study's runner
-    (the simulator with its servo-period log, as a twin campaign runs it)."""
+    (the simulator with its servo-period log, as a twin campaign runs it); ``moves``: the
+    identification moves run after the baseline (``[doe1.identification] moves``)."""
     from taguchi_tune.study.runner import Task, run_task
 
     t0 = time.perf_counter()
+    table: dict[str, Any] = {"options": dict(options or {})}
+    if moves:
+        table["identification"] = {"moves": moves}
     r = run_task(Task(method="twin", plant=plant, strategy="twin",
-                      options={"options": dict(options or {})}, budget=budget + 3, rep=rep,
+                      options=table, budget=budget + 3, rep=rep,
                       heldout=heldout, design=_design(plant)))
     return {"plant": plant, "rep": rep, "method": "twin", "heldout_sn": r.heldout_sn,
             "heldout_tripped": r.heldout_tripped, "runs": r.experiments, "tripped": r.tripped,
@@ -80,6 +88,8 @@ def main() -> int:
     parser.add_argument("--no-peers", action="store_true")
     parser.add_argument("--harmonics", type=int, help="the twin's disturbance harmonics")
     parser.add_argument("--options", default="{}", help="the twin's options (JSON)")
+    parser.add_argument("--moves", default="[]", help="identification moves after the "
+                        "baseline (JSON list of [doe1.identification] moves tables)")
     args = parser.parse_args()
     rows = []
     for plant in args.plants:
@@ -88,7 +98,8 @@ def main() -> int:
             if args.harmonics is not None:
                 opts["harmonics"] = args.harmonics
             budget = args.doe2_budget if plant == "machine" else args.budget
-            rows.append(run_twin(plant, rep, budget, args.heldout, opts))
+            rows.append(run_twin(plant, rep, budget, args.heldout, opts,
+                                 json.loads(args.moves)))
             print(json.dumps({k: rows[-1][k] for k in ("plant", "rep", "heldout_sn", "runs",
                                                         "tripped", "stop", "wall_s")}),
                   file=sys.stderr, flush=True)

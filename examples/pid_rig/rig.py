@@ -15,7 +15,8 @@ The controller is LinuxCNC's ``pid`` component (hal/components/pid.c), every ser
 The drive is a first-order velocity lag with a one-sample delay, a constant velocity droop (a
 load the integrator has to reject) and Coulomb-like stiction below a breakaway speed; the
 encoder reads 1 um. The axis moves a stroke up and down on a trapezoidal profile at the
-request's ``feedrate`` (mm/min, the noise factor). The reply is the index of aggregate position
+request's ``feedrate`` (mm/min, the noise factor), or an identification move's command when the
+request carries one (``extra.identification.command``). The reply is the index of aggregate position
 and velocity errors of Lee & Kim (2000), from the encoder logged every 10 ms (xa), with L the
 total moving distance:
 
@@ -76,15 +77,22 @@ def profile(feed_mm_s: float) -> list[float]:
 
 
 def run_axis(axis: str, gains: dict[str, float], feed_mm_min: float,
-             fe_limit: float | None) -> dict:
-    """One experiment: the stroke at ``feed_mm_min`` under LinuxCNC's pid law."""
+             fe_limit: float | None, move: list[float] | None = None) -> dict:
+    """One experiment: the stroke at ``feed_mm_min`` under LinuxCNC's pid law, or the
+    identification ``move`` (positions every servo period, relative to the start)."""
     pgain = gains.get("Pgain", 0.0)
     igain = gains.get("Igain", 0.0)
     ff1 = gains.get("FF1", 0.0)
     ff2 = gains.get("FF2", 0.0)
     max_i = gains.get("maxerrorI", 0.0)
-    feed = feed_mm_min / 60.0
-    command = profile(feed)
+    # The paper's L (total travel) and |vmax| of what is commanded.
+    if move is None:
+        feed = feed_mm_min / 60.0
+        command, distance = profile(feed), 2 * STROKE_MM
+    else:
+        command = [float(c) for c in move]
+        steps = [abs(b - a) for a, b in zip(command, command[1:])]
+        distance, feed = sum(steps) or 1.0, max(steps) / PERIOD_S or 1.0
     x = v = 0.0
     error_i = 0.0
     prev_cmd = prev_vel_cmd = 0.0
@@ -131,7 +139,7 @@ def run_axis(axis: str, gains: dict[str, float], feed_mm_min: float,
     dt = LOG_EVERY * PERIOD_S
     vel_error = [0.0] + [((log_c[i] - log_c[i - 1]) - (log_a[i] - log_a[i - 1])) / dt
                          for i in range(1, n)]
-    pos = sum(abs(a - c) for a, c in zip(log_a, log_c)) / (2 * STROKE_MM)
+    pos = sum(abs(a - c) for a, c in zip(log_a, log_c)) / distance
     vel = sum(abs(v) for v in vel_error) / feed
     return {"y": (pos + vel) / n,
             "metrics": {"max_following_error": peak,
@@ -152,7 +160,10 @@ def main() -> int:
     request = json.load(sys.stdin)
     (axis,) = request["axes"]
     limit = request.get("safety", {}).get("following_error_limit")
-    reply = run_axis(axis, request["gains"][axis], float(request["noise"]["feedrate"]), limit)
+    # An identification move (a campaign's [doe1.identification]): its command comes with it.
+    move = (request.get("extra", {}).get("identification") or {}).get("command")
+    reply = run_axis(axis, request["gains"][axis], float(request["noise"]["feedrate"]), limit,
+                     move)
     print(json.dumps(reply))
     return 0
 

@@ -101,9 +101,18 @@ def test_the_newest_moves_are_always_fitted() -> None:
 
     from taguchi_tune.twin.fit import _split
 
-    moves = [SimpleNamespace(status="done") for _ in range(30)]
+    moves = [SimpleNamespace(status="done", noise={"feedrate": 1.0}) for _ in range(30)]
     fit, held = _split(moves, 12, recent=3)  # type: ignore[arg-type]
     assert {27, 28, 29} <= set(fit) and not {27, 28, 29} & set(held)
     assert len(fit) == 12 and held and not set(fit) & set(held)
     # Too few moves to judge a fit with the newest kept: the plain split.
     assert _split(moves[:4], 12, recent=3) == _split(moves[:4], 12)  # type: ignore[arg-type]
+    # Identification moves (no noise level, docs/twin.md §6) are always fitted, never held
+    # out, on top of the others; the strokes split as they would without them.
+    ident = [SimpleNamespace(status="done", noise={}) for _ in range(2)]
+    mixed = moves[:3] + ident + moves[3:]
+    fit2, held2 = _split(mixed, 12, recent=3)  # type: ignore[arg-type]
+    assert {3, 4} <= set(fit2) and not {3, 4} & set(held2)
+    shift = [i if i < 3 else i + 2 for i in fit]
+    assert sorted(set(fit2) - {3, 4}) == sorted(shift)
+    assert held2 == [i if i < 3 else i + 2 for i in held]

@@ -32,6 +32,8 @@ __all__ = [
     "OUTCOME_STATUSES",
     "NO_MEASUREMENT",
     "SingleRunBackend",
+    "IDENTIFICATION",
+    "check_identification",
     "iter_parallel",
 ]
 
@@ -44,6 +46,9 @@ OUTCOME_STATUSES: tuple[str, ...] = get_args(OutcomeStatus)
 #: The outcomes without a measurement (penalised, docs/campaigns.md "Trips").
 NO_MEASUREMENT: tuple[str, ...] = tuple(s for s in OUTCOME_STATUSES if s != "done")
 _STATUSES = OUTCOME_STATUSES
+#: The ``extra`` key of an identification move's request (docs/backends.md): the move's table
+#: (:mod:`taguchi_tune.control.identification`), run instead of the campaign's motion.
+IDENTIFICATION = "identification"
 
 
 def _finite(value: Any, what: str) -> float:
@@ -252,6 +257,11 @@ class ExperimentBackend(ABC):
     #: result lost to a power cut is recomputed identically on resume (docs/store.md). Real
     #: machines and programs leave it ``False``: every result is synced as it arrives.
     deterministic: bool = False
+    #: The identification moves it runs in place of the campaign's motion: the ``kind`` of a
+    #: request's ``extra["identification"]`` table (``"step"``, ``"chirp"``;
+    #: :mod:`taguchi_tune.control.identification`, docs/backends.md). None by default: such a
+    #: request is refused before anything runs (:func:`check_identification`).
+    identification_kinds: frozenset[str] = frozenset()
 
     @abstractmethod
     def iter_results(
@@ -447,3 +457,29 @@ class SingleRunBackend(ExperimentBackend):
     def describe(self) -> dict[str, Any]:
         """Name and number of parallel workers."""
         return {"name": self.name, "workers": self.workers}
+
+
+def check_identification(backend: ExperimentBackend,
+                         requests: Sequence[ExperimentRequest]) -> None:
+    """Refuse an identification move of a kind ``backend`` does not run (before anything
+    runs, whatever the backend's own :meth:`~ExperimentBackend.check` does).
+
+    Raises
+    ------
+    InputError
+        Naming the move and the kinds the backend runs; about ``doe1.identification.moves``.
+    """
+    from taguchi_tune.errors import InputError
+
+    kinds = backend.identification_kinds
+    for r in requests:
+        move = r.extra.get(IDENTIFICATION)
+        if move is None:
+            continue
+        kind = move.get("kind") if isinstance(move, Mapping) else None
+        if kind not in kinds:
+            runs = (f"it runs {', '.join(sorted(kinds))} moves" if kinds else
+                    "it runs no identification moves, only the campaign's motion")
+            raise InputError(f"experiment {r.key}: the {backend.name} backend cannot run a "
+                             f"{kind} identification move ({runs})",
+                             about=("doe1", "identification", "moves"))

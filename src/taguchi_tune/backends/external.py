@@ -33,9 +33,15 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from taguchi_tune.backends.base import ExperimentOutcome, ExperimentRequest, SingleRunBackend
+from taguchi_tune.backends.base import (
+    IDENTIFICATION,
+    ExperimentOutcome,
+    ExperimentRequest,
+    SingleRunBackend,
+)
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.backends.traces import STANDARD, describe_traces
+from taguchi_tune.control.identification import move_command, parse_move
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.names import resolve_from
 
@@ -234,6 +240,9 @@ class ExternalProgramBackend(SingleRunBackend):
                         f"law does not have (its parameters: {', '.join(known)}; map it with "
                         f"[backend] parameters = {{{factor} = \"...\"}})",
                         about=("backend", "law"))
+        for r in requests:
+            if IDENTIFICATION in r.extra:  # (the kind is checked against identification)
+                parse_move(r.extra[IDENTIFICATION], f"experiment {r.key}")
         program = self.command[0]
         if self.cwd is not None and not os.path.isdir(self.cwd):
             raise InputError(f"the external program's working directory {self.cwd} does not "
@@ -251,9 +260,26 @@ class ExternalProgramBackend(SingleRunBackend):
             raise InputError(f"the external program {program!r} is not on the PATH",
                              about=("backend", "command"))
 
+    #: The servo period of the program's identification moves' commands (``[backend]
+    #: servo_period_s`` where it declares ``identification``).
+    servo_period_s: float | None = None
+
+    def request_document(self, request: ExperimentRequest) -> dict[str, Any]:
+        """The JSON document the program reads: the request, and for an identification move
+        its command, one relative position per servo period (``extra.identification.command``,
+        docs/backends.md), so that no program has to build the move itself."""
+        doc = request.to_dict()
+        table = request.extra.get(IDENTIFICATION)
+        if table is not None and self.servo_period_s is not None:
+            move = parse_move(table, f"experiment {request.key}")
+            doc["extra"][IDENTIFICATION] = dict(table) | {
+                "command": move_command(move, self.servo_period_s).tolist(),
+                "period_s": self.servo_period_s}
+        return doc
+
     def run_one(self, request: ExperimentRequest) -> ExperimentOutcome:
         """Start the program, send the request, wait for and parse its reply."""
-        payload = json.dumps(request.to_dict())
+        payload = json.dumps(self.request_document(request))
         try:
             proc = subprocess.Popen(
                 self.command,
@@ -356,6 +382,10 @@ class ExternalOptions(BaseModel):
     #: The period of the log the program takes its index y from, s (the twin takes its own
     #: index from the same log).
     log_period_s: float = Field(default=0.05, gt=0, le=10.0)
+    #: The identification moves the program runs (``["step", "chirp"]``, docs/backends.md):
+    #: it then receives the move's table and its command, one relative position per servo
+    #: period, in ``extra.identification`` (with ``law``: the servo period is its own).
+    identification: list[Literal["step", "chirp"]] = Field(default_factory=list)
 
     @field_validator("env")
     @classmethod
@@ -403,6 +433,10 @@ class ExternalOptions(BaseModel):
 
     @model_validator(mode="after")
     def _law(self) -> ExternalOptions:
+        if self.identification and self.law is None:
+            raise ValueError("identification moves are for the twin, which reads a declared "
+                             "law's servo traces: declare it with law = ... and "
+                             "servo_period_s")
         if self.law is None:
             if self.servo_period_s is not None:
                 raise ValueError("servo_period_s is the period of the servo traces of a "
@@ -439,9 +473,14 @@ def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgram
                else str(context.base_dir))
     except InputError as exc:
         raise InputError(exc.detail, about=("backend", "cwd")) from None
-    return ExternalProgramBackend(parts, timeout_s=options.timeout_s, workers=options.workers,
-                                  cwd=cwd, env=options.env, grace_s=options.grace_s,
-                                  law=options.declared_law())
+    backend = ExternalProgramBackend(parts, timeout_s=options.timeout_s,
+                                     workers=options.workers, cwd=cwd, env=options.env,
+                                     grace_s=options.grace_s, law=options.declared_law())
+    if options.identification:
+        assert options.servo_period_s is not None  # (the options' own check)
+        backend.identification_kinds = frozenset(options.identification)
+        backend.servo_period_s = options.servo_period_s
+    return backend
 
 
 register("external", ExternalOptions, _build,

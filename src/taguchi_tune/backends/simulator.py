@@ -30,9 +30,23 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.base import (
+    IDENTIFICATION,
+    ExperimentBackend,
+    ExperimentOutcome,
+    ExperimentRequest,
+)
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.backends.traces import describe_traces
+from taguchi_tune.control.identification import (
+    ChirpMove,
+    StepMove,
+    move_command,
+    move_label,
+    move_peaks,
+    parse_move,
+)
+from taguchi_tune.control.trajectory import from_samples
 from taguchi_tune.errors import InputError, warn_extreme
 from taguchi_tune.paper import FEEDRATE_M_PER_MIN, FEEDRATE_PULSE_50MS
 
@@ -90,6 +104,9 @@ class EclipseSimulatorBackend(ExperimentBackend):
     deterministic = True
     #: The safety limits it enforces (a following-error trip, docs/plant-model.md).
     SAFETY = ("following_error_limit",)
+    #: Identification moves of axis runs (``extra["identification"]``): the move's command
+    #: (counts, from where the stroke starts) replaces the stroke.
+    identification_kinds = frozenset({"step", "chirp"})
 
     def __init__(self, seed: int = 0, unit_variation: bool = True,
                  motors: Mapping[str, str] | None = None, keep_traces: bool = True,
@@ -199,6 +216,31 @@ class EclipseSimulatorBackend(ExperimentBackend):
                                      f"({', '.join(ACTUATED_AXES)}): name its motor class",
                                      about=("axis", axis))
                 self._warn_beyond_full_speed(axis, r.noise["feedrate"])
+                if IDENTIFICATION in r.extra:
+                    self._check_move(r, axis)
+
+    def _check_move(self, r: ExperimentRequest, axis: str) -> None:
+        """An identification move the axis can follow: within its stroke and its motor's full
+        speed (above it the drive's command saturates: the move would identify the
+        saturation)."""
+        from taguchi_tune.plant import axis_model
+        from taguchi_tune.plant.units import counts_to_rad
+
+        move = _move(r)
+        model = self._axes[axis] if axis in self._axes else axis_model(self.motors[axis])
+        cmd = move_command(move, servo_period_s())
+        _, _, speed, _ = move_peaks(cmd, servo_period_s())
+        where = f"experiment {r.key}: {move_label(move)}"
+        if counts_to_rad(speed, model.counts_per_rev) > model.w_full:
+            raise InputError(f"{where} commands {speed:.0f} counts/s, above the "
+                             f"{model.motor}'s full speed "
+                             f"({model.w_full * model.counts_per_rev / (2 * np.pi):.0f} counts/s):"
+                             " lower its amplitude or lengthen its rise or sweep",
+                             about=("doe1", "identification", "moves"))
+        if float(np.max(np.abs(cmd))) > model.stroke_counts:
+            raise InputError(f"{where} moves {float(np.max(np.abs(cmd))):.0f} counts from the "
+                             f"start, beyond the axis's stroke ({model.stroke_counts:.0f} "
+                             "counts)", about=("doe1", "identification", "moves"))
 
     def _warn_beyond_full_speed(self, axis: str, feedrate: float) -> None:
         # Legal (a study of saturation may want it) but extreme: the drive's full-scale speed
@@ -254,10 +296,15 @@ class EclipseSimulatorBackend(ExperimentBackend):
         for r in requests:
             (axis,) = r.axes
             motor, overrides = self._overrides(axis, r.safety)
+            trajectory = None
+            if IDENTIFICATION in r.extra:
+                # The move from where the stroke starts (0), in place of the stroke.
+                trajectory = from_samples(move_command(_move(r), servo_period_s()),
+                                          servo_period_s())
             sims.append(AxisRequest(motor=motor, gains=_gains(r.gains[axis]),
                                     feedrate=float(r.noise["feedrate"]), axis=axis,
                                     seed=experiment_seed(self.seed, r.key),
-                                    overrides=overrides))
+                                    overrides=overrides, trajectory=trajectory))
         outcomes = []
         for r, res in zip(requests, simulate(sims), strict=True):
             (axis,) = r.axes
@@ -416,6 +463,11 @@ class EclipseSimulatorBackend(ExperimentBackend):
                 finally:  # the caller stopped early (an interrupt): simulate no more chunks
                     for future in futures:
                         future.cancel()
+
+
+def _move(request: ExperimentRequest) -> StepMove | ChirpMove:
+    """The identification move of a request (its ``extra`` table, checked)."""
+    return parse_move(request.extra[IDENTIFICATION], f"experiment {request.key}")
 
 
 def servo_period_s() -> float:

@@ -37,7 +37,7 @@ SCHEMA_VERSION = 2
 CAMPAIGN_STATUSES = ("running", "complete", "failed")
 STAGE_STATUSES = ("planned", "running", "done")
 #: What a stage is for (:data:`taguchi_tune.tuning.base.Role`).
-STAGE_ROLES = ("baseline", "stage", "confirmation", "trial")
+STAGE_ROLES = ("baseline", "stage", "confirmation", "trial", "identification")
 EXPERIMENT_STATUSES = ("pending", "running", *OUTCOME_STATUSES)
 FINISHED = OUTCOME_STATUSES
 

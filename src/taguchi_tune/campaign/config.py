@@ -29,6 +29,11 @@ from pydantic import (
 
 from taguchi_tune.backends.registry import lookup
 from taguchi_tune.control.factors import Factor, check_factor_name
+from taguchi_tune.control.identification import (
+    IdentificationMove,
+    move_label,
+    move_peak_following_error,
+)
 from taguchi_tune.doe.sn import TUNING_SN_KINDS
 from taguchi_tune.errors import InputError, location
 from taguchi_tune.io.tomlfile import StrictModel, TomlDocument, load_toml, validate_model
@@ -186,12 +191,23 @@ def _legacy_defaults(section: Any, defaults: Mapping[str, Any]) -> Any:
     return section
 
 
+class IdentificationConfig(_Strict):
+    """``[doe1.identification]``: moves each study runs once at its starting gains, right after
+    its baseline, for a strategy that fits the traces (the twin, docs/twin.md §6).
+
+    Each move is a table of :mod:`taguchi_tune.control.identification` (``kind = "step"`` or
+    ``"chirp"``), its amplitude in the backend's position units.
+    """
+
+    moves: list[IdentificationMove] = Field(min_length=1, max_length=12)
+
+
 class Doe1Config(_Strict):
     """Design of Experiment I: each group's representative axis alone, stage after stage.
 
     ``array``, ``max_stages``, ``min_gain_db``, ``rule`` and the ``options`` table are the
     strategy's (the Taguchi strategy's defaults: :class:`taguchi_tune.tuning.taguchi.
-    TaguchiOptions`).
+    TaguchiOptions`); ``identification`` is the study's (:class:`IdentificationConfig`).
     """
 
     enabled: bool = True
@@ -207,6 +223,8 @@ class Doe1Config(_Strict):
     #: ``[doe1.options]``: the strategy's own settings, validated by the strategy when the
     #: campaign is loaded (docs/campaigns.md, "Strategies").
     options: dict[str, Any] = Field(default_factory=dict)
+    #: ``[doe1.identification]``: moves run at the starting gains after the baseline.
+    identification: IdentificationConfig | None = None
 
     _noise = field_validator("noise")(_one_noise)
 
@@ -507,7 +525,37 @@ def check_campaign(config: CampaignConfig, doc: TomlDocument | None = None) -> N
                              f"output and the noise factors: {', '.join(noise)})",
                              _where(doc, ("units", key)))
     check_strategies(config, doc)
+    _check_identification(config, doc)
     lookup_backend_options(config, doc)
+
+
+def _check_identification(config: CampaignConfig, doc: TomlDocument | None) -> None:
+    """``[doe1.identification]``: only for a strategy that fits traces, and every move within
+    the following-error limit (a move whose error alone would trip the axis is never sent)."""
+    ident = config.doe1.identification
+    if ident is None:
+        return
+    at = ("doe1", "identification")
+    if not config.doe1.enabled:
+        raise InputError("identification moves need Design of Experiment I: [doe1] is "
+                         "disabled", _where(doc, at))
+    from taguchi_tune.tuning.registry import lookup as strategy_kind
+
+    if not strategy_kind(config.doe1.strategy).reads_traces:
+        raise InputError(f"identification moves are fitted by the twin strategy; strategy "
+                         f"{config.doe1.strategy!r} would run them and not read them "
+                         "(set [doe1] strategy = \"twin\" or remove the table)",
+                         _where(doc, at))
+    limit = config.safety.following_error_limit
+    for i, move in enumerate(ident.moves):
+        peak = move_peak_following_error(move)
+        if limit is not None and not peak < limit:
+            why = ("a step's following error reaches its amplitude" if move.kind == "step"
+                   else "a chirp's following error can reach twice its amplitude")
+            raise InputError(f"identification move {i + 1} ({move_label(move)}) could reach a "
+                             f"following error of {peak:g}, not below [safety] "
+                             f"following_error_limit = {limit:g} ({why})",
+                             _where(doc, (*at, "moves", i, "amplitude")))
 
 
 def _study_defaults(name: str, section: Doe1Config | Doe2Config) -> Mapping[str, Any]:

@@ -32,12 +32,22 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.base import (
+    IDENTIFICATION,
+    ExperimentBackend,
+    ExperimentOutcome,
+    ExperimentRequest,
+)
 from taguchi_tune.backends.traces import servo_period_s
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.procedure import Study, StudyOutcome
 from taguchi_tune.campaign.progress import Progress, QuietProgress
-from taguchi_tune.campaign.requests import baseline_batch, batch_requests, experiment_key
+from taguchi_tune.campaign.requests import (
+    baseline_batch,
+    batch_requests,
+    experiment_key,
+    identification_requests,
+)
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.trips import describe_trips, trips_in
 from taguchi_tune.errors import RuntimeFailure
@@ -317,11 +327,12 @@ class StudyLoop:
         start = spec.measurement(study.baseline, {a: base.y[a][0] for a in spec.axes},
                                  penalised=base.missing)
         self.progress.finish(self.scored("S/N", start, records))
+        identified, runs = self.identify(study, base)
         history = History(spec, start, start_keys=tuple(r.key for r in records),
-                          traces=self._traces)
+                          traces=self._traces, identification_keys=identified,
+                          identification_runs=runs)
         stage_index: list[int] = []
         decisions: list[Decision] = []
-        runs = 0
         budget = self.settings.budget
         strategy = study.strategy
         while True:
@@ -363,6 +374,46 @@ class StudyLoop:
                             finest_steps=dict(strategy.finest_steps(history)),
                             machine_runs=runs, stop_reason=stop_reason, history=history,
                             decisions=tuple(decisions), baseline=base)
+
+    def identify(self, study: Study, base: Measured) -> tuple[tuple[str, ...], int]:
+        """Run the study's identification moves at its starting gains, after its baseline.
+
+        Returns the keys of the moves that ran to the end (their traces are the twin's,
+        docs/twin.md §6) and the experiments they all cost. The moves are skipped, with a
+        note, when the baseline did not hold the axis at every noise level: "gains that hold
+        the axis" is what the baseline has just shown, or not.
+
+        Raises
+        ------
+        RuntimeFailure
+            A move of a kind the backend does not run (the campaign's check refuses it before
+            anything runs; this guard keeps it off a backend given in Python).
+        """
+        batch = study.identification_batch()
+        if batch is None:
+            return (), 0
+        spec = study.spec
+        held = all(np.isfinite(np.asarray(base.y[a], float)).all() for a in spec.axes)
+        if not held:
+            self.progress.note(f"{batch.name} skipped: the starting gains did not hold the "
+                               "axis at every noise level")
+            return (), 0
+        requests = identification_requests(spec, batch, self.settings.safety,
+                                           self.settings.key_prefix)
+        kinds = self.backend.identification_kinds
+        for r in requests:
+            kind = r.extra[IDENTIFICATION]["kind"]
+            if kind not in kinds:
+                raise RuntimeFailure(f"{r.key}: the {self.backend.name} backend does not run "
+                                     f"{kind} moves; nothing was run")
+        stage_id, records = self._run(batch, spec, None, requests)
+        if all(r.finished for r in records):
+            self.store.update_stage(stage_id, status="done")
+        ran = tuple(r.key for r in records if r.status == "done")
+        trips = describe_trips(trips_in(records), len(records), self.settings.units)
+        self.progress.finish(trips or f"{len(ran)} of {len(records)} moves logged")
+        self.elapsed()
+        return ran, len(records)
 
     def _traces(self, key: str) -> Mapping[str, np.ndarray] | None:
         """The stored traces of experiment ``key`` (``None`` when the backend logged none),

@@ -31,10 +31,17 @@ from taguchi_tune.campaign.config import (
     Doe2Config,
     doe2_defaults,
 )
-from taguchi_tune.campaign.requests import baseline_batch, batch_requests
+from taguchi_tune.campaign.requests import (
+    baseline_batch,
+    batch_requests,
+    identification_batch,
+    identification_requests,
+)
 from taguchi_tune.control.factors import Factor
+from taguchi_tune.control.identification import ChirpMove, StepMove
 from taguchi_tune.errors import InputError
 from taguchi_tune.tuning.base import (
+    Batch,
     Decision,
     Gains,
     History,
@@ -58,7 +65,8 @@ class Study:
 
     ``group`` names the motor group of a Design of Experiment I study; ``mode_label`` the
     layout of a Design of Experiment II study as its key names it (:data:`LAYOUTS`:
-    ``"paper"`` for the per-axis layout, ``"joint"``), or ``"initial"``.
+    ``"paper"`` for the per-axis layout, ``"joint"``), or ``"initial"``. ``identification``
+    holds the moves run at the baseline gains after the baseline (``[doe1.identification]``).
     """
 
     spec: StudySpec
@@ -68,6 +76,15 @@ class Study:
     strategy: Strategy
     group: str = ""
     mode_label: str = ""
+    identification: tuple[StepMove | ChirpMove, ...] = ()
+
+    def identification_batch(self) -> Batch | None:
+        """The batch of the study's identification moves (``None``: it declares none)."""
+        if not self.identification:
+            return None
+        return identification_batch(f"{self.spec.name} identification",
+                                    f"{self.spec.key}/identify", self.baseline,
+                                    self.identification)
 
 
 @dataclass
@@ -143,9 +160,11 @@ def doe1_studies(config: CampaignConfig) -> list[Study]:
                          config.backend.model_dump())
         context = StudyContext(_windows(config, [axis], {axis: group.windows}),
                                _section(config.doe1), f"DOE-I {axis}", "per-axis", config.seed)
+        ident = config.doe1.identification
         out.append(Study(spec, {axis: dict(group.initial)}, f"DOE-I {axis} initial gains",
                          f"doe1/{axis}/initial", _strategy("doe1", config.doe1.strategy, context),
-                         group=group.name))
+                         group=group.name,
+                         identification=() if ident is None else tuple(ident.moves)))
     return out
 
 
@@ -313,7 +332,9 @@ def planned_requests(config: CampaignConfig) -> list[ExperimentRequest]:
     """The first experiments of every study: what the backend must accept before anything runs.
 
     Each is a baseline's request exactly as the study loop sends it (the same builder,
-    :func:`taguchi_tune.campaign.requests.batch_requests`): Design of Experiment I's studies
+    :func:`taguchi_tune.campaign.requests.batch_requests`), and every identification move's
+    (:func:`~taguchi_tune.campaign.requests.identification_requests`): Design of Experiment I's
+    studies
     (their strategies built, so a refused option or array stops the campaign here) and Design of
     Experiment II's initial gains. Factors, axes, noise names, modes and safety limits are the
     same in every later experiment of the study, so a backend that accepts these accepts the
@@ -321,6 +342,13 @@ def planned_requests(config: CampaignConfig) -> list[ExperimentRequest]:
     """
     safety = config.safety.limits()
     studies = doe1_studies(config) + ([_doe2_initial(config)] if config.doe2.enabled else [])
-    return [request for study in studies for request in batch_requests(
-        study.spec, baseline_batch(study.baseline_name, study.baseline_key, study.baseline),
-        safety)]
+    out = []
+    for study in studies:
+        out += batch_requests(study.spec, baseline_batch(study.baseline_name,
+                                                         study.baseline_key, study.baseline),
+                              safety)
+        ident = study.identification_batch()
+        if ident is not None:
+            # The moves themselves: their kind, speed and travel are the backend's to refuse.
+            out += identification_requests(study.spec, ident, safety)
+    return out

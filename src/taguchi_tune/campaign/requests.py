@@ -10,13 +10,15 @@ procedure: both import it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
-from taguchi_tune.backends.base import ExperimentRequest
+from taguchi_tune.backends.base import IDENTIFICATION, ExperimentRequest
+from taguchi_tune.control.identification import ChirpMove, StepMove, move_label
 from taguchi_tune.errors import RuntimeFailure
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, StudySpec
 
-__all__ = ["experiment_key", "batch_requests", "baseline_batch"]
+__all__ = ["experiment_key", "batch_requests", "baseline_batch", "identification_batch",
+           "identification_requests"]
 
 
 def experiment_key(batch: Batch, candidate: Candidate, level: int, prefix: str = "") -> str:
@@ -75,3 +77,30 @@ def batch_requests(spec: StudySpec, batch: Batch, safety: Mapping[str, float],
                 axes=spec.axes, gains=c.gains, noise={spec.noise_name: float(level)},
                 mode=spec.mode, safety=dict(safety)))
     return out
+
+
+def identification_batch(name: str, key: str, gains: Gains,
+                         moves: Sequence[StepMove | ChirpMove]) -> Batch:
+    """The batch of a study's identification moves, at its starting ``gains`` (one candidate
+    per move, labelled ``m1``, ``m2``, ...; docs/twin.md §6)."""
+    cands = tuple(Candidate(gains, f"m{i + 1}") for i in range(len(moves)))
+    return Batch("identification", name, key, cands,
+                 {"gains": gains, "moves": [m.model_dump(mode="json") for m in moves],
+                  "labels": [move_label(m) for m in moves]},
+                 note="identification: " + "; ".join(move_label(m) for m in moves))
+
+
+def identification_requests(spec: StudySpec, batch: Batch, safety: Mapping[str, float],
+                            key_prefix: str = "") -> list[ExperimentRequest]:
+    """One experiment per identification move of ``batch``.
+
+    Keyed ``{prefix}{batch.key}/{label}``; the move's table goes in ``extra`` under
+    :data:`IDENTIFICATION`, and the noise is the study's first level (what a backend needs a
+    speed for besides the move, e.g. LinuxCNC's return to the start after a trip).
+    """
+    moves = batch.plan["moves"]
+    noise = {spec.noise_name: float(spec.noise_levels[0])}
+    return [ExperimentRequest(key=f"{key_prefix}{batch.key}/{c.label}", axes=spec.axes,
+                              gains=c.gains, noise=noise, mode=spec.mode,
+                              extra={IDENTIFICATION: dict(move)}, safety=dict(safety))
+            for c, move in zip(batch.candidates, moves, strict=True)]

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from taguchi_tune.backends.base import ExperimentBackend
+from taguchi_tune.backends.base import ExperimentBackend, check_identification
 from taguchi_tune.backends.registry import BackendContext, build_backend
 from taguchi_tune.campaign._records import CampaignRecord, StageRecord
 from taguchi_tune.campaign.config import (
@@ -96,6 +96,7 @@ def prepare(config: CampaignConfig, store_path: str | Path,
     except InputError as exc:
         raise placed(exc, config, doc) from None
     try:
+        check_identification(backend, requests)
         backend.check(requests)
         _check_response(config, backend, {r.mode for r in requests}, doc)
     except InputError as exc:

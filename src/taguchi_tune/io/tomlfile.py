@@ -177,7 +177,8 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
         validated = model.model_validate(data, context={_AT_DOOR: True})
     except ValidationError as exc:
         err = exc.errors()[0]
-        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function")))
+        loc = _in_data(data, tuple(p for p in err["loc"]
+                                   if not (isinstance(p, str) and p.startswith("function"))))
         key_path = (*section, *loc)
         if err["type"] == "extra_forbidden":
             message = "unknown key"
@@ -197,6 +198,22 @@ def validate_model(model: type[M], doc: TomlDocument, section: tuple[str, ...] =
     if bad is not None:
         raise InputError(bad[1], doc.where(bad[0]))
     return validated
+
+
+def _in_data(data: Any, loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    """A pydantic error location as a key path of ``data``: the tag of a tagged union
+    (``moves.0.step.rise`` for ``{kind = "step", rise = ...}``) is no key of the file."""
+    out: list[Any] = []
+    here = data
+    for i, part in enumerate(loc):
+        if isinstance(here, dict) and part not in here and i + 1 < len(loc) and \
+                loc[i + 1] in here:
+            continue  # the union member's name, between a table and one of its keys
+        out.append(part)
+        here = here.get(part) if isinstance(here, dict) else (
+            here[part] if isinstance(here, list) and isinstance(part, int)
+            and 0 <= part < len(here) else None)
+    return tuple(out)
 
 
 #: Set in the validation context by :func:`validate_model`, which reports a lax coercion with

@@ -397,10 +397,30 @@ def _prediction_table(s: StageView) -> Table | None:
                  tuple(rows), "prediction")
 
 
+def _identification(s: StageView, m: ReportModel, name: str) -> list[Block]:
+    """An identification stage: its moves, their outcome and traces (docs/twin.md §6)."""
+    unit = m.units.get("position", "")
+    out: list[Block] = [Paragraph(
+        "Identification moves at the starting gains, run after the baseline for the twin to "
+        "be fitted on (docs/twin.md §6). They are not the campaign's motion: no index or "
+        "S/N of theirs enters any response table.")]
+    rows = tuple((cell(label), Cell(status), cell(sig(fe)) if fe is not None else Cell("-"))
+                 for label, status, fe in s.moves)
+    out.append(Table(f"{s.name}: the moves", ("move", "status",
+                                               f"max following error ({unit})".replace(" ()", "")),
+                     rows, "measurement"))
+    out += _trip_note(s.trips, len(s.moves), m.units)
+    if s.move_traces:
+        out += _trace_blocks(f"{name}-moves", s.name, s.move_traces, s.axes, m)
+    return out
+
+
 def _stage(s: StageView, m: ReportModel) -> list[Block]:
     units = m.units
     name = f"s{s.index}-{anchor(s.name)}"
     out: list[Block] = [Heading(3, s.name, name)]
+    if s.kind == "identification":
+        return out + _identification(s, m, name)
     d = _stage_decision(s)
     if d is not None:
         verdict = "adopted" if d.adopted else "not adopted (no gain)"

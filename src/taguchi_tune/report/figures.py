@@ -360,11 +360,12 @@ def trace_figure(title: str, runs: Sequence[TraceRun], axes: Sequence[str],
     seconds = True
     if not one:
         for j, run in enumerate(runs):
-            panels[0][j].title = _plain_label(run.noise, units) + _status(run)
+            panels[0][j].title = (run.label or _plain_label(run.noise, units)) + _status(run)
     for j, run in enumerate(runs):
         for k, axis in enumerate(axes):
             colour = _COLOURS[(k if not one else j) % len(_COLOURS)]
-            label = _plain(axis) if not one else _plain_label(run.noise, units) + _status(run)
+            label = _plain(axis) if not one else (run.label or _plain_label(run.noise, units)
+                                                   ) + _status(run)
             for i, role in enumerate(signals):
                 panel = panels[0][i] if one else panels[i][j]
                 parts = ([("command", True, 0.6), ("feedback", False, 1.0)]

@@ -16,6 +16,8 @@ from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
+import numpy as np
+
 from taguchi_tune.backends.base import NO_MEASUREMENT
 from taguchi_tune.backends.traces import TraceNames
 from taguchi_tune.campaign._records import ExperimentRecord, StageRecord
@@ -154,11 +156,42 @@ def _stage(store: CampaignStore, stage: StageRecord, records: list[ExperimentRec
         row = decision.best_run - 1
         best_traces = _traces(store, [r for r in records
                                       if r.seq // max(len(levels), 1) == row])
+    moves: tuple[tuple[str, str, float | None], ...] = ()
+    move_traces: tuple[TraceRun, ...] = ()
+    if stage.kind == "identification":
+        # The moves at the starting gains, for the twin: not the campaign's motion, so not
+        # runs at noise levels (their request carries the first level for the backend only).
+        labels = [str(v) for v in plan.get("labels") or ()]
+        named = [f"{r.key.rpartition('/')[2]}: {labels[i] if i < len(labels) else ''}"
+                 for i, r in enumerate(records)]
+        moves = tuple((n, r.status, _number(r.metrics.get("max_following_error")))
+                      for n, r in zip(named, records, strict=True))
+        move_traces = tuple(TraceRun({}, r.status, _at_command_rate(store.traces(r.id), axes),
+                                     n)
+                            for n, r in zip(named, records, strict=True) if r.has_traces)
+        runs = {}
     return StageView(stage.index, stage.name, stage.status,
                      str(plan.get("study_name") or stage.study),
                      str(design.get("array", "")), str(design.get("mode", "")), axes,
                      noise_name, levels, windows, preferred, runs, analysis, decision,
-                     confirmation, best_traces, tuple(trips_in(records)))
+                     confirmation, best_traces, tuple(trips_in(records)), stage.kind, moves,
+                     move_traces)
+
+
+def _at_command_rate(arrays: Mapping[str, np.ndarray], axes: tuple[str, ...]
+                     ) -> dict[str, np.ndarray]:
+    """The traces logged at the rate of the axes' command: a backend that keeps a 50 ms log
+    beside its servo-period one (the simulator's ``servo_traces``) would alias a chirp in the
+    slower log, and the following error is then derived from the command and the feedback."""
+    sizes = {np.asarray(arrays[f"{a}.command"]).size for a in axes if f"{a}.command" in arrays}
+    if len(sizes) != 1:
+        return dict(arrays)
+    (n,) = sizes
+    return {k: v for k, v in arrays.items() if np.asarray(v).size == n}
+
+
+def _number(value: Any) -> float | None:
+    return float(value) if isinstance(value, int | float) and math.isfinite(value) else None
 
 
 def _summary_gains(summary: Mapping[str, Any] | None) -> dict[str, dict[str, Any]]:

@@ -38,11 +38,15 @@ class TraceRun:
         The experiment's status (a tripped run keeps its partial traces).
     arrays
         Signal name -> 1-D array, e.g. ``"t"``, ``"M5.position_error"`` (docs/design.md 3.3).
+    label
+        What the figures call the run instead of its noise level (an identification move:
+        ``"m1: step 400 (...)"``); empty: its noise level.
     """
 
     noise: Mapping[str, float]
     status: str
     arrays: Mapping[str, np.ndarray]
+    label: str = ""
 
 
 @dataclass(frozen=True)
@@ -126,6 +130,12 @@ class StageView:
         Traces of the best row, when the engine adopted the best run rather than the optimum.
     trips
         The stage's tripped and failed experiments (noise level, reason).
+    kind
+        The stage's role (:data:`taguchi_tune.tuning.base.Role`): ``"identification"`` is
+        the moves run at the starting gains for the twin, shown as moves, not as runs.
+    moves
+        An identification stage's moves, in order: label, status, max following error (the
+        backend's metric; ``None`` where it reports none) and their traces.
     """
 
     index: int
@@ -145,6 +155,9 @@ class StageView:
     confirmation: MeasurementView | None
     best_run_traces: tuple[TraceRun, ...]
     trips: tuple[Trip, ...] = ()
+    kind: str = "stage"
+    moves: tuple[tuple[str, str, float | None], ...] = ()
+    move_traces: tuple[TraceRun, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -283,6 +283,8 @@ def sn_points(look: Look) -> list[figures.SnPoint]:
         by_stage.setdefault(e.stage_id, []).append(e)
     out: list[figures.SnPoint] = []
     for stage_id, records in by_stage.items():
+        if roles.get(stage_id) == "identification":
+            continue  # the twin's moves: not the campaign's motion, no S/N (docs/twin.md §6)
         n_noise = max(len({tuple(sorted(r.request.noise.items())) for r in records}), 1)
         rows: dict[int, list[Any]] = {}
         for r in records:

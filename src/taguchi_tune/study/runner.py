@@ -29,6 +29,7 @@ from taguchi_tune.backends.base import ExperimentBackend
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import (
     CampaignConfig,
+    IdentificationConfig,
     campaign_from_dict,
     doe2_defaults,
 )
@@ -36,6 +37,7 @@ from taguchi_tune.campaign.engine import loop_settings
 from taguchi_tune.campaign.loop import StudyLoop, response_of
 from taguchi_tune.campaign.memory_store import InMemoryStore
 from taguchi_tune.campaign.procedure import Study, StudyOutcome, doe2_start
+from taguchi_tune.control.identification import ChirpMove, StepMove
 from taguchi_tune.doe.sn import sn_ratio
 from taguchi_tune.tuning.base import Batch, Candidate, Gains, Strategy, StudySpec
 from taguchi_tune.tuning.penalty import penalise
@@ -311,9 +313,12 @@ def _doe2(config: CampaignConfig, campaign: str, design: str
 
 
 def _tune(campaign: str, spec: StudySpec, start_gains: Gains, strategy: Strategy, budget: int,
-          prefix: str, traces: bool = False) -> StudyOutcome:
-    """One study through the campaign's loop, on a store of its own, within ``budget``."""
-    study = Study(spec, start_gains, "baseline", f"{spec.key}/initial", strategy)
+          prefix: str, traces: bool = False,
+          identification: tuple[StepMove | ChirpMove, ...] = ()) -> StudyOutcome:
+    """One study through the campaign's loop, on a store of its own, within ``budget``
+    (``identification``: the moves run at the start after the baseline)."""
+    study = Study(spec, start_gains, "baseline", f"{spec.key}/initial", strategy,
+                  identification=identification)
     return _loop(campaign, traces, key_prefix=prefix, budget=budget).run_study(study)
 
 
@@ -325,7 +330,7 @@ def _choices(outcome: StudyOutcome, strategy: Strategy) -> list[tuple[int, Gains
     """
     history = outcome.history
     assert history is not None and outcome.baseline is not None
-    runs = outcome.baseline.y[history.spec.axes[0]].size
+    runs = outcome.baseline.y[history.spec.axes[0]].size + history.identification_runs
     out = [(runs, outcome.start.gains)]
     for k, m in enumerate(history.batches, start=1):
         runs += next(iter(m.y.values())).size
@@ -360,13 +365,16 @@ def run_task(task: Task) -> TaskResult:
     if traces:
         spec = replace(spec, backend=_traced(config).model_dump(),
                        following_error_limit=config.safety.following_error_limit or 0.0)
+    table = task.options.get("identification")
+    moves = () if not table else tuple(IdentificationConfig.model_validate(table).moves)
     outcome = _tune(task.campaign, spec, start_gains, strategy, task.budget, f"rep{task.rep}/",
-                    traces)
+                    traces, moves)
     assert outcome.history is not None and outcome.baseline is not None
     measured = [outcome.baseline, *outcome.history.batches]
     tripped = sum(m.tripped for m in measured)
     failed = sum(m.failed for m in measured)
-    runs = sum(next(iter(m.y.values())).size for m in measured)
+    runs = sum(next(iter(m.y.values())).size for m in measured) + \
+        outcome.history.identification_runs
     reference = {a: [float(v) for m in measured for v in np.ravel(m.y[a])] for a in spec.axes}
     final = outcome.result
     evaluated: dict[str, tuple[float, int]] = {}

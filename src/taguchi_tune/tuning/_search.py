@@ -316,6 +316,7 @@ def best_measured(history: History) -> Measurement:
 
 
 def spent(history: History) -> int:
-    """Experiments spent after the baseline."""
+    """Experiments spent after the baseline: the batches' and the identification moves'."""
     n = len(history.spec.noise_levels)
-    return sum(len(m.batch.candidates) * n for m in history.batches)
+    return history.identification_runs + sum(len(m.batch.candidates) * n
+                                                  for m in history.batches)

@@ -17,7 +17,7 @@ import importlib
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
@@ -63,8 +63,9 @@ def _no_traces(key: str) -> None:
 Gains = dict[str, dict[str, float]]
 
 #: What a batch is for: the first measurement of a study, an experiment stage (an array's rows
-#: or an optimiser's trials), or the confirmation of a stage's choice (Section 4).
-Role = Literal["baseline", "stage", "confirmation", "trial"]
+#: or an optimiser's trials), the confirmation of a stage's choice (Section 4), or the
+#: identification moves run after the baseline for the twin (docs/twin.md §6).
+Role = Literal["baseline", "stage", "confirmation", "trial", "identification"]
 
 
 @dataclass(frozen=True)
@@ -231,6 +232,10 @@ class History:
 
     ``start_keys`` are the baseline's experiment keys (one per noise level) and ``traces``
     reads any experiment's stored traces by key (:data:`TraceSource`; none by default).
+    ``identification_keys`` are the keys of the identification moves the study ran to the
+    end at its starting gains after the baseline (``[doe1.identification]``, docs/twin.md
+    §6): traces for a strategy that fits them, no response (they are not the campaign's
+    motion); ``identification_runs`` the experiments all its moves cost (tripped ones too).
     """
 
     spec: StudySpec
@@ -238,15 +243,16 @@ class History:
     batches: tuple[Measured, ...] = ()
     start_keys: tuple[str, ...] = ()
     traces: TraceSource = field(default=_no_traces, compare=False, repr=False)
+    identification_keys: tuple[str, ...] = ()
+    identification_runs: int = 0
 
     def then(self, measured: Measured) -> History:
         """This history with one more measured batch."""
-        return History(self.spec, self.start, (*self.batches, measured), self.start_keys,
-                       self.traces)
+        return replace(self, batches=(*self.batches, measured))
 
     def upto(self, n: int) -> History:
         """The history of the first ``n`` batches (what a strategy saw ``n`` batches in)."""
-        return History(self.spec, self.start, self.batches[:n], self.start_keys, self.traces)
+        return replace(self, batches=self.batches[:n])
 
 
 class DecisionRecord(ABC):

@@ -28,7 +28,8 @@ __all__ = ["StudyContext", "StrategyKind", "NoOptions", "STUDY_KEYS", "OBJECT_PR
 
 #: Keys of a study's section that belong to the study, not to its strategy (docs/campaigns.md):
 #: every other key of ``[doe1]`` / ``[doe2]`` and of their ``options`` table is the strategy's.
-STUDY_KEYS = frozenset({"enabled", "noise", "strategy", "mode", "step_factor", "options"})
+STUDY_KEYS = frozenset({"enabled", "noise", "strategy", "mode", "step_factor", "options",
+                        "identification"})
 
 
 @dataclass(frozen=True)
@@ -80,6 +81,9 @@ class StrategyKind:
     options: type[BaseModel] | None
     build: Callable[..., Strategy]
     summary: str = ""
+    #: Whether the strategy fits the experiments' traces (the twin): a study's identification
+    #: moves (``[doe1.identification]``) are only run for such a strategy.
+    reads_traces: bool = False
 
 
 _STRATEGIES: Registry[StrategyKind] = Registry(
@@ -89,7 +93,8 @@ _STRATEGIES: Registry[StrategyKind] = Registry(
 
 
 def register(name: str, build: Callable[..., Strategy],
-             options: type[BaseModel] | None = None, summary: str = "") -> None:
+             options: type[BaseModel] | None = None, summary: str = "",
+             reads_traces: bool = False) -> None:
     """Register a strategy.
 
     Parameters
@@ -105,8 +110,10 @@ def register(name: str, build: Callable[..., Strategy],
         a strategy without any).
     summary
         One line for docs and messages.
+    reads_traces
+        The strategy fits the experiments' traces (:attr:`StrategyKind.reads_traces`).
     """
-    _STRATEGIES.register(name, StrategyKind(name, options, build, summary))
+    _STRATEGIES.register(name, StrategyKind(name, options, build, summary, reads_traces))
 
 
 def strategies() -> list[str]:

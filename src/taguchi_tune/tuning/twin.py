@@ -25,8 +25,9 @@ other gains through the loop and as measured, the worse of the two:
 4. **Decide** when the machine has measured them: confirmed within the interval
    (``confirm_db`` or twice the median deviation of the twin's errors so far, at most four
    times ``confirm_db``): search again from the new best, and **stop** when the twin predicts
-   nothing better than the best measured, once ``min_rounds`` twin batches are measured
-   (``confirmed = "stop"``: stop at once); not confirmed: refit, the region's growth
+   nothing better than the best measured, once ``min_rounds`` twin batches are measured and
+   the twin was refitted on the newest traces (a kept earlier fit, step 1, does not end the
+   study) (``confirmed = "stop"``: stop at once); not confirmed: refit, the region's growth
    shrinks; at the budget: stop. A
    candidate nearer a gain set that tripped on the machine than the best measured one is
    never sent.
@@ -734,7 +735,8 @@ class TwinStrategy(Strategy):
 
             # Too few noise levels for the baseline alone to fit on (two levels: two moves):
             # as few of the first array's rows as make up the difference.
-            done = int(np.isfinite(np.asarray(history.start.y[spec.axes[0]], float)).sum())
+            done = int(np.isfinite(np.asarray(history.start.y[spec.axes[0]], float)).sum()
+                       ) + len(history.identification_keys)
             if done < MIN_MOVES:
                 ident = self._identify(history, rows=-(-(MIN_MOVES - done) // n))
                 if ident is not None:
@@ -801,7 +803,12 @@ class TwinStrategy(Strategy):
                     hopeful = [h for h, ok in zip(hopeful, safe, strict=True) if ok]
                     if hopeful:
                         chosen = hopeful
-            if chosen[0][1] <= top:  # (the search's S/N is corrected already)
+            # A twin whose refit failed the gate (the fit of an earlier batch kept) has not
+            # seen the newest traces: its "nothing better" speaks of gains the machine has
+            # left behind, so it does not end the study; its best candidate is sent, and its
+            # traces teach the next refit (docs/twin.md §6 step 4).
+            stale = fit_upto < len(history.batches)
+            if chosen[0][1] <= top and not stale:  # (the search's S/N is corrected already)
                 return Proposal(Stop(
                     f"the machine confirmed the twin, and the twin predicts nothing better "
                     f"than the best measured {top:.2f} dB (best candidate "
@@ -906,4 +913,5 @@ def traced_backend(table: Mapping[str, Any], study: str) -> dict[str, Any]:
 
 
 register("twin", _build, TwinOptions,
-         "tune on a twin fitted to the traces, confirm on the machine (docs/twin.md)")
+         "tune on a twin fitted to the traces, confirm on the machine (docs/twin.md)",
+         reads_traces=True)

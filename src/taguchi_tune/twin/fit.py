@@ -7,7 +7,9 @@
    means a fixed controller setting the twin does not know: the twin says so (``ok`` false).
 2. **Hold-out.** One finished move in three (in store order, the position rotating so that
    every noise level is held out) is held out; of the others at most ``max_fit_moves``,
-   spread over the store, are fitted.
+   spread over the store, are fitted. Identification moves (no noise level: a step or chirp
+   the campaign declared, docs/twin.md §6) are always fitted, never held out: the gate judges
+   the twin on the campaign's motion, the one its predictions are about.
 3. **Least squares** (:func:`scipy.optimize.least_squares`, trust-region reflective, inside the
    parameters' physical bounds, from several starts): the residual is the closed-loop twin's
    following error minus the measured one, per move over the measured RMS, every few periods.
@@ -142,7 +144,15 @@ def _resolve_law(traces: AxisTraces) -> tuple[Law, int, float | None, list[float
 
 def _split(moves: Sequence[Move], max_fit: int, recent: int = 0
            ) -> tuple[list[int], list[int]]:
-    done = [i for i, m in enumerate(moves) if m.status == "done"]
+    ident = [i for i, m in enumerate(moves) if m.status == "done" and not m.noise]
+    fit, held = _split_strokes([m if i not in ident else None for i, m in enumerate(moves)],
+                               max_fit, recent)
+    return sorted(fit + ident), held
+
+
+def _split_strokes(moves: Sequence[Move | None], max_fit: int, recent: int = 0
+                   ) -> tuple[list[int], list[int]]:
+    done = [i for i, m in enumerate(moves) if m is not None and m.status == "done"]
     # The newest moves are the ones nearest the gains the twin is asked about next: always
     # fitted (never held out nor dropped), when enough older ones are left to judge the fit.
     last = done[-recent:] if 0 < recent < len(done) - 2 else []
@@ -332,11 +342,14 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
               "accel_max": (0.0, 1e3 * vmax), "out_max": (0.0, 1e9), "quantum": (0.0, 1e3),
               "load": (-10.0 * vmax, 10.0 * vmax)}
 
-    def residuals_of(model: TwinModel, n_sub: int) -> np.ndarray:
-        errs = _errors(law, traces, model, fit_moves, strokes, align, n_sub, fit_i0)
+    def residuals_of(model: TwinModel, n_sub: int, only: Sequence[int] | None = None
+                     ) -> np.ndarray:
+        pick = range(len(fit_moves)) if only is None else only
+        errs = _errors(law, traces, model, [fit_moves[i] for i in pick],
+                       [strokes[i] for i in pick], align, n_sub, [fit_i0[i] for i in pick])
         parts = []
-        for e, m, s, st in zip(errs, measured, scales, steps, strict=True):
-            r = (e[::st] - m[::st]) / s
+        for e, i in zip(errs, pick, strict=True):
+            r = (e[::steps[i]] - measured[i][::steps[i]]) / scales[i]
             parts.append(np.where(np.isfinite(r), r, 10.0) / math.sqrt(r.size))
         return np.concatenate(parts)
 
@@ -381,9 +394,15 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
     ripple_doc: dict[str, float] = {}
     if harmonics > 0:
         smooth = model
+        # The disturbance repeats along the campaign's strokes: its period and coefficients
+        # come from them alone (an identification move's hold at rest, where friction holds
+        # the axis against it, would shrink it; docs/twin.md §6).
+        along = [i for i, m in enumerate(fit_moves) if m.noise] or list(range(len(fit_moves)))
         model, ripple_doc = _add_ripple(
-            model, lambda m: residuals_of(m, n_sub), fit_moves, measured,
-            _errors(law, traces, model, fit_moves, strokes, align, n_sub, fit_i0),
+            model, lambda m: residuals_of(m, n_sub, along), [fit_moves[i] for i in along],
+            [measured[i] for i in along],
+            _errors(law, traces, model, [fit_moves[i] for i in along],
+                    [strokes[i] for i in along], align, n_sub, [fit_i0[i] for i in along]),
             harmonics, period, vmax, traces.ts_s)
         if model is not smooth:  # kept only when it generalises to the held-out moves
             held = [moves[i] for i in held_idx]
@@ -415,7 +434,9 @@ def _fit_traces(traces: AxisTraces, *, mode: str | None = None,
     levels: dict[tuple[tuple[str, float], ...], Stroke] = {}
     for m in moves:
         key = tuple(sorted(m.noise.items()))
-        if m.status == "done" and key not in levels:
+        # An identification move (no noise level: not the campaign's motion) is fitted, never
+        # a stroke the twin's predictions run.
+        if m.status == "done" and m.noise and key not in levels:
             # The twin's runs start at rest on the command (no following error), not where
             # this one logged move happened to rest: that depends on the gains before it (a
             # dead band holds the axis anywhere within deadband / Pgain of the command), and

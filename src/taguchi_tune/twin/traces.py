@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from taguchi_tune.backends.base import IDENTIFICATION
 from taguchi_tune.backends.traces import servo_period_s
 from taguchi_tune.errors import InputError
 from taguchi_tune.twin.laws import LAWS, Law
@@ -312,8 +313,11 @@ def _move(path: str, record: Any, axis: str, traces: Mapping[str, np.ndarray],
     if lost:
         raise InputError(f"{where}: the sampler lost {int(lost)} periods (a gap in the traces)")
     gains = {k: float(v) for k, v in record.request.gains[axis].items()}
+    # An identification move's noise level is only what the backend needed a speed for
+    # (docs/backends.md): the move is not the campaign's motion at that level.
+    ident = IDENTIFICATION in record.request.extra
     return Move(key=record.key, status=record.status, gains=gains,
-                noise={k: float(v) for k, v in record.request.noise.items()},
+                noise={} if ident else {k: float(v) for k, v in record.request.noise.items()},
                 command=arrays["command"], feedback=arrays["feedback"],
                 output=arrays.get("output"))
 
@@ -352,6 +356,11 @@ def history_traces(history: Any) -> AxisTraces:
     for gains, keys, y in rows:
         sets = gains if isinstance(gains, list) else [gains]
         flat = [(r, g, j) for r, g in enumerate(sets) for j in range(len(spec.noise_levels))]
+        if keys is history.start_keys and history.identification_keys:
+            # The identification moves (run to the end at the starting gains, after the
+            # baseline): fitted like any move, at no noise level (not the campaign's motion).
+            flat += [(0, sets[0], -1)] * len(history.identification_keys)
+            keys = (*keys, *history.identification_keys)
         for (row, g, j), key in zip(flat, keys, strict=False):
             traces = history.traces(key)
             where = f"{spec.name}: experiment {key}"
@@ -360,7 +369,7 @@ def history_traces(history: Any) -> AxisTraces:
                                  "feedback of every servo period; on the simulator set "
                                  "[backend] servo_traces = true)")
             arrays = _arrays(where, axis, traces, declared)
-            done = bool(np.isfinite(y[row, j]))
+            done = j < 0 or bool(np.isfinite(y[row, j]))
             t = np.asarray(traces.get("t", ()), dtype=float)
             servo = np.asarray(traces.get("servo_period_s", ()), dtype=float).reshape(-1)
             if done and declared is not None:
@@ -375,7 +384,8 @@ def history_traces(history: Any) -> AxisTraces:
                 periods.append((ts, _log_every(backend, ts)))
             moves.append(Move(key=key, status="done" if done else "tripped",
                               gains={k: float(v) for k, v in g[axis].items()},
-                              noise={spec.noise_name: float(spec.noise_levels[j])},
+                              noise={} if j < 0 else {spec.noise_name:
+                                                       float(spec.noise_levels[j])},
                               command=arrays["command"], feedback=arrays["feedback"],
                               output=arrays.get("output")))
     if not periods:

@@ -19,10 +19,19 @@ from typing import Any
 
 import numpy as np
 
-from taguchi_tune.backends.base import ExperimentBackend, ExperimentOutcome, ExperimentRequest
+from taguchi_tune.backends.base import (
+    IDENTIFICATION,
+    ExperimentBackend,
+    ExperimentOutcome,
+    ExperimentRequest,
+)
 from taguchi_tune.backends.linuxcnc._checks import RequestChecks
 from taguchi_tune.backends.linuxcnc._machine import MachineIni, check_motion
-from taguchi_tune.backends.linuxcnc._motion import plan_motion, plan_return
+from taguchi_tune.backends.linuxcnc._motion import (
+    identification_motion,
+    plan_motion,
+    plan_return,
+)
 from taguchi_tune.backends.linuxcnc._options import ZERO_MEANS_NO_LIMIT, LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._outcome import Limits, measure, settle_metrics, trip_message
 from taguchi_tune.backends.linuxcnc._rest import settle
@@ -48,6 +57,9 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
     """
 
     name = "linuxcnc"
+    #: Identification moves of Design of Experiment I (``extra["identification"]``): the
+    #: move's command streamed to the pid from where the axis stands, as the stroke is.
+    identification_kinds = frozenset({"step", "chirp"})
 
     def __init__(self, options: LinuxCNCOptions, context: BackendContext) -> None:
         self.options = options
@@ -172,8 +184,9 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
     def _move(self, request: ExperimentRequest, axes: list[str], feedrate: float,
               path: list[list[float]]) -> ExperimentOutcome:
         o = self.options
-        motion = plan_motion(feedrate, path, self.ts_s, o.acceleration, o.jerk, o.profile,
-                             o.dwell_s)
+        motion = (identification_motion(request, self.ts_s) if IDENTIFICATION in request.extra
+                  else plan_motion(feedrate, path, self.ts_s, o.acceleration, o.jerk,
+                                   o.profile, o.dwell_s))
         limits = self._limits(request, axes, motion)
         values: dict[str, float] = {}
         for axis in request.axes:

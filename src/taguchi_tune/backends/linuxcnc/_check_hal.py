@@ -34,6 +34,7 @@ class _Dry(RequestChecks):
         self.machine = machine
         self._start = start
         self._warned = False
+        self.ts_s = session.layout.period_ns * 1e-9
 
 
 def check_hal(options: LinuxCNCOptions, base_dir: Path, factors: Sequence[Factor],

@@ -12,12 +12,18 @@ import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from taguchi_tune.backends.base import ExperimentRequest
+from taguchi_tune.backends.base import IDENTIFICATION, ExperimentRequest
 from taguchi_tune.backends.linuxcnc._machine import MachineIni, check_motion
-from taguchi_tune.backends.linuxcnc._motion import Motion
+from taguchi_tune.backends.linuxcnc._motion import Motion, identification_motion
 from taguchi_tune.backends.linuxcnc._options import ZERO_MEANS_NO_LIMIT, LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._outcome import Limits
 from taguchi_tune.control.factors import Factor
+from taguchi_tune.control.identification import (
+    move_label,
+    move_peak_following_error,
+    move_peaks,
+    parse_move,
+)
 from taguchi_tune.errors import ExtremeValueWarning, InputError
 
 if TYPE_CHECKING:
@@ -36,6 +42,7 @@ class RequestChecks:
     factors: dict[str, Factor]
     session: HalSession
     machine: MachineIni
+    ts_s: float
     _start: dict[str, float]
     _warned: bool
 
@@ -104,6 +111,9 @@ class RequestChecks:
         # The peak speed is at most the feedrate (tangential on a path): checked against the
         # INI's MAX_VELOCITY as if reached, and the travel from where each axis starts.
         speed = r.noise[self.options.feedrate_noise] / 60.0
+        if IDENTIFICATION in r.extra:
+            self._check_identification(r, where)
+            return
         if r.mode == "machine":
             columns = list(zip(*self._path(r), strict=True))
         else:
@@ -112,6 +122,29 @@ class RequestChecks:
             start = self._start.get(axis, 0.0)
             check_motion(self.machine, axis, speed, self.options.acceleration,
                          start + min(column), start + max(column), where)
+
+    def _check_identification(self, r: ExperimentRequest, where: str) -> None:
+        """An identification move: one axis alone, its own speed, acceleration and travel
+        within the INI's limits, and its following-error bound below the trip limit (the
+        campaign's, else the INI's ``FERROR`` at its peak speed)."""
+        if r.mode != "axis" or len(r.axes) != 1:
+            raise InputError(f"{where}: an identification move runs one axis alone (Design of "
+                             "Experiment I)", about=("doe1", "identification", "moves"))
+        (axis,) = r.axes
+        motion = identification_motion(r, self.ts_s)
+        move = parse_move(r.extra[IDENTIFICATION], where)
+        low, high, speed, accel = move_peaks(motion.commands[:, 0], self.ts_s)
+        start = self._start.get(axis, 0.0)
+        label = f"{where} ({move_label(move)})"
+        check_motion(self.machine, axis, speed, accel, start + low, start + high, label)
+        given = r.safety.get("following_error_limit")
+        limit = (float(given), "[safety] following_error_limit") if given is not None else \
+            self.machine.limit_at(axis, speed)
+        peak = move_peak_following_error(move)
+        if limit is not None and not peak < limit[0]:
+            raise InputError(f"{label} could reach a following error of {peak:g} "
+                             f"{self.options.position_unit}, not below {limit[1] or 'the limit'}"
+                             f" = {limit[0]:g}", about=("doe1", "identification", "moves"))
 
     def _warn_unlimited(self, requests: Sequence[ExperimentRequest]) -> None:
         if self._warned or not requests:

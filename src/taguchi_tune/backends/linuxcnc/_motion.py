@@ -22,11 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from taguchi_tune.backends.base import IDENTIFICATION, ExperimentRequest
+from taguchi_tune.control.identification import move_command, parse_move
 from taguchi_tune.control.metrics import following_error_stats, index_y
 from taguchi_tune.control.trajectory import point_to_point, stroke_up_down
 from taguchi_tune.errors import InputError
 
-__all__ = ["Motion", "plan_motion", "plan_return", "axis_metrics"]
+__all__ = ["Motion", "plan_motion", "identification_motion", "plan_return", "axis_metrics"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,16 @@ class Motion:
     def duration_s(self) -> float:
         """Motion time: servo periods times the period."""
         return float(self.commands.shape[0] * self.ts_s)
+
+
+def identification_motion(request: ExperimentRequest, ts_s: float) -> Motion:
+    """An identification move's command (``extra["identification"]``,
+    :mod:`taguchi_tune.control.identification`) as the motion of its one axis."""
+    move = parse_move(request.extra[IDENTIFICATION], f"experiment {request.key}")
+    command = move_command(move, ts_s)
+    steps = np.abs(np.diff(command))
+    return Motion(commands=command[:, None], ts_s=ts_s, distance=np.array([steps.sum()]),
+                  peak_speed=np.array([steps.max() / ts_s]))
 
 
 def plan_motion(feedrate_per_min: float, waypoints: Sequence[Sequence[float]], ts_s: float,
