@@ -12,6 +12,7 @@ without traces falls back to the Taguchi rule with its reason in one line.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -408,3 +409,33 @@ def test_a_ball_trust_region_keeps_every_candidate_within_reach_of_the_best(
             assert float(np.hypot(*z)) <= 0.5 + slack, (c.gains, best)
         history = history.then(machine.measure(spec, prop.next))
     assert history.batches
+
+
+def test_a_kept_earlier_fit_does_not_stop_the_study_on_nothing_better() -> None:
+    # "Nothing better predicted" ends the study only from a twin refitted on the newest
+    # traces: a twin whose refit failed the gate (an earlier batch's fit kept) has not seen
+    # the gains the machine reached since, and its best candidate is sent instead.
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(samples=300, budget=36)
+    while True:
+        prop = strategy.propose(history)
+        if isinstance(prop.next, Stop):
+            break
+        history = history.then(machine.measure(spec, prop.next))
+    assert prop.next.reason.startswith("the machine confirmed the twin, and the twin predicts "
+                                       "nothing better"), prop.next.reason
+
+    class RefitFails(TwinStrategy):
+        def _fit(self, history: History, upto: int | None = None) -> tuple[Any, str]:
+            twin, note = super()._fit(history, upto)
+            if upto is None:  # the refit on every trace: over the gate
+                twin = replace(twin, quality=replace(twin.quality, ok=False,
+                                                     reason="held-out NRMSE 40% exceeds 25%"))
+            return twin, note
+
+    stale = RefitFails(WINDOWS, strategy.options, 7)
+    again = stale.propose(history)
+    assert isinstance(again.next, Batch), again.next
+    assert again.next.plan["fit"].startswith("refit not used (held-out NRMSE 40% exceeds 25%)")
+    assert again.next.plan["fit_upto"] < len(history.batches)
