@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper_campaign import m5_campaign_text
 
 import taguchi_tune as tt
 from taguchi_tune.campaign.config import load_campaign
@@ -37,50 +38,19 @@ from taguchi_tune.twin.traces import read_traces
 
 CLI = [sys.executable, "-m", "taguchi_tune"]
 
-CAMPAIGN = """\
-name = "M5 twin, identified"
-seed = 3
-
-[backend]
-kind = "simulator"
-machine = "eclipse"
-
-[quality]
-response = "y"
-sn = "smaller"
-
-[safety]
-following_error_limit = 6000
-
-[factors.KP]
-bounds = [1, 2000]
-[factors.KI]
-bounds = [0, 100]
-[factors.KL]
-bounds = [0, 32767]
-[factors.KF]
-bounds = [0, 4000]
-
-[groups.II]
-motor = "CSMG-04"
-axes = ["M5"]
-initial = { KP = 80, KI = 4, KL = 800, KF = 100 }
-windows = { KP = [40, 70, 100], KI = [1, 3, 5], KL = [500, 1000, 1500], KF = [100, 200, 300] }
-
-[doe1]
-noise = { feedrate = [1350, 4000, 6800] }
-strategy = "twin"
-options = { budget = 8 }
-
+MOVES = """
 [doe1.identification]
 moves = [
   { kind = "step", amplitude = 2000, rise_s = 0.05 },
   { kind = "chirp", amplitude = 1000, f0_hz = 0.5, f1_hz = 5, duration_s = 2 },
 ]
-
-[doe2]
-enabled = false
 """
+#: The M5 example as a twin campaign with a step and a chirp, a following-error limit and a
+#: small budget.
+CAMPAIGN = m5_campaign_text(**{
+    'strategy = "taguchi"\nmax_stages = 3\nmin_gain_db = 0.0\n':
+        'strategy = "twin"\noptions = { budget = 8 }\n' + MOVES,
+    "[factors.KP]": "[safety]\nfollowing_error_limit = 6000\n\n[factors.KP]"})
 
 STEP = StepMove(kind="step", amplitude=2000.0, rise_s=0.05)
 CHIRP = ChirpMove(kind="chirp", amplitude=1000.0, f0_hz=0.5, f1_hz=5.0, duration_s=2.0)
