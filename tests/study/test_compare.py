@@ -41,6 +41,12 @@ def test_two_dask_workers_give_the_in_process_results(study, local):
         # The kernels' threads share the cores among the workers (numba reads it at import).
         threads = client.run(lambda: __import__("numba").config.NUMBA_NUM_THREADS)
         assert sorted(threads.values()) == [max(1, (os.cpu_count() or 1) // 2)] * 2
+        # glibc's allocator as in any process (no MALLOC_TRIM_THRESHOLD_, which fixes the mmap
+        # threshold), and one BLAS thread as distributed's nanny sets it.
+        env = client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
+                                                                 "OPENBLAS_NUM_THREADS")})
+        assert all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"}
+                   for e in env.values()), env
         seen = []
         results = run_study(study_tasks(study), client,
                             lambda done, total, r: seen.append((done, total)))

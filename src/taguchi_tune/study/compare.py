@@ -92,13 +92,23 @@ def local_cluster(workers: int | None = None) -> Any:
     cores. Every result is the same on any number of threads (docs/plant-model.md §7); the
     study of docs/results.md ran in 576 s with it (794 s before, docs/benchmarks.md).
     """
+    import dask
     from distributed import LocalCluster
 
     cores = os.cpu_count() or 1
     n = workers or cores
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                        dashboard_address=":0",
-                        env={"NUMBA_NUM_THREADS": str(max(1, cores // n))})
+    # distributed's nanny starts its workers with glibc's MALLOC_TRIM_THRESHOLD_ set (64 KiB,
+    # ``distributed.nanny.pre-spawn-environ``), to hand freed memory back to the system. Set
+    # at all, it also fixes glibc's mmap threshold at 128 KiB: every array above that (a
+    # machine run's traces, a GP's matrices) is mapped and unmapped again, its pages faulted
+    # in and zeroed each time. A study's tasks free such arrays by the thousand: on a
+    # Design-of-Experiment-II study it cost 13 % more user CPU and eight times the system CPU
+    # of the same tasks in one process (docs/benchmarks.md). The workers run without it; the
+    # BLAS variables stay (one BLAS thread: the GP's results, docs/benchmarks.md).
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                            dashboard_address=":0",
+                            env={"NUMBA_NUM_THREADS": str(max(1, cores // n))})
 
 
 def run_study(tasks: Sequence[Task], client: Any = None,
