@@ -594,7 +594,8 @@ def twin_blocks(views: Sequence[TwinView]) -> list[Block]:
                     f"{v.fit_reason}.")
             out.append(Paragraph(line) if v.fit_ok else Notice("warning", line))
             held = [m for m in v.moves if not m.in_fit]
-            rows = tuple((cell(m.key), cell(", ".join(f"{k} {x:g}" for k, x in m.noise.items())),
+            rows = tuple((cell(m.key), cell(", ".join(f"{k} {x:g}" for k, x in m.noise.items())
+                                                   or "identification move"),
                           Cell("held out" if not m.in_fit else "fitted", not m.in_fit),
                           cell(num(100 * m.nrmse, 1))) for m in v.moves)
             out.append(Table(f"{v.study}: fit quality, NRMSE of the following error per move "

@@ -683,8 +683,8 @@ class TwinStrategy(Strategy):
         if not isinstance(step, Batch):
             return None
         cands = step.candidates if rows is None else step.candidates[-rows:]
-        if (len(cands) + self.options.batch) * n > self.options.budget:
-            return None
+        if (len(cands) + self.options.batch) * n > self.options.budget - spent(history):
+            return None  # (the identification moves, if any, are spent already)
         what = ("the Taguchi rule's first array" if rows is None else
                 f"{len(cands)} of the Taguchi rule's first array's rows (the baseline's moves "
                 "are too few to fit the twin on)")
