@@ -90,7 +90,8 @@ def local_cluster(workers: int | None = None) -> Any:
     among them (``NUMBA_NUM_THREADS`` = cores // workers in each worker, read by numba at its
     import there): two workers of two kernel threads each would run four threads on two
     cores. Every result is the same on any number of threads (docs/plant-model.md §7); the
-    study of docs/results.md ran in 576 s with it (794 s before, docs/benchmarks.md).
+    study of docs/results.md ran in 576 s with it (794 s before), 489 s without
+    distributed's ``MALLOC_TRIM_THRESHOLD_`` (below; docs/benchmarks.md).
     """
     import dask
     from distributed import LocalCluster
