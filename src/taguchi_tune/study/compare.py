@@ -112,12 +112,19 @@ def local_cluster(workers: int | None = None) -> Any:
                             env={"NUMBA_NUM_THREADS": str(max(1, cores // n))})
 
 
+def task_cost(task: Task) -> int:
+    """A task's expected cost, for the order tasks start in: its budget in axis experiments
+    (a machine run moves the eight axes; the strategies' own work follows the same order)."""
+    return task.budget * (1 if task.design == "axis" else 8)
+
+
 def run_study(tasks: Sequence[Task], client: Any = None,
               progress: Callable[[int, int, TaskResult], None] | None = None) -> list[TaskResult]:
     """Run ``tasks`` on a ``dask.distributed`` client (or in this process when ``None``).
 
-    Results come back in the order of ``tasks`` whatever the order they finish in; each task is
-    a pure function of itself, so the results do not depend on the number of workers.
+    Results come back in the order of ``tasks`` whatever the order they start and finish in
+    (on a client the most expensive start first, :func:`task_cost`); each task is a pure
+    function of itself, so the results do not depend on the number of workers or the order.
     ``progress(done, total, result)`` is called as each task finishes.
     """
     results: list[TaskResult | None] = [None] * len(tasks)
@@ -129,7 +136,11 @@ def run_study(tasks: Sequence[Task], client: Any = None,
     else:
         from distributed import as_completed
 
-        futures = client.map(run_task, list(tasks), pure=False)
+        # Longest first (the classic LPT schedule): the joint designs' tasks cost tens of
+        # times a Design-of-Experiment-I one, and submitted in study order they came last,
+        # one worker finishing the longest while the others had nothing left.
+        futures = [client.submit(run_task, t, pure=False, priority=task_cost(t))
+                   for t in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         for done, future in enumerate(as_completed(futures), start=1):
             result = future.result()

@@ -353,15 +353,15 @@ def history_traces(history: Any) -> AxisTraces:
         rows.append(([c.gains for c in m.batch.candidates], m.keys,
                      np.asarray(m.y[axis], dtype=float)))
     moves, periods = [], []
-    for gains, keys, y in rows:
+    for i, (gains, keys, y) in enumerate(rows):
         sets = gains if isinstance(gains, list) else [gains]
         flat = [(r, g, j) for r, g in enumerate(sets) for j in range(len(spec.noise_levels))]
-        if keys is history.start_keys and history.identification_keys:
+        pairs = list(zip(flat, keys, strict=False))
+        if i == 0:
             # The identification moves (run to the end at the starting gains, after the
             # baseline): fitted like any move, at no noise level (not the campaign's motion).
-            flat += [(0, sets[0], -1)] * len(history.identification_keys)
-            keys = (*keys, *history.identification_keys)
-        for (row, g, j), key in zip(flat, keys, strict=False):
+            pairs += [((0, sets[0], -1), key) for key in history.identification_keys]
+        for (row, g, j), key in pairs:
             traces = history.traces(key)
             where = f"{spec.name}: experiment {key}"
             if traces is None:
