@@ -91,7 +91,8 @@ def local_cluster(workers: int | None = None) -> Any:
     import there): two workers of two kernel threads each would run four threads on two
     cores. Every result is the same on any number of threads (docs/plant-model.md §7); the
     study of docs/results.md ran in 576 s with it (794 s before), 489 s without
-    distributed's ``MALLOC_TRIM_THRESHOLD_`` (below; docs/benchmarks.md).
+    distributed's ``MALLOC_TRIM_THRESHOLD_`` (below) and 470 s with its tasks started longest
+    first (:func:`run_study`; docs/benchmarks.md).
     """
     import dask
     from distributed import LocalCluster
