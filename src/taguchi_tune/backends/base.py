@@ -19,9 +19,12 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
-from typing import Any, Literal, Self, get_args
+from typing import TYPE_CHECKING, Any, Literal, Self, get_args
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from taguchi_tune.control.identification import ChirpMove, StepMove
 
 __all__ = [
     "ExperimentBackend",
@@ -34,6 +37,7 @@ __all__ = [
     "SingleRunBackend",
     "IDENTIFICATION",
     "check_identification",
+    "request_move",
     "iter_parallel",
 ]
 
@@ -457,6 +461,23 @@ class SingleRunBackend(ExperimentBackend):
     def describe(self) -> dict[str, Any]:
         """Name and number of parallel workers."""
         return {"name": self.name, "workers": self.workers}
+
+
+def request_move(request: ExperimentRequest) -> StepMove | ChirpMove | None:
+    """The identification move ``request`` asks for (its ``extra`` table, checked), or
+    ``None`` for the campaign's own motion.
+
+    Raises
+    ------
+    InputError
+        A table that is no move, naming the experiment (about ``doe1.identification.moves``).
+    """
+    table = request.extra.get(IDENTIFICATION)
+    if table is None:
+        return None
+    from taguchi_tune.control.identification import parse_move
+
+    return parse_move(table, f"experiment {request.key}")
 
 
 def check_identification(backend: ExperimentBackend,

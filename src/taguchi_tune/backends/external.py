@@ -38,10 +38,11 @@ from taguchi_tune.backends.base import (
     ExperimentOutcome,
     ExperimentRequest,
     SingleRunBackend,
+    request_move,
 )
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.backends.traces import STANDARD, describe_traces
-from taguchi_tune.control.identification import move_command, parse_move
+from taguchi_tune.control.identification import move_command
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.names import resolve_from
 
@@ -241,8 +242,7 @@ class ExternalProgramBackend(SingleRunBackend):
                         f"[backend] parameters = {{{factor} = \"...\"}})",
                         about=("backend", "law"))
         for r in requests:
-            if IDENTIFICATION in r.extra:  # (the kind is checked against identification)
-                parse_move(r.extra[IDENTIFICATION], f"experiment {r.key}")
+            request_move(r)  # a move's table checked (its kind against identification)
         program = self.command[0]
         if self.cwd is not None and not os.path.isdir(self.cwd):
             raise InputError(f"the external program's working directory {self.cwd} does not "
@@ -269,10 +269,9 @@ class ExternalProgramBackend(SingleRunBackend):
         its command, one relative position per servo period (``extra.identification.command``,
         docs/backends.md), so that no program has to build the move itself."""
         doc = request.to_dict()
-        table = request.extra.get(IDENTIFICATION)
-        if table is not None and self.servo_period_s is not None:
-            move = parse_move(table, f"experiment {request.key}")
-            doc["extra"][IDENTIFICATION] = dict(table) | {
+        move = request_move(request)
+        if move is not None and self.servo_period_s is not None:
+            doc["extra"][IDENTIFICATION] = dict(request.extra[IDENTIFICATION]) | {
                 "command": move_command(move, self.servo_period_s).tolist(),
                 "period_s": self.servo_period_s}
         return doc

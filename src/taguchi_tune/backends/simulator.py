@@ -31,10 +31,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from taguchi_tune.backends.base import (
-    IDENTIFICATION,
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
+    request_move,
 )
 from taguchi_tune.backends.registry import BackendContext, register
 from taguchi_tune.backends.traces import describe_traces
@@ -44,7 +44,6 @@ from taguchi_tune.control.identification import (
     move_command,
     move_label,
     move_peaks,
-    parse_move,
 )
 from taguchi_tune.control.trajectory import from_samples
 from taguchi_tune.errors import InputError, warn_extreme
@@ -216,17 +215,17 @@ class EclipseSimulatorBackend(ExperimentBackend):
                                      f"({', '.join(ACTUATED_AXES)}): name its motor class",
                                      about=("axis", axis))
                 self._warn_beyond_full_speed(axis, r.noise["feedrate"])
-                if IDENTIFICATION in r.extra:
-                    self._check_move(r, axis)
+                move = request_move(r)
+                if move is not None:
+                    self._check_move(r, axis, move)
 
-    def _check_move(self, r: ExperimentRequest, axis: str) -> None:
+    def _check_move(self, r: ExperimentRequest, axis: str, move: StepMove | ChirpMove) -> None:
         """An identification move the axis can follow: within its stroke and its motor's full
         speed (above it the drive's command saturates: the move would identify the
         saturation)."""
         from taguchi_tune.plant import axis_model
         from taguchi_tune.plant.units import counts_to_rad
 
-        move = _move(r)
         model = self._axes[axis] if axis in self._axes else axis_model(self.motors[axis])
         cmd = move_command(move, servo_period_s())
         _, _, speed, _ = move_peaks(cmd, servo_period_s())
@@ -296,11 +295,10 @@ class EclipseSimulatorBackend(ExperimentBackend):
         for r in requests:
             (axis,) = r.axes
             motor, overrides = self._overrides(axis, r.safety)
-            trajectory = None
-            if IDENTIFICATION in r.extra:
-                # The move from where the stroke starts (0), in place of the stroke.
-                trajectory = from_samples(move_command(_move(r), servo_period_s()),
-                                          servo_period_s())
+            move = request_move(r)
+            # An identification move from where the stroke starts (0), in place of the stroke.
+            trajectory = None if move is None else from_samples(
+                move_command(move, servo_period_s()), servo_period_s())
             sims.append(AxisRequest(motor=motor, gains=_gains(r.gains[axis]),
                                     feedrate=float(r.noise["feedrate"]), axis=axis,
                                     seed=experiment_seed(self.seed, r.key),
@@ -463,11 +461,6 @@ class EclipseSimulatorBackend(ExperimentBackend):
                 finally:  # the caller stopped early (an interrupt): simulate no more chunks
                     for future in futures:
                         future.cancel()
-
-
-def _move(request: ExperimentRequest) -> StepMove | ChirpMove:
-    """The identification move of a request (its ``extra`` table, checked)."""
-    return parse_move(request.extra[IDENTIFICATION], f"experiment {request.key}")
 
 
 def servo_period_s() -> float:

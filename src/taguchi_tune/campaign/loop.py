@@ -33,10 +33,10 @@ from datetime import UTC, datetime
 import numpy as np
 
 from taguchi_tune.backends.base import (
-    IDENTIFICATION,
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
+    check_identification,
 )
 from taguchi_tune.backends.traces import servo_period_s
 from taguchi_tune.campaign._records import ExperimentRecord
@@ -50,7 +50,7 @@ from taguchi_tune.campaign.requests import (
 )
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.trips import describe_trips, trips_in
-from taguchi_tune.errors import RuntimeFailure
+from taguchi_tune.errors import InputError, RuntimeFailure
 from taguchi_tune.tuning.base import (
     Batch,
     Decision,
@@ -400,12 +400,10 @@ class StudyLoop:
             return (), 0
         requests = identification_requests(spec, batch, self.settings.safety,
                                            self.settings.key_prefix)
-        kinds = self.backend.identification_kinds
-        for r in requests:
-            kind = r.extra[IDENTIFICATION]["kind"]
-            if kind not in kinds:
-                raise RuntimeFailure(f"{r.key}: the {self.backend.name} backend does not run "
-                                     f"{kind} moves; nothing was run")
+        try:
+            check_identification(self.backend, requests)
+        except InputError as exc:
+            raise RuntimeFailure(f"{exc.detail}; nothing was run") from None
         stage_id, records = self._run(batch, spec, None, requests)
         if all(r.finished for r in records):
             self.store.update_stage(stage_id, status="done")

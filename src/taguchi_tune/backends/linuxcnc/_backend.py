@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from taguchi_tune.backends.base import (
-    IDENTIFICATION,
     ExperimentBackend,
     ExperimentOutcome,
     ExperimentRequest,
+    request_move,
 )
 from taguchi_tune.backends.linuxcnc._checks import RequestChecks
 from taguchi_tune.backends.linuxcnc._machine import MachineIni, check_motion
@@ -184,7 +184,8 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
     def _move(self, request: ExperimentRequest, axes: list[str], feedrate: float,
               path: list[list[float]]) -> ExperimentOutcome:
         o = self.options
-        motion = (identification_motion(request, self.ts_s) if IDENTIFICATION in request.extra
+        move = request_move(request)
+        motion = (identification_motion(move, self.ts_s) if move is not None
                   else plan_motion(feedrate, path, self.ts_s, o.acceleration, o.jerk,
                                    o.profile, o.dwell_s))
         limits = self._limits(request, axes, motion)

@@ -12,17 +12,18 @@ import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from taguchi_tune.backends.base import IDENTIFICATION, ExperimentRequest
+from taguchi_tune.backends.base import ExperimentRequest, request_move
 from taguchi_tune.backends.linuxcnc._machine import MachineIni, check_motion
 from taguchi_tune.backends.linuxcnc._motion import Motion, identification_motion
 from taguchi_tune.backends.linuxcnc._options import ZERO_MEANS_NO_LIMIT, LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._outcome import Limits
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.control.identification import (
+    ChirpMove,
+    StepMove,
     move_label,
     move_peak_following_error,
     move_peaks,
-    parse_move,
 )
 from taguchi_tune.errors import ExtremeValueWarning, InputError
 
@@ -111,8 +112,9 @@ class RequestChecks:
         # The peak speed is at most the feedrate (tangential on a path): checked against the
         # INI's MAX_VELOCITY as if reached, and the travel from where each axis starts.
         speed = r.noise[self.options.feedrate_noise] / 60.0
-        if IDENTIFICATION in r.extra:
-            self._check_identification(r, where)
+        move = request_move(r)
+        if move is not None:
+            self._check_identification(r, move, where)
             return
         if r.mode == "machine":
             columns = list(zip(*self._path(r), strict=True))
@@ -123,7 +125,8 @@ class RequestChecks:
             check_motion(self.machine, axis, speed, self.options.acceleration,
                          start + min(column), start + max(column), where)
 
-    def _check_identification(self, r: ExperimentRequest, where: str) -> None:
+    def _check_identification(self, r: ExperimentRequest, move: StepMove | ChirpMove,
+                              where: str) -> None:
         """An identification move: one axis alone, its own speed, acceleration and travel
         within the INI's limits, and its following-error bound below the trip limit (the
         campaign's, else the INI's ``FERROR`` at its peak speed)."""
@@ -131,8 +134,7 @@ class RequestChecks:
             raise InputError(f"{where}: an identification move runs one axis alone (Design of "
                              "Experiment I)", about=("doe1", "identification", "moves"))
         (axis,) = r.axes
-        motion = identification_motion(r, self.ts_s)
-        move = parse_move(r.extra[IDENTIFICATION], where)
+        motion = identification_motion(move, self.ts_s)
         low, high, speed, accel = move_peaks(motion.commands[:, 0], self.ts_s)
         start = self._start.get(axis, 0.0)
         label = f"{where} ({move_label(move)})"

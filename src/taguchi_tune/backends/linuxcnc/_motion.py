@@ -22,8 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from taguchi_tune.backends.base import IDENTIFICATION, ExperimentRequest
-from taguchi_tune.control.identification import move_command, parse_move
+from taguchi_tune.control.identification import ChirpMove, StepMove, move_command, move_peaks
 from taguchi_tune.control.metrics import following_error_stats, index_y
 from taguchi_tune.control.trajectory import point_to_point, stroke_up_down
 from taguchi_tune.errors import InputError
@@ -68,14 +67,14 @@ class Motion:
         return float(self.commands.shape[0] * self.ts_s)
 
 
-def identification_motion(request: ExperimentRequest, ts_s: float) -> Motion:
-    """An identification move's command (``extra["identification"]``,
-    :mod:`taguchi_tune.control.identification`) as the motion of its one axis."""
-    move = parse_move(request.extra[IDENTIFICATION], f"experiment {request.key}")
+def identification_motion(move: StepMove | ChirpMove, ts_s: float) -> Motion:
+    """An identification move's command (a request's ``extra["identification"]``,
+    :func:`taguchi_tune.backends.base.request_move`) as the motion of its one axis."""
     command = move_command(move, ts_s)
-    steps = np.abs(np.diff(command))
-    return Motion(commands=command[:, None], ts_s=ts_s, distance=np.array([steps.sum()]),
-                  peak_speed=np.array([steps.max() / ts_s]))
+    _, _, speed, _ = move_peaks(command, ts_s)
+    return Motion(commands=command[:, None], ts_s=ts_s,
+                  distance=np.array([np.abs(np.diff(command)).sum()]),
+                  peak_speed=np.array([speed]))
 
 
 def plan_motion(feedrate_per_min: float, waypoints: Sequence[Sequence[float]], ts_s: float,
