@@ -185,6 +185,30 @@ def _partial(record: ExperimentRecord) -> float:
     return max(float(value), 1.0) if isinstance(value, int | float) else 1.0
 
 
+#: Re-evaluation runs of recent gain sets in this worker process: every task of a study's
+#: plant or design starts from the same gains (its curve's first point), and the re-evaluation
+#: keys are the same for every task (common random numbers), so their runs are the same too.
+_HELDOUT: dict[str, list[ExperimentRecord]] = {}
+_HELDOUT_MAX = 32
+
+
+def _heldout_records(campaign: str, spec: StudySpec, gains: Gains, seeds: int
+                     ) -> list[ExperimentRecord]:
+    """The re-evaluation runs of ``gains``: ``seeds`` held-out keys at every noise level."""
+    key = repr((campaign, spec, sorted((a, sorted(g.items())) for a, g in gains.items()),
+                seeds))
+    hit = _HELDOUT.get(key)
+    if hit is not None:
+        return hit
+    batch = Batch("stage", "held-out", "heldout",
+                  tuple(Candidate(gains, str(k)) for k in range(seeds)))
+    records = _loop(campaign).run(spec, batch)[1]
+    if len(_HELDOUT) >= _HELDOUT_MAX:
+        _HELDOUT.pop(next(iter(_HELDOUT)))  # the oldest entry
+    _HELDOUT[key] = records
+    return records
+
+
 def heldout_sn(spec: StudySpec, gains: Gains, seeds: int, campaign: str = "",
                reference: Mapping[str, Sequence[float]] | None = None) -> tuple[float, int]:
     """Mean-over-axes S/N of ``gains`` over ``seeds`` held-out repeats of every noise level.
@@ -195,10 +219,7 @@ def heldout_sn(spec: StudySpec, gains: Gains, seeds: int, campaign: str = "",
     what the task measured while tuning) and the re-evaluation's own responses.
     """
     config = task_campaign(campaign)
-    loop = _loop(campaign)
-    batch = Batch("stage", "held-out", "heldout",
-                  tuple(Candidate(gains, str(k)) for k in range(seeds)))
-    records = loop.run(spec, batch)[1]
+    records = _heldout_records(campaign, spec, gains, seeds)
     sn = []
     for a in spec.axes:
         y = [response_of(r, a, config.quality.response) for r in records]

@@ -21,6 +21,29 @@ from taguchi_tune.plant.eclipse._path import JointPath
 __all__ = ["contour_error_mm", "distance_to_polyline"]
 
 
+#: Segments per bounding box of the distance search.
+_BLOCK = 16
+#: Slack (mm) of the bounding-box test: far above the rounding of a squared distance at the
+#: machine's coordinates (hundreds of mm, ~1e-13 mm), far below a contour error.
+_SLACK_MM = 1e-6
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _segment_d2(px: float, py: float, pz: float, polyline: NDArray[np.float64], s: int,
+                m: int) -> float:
+    """Squared distance from ``p`` to segment ``s`` of the polyline (``m`` vertices)."""
+    e = min(s + 1, m - 1)
+    ax, ay, az = polyline[s, 0], polyline[s, 1], polyline[s, 2]
+    bx, by, bz = polyline[e, 0] - ax, polyline[e, 1] - ay, polyline[e, 2] - az
+    qx, qy, qz = px - ax, py - ay, pz - az
+    denom = bx * bx + by * by + bz * bz
+    t = 0.0
+    if denom > 0.0:
+        t = min(max((qx * bx + qy * by + qz * bz) / denom, 0.0), 1.0)
+    dx, dy, dz = qx - t * bx, qy - t * by, qz - t * bz
+    return dx * dx + dy * dy + dz * dz
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _window_distance(
     points: NDArray[np.float64], polyline: NDArray[np.float64], centre: NDArray[np.int64],
@@ -28,25 +51,45 @@ def _window_distance(
 ) -> NDArray[np.float64]:
     n = points.shape[0]
     m = polyline.shape[0]
+    # Bounding boxes of blocks of segments: a block whose box lies farther from the point
+    # than the best segment found so far (plus a slack far above rounding) cannot hold the
+    # nearest segment and is skipped. The minimum is exact: the same distance as trying
+    # every segment of the window, in a tenth of the time (the nearest segment lies in the
+    # centre's block or beside it).
+    n_seg = max(m - 1, 1)
+    n_blk = (n_seg + _BLOCK - 1) // _BLOCK
+    box = np.empty((n_blk, 6))
+    for k in range(n_blk):
+        for d in range(3):
+            box[k, d] = np.inf
+            box[k, 3 + d] = -np.inf
+        for s in range(k * _BLOCK, min((k + 1) * _BLOCK, n_seg)):
+            for v in (s, min(s + 1, m - 1)):
+                for d in range(3):
+                    box[k, d] = min(box[k, d], polyline[v, d])
+                    box[k, 3 + d] = max(box[k, 3 + d], polyline[v, d])
     out = np.empty(n)
     for i in range(n):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         lo = min(max(centre[i] - window, 0), max(m - 2, 0))
         hi = min(max(centre[i] + window, 0), max(m - 2, 0))
         best = np.inf
-        for s in range(lo, hi + 1):
-            e = min(s + 1, m - 1)
-            ax, ay, az = polyline[s, 0], polyline[s, 1], polyline[s, 2]
-            bx, by, bz = polyline[e, 0] - ax, polyline[e, 1] - ay, polyline[e, 2] - az
-            qx, qy, qz = px - ax, py - ay, pz - az
-            denom = bx * bx + by * by + bz * bz
-            t = 0.0
-            if denom > 0.0:
-                t = min(max((qx * bx + qy * by + qz * bz) / denom, 0.0), 1.0)
-            dx, dy, dz = qx - t * bx, qy - t * by, qz - t * bz
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 < best:
-                best = d2
+        first = min(max(centre[i], lo), hi) // _BLOCK
+        for j in range(lo // _BLOCK - 1, hi // _BLOCK + 1):
+            k = first if j < lo // _BLOCK else (j if j != first else -1)
+            if k < 0:
+                continue  # the centre's block, searched first
+            if best < np.inf:
+                gx = max(box[k, 0] - px, 0.0, px - box[k, 3])
+                gy = max(box[k, 1] - py, 0.0, py - box[k, 4])
+                gz = max(box[k, 2] - pz, 0.0, pz - box[k, 5])
+                reach = math.sqrt(best) + _SLACK_MM
+                if gx * gx + gy * gy + gz * gz > reach * reach:
+                    continue
+            for s in range(max(lo, k * _BLOCK), min(hi, (k + 1) * _BLOCK - 1) + 1):
+                d2 = _segment_d2(px, py, pz, polyline, s, m)
+                if d2 < best:
+                    best = d2
         out[i] = math.sqrt(best)
     return out
 

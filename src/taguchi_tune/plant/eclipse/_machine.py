@@ -11,6 +11,7 @@ actual tool tip (forward kinematics of the actual joint positions) from the comm
 
 from __future__ import annotations
 
+import threading
 import weakref
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -285,6 +286,63 @@ def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
     return out
 
 
+#: The kernel's path inputs of recent table lists (a list of (path, connection) pairs per
+#: model): a sequential strategy's trials and a study's re-evaluations run the same three
+#: feedrates' paths call after call, so their inputs (a few MB) are built once, not per call.
+#: Keyed by identity (weak references check that the paths are still the ones), as paths are
+#: frozen once built; the kernel only reads these arrays.
+_Tables = tuple[NDArray[np.float64], ...]
+_TABLES: dict[tuple[Any, ...], tuple[list[weakref.ref[JointPath]], _Tables]] = {}
+_TABLES_MAX = 8
+_TABLES_LOCK = threading.Lock()  # simulate_machine may be called from several threads
+
+
+def _path_tables(
+    model: MachineModel,
+    entries: tuple[tuple[tuple[JointPath, MachineLoads | None], bool], ...],
+) -> _Tables:
+    """Commands, inertia scale, external torque, coupling stiffness and damping of the tables
+    ``entries`` (one ``((path, loads), connected)`` each, in table order), for
+    :func:`~taguchi_tune.plant._lanes.run_lanes`; the same arrays for the same tables."""
+    key = (model, *((id(path), connected) for (path, _), connected in entries))
+    with _TABLES_LOCK:
+        hit = _TABLES.get(key)
+    if hit is not None and all(ref() is path for ref, ((path, _), _) in zip(
+            hit[0], entries, strict=True)):
+        return hit[1]
+    n_tab, n_axes = len(entries), len(ACTUATED_AXES)
+    n_max = max(path.counts.shape[0] for (path, _), _ in entries)
+    n_seg = (n_max - 1) // model.segment_steps + 1
+    axes = model.axis_models()
+    own_gravity = np.array([a.gravity_torque for a in axes])
+    j_load = np.array([a.j_load for a in axes])
+    commands = np.empty((n_tab, n_axes, n_max))
+    inertia = np.ones((n_tab, n_axes, n_seg))
+    torque = np.repeat(own_gravity[None, :, None], n_tab, 0).repeat(n_seg, 2)
+    stiff = np.zeros((n_tab, n_seg, n_axes, n_axes))
+    damp = np.zeros((n_tab, n_seg, n_axes, n_axes))
+    for t, ((path, loads), _) in enumerate(entries):
+        n = path.counts.shape[0]
+        commands[t, :, :n] = path.counts.T
+        commands[t, :, n:] = path.counts[-1][:, None]
+        if loads is not None:
+            s = loads.torque.shape[1]
+            factor = np.log1p(loads.added_inertia / j_load[:, None])
+            step = np.log1p(model.inertia_step)
+            inertia[t, :, :s] = np.exp(np.round(factor / step) * step)
+            inertia[t, :, s:] = inertia[t, :, s - 1 : s]
+            torque[t, :, :s] += loads.torque
+            torque[t, :, s:] = torque[t, :, s - 1 : s]
+            stiff[t, :s], stiff[t, s:] = loads.stiffness, loads.stiffness[-1]
+            damp[t, :s], damp[t, s:] = loads.damping, loads.damping[-1]
+    value = (commands, inertia, torque, stiff, damp)
+    with _TABLES_LOCK:
+        if len(_TABLES) >= _TABLES_MAX:
+            _TABLES.pop(next(iter(_TABLES)))  # the oldest entry
+        _TABLES[key] = ([weakref.ref(path) for (path, _), _ in entries], value)
+    return value
+
+
 def simulate_machine(
     requests: Sequence[MachineRequest],
     model: MachineModel | None = None,
@@ -322,9 +380,7 @@ def simulate_machine(
                 memo[key] = lane_input
         inputs.append(lane_input if key is None else memo[key])
     n_lanes, n_axes = len(requests), len(ACTUATED_AXES)
-    n_max = max(p.counts.shape[0] for p, _ in inputs)
     seg = model.segment_steps
-    n_seg = (n_max - 1) // seg + 1
     axes = model.axis_models()
     # Connected, the drives run with the speed-loop tuning of the assembled machine.
     packed_by_mode = {
@@ -333,8 +389,6 @@ def simulate_machine(
         for connected in {r.connected for r in requests}
     }
     packed = np.stack([packed_by_mode[r.connected] for r in requests])
-    own_gravity = np.array([a.gravity_torque for a in axes])
-    j_load = np.array([a.j_load for a in axes])
 
     # One table of path inputs per (path, connection): the lanes of a stage share them.
     table_of: dict[tuple[int, bool], int] = {}
@@ -342,27 +396,8 @@ def simulate_machine(
     for lane, (req, (path, _)) in enumerate(zip(requests, inputs, strict=True)):
         tables[lane] = table_of.setdefault((id(path), req.connected), len(table_of))
     first = {t: lane for lane, t in reversed(list(enumerate(tables.tolist())))}
-    n_tab = len(table_of)
-    commands = np.empty((n_tab, n_axes, n_max))
-    inertia = np.ones((n_tab, n_axes, n_seg))
-    torque = np.repeat(own_gravity[None, :, None], n_tab, 0).repeat(n_seg, 2)
-    stiff = np.zeros((n_tab, n_seg, n_axes, n_axes))
-    damp = np.zeros((n_tab, n_seg, n_axes, n_axes))
-    for t in range(n_tab):
-        path, loads = inputs[first[t]]
-        n = path.counts.shape[0]
-        commands[t, :, :n] = path.counts.T
-        commands[t, :, n:] = path.counts[-1][:, None]
-        if loads is not None:
-            s = loads.torque.shape[1]
-            factor = np.log1p(loads.added_inertia / j_load[:, None])
-            step = np.log1p(model.inertia_step)
-            inertia[t, :, :s] = np.exp(np.round(factor / step) * step)
-            inertia[t, :, s:] = inertia[t, :, s - 1 : s]
-            torque[t, :, :s] += loads.torque
-            torque[t, :, s:] = torque[t, :, s - 1 : s]
-            stiff[t, :s], stiff[t, s:] = loads.stiffness, loads.stiffness[-1]
-            damp[t, :s], damp[t, s:] = loads.damping, loads.damping[-1]
+    entries = tuple((inputs[first[t]], requests[first[t]].connected) for t in range(len(first)))
+    commands, inertia, torque, stiff, damp = _path_tables(model, entries)
     steps = np.array([p.counts.shape[0] for p, _ in inputs], dtype=np.int64)
     gains = np.array([[req.gains[a].as_tuple() for a in ACTUATED_AXES] for req in requests],
                      dtype=np.float64).reshape(n_lanes, n_axes, 5)
