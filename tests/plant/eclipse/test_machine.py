@@ -107,6 +107,28 @@ def test_results_and_contour_errors_are_the_same_for_any_thread_count():
         assert a.y == b.y == c.y
 
 
+def test_kept_path_inputs_give_every_call_its_own_model_and_paths():
+    # The path inputs of recent table lists are kept between calls (_machine._path_tables):
+    # a call on another machine, on other paths or in another order must not get them.
+    from taguchi_tune.plant.eclipse import _machine
+
+    other = MachineModel(unit_seed=7)
+    longer = path_from_poses([Pose(-50, 0, 400), Pose(-40, 6, 410, 25), Pose(-30, -6, 405, 10)],
+                             1.2)
+    calls = [([_request()], None), ([_request()], other), ([_request(path=longer)], None),
+             ([_request(path=longer), _request()], None), ([_request(connected=False)], None)]
+    kept = [simulate_machine(reqs, model) for reqs, model in calls]
+    for (reqs, model), first in zip(calls, kept, strict=True):
+        _machine._TABLES.clear()
+        fresh = simulate_machine(reqs, model)
+        for a, b in zip(first, fresh, strict=True):
+            np.testing.assert_array_equal(a.actual_counts, b.actual_counts)
+            np.testing.assert_array_equal(a.contour_error_mm, b.contour_error_mm)
+            assert a.y == b.y
+    # ... and the machines differ (unit variation), so the kept inputs were not shared.
+    assert kept[0][0].y != kept[1][0].y
+
+
 def test_one_tripped_axis_trips_the_machine():
     wild = dict(table1_gains())
     wild["M5"] = Gains(kp=60000, ki=0, kl=0, kf=0)

@@ -290,10 +290,12 @@ def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
 #: model): a sequential strategy's trials and a study's re-evaluations run the same three
 #: feedrates' paths call after call, so their inputs (a few MB) are built once, not per call.
 #: Keyed by identity (weak references check that the paths are still the ones), as paths are
-#: frozen once built; the kernel only reads these arrays.
+#: frozen once built; the kernel only reads these arrays. At most 8 lists and 64 MB (a long
+#: custom path's inputs are built per call, as before, rather than held).
 _Tables = tuple[NDArray[np.float64], ...]
 _TABLES: dict[tuple[Any, ...], tuple[list[weakref.ref[JointPath]], _Tables]] = {}
 _TABLES_MAX = 8
+_TABLES_MAX_BYTES = 64 << 20
 _TABLES_LOCK = threading.Lock()  # simulate_machine may be called from several threads
 
 
@@ -336,8 +338,12 @@ def _path_tables(
             stiff[t, :s], stiff[t, s:] = loads.stiffness, loads.stiffness[-1]
             damp[t, :s], damp[t, s:] = loads.damping, loads.damping[-1]
     value = (commands, inertia, torque, stiff, damp)
+    size = sum(a.nbytes for a in value)
+    if size > _TABLES_MAX_BYTES:
+        return value
     with _TABLES_LOCK:
-        if len(_TABLES) >= _TABLES_MAX:
+        while _TABLES and (len(_TABLES) >= _TABLES_MAX or size + sum(
+                a.nbytes for _, v in _TABLES.values() for a in v) > _TABLES_MAX_BYTES):
             _TABLES.pop(next(iter(_TABLES)))  # the oldest entry
         _TABLES[key] = ([weakref.ref(path) for (path, _), _ in entries], value)
     return value
