@@ -18,6 +18,7 @@ A task is a pure function of its :class:`Task`: same task, same result, on any w
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache
@@ -190,6 +191,7 @@ def _partial(record: ExperimentRecord) -> float:
 #: keys are the same for every task (common random numbers), so their runs are the same too.
 _HELDOUT: dict[str, list[ExperimentRecord]] = {}
 _HELDOUT_MAX = 32
+_HELDOUT_LOCK = threading.Lock()  # a worker may run tasks on several threads
 
 
 def _heldout_records(campaign: str, spec: StudySpec, gains: Gains, seeds: int
@@ -197,15 +199,17 @@ def _heldout_records(campaign: str, spec: StudySpec, gains: Gains, seeds: int
     """The re-evaluation runs of ``gains``: ``seeds`` held-out keys at every noise level."""
     key = repr((campaign, spec, sorted((a, sorted(g.items())) for a, g in gains.items()),
                 seeds))
-    hit = _HELDOUT.get(key)
+    with _HELDOUT_LOCK:
+        hit = _HELDOUT.get(key)
     if hit is not None:
         return hit
     batch = Batch("stage", "held-out", "heldout",
                   tuple(Candidate(gains, str(k)) for k in range(seeds)))
     records = _loop(campaign).run(spec, batch)[1]
-    if len(_HELDOUT) >= _HELDOUT_MAX:
-        _HELDOUT.pop(next(iter(_HELDOUT)))  # the oldest entry
-    _HELDOUT[key] = records
+    with _HELDOUT_LOCK:
+        if len(_HELDOUT) >= _HELDOUT_MAX:
+            _HELDOUT.pop(next(iter(_HELDOUT)))  # the oldest entry
+        _HELDOUT[key] = records
     return records
 
 

@@ -54,7 +54,7 @@ def _window_distance(
     # Bounding boxes of blocks of segments: a block whose box lies farther from the point
     # than the best segment found so far (plus a slack far above rounding) cannot hold the
     # nearest segment and is skipped. The minimum is exact: the same distance as trying
-    # every segment of the window, in a tenth of the time (the nearest segment lies in the
+    # every segment of the window, in a seventh of the time (the nearest segment lies in the
     # centre's block or beside it).
     n_seg = max(m - 1, 1)
     n_blk = (n_seg + _BLOCK - 1) // _BLOCK
