@@ -9,7 +9,6 @@ and the timeline of one sample.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from taguchi_tune._memo import Memo
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant import _layout as P
 from taguchi_tune.plant._kernel import BLOCK_COLUMNS, MAX_AXES, STATUS_NAMES, run_kernel
@@ -108,9 +108,7 @@ def _shared_plants(
 #: Plant matrices of recent (axis parameters, inertia schedule, dt): a campaign's machine
 #: stages run the same few paths (one per feedrate) with the same drives, so every stage after
 #: the first finds them here (~0.03 s a stage). A handful of entries of a few MB each.
-_SEGMENT_PLANTS: dict[bytes, tuple[Array, Array]] = {}
-_SEGMENT_PLANTS_MAX = 8
-_SEGMENT_PLANTS_LOCK = threading.Lock()  # run_lanes may be called from several threads
+_SEGMENT_PLANTS: Memo[tuple[Array, Array]] = Memo(8)  # run_lanes may run on several threads
 
 
 def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
@@ -118,8 +116,7 @@ def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
     (the key is their exact bytes, so a reused result is the one the call would give)."""
     key = b"".join((np.float64(dt).tobytes(), np.int64(isc.shape[1]).tobytes(),
                     np.ascontiguousarray(par).tobytes(), np.ascontiguousarray(isc).tobytes()))
-    with _SEGMENT_PLANTS_LOCK:
-        hit = _SEGMENT_PLANTS.get(key)
+    hit = _SEGMENT_PLANTS.get(key)
     if hit is not None:
         return hit
     n_axes, n_seg = isc.shape
@@ -128,10 +125,7 @@ def _segment_plants(par: Array, isc: Array, dt: float) -> tuple[Array, Array]:
     discretize_segments(par, isc, dt, phi, gam)
     phi.setflags(write=False)  # shared by later calls: read only
     gam.setflags(write=False)
-    with _SEGMENT_PLANTS_LOCK:
-        if len(_SEGMENT_PLANTS) >= _SEGMENT_PLANTS_MAX:
-            _SEGMENT_PLANTS.pop(next(iter(_SEGMENT_PLANTS)))  # the oldest entry
-        _SEGMENT_PLANTS[key] = (phi, gam)
+    _SEGMENT_PLANTS.put(key, (phi, gam))
     return phi, gam
 
 

@@ -18,7 +18,6 @@ A task is a pure function of its :class:`Task`: same task, same result, on any w
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from taguchi_tune._memo import Memo
 from taguchi_tune.backends.base import ExperimentBackend
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import (
@@ -189,9 +189,7 @@ def _partial(record: ExperimentRecord) -> float:
 #: Re-evaluation runs of recent gain sets in this worker process: every task of a study's
 #: plant or design starts from the same gains (its curve's first point), and the re-evaluation
 #: keys are the same for every task (common random numbers), so their runs are the same too.
-_HELDOUT: dict[str, list[ExperimentRecord]] = {}
-_HELDOUT_MAX = 32
-_HELDOUT_LOCK = threading.Lock()  # a worker may run tasks on several threads
+_HELDOUT: Memo[list[ExperimentRecord]] = Memo(32)  # a worker may run tasks on threads
 
 
 def _heldout_records(campaign: str, spec: StudySpec, gains: Gains, seeds: int
@@ -199,17 +197,13 @@ def _heldout_records(campaign: str, spec: StudySpec, gains: Gains, seeds: int
     """The re-evaluation runs of ``gains``: ``seeds`` held-out keys at every noise level."""
     key = repr((campaign, spec, sorted((a, sorted(g.items())) for a, g in gains.items()),
                 seeds))
-    with _HELDOUT_LOCK:
-        hit = _HELDOUT.get(key)
+    hit = _HELDOUT.get(key)
     if hit is not None:
         return hit
     batch = Batch("stage", "held-out", "heldout",
                   tuple(Candidate(gains, str(k)) for k in range(seeds)))
     records = _loop(campaign).run(spec, batch)[1]
-    with _HELDOUT_LOCK:
-        if len(_HELDOUT) >= _HELDOUT_MAX:
-            _HELDOUT.pop(next(iter(_HELDOUT)))  # the oldest entry
-        _HELDOUT[key] = records
+    _HELDOUT.put(key, records)
     return records
 
 

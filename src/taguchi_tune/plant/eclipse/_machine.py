@@ -11,7 +11,6 @@ actual tool tip (forward kinematics of the actual joint positions) from the comm
 
 from __future__ import annotations
 
-import threading
 import weakref
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from taguchi_tune._memo import Memo
 from taguchi_tune.control import Gains, index_y
 from taguchi_tune.errors import InputError
 from taguchi_tune.paper import TABLE1_GAINS
@@ -293,10 +293,8 @@ def _index_scales(counts: NDArray[np.float64]) -> list[tuple[float, float]]:
 #: frozen once built; the kernel only reads these arrays. At most 8 lists and 64 MB (a long
 #: custom path's inputs are built per call, as before, rather than held).
 _Tables = tuple[NDArray[np.float64], ...]
-_TABLES: dict[tuple[Any, ...], tuple[list[weakref.ref[JointPath]], _Tables]] = {}
-_TABLES_MAX = 8
-_TABLES_MAX_BYTES = 64 << 20
-_TABLES_LOCK = threading.Lock()  # simulate_machine may be called from several threads
+_TABLES: Memo[tuple[list[weakref.ref[JointPath]], _Tables]] = Memo(
+    8, max_bytes=64 << 20, size=lambda hit: sum(a.nbytes for a in hit[1]))
 
 
 def _path_tables(
@@ -307,8 +305,7 @@ def _path_tables(
     ``entries`` (one ``((path, loads), connected)`` each, in table order), for
     :func:`~taguchi_tune.plant._lanes.run_lanes`; the same arrays for the same tables."""
     key = (model, *((id(path), connected) for (path, _), connected in entries))
-    with _TABLES_LOCK:
-        hit = _TABLES.get(key)
+    hit = _TABLES.get(key)
     if hit is not None and all(ref() is path for ref, ((path, _), _) in zip(
             hit[0], entries, strict=True)):
         return hit[1]
@@ -338,14 +335,7 @@ def _path_tables(
             stiff[t, :s], stiff[t, s:] = loads.stiffness, loads.stiffness[-1]
             damp[t, :s], damp[t, s:] = loads.damping, loads.damping[-1]
     value = (commands, inertia, torque, stiff, damp)
-    size = sum(a.nbytes for a in value)
-    if size > _TABLES_MAX_BYTES:
-        return value
-    with _TABLES_LOCK:
-        while _TABLES and (len(_TABLES) >= _TABLES_MAX or size + sum(
-                a.nbytes for _, v in _TABLES.values() for a in v) > _TABLES_MAX_BYTES):
-            _TABLES.pop(next(iter(_TABLES)))  # the oldest entry
-        _TABLES[key] = ([weakref.ref(path) for (path, _), _ in entries], value)
+    _TABLES.put(key, ([weakref.ref(path) for (path, _), _ in entries], value))
     return value
 
 
