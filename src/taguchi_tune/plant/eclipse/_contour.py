@@ -44,6 +44,18 @@ def _segment_d2(px: float, py: float, pz: float, polyline: NDArray[np.float64], 
     return dx * dx + dy * dy + dz * dz
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _block_d2(px: float, py: float, pz: float, polyline: NDArray[np.float64], m: int, lo: int,
+              hi: int, k: int, best: float) -> float:
+    """The smaller of ``best`` and the squared distance to the segments of block ``k`` within
+    the window ``lo..hi``."""
+    for s in range(max(lo, k * _BLOCK), min(hi, (k + 1) * _BLOCK - 1) + 1):
+        d2 = _segment_d2(px, py, pz, polyline, s, m)
+        if d2 < best:
+            best = d2
+    return best
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _window_distance(
     points: NDArray[np.float64], polyline: NDArray[np.float64], centre: NDArray[np.int64],
@@ -73,23 +85,17 @@ def _window_distance(
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
         lo = min(max(centre[i] - window, 0), max(m - 2, 0))
         hi = min(max(centre[i] + window, 0), max(m - 2, 0))
-        best = np.inf
-        first = min(max(centre[i], lo), hi) // _BLOCK
-        for j in range(lo // _BLOCK - 1, hi // _BLOCK + 1):
-            k = first if j < lo // _BLOCK else (j if j != first else -1)
-            if k < 0:
-                continue  # the centre's block, searched first
-            if best < np.inf:
-                gx = max(box[k, 0] - px, 0.0, px - box[k, 3])
-                gy = max(box[k, 1] - py, 0.0, py - box[k, 4])
-                gz = max(box[k, 2] - pz, 0.0, pz - box[k, 5])
-                reach = math.sqrt(best) + _SLACK_MM
-                if gx * gx + gy * gy + gz * gz > reach * reach:
-                    continue
-            for s in range(max(lo, k * _BLOCK), min(hi, (k + 1) * _BLOCK - 1) + 1):
-                d2 = _segment_d2(px, py, pz, polyline, s, m)
-                if d2 < best:
-                    best = d2
+        first = min(max(centre[i], lo), hi) // _BLOCK  # the centre's block, searched first
+        best = _block_d2(px, py, pz, polyline, m, lo, hi, first, np.inf)
+        for k in range(lo // _BLOCK, hi // _BLOCK + 1):
+            if k == first:
+                continue
+            gx = max(box[k, 0] - px, 0.0, px - box[k, 3])
+            gy = max(box[k, 1] - py, 0.0, py - box[k, 4])
+            gz = max(box[k, 2] - pz, 0.0, pz - box[k, 5])
+            reach = math.sqrt(best) + _SLACK_MM
+            if gx * gx + gy * gy + gz * gz <= reach * reach:
+                best = _block_d2(px, py, pz, polyline, m, lo, hi, k, best)
         out[i] = math.sqrt(best)
     return out
 
