@@ -125,19 +125,20 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on:
         "half_width_db"], first
     assert first["confirmed"] and "confirmed" in first["describe"]
     # After a confirmation (and min_rounds twin batches) the twin asks the machine again only
-    # where it predicts a gain over the best measured set; it stops when it predicts none.
+    # where it predicts a gain of min_gain_db over the best measured set; it stops when it
+    # predicts none.
     measured = [spec.sn_of(history.start.y["X"])]
     previous_confirmed = False
     for i, m in enumerate(history.batches):
         label = m.batch.candidates[0].label
         plan = m.batch.plan
         if previous_confirmed and i >= strategy.options.min_rounds:
-            assert plan["predicted_sn"][label] > max(measured)
+            assert plan["predicted_sn"][label] > max(measured) + strategy.options.min_gain_db
         measured.append(spec.sn_of(m.y["X"][0]))
         previous_confirmed = abs(measured[-1] - plan["predicted_sn"][label]) <= plan[
             "half_width_db"]
     assert (prop.next.reason.startswith("the machine confirmed the twin, and the twin "
-                                        "predicts nothing better")
+                                        "predicts nothing")
             or "budget" in prop.next.reason), prop.next.reason
     assert max(machine.max_fe) <= LIMIT and not any(
         m.tripped for m in history.batches)
@@ -424,7 +425,7 @@ def test_a_kept_earlier_fit_does_not_stop_the_study_on_nothing_better() -> None:
             break
         history = history.then(machine.measure(spec, prop.next))
     assert prop.next.reason.startswith("the machine confirmed the twin, and the twin predicts "
-                                       "nothing better"), prop.next.reason
+                                       "nothing"), prop.next.reason
 
     class RefitFails(TwinStrategy):
         def _fit(self, history: History, upto: int | None = None) -> tuple[Any, str]:
@@ -439,3 +440,53 @@ def test_a_kept_earlier_fit_does_not_stop_the_study_on_nothing_better() -> None:
     assert isinstance(again.next, Batch), again.next
     assert again.next.plan["fit"].startswith("refit not used (held-out NRMSE 40% exceeds 25%)")
     assert again.next.plan["fit_upto"] < len(history.batches)
+
+
+def test_the_local_discrepancy_follows_the_machine_near_the_gain_sets_it_measured() -> None:
+    history, _, _, _, _ = _region_case()
+    strategy = _strategy(discrepancy="local")
+    # A stand-in twin that predicts 30 dB everywhere: the errors are the measured S/N - 30.
+    strategy._predict = lambda twin, h, sets: (  # type: ignore[method-assign]
+        np.full(len(sets), 30.0), np.ones(len(sets), dtype=bool))
+    start_y = np.asarray(history.start.y["X"], dtype=float).reshape(1, -1)
+    start_sn = history.start.sn["X"]
+    # Four gain sets measured 2, 1, -1 and 0 dB from the start (a Taguchi-like batch: no
+    # predictions, so none is a miss).
+    rows = [({"X": {"Pgain": p, "FF1": f}}, db) for p, f, db in
+            [(25.0, 0.9, 2.0), (35.0, 0.9, 1.0), (15.0, 1.0, -1.0), (25.0, 1.0, 0.0)]]
+    batch = Batch("trial", "rows", "doe1/X/r", tuple(Candidate(g, f"r{i}") for i, (g, _) in
+                                                      enumerate(rows)), {})
+    y = np.vstack([start_y * 10 ** (-db / 20) for _, db in rows])
+    measured = history.then(Measured(batch, {"X": y}, tripped=0,
+                                     keys=tuple(f"r/{i}" for i in range(3 * len(rows)))))
+    centre = strategy.box.point(START)
+    scale = np.maximum(strategy._span(), 1e-12)
+
+    def z(g: dict[str, dict[str, float]]) -> np.ndarray:
+        return ((strategy.box.point(g) - centre) / scale)[None, :]
+
+    correction, spread, coef = strategy._correction(None, measured, centre, scale)
+    assert coef is None and np.isfinite(spread)
+    errors = {str(g): start_sn + db - 30.0 for g, db in [(START, 0.0), *rows]}
+    median = float(np.median(list(errors.values())))
+    # Near each measured gain set the correction leans to what the machine said there.
+    for g, db in rows:
+        here = float(correction(z(g))[0])
+        assert (here - median) * (start_sn + db - 30.0 - median) >= 0.0, (g, here)
+    best = float(correction(z(rows[0][0]))[0])
+    assert best > median + 0.3
+    # Far from every one, the median.
+    far = strategy.box.point({"X": {"Pgain": 80.0, "FF1": 0.0}})
+    assert float(correction(((far - centre) / scale)[None, :] * 20.0)[0]) == pytest.approx(
+        median, abs=1e-9)
+    # A twin candidate the machine measured far below its prediction (6 dB under the start,
+    # predicted 10 above; left out of the fit): around it the twin is distrusted.
+    miss_gains = {"X": {"Pgain": 30.0, "FF1": 0.95}}
+    miss = Batch("trial", "twin 1", "doe1/X/w1", (Candidate(miss_gains, "c1"),),
+                 {"strategy": "twin", "half_width_db": 0.5, "predicted_sn": {"c1":
+                                                                             start_sn + 10.0}})
+    missed = measured.then(Measured(miss, {"X": start_y * 10 ** (6 / 20)}, tripped=0,
+                                    keys=("w/a", "w/b", "w/c")))
+    assert strategy._unmodelled(missed) == {"w/a", "w/b", "w/c"}
+    again, _, _ = strategy._correction(None, missed, centre, scale)
+    assert float(again(z(miss_gains))[0]) < float(correction(z(miss_gains))[0]) - 1.0

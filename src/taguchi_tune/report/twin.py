@@ -64,7 +64,8 @@ class TwinCandidate:
     gains
         The candidate's gains.
     predicted_sn, half_width_db
-        The twin's offset-corrected S/N and the interval's half-width (``None``: not stored).
+        The twin's corrected S/N (docs/twin.md §6) and the interval's half-width (``None``:
+        not stored).
     measured_sn
         The machine's S/N (``-inf``: a run tripped; ``None``: not measured yet, or not in
         the decision).

@@ -20,8 +20,9 @@ other gains through the loop and as measured, the worse of the two:
    response and S/N. A gain set the twin predicts to trip, or to exceed the campaign's
    following-error limit, is never sent.
 3. **Send** the twin's ``batch`` best distinct gain sets to the machine; their predictions
-   (offset-corrected by the twin's median error on the gain sets measured so far) and
-   interval are kept in the batch's plan.
+   (corrected by the machine's discrepancy: the twin's median error on the gain sets
+   measured so far and, near each of them, what the machine measured there,
+   :func:`local_discrepancy`) and interval are kept in the batch's plan.
 4. **Decide** when the machine has measured them: confirmed within the interval
    (``confirm_db`` or twice the median deviation of the twin's errors so far, at most four
    times ``confirm_db``): search again from the new best, and **stop** when the twin predicts
@@ -40,7 +41,7 @@ its batch's plan: a resumed campaign asks exactly what an uninterrupted one woul
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Literal
 
@@ -66,7 +67,8 @@ from taguchi_tune.tuning.registry import StudyContext, register
 from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import Window
 
-__all__ = ["TRACED_BACKENDS", "TwinDecision", "TwinOptions", "TwinStrategy", "traced_backend"]
+__all__ = ["TRACED_BACKENDS", "LocalDiscrepancy", "TwinDecision", "TwinOptions", "TwinStrategy",
+           "local_discrepancy", "traced_backend"]
 
 Slot = tuple[str, str]
 
@@ -136,6 +138,9 @@ class TwinOptions(BaseModel):
     confirm_db
         Smallest half-width of the interval within which a measurement confirms the twin
         (at most four times it: twice the median deviation of the twin's errors).
+    min_gain_db
+        After a confirmation, the smallest predicted gain over the best measured S/N worth
+        a machine experiment (below it, "nothing better predicted" ends the study).
     max_nrmse, harmonics, period, max_fit_moves
         Passed to the fit (docs/twin.md §4).
     residual
@@ -144,9 +149,12 @@ class TwinOptions(BaseModel):
         ``"loop"``, as an input disturbance through the loop; ``"measured"``, as measured;
         ``"both"``, the worse prediction of the two; ``"none"``: the model alone.
     discrepancy, ridge
-        How the machine corrects the twin's S/N: ``"linear"``, a correction linear in the
-        gains fitted (ridge ``ridge`` on its slopes, dB per window span) to the measured
-        minus predicted S/N of every measured gain set; ``"offset"``: their median.
+        How the machine corrects the twin's S/N: ``"local"``, their median plus a Gaussian
+        process of the measured minus predicted S/N of every measured gain set (the
+        Kennedy-O'Hagan discrepancy: near a measured gain set the correction is what the
+        machine said there, far from every one the median, :func:`local_discrepancy`);
+        ``"linear"``, a correction linear in the gains fitted (ridge ``ridge`` on its slopes,
+        dB per window span); ``"offset"``: their median.
     recent_fit
         The last this many twin batches' moves are always fitted (never held out): the
         refit weighs the traces nearest the next candidates (0: the fit's own split).
@@ -173,9 +181,10 @@ class TwinOptions(BaseModel):
     stop_on: Literal["cautious", "either"] = "either"
     anchor: Literal["best", "confirmed"] = "best"
     recent_fit: int = Field(default=2, ge=0, le=8)
-    discrepancy: Literal["linear", "offset"] = "offset"
+    discrepancy: Literal["local", "linear", "offset"] = "local"
     ridge: float = Field(default=1.0, ge=0.0)
     confirm_db: float = Field(default=0.5, gt=0.0)
+    min_gain_db: float = Field(default=0.05, ge=0.0)
     max_nrmse: float = Field(default=0.25, gt=0.0)
     harmonics: int = Field(default=4, ge=0, le=8)
     period: float | None = Field(default=None, gt=0.0)
@@ -196,8 +205,8 @@ class TwinDecision(DecisionRecord):
     fit
         The fit's one line (``quality.reason``) the batch's predictions came from.
     predicted_sn, measured_sn
-        Per candidate label: the twin's offset-corrected S/N and the machine's (``-inf``:
-        tripped).
+        Per candidate label: the twin's corrected S/N (docs/twin.md §6) and the machine's
+        (``-inf``: tripped).
     half_width_db
         The interval's half-width around the prediction.
     confirmed
@@ -422,36 +431,54 @@ class TwinStrategy(Strategy):
         spread = float(np.median(np.abs(err - offset))) if err.size > 2 else math.inf
         return offset, spread
 
-    def _discrepancy(self, twin: Any, history: History, centre: np.ndarray, scale: np.ndarray
-                     ) -> tuple[np.ndarray, float]:
-        """The machine's correction of the twin, linear in the gains (window spans from
-        ``centre``): ridge least squares of (measured − twin) S/N over the fully measured gain
-        sets, ``[intercept, slope per slot]``; and the residuals' median deviation.
+    def _correction(self, twin: Any, history: History, centre: np.ndarray, scale: np.ndarray
+                    ) -> tuple[Correction, float, list[float] | None]:
+        """The machine's correction of the twin's S/N as a function of the gains (window
+        spans from ``centre``, one row per gain set), the spread of the corrected twin's
+        errors on the measured gain sets (the interval's basis), and the linear correction's
+        coefficients (``discrepancy = "linear"``, for the batch's plan; else ``None``).
 
         The twin's error is not a constant: it grows the further the gains lie from those it
-        was identified on (an unmodelled chatter, a friction the family lacks), and the
-        identification array spans every factor, so the slope is measured, not guessed.
+        was identified on (an unmodelled chatter, a friction the family lacks). ``"linear"``
+        fits one slope per gain to every measured gain set; ``"local"`` lets each measured
+        gain set correct the twin near it (:func:`local_discrepancy`); ``"offset"`` is their
+        median alone.
         """
+        o = self.options
+        if o.discrepancy == "offset":
+            offset, spread = self._calibration(twin, history)
+            return (lambda z: np.full(len(z), offset)), spread, None
+        # Every fully measured gain set, those the machine measured far below the prediction
+        # too (left out of the fit, :meth:`_unmodelled`): around them the twin is not to be
+        # trusted, and the correction says so.
         done = [e for e in evaluations(history) if e.complete]
         pred, _ = self._predict(twin, history, [e.gains for e in done])
         err = np.array([e.value for e in done]) - pred
         ok = np.isfinite(err)
-        z = np.array([(self.box.point(e.gains) - centre) / scale for e in done])[ok]
+        z = np.array([(self.box.point(e.gains) - centre) / scale for e in done]
+                     ).reshape(len(done), self.box.dim)[ok]
         err = err[ok]
-        coef = np.zeros(self.box.dim + 1)
         if err.size == 0:
-            return coef, math.inf
+            return (lambda q: np.zeros(len(q))), math.inf, (
+                [0.0] * (self.box.dim + 1) if o.discrepancy == "linear" else None)
+        if o.discrepancy == "local":
+            gp = local_discrepancy(z, err)
+            res = gp.loo
+            spread = float(np.median(np.abs(res - np.median(res)))) if err.size > 2 \
+                else math.inf
+            return gp, spread, None
+        coef = np.zeros(self.box.dim + 1)
         coef[0] = float(np.median(err))
         if err.size > self.box.dim + 1:
             x = np.column_stack([np.ones(err.size), z])
             # Ridge on the slopes (not the intercept): one dB per span of prior scale.
-            lam = np.diag([0.0] + [self.options.ridge] * self.box.dim)
+            lam = np.diag([0.0] + [o.ridge] * self.box.dim)
             coef = np.linalg.solve(x.T @ x + lam, x.T @ err)
             res = err - x @ coef
         else:
             res = err - coef[0]
         spread = float(np.median(np.abs(res - np.median(res)))) if err.size > 2 else math.inf
-        return coef, spread
+        return (lambda q: coef[0] + np.asarray(q) @ coef[1:]), spread, [float(v) for v in coef]
 
     def _search(self, twin: Any, history: History, room: int, reach: float
                 ) -> tuple[list[tuple[Gains, float]], bool]:
@@ -461,20 +488,15 @@ class TwinStrategy(Strategy):
         o = self.options
         base = best_measured(history).gains
         centre = self.box.point(base)
-        span = np.array([(self.windows[s].levels[-1] - self.windows[s].levels[0])
-                         for s in self.box.slots]) / (self.box.high - self.box.low)
+        span = self._span()
         lo, hi = self._region(history, centre, span, reach, twin)
         scale = np.maximum(span, 1e-12)
-        if o.discrepancy == "linear":
-            coef, _ = self._discrepancy(twin, history, centre, scale)
-        else:
-            coef = np.zeros(self.box.dim + 1)
-            coef[0] = self._calibration(twin, history)[0]
+        correction = self._correction(twin, history, centre, scale)[0]
 
         def corrected(sets: list[Gains]) -> np.ndarray:
             raw, _ = self._predict(twin, history, sets)
             z = np.array([(self.box.point(g) - centre) / scale for g in sets])
-            return raw + coef[0] + z @ coef[1:]
+            return raw + correction(z)
 
         rng = np.random.default_rng([self.seed, len(history.batches), 20])
         if o.shape == "ball":
@@ -534,6 +556,11 @@ class TwinStrategy(Strategy):
             tol = 0.02 * (hi - lo)
             edge = bool(np.any(((u - lo <= tol) & (lo > 0.0)) | ((hi - u <= tol) & (hi < 1.0))))
         return chosen, edge
+
+    def _span(self) -> np.ndarray:
+        """Each slot's first window's span in box coordinates (the search's unit)."""
+        return np.array([(self.windows[s].levels[-1] - self.windows[s].levels[0])
+                         for s in self.box.slots]) / (self.box.high - self.box.low)
 
     @staticmethod
     def _in_ball(u: np.ndarray, centre: np.ndarray, scale: np.ndarray, reach: float
@@ -769,14 +796,14 @@ class TwinStrategy(Strategy):
             return Proposal(prop.next, decisions + prop.decisions)
         assert twin is not None
         offset, spread = self._calibration(twin, history)
-        if self.options.discrepancy == "linear":
+        coef = None
+        gp: LocalDiscrepancy | None = None
+        if self.options.discrepancy != "offset":
             centre = self.box.point(best_measured(history).gains)
-            span = np.array([(self.windows[s].levels[-1] - self.windows[s].levels[0])
-                             for s in self.box.slots]) / (self.box.high - self.box.low)
-            coef, spread = self._discrepancy(twin, history, centre, np.maximum(span, 1e-12))
+            correction, spread, coef = self._correction(twin, history, centre,
+                                                        np.maximum(self._span(), 1e-12))
+            gp = correction if isinstance(correction, LocalDiscrepancy) else None
             offset = 0.0  # the search's S/N is corrected already
-        else:
-            coef = None
         reach = self._reach(history)
         chosen, edge = self._search(twin, history, min(self.options.batch, room), reach)
         if not chosen:
@@ -791,7 +818,12 @@ class TwinStrategy(Strategy):
             # likely than not, and the budget pays for it). Before ``min_rounds`` batches the
             # twin rests on too few gain sets for "nothing better" to end the study: its best
             # candidate is sent anyway, and its traces teach the next fit.
-            top = max(e.value for e in evaluations(history) if e.complete)
+            # A gain below ``min_gain_db`` is not worth a machine experiment: near the best
+            # measured set the local correction makes the twin say what the machine said
+            # there, and a twin that only reshuffles the last hundredths of a dB would
+            # otherwise ask for one neighbour after another until the budget is spent.
+            top = max(e.value for e in evaluations(history) if e.complete) + \
+                self.options.min_gain_db
             if chosen[0][1] <= top and self.options.stop_on == "either" and (
                     twin.other is not None):
                 # The cautious hypothesis sees nothing better; the loop's alone may: its best,
@@ -809,10 +841,12 @@ class TwinStrategy(Strategy):
             # traces teach the next refit (docs/twin.md §6 step 4).
             stale = fit_upto < len(history.batches)
             if chosen[0][1] <= top and not stale:  # (the search's S/N is corrected already)
+                gain = (f"{self.options.min_gain_db:g} dB better than " if
+                        self.options.min_gain_db > 0 else "better than ")
                 return Proposal(Stop(
-                    f"the machine confirmed the twin, and the twin predicts nothing better "
-                    f"than the best measured {top:.2f} dB (best candidate "
-                    f"{chosen[0][1]:.2f} ± {hw:.2f} dB)"), decisions)
+                    f"the machine confirmed the twin, and the twin predicts nothing {gain}"
+                    f"the best measured {top - self.options.min_gain_db:.2f} dB (best "
+                    f"candidate {chosen[0][1]:.2f} ± {hw:.2f} dB)"), decisions)
         t = rounds + 1
         cands = tuple(Candidate(g, f"c{i + 1}") for i, (g, _) in enumerate(chosen))
         plan = {"strategy": "twin", "round": t, "fit": fit_line, "fit_upto": fit_upto,
@@ -822,6 +856,10 @@ class TwinStrategy(Strategy):
                 "predicted_sn": {c.label: s for c, (_, s) in zip(cands, chosen, strict=True)}}
         if coef is not None:
             plan["discrepancy_db"] = [float(v) for v in coef]
+        if gp is not None:
+            # What the local correction rests on (the batch's plan is its record).
+            plan["discrepancy_gp"] = {"median_db": gp.mean, "length_spans": gp.length,
+                                      "noise_ratio": gp.eta, "gain_sets": int(gp.loo.size)}
         return Proposal(Batch("trial", f"{self.label} twin {t}".strip(), f"{spec.key}/w{t}",
                               cands, plan, note=skipped), decisions)
 
@@ -841,6 +879,92 @@ class TwinStrategy(Strategy):
 
 #: Points per gain of the search's one-gain-at-a-time lines through the best measured gains.
 LINE_POINTS = 17
+
+#: The machine's correction of the twin's S/N at gain sets given in window spans (one row
+#: each), in dB.
+Correction = Callable[[np.ndarray], np.ndarray]
+
+#: Length scales (window spans) and noise-to-signal variance ratios the local discrepancy's
+#: Gaussian process chooses among by its marginal likelihood.
+GP_LENGTHS = (0.25, 0.5, 1.0, 2.0)
+GP_NOISE = (0.05, 0.2, 1.0)
+
+
+@dataclass(frozen=True)
+class LocalDiscrepancy:
+    """The twin's discrepancy as a Gaussian process (:func:`local_discrepancy`); called with
+    gain sets in window spans (one row each), it gives the correction in dB.
+
+    Attributes
+    ----------
+    mean
+        The median of the measured errors: the correction far from every measured gain set.
+    z, alpha
+        The measured gain sets (window spans) and the process's weights, ``(C + eta I)^-1 r``.
+    length, eta
+        The kernel's length scale (window spans) and noise-to-signal variance ratio chosen.
+    loo
+        The leave-one-out residuals at the measured gain sets (dB).
+    """
+
+    mean: float
+    z: np.ndarray
+    alpha: np.ndarray
+    length: float
+    eta: float
+    loo: np.ndarray
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        if self.alpha.size == 0:
+            return np.full(len(q), self.mean)
+        q = np.asarray(q, float).reshape(len(q), self.z.shape[1])
+        d2 = ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(axis=2)
+        return self.mean + np.exp(-0.5 * d2 / self.length**2) @ self.alpha
+
+
+def local_discrepancy(z: np.ndarray, err: np.ndarray) -> LocalDiscrepancy:
+    """The twin's discrepancy as a Gaussian process (Kennedy & O'Hagan 2001; docs/twin.md §6):
+    the median of ``err`` plus a zero-mean process with a squared-exponential kernel in window
+    spans, its length scale and noise ratio chosen on a grid (:data:`GP_LENGTHS`,
+    :data:`GP_NOISE`) by the marginal likelihood, the signal variance profiled out.
+
+    Parameters
+    ----------
+    z
+        The measured gain sets in window spans, one row each.
+    err
+        Measured minus twin S/N at each (dB).
+
+    Returns
+    -------
+    LocalDiscrepancy
+        Near a measured gain set the correction is what the machine said there, far from
+        every one the median. Fewer than three gain sets, or errors all equal: the median
+        alone.
+    """
+    err = np.asarray(err, float)
+    z = np.asarray(z, float).reshape(err.size, -1)
+    mean = float(np.median(err))
+    r = err - mean
+    n = r.size
+    if n < 3 or float(np.max(np.abs(r))) < 1e-9:
+        return LocalDiscrepancy(mean, z, np.zeros(0), 1.0, 1.0, r)
+    d2 = ((z[:, None, :] - z[None, :, :]) ** 2).sum(axis=2)
+    best: tuple[float, float, float] | None = None
+    for length in GP_LENGTHS:
+        c = np.exp(-0.5 * d2 / length**2)
+        for eta in GP_NOISE:
+            chol = np.linalg.cholesky(c + eta * np.eye(n))
+            w = np.linalg.solve(chol, r)
+            # -2 log-likelihood with sigma^2 = r' A^-1 r / n profiled out (constants dropped).
+            score = n * math.log(float(w @ w) / n) + 2.0 * float(np.log(np.diag(chol)).sum())
+            if best is None or score < best[0]:
+                best = (score, length, eta)
+    assert best is not None
+    _, length, eta = best
+    inv = np.linalg.inv(np.exp(-0.5 * d2 / length**2) + eta * np.eye(n))
+    alpha = inv @ r
+    return LocalDiscrepancy(mean, z, alpha, length, eta, alpha / np.diag(inv))
 
 
 def _beat(d: TwinDecision) -> bool:
