@@ -480,7 +480,8 @@ class TwinStrategy(Strategy):
         spread = float(np.median(np.abs(res - np.median(res)))) if err.size > 2 else math.inf
         return (lambda q: coef[0] + np.asarray(q) @ coef[1:]), spread, [float(v) for v in coef]
 
-    def _search(self, twin: Any, history: History, room: int, reach: float
+    def _search(self, twin: Any, history: History, room: int, reach: float,
+                correction: Correction | None = None
                 ) -> tuple[list[tuple[Gains, float]], bool]:
         """The twin's ``room`` best distinct safe gain sets not measured yet, with their S/N,
         in the trust region of ``reach`` spans; and whether the best lies on the region's edge
@@ -491,7 +492,8 @@ class TwinStrategy(Strategy):
         span = self._span()
         lo, hi = self._region(history, centre, span, reach, twin)
         scale = np.maximum(span, 1e-12)
-        correction = self._correction(twin, history, centre, scale)[0]
+        if correction is None:  # (``propose`` passes the one it computed for this twin)
+            correction = self._correction(twin, history, centre, scale)[0]
 
         def corrected(sets: list[Gains]) -> np.ndarray:
             raw, _ = self._predict(twin, history, sets)
@@ -795,17 +797,17 @@ class TwinStrategy(Strategy):
             prop = self._fallback(history, len(history.batches), f"twin not used: {why}")
             return Proposal(prop.next, decisions + prop.decisions)
         assert twin is not None
-        offset, spread = self._calibration(twin, history)
-        coef = None
-        gp: LocalDiscrepancy | None = None
-        if self.options.discrepancy != "offset":
-            centre = self.box.point(best_measured(history).gains)
-            correction, spread, coef = self._correction(twin, history, centre,
-                                                        np.maximum(self._span(), 1e-12))
-            gp = correction if isinstance(correction, LocalDiscrepancy) else None
-            offset = 0.0  # the search's S/N is corrected already
+        centre = self.box.point(best_measured(history).gains)
+        correction, spread, coef = self._correction(twin, history, centre,
+                                                    np.maximum(self._span(), 1e-12))
+        gp = correction if isinstance(correction, LocalDiscrepancy) else None
+        # The plan's offset: the median the predictions were shifted by ("offset"); 0 where
+        # the correction depends on the gains (the search's S/N is corrected already).
+        offset = float(correction(np.zeros((1, self.box.dim)))[0]) \
+            if self.options.discrepancy == "offset" else 0.0
         reach = self._reach(history)
-        chosen, edge = self._search(twin, history, min(self.options.batch, room), reach)
+        chosen, edge = self._search(twin, history, min(self.options.batch, room), reach,
+                                    correction)
         if not chosen:
             return Proposal(Stop("the twin finds no safe gain set that was not measured"),
                             decisions)
