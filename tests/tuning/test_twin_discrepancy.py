@@ -7,7 +7,9 @@ variance profiled out. The checks, each against scikit-learn computed independen
 prediction is sklearn's posterior mean at the chosen kernel; the leave-one-out residuals are
 those of refits without each point; the chosen grid point is the one whose likelihood,
 with sklearn's optimiser fitting the signal variance, is the largest; far from every measured
-gain set the correction is the median; with too few points the median alone.
+gain set the correction is the median; with too few points the median alone; the
+exploration bonus's standard deviation is sklearn's posterior one with the signal variance its
+optimiser fits.
 """
 
 from __future__ import annotations
@@ -34,6 +36,15 @@ def _sklearn(length: float, eta: float, z: np.ndarray, y: np.ndarray
              ) -> GaussianProcessRegressor:
     kernel = RBF(length, "fixed") + WhiteKernel(eta, "fixed")
     return GaussianProcessRegressor(kernel, optimizer=None, normalize_y=False).fit(z, y)
+
+
+def _variance_fitted(length: float, eta: float, z: np.ndarray, y: np.ndarray
+                     ) -> GaussianProcessRegressor:
+    """sklearn's process at the kernel (length, noise ratio) with the signal variance, which
+    scales both terms, fitted by its optimiser."""
+    kernel = ConstantKernel(1.0, (1e-8, 1e4)) * (RBF(length, "fixed") + WhiteKernel(eta, "fixed"))
+    return GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=2,
+                                    random_state=0).fit(z, y)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -68,11 +79,7 @@ def test_the_chosen_kernel_has_the_largest_likelihood_with_the_signal_variance_f
     likelihood = {}
     for length in GP_LENGTHS:
         for eta in GP_NOISE:
-            # The signal variance scales both terms: sklearn's optimiser fits it.
-            kernel = ConstantKernel(1.0, (1e-8, 1e4)) * (RBF(length, "fixed")
-                                                        + WhiteKernel(eta, "fixed"))
-            fit = GaussianProcessRegressor(kernel, normalize_y=False, n_restarts_optimizer=2,
-                                           random_state=0).fit(z, r)
+            fit = _variance_fitted(length, eta, z, r)
             likelihood[(length, eta)] = fit.log_marginal_likelihood_value_
     best = max(likelihood, key=lambda k: likelihood[k])
     assert likelihood[(gp.length, gp.eta)] == pytest.approx(likelihood[best], abs=1e-6)
@@ -92,3 +99,32 @@ def test_too_few_or_equal_errors_give_the_median_alone(err: list[float]) -> None
     z = np.arange(len(err) * 2, dtype=float).reshape(len(err), 2)
     gp = local_discrepancy(z, np.array(err))
     np.testing.assert_array_equal(gp(np.zeros((4, 2))), np.full(4, np.median(err)))
+
+
+@pytest.mark.parametrize("seed", [0, 2, 5])
+def test_the_exploration_std_is_sklearns_posterior_std_with_the_profiled_variance(
+        seed: int) -> None:
+    # ``explore`` ranks candidates by the corrected S/N plus a multiple of the correction's
+    # posterior standard deviation: sklearn's, at the chosen kernel scaled by the signal
+    # variance the likelihood profiles out (the one sklearn's optimiser fits), with the
+    # noise on the measurements only (the std of the correction, not of a new measurement).
+    z, err = _data(seed)
+    gp = local_discrepancy(z, err)
+    r = err - float(np.median(err))
+    fitted = _variance_fitted(gp.length, gp.eta, z, r)
+    assert gp.sigma2 == pytest.approx(fitted.kernel_.k1.constant_value, rel=1e-4)
+    ref = GaussianProcessRegressor(ConstantKernel(gp.sigma2, "fixed") * RBF(gp.length, "fixed"),
+                                   alpha=gp.sigma2 * gp.eta, optimizer=None,
+                                   normalize_y=False).fit(z, r)
+    q = np.vstack([z, np.random.default_rng(4).normal(0.0, 0.8, (20, z.shape[1])),
+                   z[:1] + 50.0])
+    _, std = ref.predict(q, return_std=True)
+    np.testing.assert_allclose(gp.std(q), std, atol=1e-7)
+    # Far from every measured gain set the whole prior; at one, less than it.
+    assert gp.std(q[-1:])[0] == pytest.approx(np.sqrt(gp.sigma2))
+    assert np.all(gp.std(z) < np.sqrt(gp.sigma2))
+
+
+def test_the_exploration_std_is_zero_with_the_median_alone() -> None:
+    z, err = _data(0, n=2)
+    assert np.all(local_discrepancy(z, err).std(z + 1.0) == 0.0)

@@ -95,11 +95,13 @@ def _strategy(**options: Any) -> TwinStrategy:
     return s
 
 
-@pytest.mark.parametrize("stop_on", ["cautious", "either"])
-def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on: str) -> None:
+@pytest.mark.parametrize(("stop_on", "explore"), [("cautious", 0.0), ("either", 0.0),
+                                                  ("either", 0.5)])
+def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on: str,
+                                                                        explore: float) -> None:
     spec, machine = _spec(), Machine()
     history = _start(spec, machine)
-    strategy = _strategy(samples=300, stop_on=stop_on)
+    strategy = _strategy(samples=300, stop_on=stop_on, explore=explore)
     records: list[dict[str, Any]] = []
     while True:
         prop = strategy.propose(history)
@@ -115,7 +117,7 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on:
                 assert f.lower <= v <= f.upper
                 assert abs(v / f.resolution - round(v / f.resolution)) < 1e-9
         # Resume: a fresh strategy asks the same from the same history.
-        again = _strategy(samples=300, stop_on=stop_on).propose(history).next
+        again = _strategy(samples=300, stop_on=stop_on, explore=explore).propose(history).next
         assert isinstance(again, Batch) and again.candidates == batch.candidates
         history = history.then(machine.measure(spec, batch))
     assert records and records[0]["kind"] == "twin-batch"
@@ -126,12 +128,15 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on:
     assert first["confirmed"] and "confirmed" in first["describe"]
     # After a confirmation (and min_rounds twin batches) the twin asks the machine again only
     # where it predicts a gain of min_gain_db over the best measured set; it stops when it
-    # predicts none.
+    # predicts none (with ``explore`` too: the bonus ranks the candidates, the gain is
+    # judged without it). The bonus is recorded, never negative; without ``explore``, none.
     measured = [spec.sn_of(history.start.y["X"])]
     previous_confirmed = False
     for i, m in enumerate(history.batches):
         label = m.batch.candidates[0].label
         plan = m.batch.plan
+        bonus = plan["explore_db"][label] if explore else 0.0
+        assert bonus >= 0.0 and ("explore_db" in plan) == (explore > 0)
         if previous_confirmed and i >= strategy.options.min_rounds:
             assert plan["predicted_sn"][label] > max(measured) + strategy.options.min_gain_db
         measured.append(spec.sn_of(m.y["X"][0]))

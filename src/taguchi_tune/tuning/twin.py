@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -141,6 +141,14 @@ class TwinOptions(BaseModel):
     min_gain_db
         After a confirmation, the smallest predicted gain over the best measured S/N worth
         a machine experiment (below it, "nothing better predicted" ends the study).
+    explore
+        With ``discrepancy = "local"``, the candidates are ranked by their corrected S/N plus
+        this many standard deviations of the correction (the Gaussian process's posterior):
+        of two gain sets the twin rates alike, the one farther from every measured gain set,
+        where the machine has not corrected the twin yet, goes first (an upper confidence
+        bound, Srinivas et al. 2010). Their predicted S/N, the interval and the stop rule
+        stay the corrected S/N alone; 0 (default): the corrected S/N ranks them. Measured:
+        docs/results.md, "Exploration".
     max_nrmse, harmonics, period, max_fit_moves
         Passed to the fit (docs/twin.md §4).
     residual
@@ -185,6 +193,7 @@ class TwinOptions(BaseModel):
     ridge: float = Field(default=1.0, ge=0.0)
     confirm_db: float = Field(default=0.5, gt=0.0)
     min_gain_db: float = Field(default=0.05, ge=0.0)
+    explore: float = Field(default=0.0, ge=0.0)
     max_nrmse: float = Field(default=0.25, gt=0.0)
     harmonics: int = Field(default=4, ge=0, le=8)
     period: float | None = Field(default=None, gt=0.0)
@@ -278,6 +287,16 @@ class TwinDecision(DecisionRecord):
     def summary_row(self) -> dict[str, Any]:
         """The facts the campaign summary lists: the line, confirmed or not, what comes next."""
         return {"describe": self.describe(), "confirmed": self.confirmed, "next": self.next}
+
+
+class Found(NamedTuple):
+    """What :meth:`TwinStrategy._search` found: the candidates (gain set, corrected S/N) in
+    the order sent, whether the first lies on the trust region's edge, and each one's
+    exploration bonus (dB)."""
+
+    chosen: list[tuple[Gains, float]]
+    edge: bool
+    explored: list[float]
 
 
 class TwinStrategy(Strategy):
@@ -481,11 +500,11 @@ class TwinStrategy(Strategy):
         return (lambda q: coef[0] + np.asarray(q) @ coef[1:]), spread, [float(v) for v in coef]
 
     def _search(self, twin: Any, history: History, room: int, reach: float,
-                correction: Correction | None = None
-                ) -> tuple[list[tuple[Gains, float]], bool]:
+                correction: Correction | None = None) -> Found:
         """The twin's ``room`` best distinct safe gain sets not measured yet, with their S/N,
-        in the trust region of ``reach`` spans; and whether the best lies on the region's edge
-        inside the box (the optimum may lie beyond: the next round widens the region)."""
+        in the trust region of ``reach`` spans, ranked with the exploration bonus
+        (``explore``); whether the first lies on the region's edge inside the box (the optimum
+        may lie beyond: the next round widens the region); and their bonuses."""
         o = self.options
         base = best_measured(history).gains
         centre = self.box.point(base)
@@ -499,6 +518,13 @@ class TwinStrategy(Strategy):
             raw, _ = self._predict(twin, history, sets)
             z = np.array([(self.box.point(g) - centre) / scale for g in sets])
             return raw + correction(z)
+
+        def bonus(sets: list[Gains]) -> np.ndarray:
+            """The exploration bonus of ``explore`` posterior standard deviations."""
+            if o.explore <= 0.0 or not isinstance(correction, LocalDiscrepancy):
+                return np.zeros(len(sets))
+            z = np.array([(self.box.point(g) - centre) / scale for g in sets])
+            return o.explore * correction.std(z)
 
         rng = np.random.default_rng([self.seed, len(history.batches), 20])
         if o.shape == "ball":
@@ -520,7 +546,7 @@ class TwinStrategy(Strategy):
         pts += lines
         sets = [self.box.gains(u, base) for u in pts]
         sn = corrected(sets)
-        top = np.argsort(-sn)[:3]
+        top = np.argsort(-(sn + bonus(sets)))[:3]
         width = 0.1 * (hi - lo)
         more = [np.clip(pts[i] + rng.uniform(-width, width), lo, hi)
                 for i in top for _ in range(o.samples // 3)]
@@ -529,35 +555,45 @@ class TwinStrategy(Strategy):
         sets2 = [self.box.gains(u, base) for u in more]
         sn2 = corrected(sets2) if sets2 else np.empty(0)
         allsets, allsn = sets + sets2, np.concatenate([sn, sn2])
+        extra = bonus(allsets)
         measured = {_key(e.gains) for e in evaluations(history)}
         # The machine's trips teach what the twin's family may not model (a resonance that
         # chatters): a gain set nearer a tripped one than the best measured is never sent.
         trips = [self.box.point(e.gains) / scale for e in evaluations(history)
                  if not e.complete]
         best_u = centre / scale
+
+        def usable(i: int) -> bool:
+            """Not measured yet, and no nearer a gain set that tripped than the best."""
+            if _key(allsets[i]) in measured:
+                return False
+            us = self.box.point(allsets[i]) / scale
+            return not (trips and min(float(np.linalg.norm(us - t)) for t in trips) < float(
+                np.linalg.norm(us - best_u)))
+
         chosen: list[tuple[Gains, float]] = []
+        explored: list[float] = []
         seen: set[tuple[tuple[str, str, float], ...]] = set()
-        for i in np.argsort(-allsn):
+        for i in np.argsort(-(allsn + extra)):
             if not math.isfinite(allsn[i]) or len(chosen) >= room:
                 break
             k = _key(allsets[i])
-            if k in seen or k in measured:
+            if k in seen:
                 continue
             u = self.box.point(allsets[i])
             if any(np.max(np.abs(u - self.box.point(g)) / scale) < 0.05 for g, _ in chosen):
                 continue  # distinct candidates: a twentieth of a window span apart
-            us = u / scale
-            if trips and min(float(np.linalg.norm(us - t)) for t in trips) < float(
-                    np.linalg.norm(us - best_u)):
+            if not usable(int(i)):
                 continue
             seen.add(k)
             chosen.append((allsets[i], float(allsn[i])))
+            explored.append(float(extra[i]))
         edge = False
         if chosen:
             u = self.box.point(chosen[0][0])
             tol = 0.02 * (hi - lo)
             edge = bool(np.any(((u - lo <= tol) & (lo > 0.0)) | ((hi - u <= tol) & (hi < 1.0))))
-        return chosen, edge
+        return Found(chosen, edge, explored)
 
     def _span(self) -> np.ndarray:
         """Each slot's first window's span in box coordinates (the search's unit)."""
@@ -806,8 +842,8 @@ class TwinStrategy(Strategy):
         offset = float(correction(np.zeros((1, self.box.dim)))[0]) \
             if self.options.discrepancy == "offset" else 0.0
         reach = self._reach(history)
-        chosen, edge = self._search(twin, history, min(self.options.batch, room), reach,
-                                    correction)
+        chosen, edge, explored = self._search(twin, history, min(self.options.batch, room),
+                                              reach, correction)
         if not chosen:
             return Proposal(Stop("the twin finds no safe gain set that was not measured"),
                             decisions)
@@ -830,13 +866,14 @@ class TwinStrategy(Strategy):
                     twin.other is not None):
                 # The cautious hypothesis sees nothing better; the loop's alone may: its best,
                 # if the cautious one predicts it safe, is the last question worth asking.
-                hopeful, _ = self._search(replace(twin, other=None), history,
-                                          min(self.options.batch, room), reach)
-                if hopeful and hopeful[0][1] > top:
-                    _, safe = self._predict(twin, history, [g for g, _ in hopeful])
-                    hopeful = [h for h, ok in zip(hopeful, safe, strict=True) if ok]
-                    if hopeful:
-                        chosen = hopeful
+                found = self._search(replace(twin, other=None), history,
+                                     min(self.options.batch, room), reach)
+                if found.chosen and found.chosen[0][1] > top:
+                    _, safe = self._predict(twin, history, [g for g, _ in found.chosen])
+                    keep = [k for k, ok in enumerate(safe) if ok]
+                    if keep:
+                        chosen = [found.chosen[k] for k in keep]
+                        explored = [found.explored[k] for k in keep]
             # A twin whose refit failed the gate (the fit of an earlier batch kept) has not
             # seen the newest traces: its "nothing better" speaks of gains the machine has
             # left behind, so it does not end the study; its best candidate is sent, and its
@@ -862,6 +899,8 @@ class TwinStrategy(Strategy):
             # What the local correction rests on (the batch's plan is its record).
             plan["discrepancy_gp"] = {"median_db": gp.mean, "length_spans": gp.length,
                                       "noise_ratio": gp.eta, "gain_sets": int(gp.loo.size)}
+            if self.options.explore > 0.0:
+                plan["explore_db"] = {c.label: b for c, b in zip(cands, explored, strict=True)}
         return Proposal(Batch("trial", f"{self.label} twin {t}".strip(), f"{spec.key}/w{t}",
                               cands, plan, note=skipped), decisions)
 
@@ -907,6 +946,8 @@ class LocalDiscrepancy:
         The kernel's length scale (window spans) and noise-to-signal variance ratio chosen.
     loo
         The leave-one-out residuals at the measured gain sets (dB).
+    inv, sigma2
+        ``(C + eta I)^-1`` and the profiled signal variance (dB²), for :meth:`std`.
     """
 
     mean: float
@@ -915,6 +956,19 @@ class LocalDiscrepancy:
     length: float
     eta: float
     loo: np.ndarray
+    inv: np.ndarray | None = None
+    sigma2: float = 0.0
+
+    def std(self, q: np.ndarray) -> np.ndarray:
+        """The posterior standard deviation of the correction at ``q`` (window spans, one row
+        each), in dB: 0 with fewer than three gain sets (the median alone)."""
+        q = np.asarray(q, float).reshape(len(q), self.z.shape[1])
+        if self.alpha.size == 0 or self.inv is None:
+            return np.zeros(len(q))
+        k = np.exp(-0.5 * ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(axis=2)
+                   / self.length**2)
+        var = self.sigma2 * (1.0 - np.einsum("ij,jk,ik->i", k, self.inv, k))
+        return np.sqrt(np.maximum(var, 0.0))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         if self.alpha.size == 0:
@@ -966,7 +1020,9 @@ def local_discrepancy(z: np.ndarray, err: np.ndarray) -> LocalDiscrepancy:
     _, length, eta = best
     inv = np.linalg.inv(np.exp(-0.5 * d2 / length**2) + eta * np.eye(n))
     alpha = inv @ r
-    return LocalDiscrepancy(mean, z, alpha, length, eta, alpha / np.diag(inv))
+    # The signal variance profiled out of the likelihood, r' (C + eta I)^-1 r / n.
+    return LocalDiscrepancy(mean, z, alpha, length, eta, alpha / np.diag(inv), inv,
+                            float(r @ alpha) / n)
 
 
 def _beat(d: TwinDecision) -> bool:
