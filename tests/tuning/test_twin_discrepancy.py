@@ -19,7 +19,7 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-from taguchi_tune.tuning.twin import GP_LENGTHS, GP_NOISE, local_discrepancy
+from taguchi_tune.tuning.twin import GP_LENGTHS, GP_NOISE, LocalDiscrepancy, local_discrepancy
 
 
 def _data(seed: int, n: int = 12, dim: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -30,6 +30,13 @@ def _data(seed: int, n: int = 12, dim: int = 4) -> tuple[np.ndarray, np.ndarray]
     err = (0.4 * z[:, 1] - 0.8 * np.exp(-2.0 * ((z - z[0]) ** 2).sum(axis=1))
            + rng.normal(0.0, 0.05, n) + 0.3)
     return z, err
+
+
+def _fitted(seed: int) -> tuple[np.ndarray, LocalDiscrepancy, np.ndarray]:
+    """The gain sets of :func:`_data`, the correction fitted to their errors, and the errors
+    less their median (what the process models)."""
+    z, err = _data(seed)
+    return z, local_discrepancy(z, err), err - float(np.median(err))
 
 
 def _sklearn(length: float, eta: float, z: np.ndarray, y: np.ndarray
@@ -61,11 +68,9 @@ def test_the_correction_is_sklearns_posterior_mean_at_the_chosen_kernel(seed: in
 @pytest.mark.parametrize("seed", [0, 3])
 def test_the_leave_one_out_residuals_are_those_of_refits_without_each_point(seed: int
                                                                              ) -> None:
-    z, err = _data(seed)
-    gp = local_discrepancy(z, err)
-    r = err - float(np.median(err))
-    for i in range(err.size):
-        keep = np.arange(err.size) != i
+    z, gp, r = _fitted(seed)
+    for i in range(r.size):
+        keep = np.arange(r.size) != i
         without = _sklearn(gp.length, gp.eta, z[keep], r[keep])
         assert gp.loo[i] == pytest.approx(r[i] - without.predict(z[i:i + 1])[0], abs=1e-9)
 
@@ -73,9 +78,7 @@ def test_the_leave_one_out_residuals_are_those_of_refits_without_each_point(seed
 @pytest.mark.parametrize("seed", [0, 1, 4])
 def test_the_chosen_kernel_has_the_largest_likelihood_with_the_signal_variance_fitted(
         seed: int) -> None:
-    z, err = _data(seed)
-    gp = local_discrepancy(z, err)
-    r = err - float(np.median(err))
+    z, gp, r = _fitted(seed)
     likelihood = {}
     for length in GP_LENGTHS:
         for eta in GP_NOISE:
@@ -108,9 +111,7 @@ def test_the_exploration_std_is_sklearns_posterior_std_with_the_profiled_varianc
     # posterior standard deviation: sklearn's, at the chosen kernel scaled by the signal
     # variance the likelihood profiles out (the one sklearn's optimiser fits), with the
     # noise on the measurements only (the std of the correction, not of a new measurement).
-    z, err = _data(seed)
-    gp = local_discrepancy(z, err)
-    r = err - float(np.median(err))
+    z, gp, r = _fitted(seed)
     fitted = _variance_fitted(gp.length, gp.eta, z, r)
     assert gp.sigma2 == pytest.approx(fitted.kernel_.k1.constant_value, rel=1e-4)
     ref = GaussianProcessRegressor(ConstantKernel(gp.sigma2, "fixed") * RBF(gp.length, "fixed"),
