@@ -514,16 +514,18 @@ class TwinStrategy(Strategy):
         if correction is None:  # (``propose`` passes the one it computed for this twin)
             correction = self._correction(twin, history, centre, scale)[0]
 
-        def corrected(sets: list[Gains]) -> np.ndarray:
+        def spans(sets: list[Gains]) -> np.ndarray:
+            """The gain sets in window spans from the best measured (the correction's unit)."""
+            return np.array([(self.box.point(g) - centre) / scale for g in sets])
+
+        def corrected(sets: list[Gains], z: np.ndarray) -> np.ndarray:
             raw, _ = self._predict(twin, history, sets)
-            z = np.array([(self.box.point(g) - centre) / scale for g in sets])
             return raw + correction(z)
 
-        def bonus(sets: list[Gains]) -> np.ndarray:
+        def bonus(z: np.ndarray) -> np.ndarray:
             """The exploration bonus of ``explore`` posterior standard deviations."""
             if o.explore <= 0.0 or not isinstance(correction, LocalDiscrepancy):
-                return np.zeros(len(sets))
-            z = np.array([(self.box.point(g) - centre) / scale for g in sets])
+                return np.zeros(len(z))
             return o.explore * correction.std(z)
 
         rng = np.random.default_rng([self.seed, len(history.batches), 20])
@@ -545,17 +547,19 @@ class TwinStrategy(Strategy):
             lines = [u for u in lines if self._in_ball(u[None, :], centre, scale, reach)[0]]
         pts += lines
         sets = [self.box.gains(u, base) for u in pts]
-        sn = corrected(sets)
-        top = np.argsort(-(sn + bonus(sets)))[:3]
+        z = spans(sets)
+        sn, extra = corrected(sets, z), bonus(z)
+        top = np.argsort(-(sn + extra))[:3]
         width = 0.1 * (hi - lo)
         more = [np.clip(pts[i] + rng.uniform(-width, width), lo, hi)
                 for i in top for _ in range(o.samples // 3)]
         if o.shape == "ball":
             more = [u for u in more if self._in_ball(u[None, :], centre, scale, reach)[0]]
         sets2 = [self.box.gains(u, base) for u in more]
-        sn2 = corrected(sets2) if sets2 else np.empty(0)
+        z2 = spans(sets2) if sets2 else np.empty((0, self.box.dim))
+        sn2 = corrected(sets2, z2) if sets2 else np.empty(0)
         allsets, allsn = sets + sets2, np.concatenate([sn, sn2])
-        extra = bonus(allsets)
+        extra = np.concatenate([extra, bonus(z2)])
         measured = {_key(e.gains) for e in evaluations(history)}
         # The machine's trips teach what the twin's family may not model (a resonance that
         # chatters): a gain set nearer a tripped one than the best measured is never sent.
