@@ -7,7 +7,8 @@ stiction and a 1 um encoder, run as a subprocess per experiment), its campaign a
 with is the one measured at its final gains, so repetitions differ by the strategy's own seed
 (the campaign's ``seed``); Taguchi's rule has none and runs once.
 
-    python bench/twin_external.py [--seeds 5] [--budget 120] [--twin-budget 36] [--methods ...]
+    python bench/twin_external.py [--seeds 5] [--budget 120] [--twin-budget 36]
+        [--twin-options JSON] [--methods ...]
 
 prints JSON: per method, every run's final S/N, experiments and trips, and the median, IQR
 and min-max over the seeds (docs/results.md, "The twin on an external program").
@@ -74,11 +75,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=int, default=120,
                     help="the peers' budget after the 3 baseline experiments (default 120)")
     ap.add_argument("--twin-budget", type=int, default=36)
+    ap.add_argument("--twin-options", default="{}",
+                    help="the twin's other options (JSON, e.g. '{\"explore\": 0.5}')")
     ap.add_argument("--methods", nargs="+", default=["twin", "taguchi", "nelder-mead", "optuna"],
                     help="which methods to run (default: all four)")
     args = ap.parse_args(argv)
     methods: dict[str, dict[str, Any]] = {
-        "twin": {"strategy": "twin", "options": {"budget": args.twin_budget}},
+        "twin": {"strategy": "twin",
+                 "options": {"budget": args.twin_budget, **json.loads(args.twin_options)}},
         "taguchi": {"max_stages": 4, "min_gain_db": 0.5},
         "nelder-mead": {"strategy": "nelder-mead", "options": {"budget": args.budget}},
         "optuna": {"strategy": "optuna", "options": {"budget": args.budget}},

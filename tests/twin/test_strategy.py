@@ -22,9 +22,10 @@ from twin_stores import FEEDRATES, TRUE_MODEL, strokes
 
 from taguchi_tune.control.factors import Factor
 from taguchi_tune.errors import InputError
+from taguchi_tune.tuning._search import evaluations
 from taguchi_tune.tuning.base import Batch, Candidate, History, Measured, Stop, StudySpec
 from taguchi_tune.tuning.registry import StudyContext, build_strategy, strategy_options
-from taguchi_tune.tuning.twin import TwinOptions, TwinStrategy
+from taguchi_tune.tuning.twin import Found, TwinOptions, TwinStrategy
 from taguchi_tune.tuning.windows import Window
 from taguchi_tune.twin.laws import Law, apply_law
 from taguchi_tune.twin.simulate import run_lanes
@@ -127,9 +128,11 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on:
         "half_width_db"], first
     assert first["confirmed"] and "confirmed" in first["describe"]
     # After a confirmation (and min_rounds twin batches) the twin asks the machine again only
-    # where it predicts a gain of min_gain_db over the best measured set; it stops when it
+    # while it predicts a gain of min_gain_db over the best measured set; it stops when it
     # predicts none (with ``explore`` too: the bonus ranks the candidates, the gain is
-    # judged without it). The bonus is recorded, never negative; without ``explore``, none.
+    # judged on the highest corrected S/N of any, recorded as ``best_predicted_sn``, which
+    # the one sent may not be). The bonus is recorded, never negative; without ``explore``,
+    # none.
     measured = [spec.sn_of(history.start.y["X"])]
     previous_confirmed = False
     for i, m in enumerate(history.batches):
@@ -137,8 +140,10 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on:
         plan = m.batch.plan
         bonus = plan["explore_db"][label] if explore else 0.0
         assert bonus >= 0.0 and ("explore_db" in plan) == (explore > 0)
+        best_predicted = plan["best_predicted_sn"] if explore else plan["predicted_sn"][label]
+        assert best_predicted >= plan["predicted_sn"][label]
         if previous_confirmed and i >= strategy.options.min_rounds:
-            assert plan["predicted_sn"][label] > max(measured) + strategy.options.min_gain_db
+            assert best_predicted > max(measured) + strategy.options.min_gain_db
         measured.append(spec.sn_of(m.y["X"][0]))
         previous_confirmed = abs(measured[-1] - plan["predicted_sn"][label]) <= plan[
             "half_width_db"]
@@ -150,6 +155,37 @@ def test_tunes_on_the_twin_confirms_and_never_sends_an_unsafe_candidate(stop_on:
     result = strategy.result(history)
     assert result.sn["X"] >= history.start.sn["X"] + 1.0  # the start is far from the optimum
     assert strategy.summary(history)["fallback"] is None
+
+
+def test_with_explore_the_stop_rule_reads_the_highest_corrected_sn_not_the_one_sent(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # Run to the twin's own stop ("nothing better predicted"), then ask again with a search
+    # whose bonus-ranked first candidate is predicted below the best measured but another
+    # candidate above it: the study goes on (the candidate sent is the bonus's choice);
+    # with the highest below the best measured as well, it stops.
+    spec, machine = _spec(), Machine()
+    history = _start(spec, machine)
+    strategy = _strategy(samples=300, explore=0.5, budget=36)
+    while isinstance((prop := strategy.propose(history)).next, Batch):
+        history = history.then(machine.measure(spec, prop.next))
+    assert "predicts nothing" in prop.next.reason, prop.next.reason
+    top = max(e.value for e in evaluations(history) if e.complete)
+    real = TwinStrategy._search
+
+    def search(best: float) -> Any:
+        def fake(self: TwinStrategy, *args: Any, **kwargs: Any) -> Found:
+            found = real(self, *args, **kwargs)
+            return found._replace(chosen=[(found.chosen[0][0], top - 1.0)], best=best)
+        return fake
+
+    monkeypatch.setattr(TwinStrategy, "_search", search(top + 1.0))
+    goes_on = strategy.propose(history).next
+    assert isinstance(goes_on, Batch)
+    assert goes_on.plan["best_predicted_sn"] == top + 1.0
+    assert goes_on.plan["predicted_sn"]["c1"] == top - 1.0
+    monkeypatch.setattr(TwinStrategy, "_search", search(top))
+    stops = strategy.propose(history).next
+    assert isinstance(stops, Stop) and f"best candidate {top:.2f}" in stops.reason
 
 
 def test_no_traces_falls_back_to_the_taguchi_rule_in_one_line() -> None:

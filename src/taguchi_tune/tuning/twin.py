@@ -291,12 +291,14 @@ class TwinDecision(DecisionRecord):
 
 class Found(NamedTuple):
     """What :meth:`TwinStrategy._search` found: the candidates (gain set, corrected S/N) in
-    the order sent, whether the first lies on the trust region's edge, and each one's
-    exploration bonus (dB)."""
+    the order sent, whether the first lies on the trust region's edge, each one's
+    exploration bonus (dB), and the highest corrected S/N of any gain set it could send (the
+    stop rule's: with ``explore`` the first sent need not be the one predicted highest)."""
 
     chosen: list[tuple[Gains, float]]
     edge: bool
     explored: list[float]
+    best: float
 
 
 class TwinStrategy(Strategy):
@@ -593,11 +595,19 @@ class TwinStrategy(Strategy):
             chosen.append((allsets[i], float(allsn[i])))
             explored.append(float(extra[i]))
         edge = False
+        best = -math.inf
         if chosen:
             u = self.box.point(chosen[0][0])
             tol = 0.02 * (hi - lo)
             edge = bool(np.any(((u - lo <= tol) & (lo > 0.0)) | ((hi - u <= tol) & (hi < 1.0))))
-        return Found(chosen, edge, explored)
+            best = chosen[0][1]
+        if np.any(extra > 0.0):
+            # The bonus reorders the candidates: "nothing better predicted" asks of the gain
+            # set the twin rates highest, sent or not (a far one the bonus ranks first must
+            # not end a study a near one would continue).
+            best = next((float(allsn[i]) for i in np.argsort(-allsn)
+                         if math.isfinite(allsn[i]) and usable(int(i))), -math.inf)
+        return Found(chosen, edge, explored, best)
 
     def _span(self) -> np.ndarray:
         """Each slot's first window's span in box coordinates (the search's unit)."""
@@ -846,8 +856,9 @@ class TwinStrategy(Strategy):
         offset = float(correction(np.zeros((1, self.box.dim)))[0]) \
             if self.options.discrepancy == "offset" else 0.0
         reach = self._reach(history)
-        chosen, edge, explored = self._search(twin, history, min(self.options.batch, room),
-                                              reach, correction)
+        chosen, edge, explored, best = self._search(twin, history,
+                                                    min(self.options.batch, room), reach,
+                                                    correction)
         if not chosen:
             return Proposal(Stop("the twin finds no safe gain set that was not measured"),
                             decisions)
@@ -866,30 +877,31 @@ class TwinStrategy(Strategy):
             # otherwise ask for one neighbour after another until the budget is spent.
             top = max(e.value for e in evaluations(history) if e.complete) + \
                 self.options.min_gain_db
-            if chosen[0][1] <= top and self.options.stop_on == "either" and (
+            if best <= top and self.options.stop_on == "either" and (
                     twin.other is not None):
                 # The cautious hypothesis sees nothing better; the loop's alone may: its best,
                 # if the cautious one predicts it safe, is the last question worth asking.
                 found = self._search(replace(twin, other=None), history,
                                      min(self.options.batch, room), reach)
-                if found.chosen and found.chosen[0][1] > top:
+                if found.chosen and found.best > top:
                     _, safe = self._predict(twin, history, [g for g, _ in found.chosen])
                     keep = [k for k, ok in enumerate(safe) if ok]
                     if keep:
                         chosen = [found.chosen[k] for k in keep]
                         explored = [found.explored[k] for k in keep]
+                        best = max(chosen[k][1] for k in range(len(chosen)))
             # A twin whose refit failed the gate (the fit of an earlier batch kept) has not
             # seen the newest traces: its "nothing better" speaks of gains the machine has
             # left behind, so it does not end the study; its best candidate is sent, and its
             # traces teach the next refit (docs/twin.md §6 step 4).
             stale = fit_upto < len(history.batches)
-            if chosen[0][1] <= top and not stale:  # (the search's S/N is corrected already)
+            if best <= top and not stale:  # (the search's S/N is corrected already)
                 gain = (f"{self.options.min_gain_db:g} dB better than " if
                         self.options.min_gain_db > 0 else "better than ")
                 return Proposal(Stop(
                     f"the machine confirmed the twin, and the twin predicts nothing {gain}"
                     f"the best measured {top - self.options.min_gain_db:.2f} dB (best "
-                    f"candidate {chosen[0][1]:.2f} ± {hw:.2f} dB)"), decisions)
+                    f"candidate {best:.2f} ± {hw:.2f} dB)"), decisions)
         t = rounds + 1
         cands = tuple(Candidate(g, f"c{i + 1}") for i, (g, _) in enumerate(chosen))
         plan = {"strategy": "twin", "round": t, "fit": fit_line, "fit_upto": fit_upto,
@@ -905,6 +917,9 @@ class TwinStrategy(Strategy):
                                       "noise_ratio": gp.eta, "gain_sets": int(gp.loo.size)}
             if self.options.explore > 0.0:
                 plan["explore_db"] = {c.label: b for c, b in zip(cands, explored, strict=True)}
+                # The stop rule's question: the highest corrected S/N of any candidate, sent
+                # or not (the bonus may send another first).
+                plan["best_predicted_sn"] = best
         return Proposal(Batch("trial", f"{self.label} twin {t}".strip(), f"{spec.key}/w{t}",
                               cands, plan, note=skipped), decisions)
 
