@@ -146,9 +146,11 @@ class TwinOptions(BaseModel):
         this many standard deviations of the correction (the Gaussian process's posterior):
         of two gain sets the twin rates alike, the one farther from every measured gain set,
         where the machine has not corrected the twin yet, goes first (an upper confidence
-        bound, Srinivas et al. 2010). Their predicted S/N, the interval and the stop rule
-        stay the corrected S/N alone; 0 (default): the corrected S/N ranks them. Measured:
-        docs/results.md, "Exploration".
+        bound, Srinivas et al. 2010). Their predicted S/N and the interval stay the corrected
+        S/N alone, and the stop rule reads the highest corrected S/N of any candidate (the
+        one sent first need not be it); 0: the corrected S/N alone ranks them. Default 0.5:
+        measured better on the simulator and level on the LinuxCNC example and the external
+        program (docs/results.md, "Exploration").
     max_nrmse, harmonics, period, max_fit_moves
         Passed to the fit (docs/twin.md §4).
     residual
@@ -193,7 +195,7 @@ class TwinOptions(BaseModel):
     ridge: float = Field(default=1.0, ge=0.0)
     confirm_db: float = Field(default=0.5, gt=0.0)
     min_gain_db: float = Field(default=0.05, ge=0.0)
-    explore: float = Field(default=0.0, ge=0.0)
+    explore: float = Field(default=0.5, ge=0.0)
     max_nrmse: float = Field(default=0.25, gt=0.0)
     harmonics: int = Field(default=4, ge=0, le=8)
     period: float | None = Field(default=None, gt=0.0)
