@@ -891,7 +891,9 @@ class TwinStrategy(Strategy):
                     if keep:
                         chosen = [found.chosen[k] for k in keep]
                         explored = [found.explored[k] for k in keep]
-                        best = max(chosen[k][1] for k in range(len(chosen)))
+                        # Of the candidates the cautious hypothesis lets it send (with the
+                        # bonus, the loop's highest may not be among them).
+                        best = max(s for _, s in chosen)
             # A twin whose refit failed the gate (the fit of an earlier batch kept) has not
             # seen the newest traces: its "nothing better" speaks of gains the machine has
             # left behind, so it does not end the study; its best candidate is sent, and its
