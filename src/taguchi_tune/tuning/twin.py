@@ -982,23 +982,25 @@ class LocalDiscrepancy:
     inv: np.ndarray | None = None
     sigma2: float = 0.0
 
+    def _kernel(self, q: np.ndarray) -> np.ndarray:
+        """The kernel between ``q`` (window spans, one row each) and the measured gain sets."""
+        q = np.asarray(q, float).reshape(len(q), self.z.shape[1])
+        d2 = ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(axis=2)
+        return np.exp(-0.5 * d2 / self.length**2)
+
     def std(self, q: np.ndarray) -> np.ndarray:
         """The posterior standard deviation of the correction at ``q`` (window spans, one row
         each), in dB: 0 with fewer than three gain sets (the median alone)."""
-        q = np.asarray(q, float).reshape(len(q), self.z.shape[1])
         if self.alpha.size == 0 or self.inv is None:
             return np.zeros(len(q))
-        k = np.exp(-0.5 * ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(axis=2)
-                   / self.length**2)
+        k = self._kernel(q)
         var = self.sigma2 * (1.0 - np.einsum("ij,jk,ik->i", k, self.inv, k))
         return np.sqrt(np.maximum(var, 0.0))
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         if self.alpha.size == 0:
             return np.full(len(q), self.mean)
-        q = np.asarray(q, float).reshape(len(q), self.z.shape[1])
-        d2 = ((q[:, None, :] - self.z[None, :, :]) ** 2).sum(axis=2)
-        return self.mean + np.exp(-0.5 * d2 / self.length**2) @ self.alpha
+        return self.mean + self._kernel(q) @ self.alpha
 
 
 def local_discrepancy(z: np.ndarray, err: np.ndarray) -> LocalDiscrepancy:
