@@ -13,6 +13,8 @@ of the HAL over the session does not favour one method.
 Each method replaces the campaign's ``[doe1]`` table (its noise levels kept) with its own
 JSON; Design of Experiment II is switched off (it is not what is compared). Run ``i`` uses
 the campaign's ``seed + i`` (the strategies' own random draws). One HAL runs at a time.
+The re-measuring HAL session keeps its files in ``..compare.sqlite.state/`` beside the
+campaign (the comparison study's backend, :func:`taguchi_tune.study.runner.task_backend`).
 
     python bench/linuxcnc_repeat.py [--campaign examples/linuxcnc/machine-campaign.toml]
         [--runs 3] [--repeats 3] [--method NAME=JSON ...]
@@ -48,9 +50,13 @@ def _config(path: Path, seed: int, doe1: dict[str, Any]) -> dict[str, Any]:
     config["seed"] = int(config.get("seed", 0)) + seed
     config["doe1"] = {"noise": config["doe1"]["noise"], **doe1}
     config["doe2"] = {**config.get("doe2", {}), "enabled": False}
-    # The HAL files are the campaign file's; the store lives elsewhere.
-    backend = config["backend"]
-    backend["hal_files"] = [str((path.parent / f).resolve()) for f in backend["hal_files"]]
+    backend = config.get("backend", {})
+    if backend.get("kind") != "linuxcnc":
+        raise SystemExit(f"{path}: [backend] kind is {backend.get('kind')!r}, not 'linuxcnc'")
+    # A campaign given as a table reads its relative paths from the store's folder: the HAL
+    # files are the campaign file's.
+    backend["hal_files"] = [str((path.parent / f).resolve())
+                            for f in backend.get("hal_files", [])]
     return config
 
 
