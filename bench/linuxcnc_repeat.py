@@ -40,6 +40,7 @@ import numpy as np
 
 import taguchi_tune as tt
 from taguchi_tune.campaign.store import CampaignStore
+from taguchi_tune.errors import InputError, TaguchiTuneError
 from taguchi_tune.study.runner import _study, heldout_sn, task_campaign
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "linuxcnc" / "machine-campaign.toml"
@@ -52,7 +53,7 @@ def _config(path: Path, seed: int, doe1: dict[str, Any]) -> dict[str, Any]:
     config["doe2"] = {**config.get("doe2", {}), "enabled": False}
     backend = config.get("backend", {})
     if backend.get("kind") != "linuxcnc":
-        raise SystemExit(f"{path}: [backend] kind is {backend.get('kind')!r}, not 'linuxcnc'")
+        raise InputError(f"[backend] kind is {backend.get('kind')!r}, not 'linuxcnc'")
     # A campaign given as a table reads its relative paths from the store's folder: the HAL
     # files are the campaign file's.
     backend["hal_files"] = [str((path.parent / f).resolve())
@@ -107,13 +108,13 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 def _method(text: str) -> tuple[str, dict[str, Any]]:
     name, sep, spec = text.partition("=")
     if not sep or not name:
-        raise SystemExit(f"--method {text!r}: expected NAME=JSON")
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=JSON")
     try:
         doe1 = json.loads(spec)
     except json.JSONDecodeError as exc:
-        raise SystemExit(f"--method {name}: {exc}") from None
+        raise argparse.ArgumentTypeError(f"{name}: {exc}") from None
     if not isinstance(doe1, dict):
-        raise SystemExit(f"--method {name}: the JSON must be a table of [doe1] keys")
+        raise argparse.ArgumentTypeError(f"{name}: the JSON must be a table of [doe1] keys")
     return name, doe1
 
 
@@ -128,15 +129,22 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     methods = dict(args.method or [("twin", {"strategy": "twin"})])
     path = args.campaign.resolve()
+    if not path.is_file():
+        ap.error(f"campaign file {args.campaign} not found")
     runs: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
-    with tempfile.TemporaryDirectory() as tmp:
-        # Methods alternate run by run, as the re-measurement does.
-        for i in range(args.runs):
-            for name, doe1 in methods.items():
-                runs[name].append(_run(path, Path(tmp), name, i, doe1))
-                print(f"{name} run {i}: {runs[name][-1]['wall_s']} s", file=sys.stderr,
-                      flush=True)
-    _remeasure(path, runs, args.repeats)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            # Methods alternate run by run, as the re-measurement does.
+            for i in range(args.runs):
+                for name, doe1 in methods.items():
+                    runs[name].append(_run(path, Path(tmp), name, i, doe1))
+                    print(f"{name} run {i}: {runs[name][-1]['wall_s']} s", file=sys.stderr,
+                          flush=True)
+        _remeasure(path, runs, args.repeats)
+    except (TaguchiTuneError, tomllib.TOMLDecodeError) as exc:  # a bad campaign or method,
+        # a failed measurement
+        print(f"linuxcnc_repeat: {args.campaign}: {exc}", file=sys.stderr)
+        return 2
     out = {"campaign": str(args.campaign), "runs": args.runs, "repeats": args.repeats,
            "methods": {name: {"doe1": methods[name], "runs": runs[name],
                               "summary": _summary(runs[name])} for name in methods}}
