@@ -12,7 +12,9 @@ for a plant and prints, per gain set, what the index does not show:
   maximum following error and the overshoot at the top of the stroke;
 - from the plant's nominal unit at the lowest feedrate (:func:`taguchi_tune.plant.simulate`,
   whose traces are at every control period): the dominant frequency of the following error
-  while moving and its peak-to-peak in the last 300 ms, when the command has been at rest.
+  while moving, and its peak-to-peak at rest after the stroke: from 100 ms after the command's
+  last step to the end (the stop's own transient excluded; an axis that holds still stays
+  within a few counts there, one in a limit cycle does not).
 
     python bench/hidden_oscillation.py [--plant M2] [--top 12]
 
@@ -67,7 +69,11 @@ def _nominal(plant: str, gains: dict[str, float], feedrate: float) -> dict[str, 
     spectrum = np.abs(np.fft.rfft(moving * np.hanning(moving.size)))
     freq = np.fft.rfftfreq(moving.size, run.request.ts_s)
     k = int(np.argmax(spectrum[5:])) + 5  # above the stroke's own period
-    return {"dominant_hz": float(freq[k]), "rest_p2p_counts": float(np.ptp(fe[-300:])),
+    stopped = int(np.flatnonzero(np.diff(run.command))[-1]) + 1
+    rest = fe[stopped + round(0.1 / run.request.ts_s):]
+    return {"dominant_hz": float(freq[k]),
+            "rest_p2p_counts": float(np.ptp(rest)) if rest.size else float("nan"),
+            "rest_s": rest.size * run.request.ts_s,
             "rms_following_error": float(run.rms_following_error)}
 
 
