@@ -28,6 +28,7 @@ import shutil
 import signal
 import subprocess
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -41,8 +42,9 @@ from taguchi_tune.backends.base import (
     request_move,
 )
 from taguchi_tune.backends.registry import BackendContext, register
-from taguchi_tune.backends.traces import STANDARD, describe_traces
+from taguchi_tune.backends.traces import STANDARD, TraceNames, describe_traces
 from taguchi_tune.control.identification import move_command
+from taguchi_tune.control.rest import rest_metrics
 from taguchi_tune.errors import InputError
 from taguchi_tune.io.names import resolve_from
 
@@ -260,8 +262,8 @@ class ExternalProgramBackend(SingleRunBackend):
             raise InputError(f"the external program {program!r} is not on the PATH",
                              about=("backend", "command"))
 
-    #: The servo period of the program's identification moves' commands (``[backend]
-    #: servo_period_s`` where it declares ``identification``).
+    #: The period of the program's servo traces (``[backend] servo_period_s``, with a declared
+    #: law): of its identification moves' commands and of the traces the rest check reads.
     servo_period_s: float | None = None
 
     def request_document(self, request: ExperimentRequest) -> dict[str, Any]:
@@ -314,9 +316,28 @@ class ExternalProgramBackend(SingleRunBackend):
                 what = f"exited with status {proc.returncode}"
             return ExperimentOutcome.failed(_with_stderr(f"program {what}", stderr))
         try:
-            return _parse(stdout, request)
+            outcome = _parse(stdout, request)
         except _BadReply as exc:
             return ExperimentOutcome.failed(_with_stderr(f"bad reply: {exc}", stderr))
+        return self._rest(request, outcome)
+
+    def _rest(self, request: ExperimentRequest, outcome: ExperimentOutcome
+              ) -> ExperimentOutcome:
+        """The outcome with whether each axis came to rest (:mod:`taguchi_tune.control.rest`),
+        from the servo-period command and feedback a program with a declared law returns;
+        as it was when the program reports ``rest_swing`` itself or returns no such traces."""
+        if (outcome.status != "done" or not outcome.traces or self.servo_period_s is None
+                or "rest_swing" in outcome.metrics):
+            return outcome
+        names = TraceNames(dict(STANDARD))
+        axes = {}
+        for axis in request.axes:
+            command = names.signal(outcome.traces, axis, "command")
+            feedback = names.signal(outcome.traces, axis, "feedback")
+            if command is not None and feedback is not None and len(command) == len(feedback):
+                axes[axis] = (command, feedback)
+        checked = rest_metrics(axes, self.servo_period_s) if axes else {}
+        return replace(outcome, metrics={**outcome.metrics, **checked}) if checked else outcome
 
 
 def _with_stderr(message: str, stderr: str) -> str:
@@ -475,10 +496,12 @@ def _build(options: ExternalOptions, context: BackendContext) -> ExternalProgram
     backend = ExternalProgramBackend(parts, timeout_s=options.timeout_s,
                                      workers=options.workers, cwd=cwd, env=options.env,
                                      grace_s=options.grace_s, law=options.declared_law())
+    # A declared law comes with the period of the program's servo traces: its identification
+    # moves' commands and the rest check read it.
+    backend.servo_period_s = options.servo_period_s
     if options.identification:
         assert options.servo_period_s is not None  # (the options' own check)
         backend.identification_kinds = frozenset(options.identification)
-        backend.servo_period_s = options.servo_period_s
     return backend
 
 

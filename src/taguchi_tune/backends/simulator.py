@@ -45,6 +45,7 @@ from taguchi_tune.control.identification import (
     move_label,
     move_peaks,
 )
+from taguchi_tune.control.rest import rest_metrics
 from taguchi_tune.control.trajectory import from_samples
 from taguchi_tune.errors import InputError, warn_extreme
 from taguchi_tune.paper import FEEDRATE_M_PER_MIN, FEEDRATE_PULSE_50MS
@@ -126,7 +127,7 @@ class EclipseSimulatorBackend(ExperimentBackend):
 
     #: The metrics of each mode's outcomes (besides ``y``), see :meth:`responses`.
     RESPONSES = {"axis": ("max_following_error", "rms_following_error", "overshoot",
-                          "settling_s"),
+                          "settling_s", "rest_swing"),
                  "machine": ("max_following_error", "rms_following_error",
                              "max_contour_error_mm", "rms_contour_error_mm")}
 
@@ -310,6 +311,8 @@ class EclipseSimulatorBackend(ExperimentBackend):
                        "rms_following_error": res.rms_following_error,
                        "overshoot": res.overshoot, "settling_s": res.settling_s,
                        "y_partial": res.y}
+            if res.rest_swing is not None:
+                metrics |= {"rest_swing": res.rest_swing, "not_at_rest": res.not_at_rest}
             traces = None
             if self.keep_traces:
                 traces = {
@@ -364,6 +367,10 @@ class EclipseSimulatorBackend(ExperimentBackend):
                 traces = (traces or {}) | servo
                 n = int(next(iter(servo.values())).size)
                 metrics |= {"servo_periods_logged": n, "motion_s": float(n * ts)}
+                if res.ok:
+                    metrics |= rest_metrics(
+                        {a: (servo[f"{a}.command"], servo[f"{a}.feedback"])
+                         for a in r.axes if f"{a}.command" in servo}, ts)
             if res.ok:
                 outcomes.append(ExperimentOutcome(status="done", y_axes=res.y, metrics=metrics,
                                                   traces=traces))

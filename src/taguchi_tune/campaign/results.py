@@ -32,7 +32,9 @@ class AxisOutcome:
     When experiments of the initial or the final gains tripped (or failed), their S/N and mean
     are penalised (docs/campaigns.md, "Trips"): ``initial_penalised`` / ``final_penalised``
     count those experiments and ``initial_trips`` / ``final_trips`` name them; ``noise_levels``
-    are the levels each gain set ran at.
+    are the levels each gain set ran at. ``initial_rest`` / ``final_rest``: how many of the
+    gains' experiments did not come to rest (:mod:`taguchi_tune.campaign.rest`; ``None``
+    where the backend does not check it).
     """
 
     axis: str
@@ -49,6 +51,8 @@ class AxisOutcome:
     initial_trips: tuple[Trip, ...] = ()
     final_trips: tuple[Trip, ...] = ()
     noise_levels: tuple[float, ...] = ()
+    initial_rest: Mapping[str, Any] | None = None
+    final_rest: Mapping[str, Any] | None = None
 
 
 def _float(value: Any) -> float:
@@ -67,7 +71,8 @@ def axis_outcomes(summary: Mapping[str, Any] | None) -> dict[str, AxisOutcome]:
                            tuple(Trip.from_dict(t) for t in r.get("initial_trips") or ()),
                            tuple(Trip.from_dict(t) for t in r.get("final_trips") or ()),
                            tuple(float(v) for v in
-                                 next(iter((r.get("noise") or {}).values()), ())))
+                                 next(iter((r.get("noise") or {}).values()), ())),
+                           r.get("initial_rest"), r.get("final_rest"))
             for a, r in rows.items()}
 
 

@@ -5,7 +5,7 @@ The document is the ``demo --json`` / ``status --json`` contract (docs/campaigns
     {"axes": {"M1": {"initial_gains", "final_gains", "sn_initial", "sn_final",
                      "sn_increase_db", "mean_initial", "mean_final", "mean_reduction_pct",
                      "initial_penalised", "final_penalised", "initial_trips",
-                     "final_trips"}, ...},
+                     "final_trips", "initial_rest", "final_rest"}, ...},
      "average_sn_increase_db", "average_mean_reduction_pct", "experiments", "machine_runs",
      "elapsed_s", "complete", "factors", "units", "plant", "problems", ...}
 
@@ -26,6 +26,7 @@ import numpy as np
 from taguchi_tune.campaign._records import ExperimentRecord
 from taguchi_tune.campaign.config import CampaignConfig
 from taguchi_tune.campaign.procedure import StudyOutcome
+from taguchi_tune.campaign.rest import rest_of_gains
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.trips import stage_trips, trips_of_measurement
 from taguchi_tune.tuning.base import Measurement, read_decision
@@ -42,6 +43,8 @@ def axis_rows(axes: list[str], initial: Measurement, final: Measurement,
     (:mod:`taguchi_tune.tuning.penalty`); ``initial_penalised`` / ``final_penalised`` count
     them and ``initial_trips`` / ``final_trips`` name them (key, status, noise level, the
     backend's reason), looked up in ``records`` at the noise levels ``where`` gives.
+    ``initial_rest`` / ``final_rest`` (where the backend checks it) say how many experiments of
+    the gains came to rest (:func:`taguchi_tune.campaign.rest.rest_of_gains`).
     """
     rows = {}
     for a in axes:
@@ -64,6 +67,9 @@ def axis_rows(axes: list[str], initial: Measurement, final: Measurement,
             trips = (trips_of_measurement(records, a, m.gains, where[0], where[1], m.y[a])
                      if missing and where is not None else [])
             row[f"{label}_trips"] = [t.to_dict() for t in trips]
+            rest = rest_of_gains(records, a, m.gains)
+            if rest is not None:
+                row[f"{label}_rest"] = rest
         rows[a] = row
     return rows
 

@@ -6,6 +6,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from taguchi_tune.campaign.rest import rest_note
 from taguchi_tune.campaign.settling import settling_line
 from taguchi_tune.campaign.trips import Trip, describe_trips
 
@@ -75,6 +76,9 @@ def format_summary(doc: Mapping[str, Any]) -> str:
                    + (f" (paper {paper['mean_reduction_pct']} %)" if paper else ""))
     lines += ["-" * len(head), average]
     lines += _trip_notes(rows, doc.get("units") or {})
+    unit = str((doc.get("units") or {}).get("position", ""))
+    lines += [f"! {note}" for axis, r in rows.items() for label in ("initial", "final")
+              if (note := rest_note(axis, label, r.get(f"{label}_rest"), unit))]
     modes = doc.get("doe2", {}).get("modes", {})
     if len(modes) > 1:
         lines.append("")

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from taguchi_tune.control.gains import Gains
 from taguchi_tune.control.metrics import index_y, reversal_metrics
+from taguchi_tune.control.rest import rest_check
 from taguchi_tune.control.trajectory import Trajectory, stroke_up_down
 from taguchi_tune.errors import InputError
 from taguchi_tune.plant._catalogue import AxisModel, axis_model, pack_axis
@@ -90,7 +91,9 @@ class AxisResult:
     error`` (counts), ``velocity_command`` / ``velocity_actual`` (counts/s), ``dac`` (DAC word),
     ``torque`` (N·m). At the paper's 50 ms log: ``log_t_s``, ``log_command``, ``log_position``
     and ``log_velocity_command`` / ``log_velocity_actual`` (pulse/50 ms). A tripped run keeps
-    the samples up to the trip.
+    the samples up to the trip. ``rest_swing`` / ``not_at_rest``: whether the axis comes to rest
+    where the command stands still (:mod:`taguchi_tune.control.rest`; ``None`` / ``False``
+    for a tripped run or a command without a standstill of 0.1 s).
     """
 
     request: AxisRequest
@@ -101,6 +104,8 @@ class AxisResult:
     rms_following_error: float
     overshoot: float
     settling_s: float
+    rest_swing: float | None
+    not_at_rest: bool
     t_s: Array
     command: Array
     position: Array
@@ -124,6 +129,7 @@ class AxisResult:
             "max_following_error": self.max_following_error,
             "rms_following_error": self.rms_following_error,
             "overshoot": self.overshoot, "settling_s": self.settling_s,
+            "rest_swing": self.rest_swing, "not_at_rest": self.not_at_rest,
         }
 
     def to_pandas(self) -> pd.DataFrame:
@@ -233,6 +239,8 @@ def simulate(requests: Sequence[AxisRequest], threads: int | None = None) -> lis
                     counts_per_s_to_pulse50(traj.peak_speed))
         overshoot, settling = reversal_metrics(pos, command, traj.reversal_index,
                                                traj.reversal_end, ts_s)
+        # A tripped run is cut short: its standstills say nothing of the gains' rest.
+        rest = {} if tripped else rest_check(command, pos, ts_s)
         if tripped:
             y = max(y, TRIPPED_Y_FLOOR)
         n_samples = max(raw.n_samples[i, 0], 1.0)
@@ -241,7 +249,8 @@ def simulate(requests: Sequence[AxisRequest], threads: int | None = None) -> lis
             trip_reason=raw.status_name(i) if tripped else None, y=y,
             max_following_error=float(raw.max_abs_error[i, 0]),
             rms_following_error=float(math.sqrt(raw.sum_sq_error[i, 0] / n_samples)),
-            overshoot=overshoot, settling_s=settling,
+            overshoot=overshoot, settling_s=settling, rest_swing=rest.get("rest_swing"),
+            not_at_rest=bool(rest.get("not_at_rest", False)),
             t_s=np.arange(n_run, dtype=np.float64) * ts_s, command=command, position=pos,
             following_error=command - pos,
             velocity_command=np.diff(command, prepend=command[0]) / ts_s,

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from taguchi_tune.backends.base import NO_MEASUREMENT
+from taguchi_tune.campaign.rest import rest_note
 from taguchi_tune.campaign.trips import Trip, describe_trips, noise_text
 from taguchi_tune.report import figures
 from taguchi_tune.report._format import anchor, duration, gain, gains_text, num, ordered, sig
@@ -129,6 +130,14 @@ def _final(m: ReportModel) -> list[Block]:
                           "gains, the stage of gains chosen from a stage: the trip penalty, "
                           "docs/campaigns.md), so the S/N and the mean are defined but the "
                           "increase is mostly the penalty. " + "; ".join(notes) + "."))
+    unit = m.units.get("position", "")
+    restless = [note for r in m.axis_results
+                for label, rest in (("initial", r.initial_rest), ("final", r.final_rest))
+                if (note := rest_note(r.axis, label, rest, unit))]
+    if restless:
+        out.append(Notice("warning", "Not at rest: " + "; ".join(restless) + ". Check these "
+                          "gains on the servo traces before using them (docs/campaigns.md, "
+                          "\"Coming to rest\")."))
     caption = ("S/N increase and mean reduction per axis (bars)" + (
         f", the published values of {m.reference} (grey) and averages (dashed)"
         if with_paper else ""))

@@ -24,7 +24,8 @@ The file is validated at the door by :mod:`taguchi_tune.study.studyfile`. Every 
 are gathered by task, never in completion order, so they are identical for any number of
 workers. Per method and plant the summary gives the median, the spread (min, quartiles, max)
 of the held-out S/N, the gap of the median to the best-known S/N (the best held-out S/N any run
-of the study reached, long runs included) and the tripped experiments.
+of the study reached, long runs included, among the final gains that come to rest:
+:mod:`taguchi_tune.control.rest`), the tripped experiments and the finals not at rest.
 """
 
 from __future__ import annotations
@@ -153,10 +154,19 @@ def run_study(tasks: Sequence[Task], client: Any = None,
 
 def summarise(study: StudyFile, results: Sequence[TaskResult]) -> dict[str, Any]:
     """Per budget, plant and method: median, spread, gap to best-known, trips; the curves."""
+    # The best-known is the best final that comes to rest: a final held in a limit cycle can
+    # score higher on the index than any gain set a user would keep (docs/results.md); the
+    # best of those is reported beside it.
     best: dict[str, float] = {}
+    restless: dict[str, float] = {}
     for r in results:
         p = r.task.plant
-        best[p] = max(best.get(p, -math.inf), r.heldout_sn)
+        if r.heldout_not_at_rest:
+            restless[p] = max(restless.get(p, -math.inf), r.heldout_sn)
+        else:
+            best[p] = max(best.get(p, -math.inf), r.heldout_sn)
+    for p, v in restless.items():
+        best.setdefault(p, v)  # every final of the plant restless: the best of them
     rows = []
     panels = list(dict.fromkeys((r.task.budget, r.task.plant) for r in results
                                 if r.task.rep < 1000))
@@ -178,6 +188,7 @@ def summarise(study: StudyFile, results: Sequence[TaskResult]) -> dict[str, Any]
                 "gap_db": float(best[plant] - q[2]),
                 "tripped": int(sum(r.tripped for r in runs)),
                 "runs_with_trips": int(sum(r.tripped > 0 for r in runs)),
+                "not_at_rest": int(sum(r.heldout_not_at_rest > 0 for r in runs)),
                 "experiments": float(np.mean([r.experiments for r in runs])),
                 "curve": {"experiments": points,
                           "median": np.median(curve, axis=0).tolist() if len(runs) else [],
@@ -189,7 +200,8 @@ def summarise(study: StudyFile, results: Sequence[TaskResult]) -> dict[str, Any]
     long_runs = [{"plant": r.task.plant, "method": r.task.method, "budget": r.task.budget,
                   "heldout_sn": r.heldout_sn, "tripped": r.tripped, "gains": r.gains}
                  for r in results if r.task.rep >= 1000]
-    return {"best_known_sn": best, "rows": rows, "long_runs": long_runs}
+    return {"best_known_sn": best, "rows": rows, "long_runs": long_runs,
+            "best_not_at_rest_sn": {p: v for p, v in restless.items() if v > best[p]}}
 
 
 def markdown_table(summary: Mapping[str, Any]) -> str:
@@ -204,7 +216,15 @@ def markdown_table(summary: Mapping[str, Any]) -> str:
                      f"{r['runs']}) |")
     best = ", ".join(f"{p} {v:.2f} dB" for p, v in summary["best_known_sn"].items())
     lines.append("")
-    lines.append(f"Best-known S/N (held-out): {best}.")
+    lines.append(f"Best-known S/N (held-out, finals that come to rest): {best}.")
+    restless = [f"{r['plant']} {r['method']} at {r['budget']}: {r['not_at_rest']} of {r['runs']}"
+                for r in summary["rows"] if r.get("not_at_rest")]
+    if restless:
+        higher = ", ".join(f"{p} {v:.2f} dB" for p, v in
+                           (summary.get("best_not_at_rest_sn") or {}).items())
+        lines.append("Finals that do not come to rest (a limit cycle the index does not see; "
+                     "left out of the best-known): " + "; ".join(restless)
+                     + (f"; the best of them: {higher}" if higher else "") + ".")
     return "\n".join(lines)
 
 

@@ -47,7 +47,7 @@ from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import Window
 
 __all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "task_campaign", "task_backend",
-           "heldout_sn", "budgeted_strategy", "taguchi_stage_runs", "BASELINE_RUNS"]
+           "heldout_sn", "heldout_not_at_rest", "budgeted_strategy", "taguchi_stage_runs", "BASELINE_RUNS"]
 
 #: Experiments of a study's baseline (the starting gains at the three feedrates, Section 4).
 BASELINE_RUNS = 3
@@ -119,11 +119,15 @@ class TaskResult:
     failed: int
     curve: tuple[tuple[int, float], ...] = field(default_factory=tuple)
     stop: str = ""
+    #: Re-evaluation runs of the final gains that did not come to rest (a limit cycle the
+    #: index does not see: :mod:`taguchi_tune.control.rest`).
+    heldout_not_at_rest: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
         return {"task": self.task.to_dict(), "gains": self.gains, "tuning_sn": self.tuning_sn,
                 "heldout_sn": self.heldout_sn, "heldout_tripped": self.heldout_tripped,
+                "heldout_not_at_rest": self.heldout_not_at_rest,
                 "experiments": self.experiments, "tripped": self.tripped,
                 "failed": self.failed, "curve": [list(p) for p in self.curve],
                 "stop": self.stop}
@@ -227,6 +231,13 @@ def heldout_sn(spec: StudySpec, gains: Gains, seeds: int, campaign: str = "",
         ref = [*(reference or {}).get(a, ()), *y]
         sn.append(float(sn_ratio(penalise(y, spec.sn, ref)[0], spec.sn)))
     return float(np.mean(sn)), sum(r.status != "done" for r in records)
+
+
+def heldout_not_at_rest(spec: StudySpec, gains: Gains, seeds: int, campaign: str = "") -> int:
+    """How many of the re-evaluation runs of ``gains`` (:func:`heldout_sn`'s) did not come to
+    rest (:mod:`taguchi_tune.control.rest`; 0 where the backend does not check it)."""
+    return sum(bool(r.metrics.get("not_at_rest"))
+               for r in _heldout_records(campaign, spec, gains, seeds))
 
 
 def _study(config: CampaignConfig, plant: str) -> tuple[StudySpec, Gains, dict[Any, Window]]:
@@ -410,8 +421,9 @@ def run_task(task: Task) -> TaskResult:
         at = [g for n, g in choices if n <= point]
         curve.append((point, score(at[-1])[0]))
     sn, bad = score(final.gains)
+    restless = heldout_not_at_rest(spec, final.gains, task.heldout, task.campaign)
     return TaskResult(task, final.gains, final.mean_sn(), sn, bad, runs, tripped, failed,
-                      tuple(curve), outcome.stop_reason)
+                      tuple(curve), outcome.stop_reason, restless)
 
 
 def checkpoints(budget: int, every: int = CURVE_STEP,

@@ -13,7 +13,7 @@ MACHINE_AXES = {"X": {"pid": "pid.x", "stroke": 6.0}, "Y": {"pid": "pid.y", "str
 
 
 def test_three_axis_machine_run_moves_all_axes_together(tmp_path: Path) -> None:
-    b = backend(tmp_path, hal_files=["machine.hal"], axes=MACHINE_AXES)
+    b = backend(tmp_path, hal_files=["machine.hal"], axes=MACHINE_AXES, dwell_s=0.1)
     try:
         r = request("m", 3000.0, axes=("X", "Y", "Z"), mode="machine")
         b.check([r])
@@ -32,6 +32,9 @@ def test_three_axis_machine_run_moves_all_axes_together(tmp_path: Path) -> None:
         assert o.metrics["Z.max_following_error"] / 2.0 > o.metrics["X.max_following_error"] / 6.0
         assert o.metrics["max_following_error"] == max(
             o.metrics[f"{a}.max_following_error"] for a in "XYZ")
+        # Each axis's rest check, and the machine's: the largest swing, any axis not at rest.
+        assert o.metrics["rest_swing"] == max(o.metrics[f"{a}.rest_swing"] for a in "XYZ")
+        assert o.metrics["not_at_rest"] is any(o.metrics[f"{a}.not_at_rest"] for a in "XYZ")
     finally:
         b.close()
 

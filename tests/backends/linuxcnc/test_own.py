@@ -14,7 +14,7 @@ from taguchi_tune.backends.linuxcnc._rtapi import rtapi_running
 
 
 def test_own_mode_runs_experiments_and_unloads(tmp_path: Path) -> None:
-    b = backend(tmp_path)
+    b = backend(tmp_path, dwell_s=0.1)
     try:
         assert rtapi_running(), "own mode keeps HAL loaded for the campaign"
         slow, fast = request("slow", 1500.0), request("fast", 6000.0)
@@ -29,6 +29,13 @@ def test_own_mode_runs_experiments_and_unloads(tmp_path: Path) -> None:
         # Faster feed, larger following error: the pid lags a ramp by about v(1 - FF1 g)/Kp.
         assert outcomes[1].metrics["max_following_error"] > outcomes[0].metrics[
             "max_following_error"]
+        for o in outcomes:
+            # The move's dwells (dwell_s 0.1 s) are read for the rest check: these gains hold
+            # the axis still, within a few counts of the encoder where the last one ends.
+            fe = o.traces["X.command"] - o.traces["X.feedback"]
+            assert o.metrics["not_at_rest"] is False
+            assert float(np.ptp(fe[-40:])) <= o.metrics["rest_swing"]
+            assert o.metrics["rest_swing"] < 0.25 * o.metrics["max_following_error"]
         # The commanded stroke is there, logged every servo period.
         cmd = outcomes[0].traces["X.command"]
         assert cmd.max() - cmd.min() == pytest.approx(5.0)
@@ -102,3 +109,26 @@ def test_a_velocity_pin_is_logged_every_servo_period(tmp_path: Path) -> None:
         assert np.abs(v).max() > 90.0  # 6000 mm/min = 100 mm/s
     finally:
         b.close()
+
+
+def test_gains_that_ring_at_rest_are_told_from_the_dwells(tmp_path: Path) -> None:
+    """A weak proportional gain under a strong integrator rings on long after the stop: the
+    rest check (docs/campaigns.md, "Coming to rest") reads it in the move's 0.1 s dwells; a
+    move with shorter dwells is not checked."""
+    b = backend(tmp_path, dwell_s=0.1)
+    try:
+        ringing, still = (request("ring", 3000.0, Pgain=5.0, Igain=500.0),
+                          request("still", 3000.0, Pgain=150.0))
+        out = dict(zip(("ring", "still"), b.run_batch([ringing, still]), strict=True))
+        assert out["ring"].metrics["not_at_rest"] is True
+        assert out["ring"].metrics["rest_swing"] > 0.5 * out["ring"].metrics[
+            "max_following_error"]
+        assert out["still"].metrics["not_at_rest"] is False
+    finally:
+        b.close()
+    short = backend(tmp_path, state="short", dwell_s=0.05)
+    try:
+        (o,) = short.run_batch([request("ring", 3000.0, Pgain=5.0, Igain=500.0)])
+        assert o.status == "done" and "rest_swing" not in o.metrics
+    finally:
+        short.close()

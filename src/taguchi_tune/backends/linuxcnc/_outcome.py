@@ -20,6 +20,7 @@ from taguchi_tune.backends.linuxcnc._motion import Motion, axis_metrics
 from taguchi_tune.backends.linuxcnc._options import LinuxCNCOptions
 from taguchi_tune.backends.linuxcnc._rest import Settled
 from taguchi_tune.backends.linuxcnc._wiring import Layout
+from taguchi_tune.control.rest import rest_metrics
 
 __all__ = ["Limits", "measure", "settle_metrics", "trip_message"]
 
@@ -103,6 +104,7 @@ def measure(reply: dict[str, Any], logged: NDArray[np.float64], layout: Layout,
         metrics["max_servo_period_s"] = float(periods.max() * 1e-9)
     traces: dict[str, NDArray[np.float64]] = {}
     y_axes: dict[str, float] = {}
+    at_rest: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
     for j, axis in enumerate(axes):
         cols = layout.axes[axis]
         cmd, fb = rows[:, cols.command], rows[:, cols.feedback]
@@ -120,12 +122,15 @@ def measure(reply: dict[str, Any], logged: NDArray[np.float64], layout: Layout,
         y_axes[axis] = m.pop("y")
         for key, value in m.items():
             metrics[f"{axis}.{key}" if len(axes) > 1 else key] = value
+        at_rest[axis] = (cmd, fb)
     if len(axes) > 1 and y_axes:
         for key in ("max_following_error", "rms_following_error", "saturation_count"):
             values = [metrics[f"{a}.{key}"] for a in axes]
             metrics[key] = max(values) if key.startswith("max") else (
                 math.sqrt(sum(v * v for v in values) / len(values))
                 if key.startswith("rms") else sum(values))
+    # Whether each axis comes to rest in the move's dwells (dwell_s of at least 0.1 s).
+    metrics |= rest_metrics(at_rest, ts_s)
     status = reply["status"]
     if status == "tripped":
         # The whole log: a trip may have fired before the move's first sample was logged.

@@ -1,0 +1,125 @@
+"""Gains that do not let the axis come to rest are named everywhere (docs/campaigns.md,
+"Coming to rest"): the run's table, ``status`` (text and JSON), the report, the Python API."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from paper_campaign import PAPER_FACTORS
+
+import taguchi_tune as tt
+from taguchi_tune.cli import main
+
+RIG = Path(__file__).resolve().parents[2] / "examples" / "pid_rig" / "rig.py"
+
+#: The simulated M2 with the gains of docs/results.md's limit cycle as the start, and windows
+#: that stay in its basin: start and final both swing at rest.
+SIMULATOR = """
+name = "limit cycle, simulator"
+seed = 3
+[backend]
+kind = "simulator"
+""" + PAPER_FACTORS + """[axes.Z]
+motor = "CSMG-06"
+initial = {KP = 101, KI = 18, KL = 4144, KF = 2250}
+windows = {KP = [96, 101, 106], KI = [17, 18, 19], KL = [4044, 4144, 4244], KF = [2200, 2250, 2300]}
+[doe1]
+max_stages = 1
+"""
+
+#: A user's rig program (examples/pid_rig) with its stiction, whose current gains (a weak
+#: proportional gain under a strong integrator) hunt at rest; the stage moves away from them.
+EXTERNAL = """
+name = "hunting start, rig"
+[backend]
+kind = "external"
+command = "{python} {rig}"
+law = "linuxcnc_pid"
+law_settings = {{ error_previous_target = 0 }}
+servo_period_s = 0.001
+log_period_s = 0.01
+[units]
+position = "mm"
+feedrate = "mm/min"
+[factors.Pgain]
+integer = false
+bounds = [1, 300]
+resolution = 0.5
+[factors.Igain]
+integer = false
+bounds = [0, 2000]
+resolution = 1
+[factors.FF1]
+integer = false
+bounds = [0, 1.5]
+resolution = 0.01
+[factors.maxerrorI]
+integer = false
+bounds = [0.05, 5]
+resolution = 0.01
+[axes.X]
+initial = {{Pgain = 30, Igain = 2000, FF1 = 1, maxerrorI = 5}}
+windows = {{Pgain = [100, 150, 200], Igain = [0, 200, 400], FF1 = [0.9, 1.0, 1.1], maxerrorI = [1, 2, 5]}}
+[doe1]
+noise = {{feedrate = [1000, 2000, 4000]}}
+max_stages = 1
+"""
+
+
+def _cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_a_final_in_a_limit_cycle_is_named_in_every_output(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    campaign, store = tmp_path / "c.toml", tmp_path / "c.sqlite"
+    campaign.write_text(SIMULATOR)
+    code, out, err = _cli(capsys, "run", str(campaign), "--store", str(store))
+    assert code == 0, err
+    assert "! Z initial gains: 3 of 3 experiments do not come to rest" in out
+    assert "! Z final gains: 3 of 3 experiments do not come to rest" in out
+
+    code, out, err = _cli(capsys, "status", str(store), "--json")
+    assert code == 0, err
+    row = json.loads(out)["axes"]["Z"]
+    for label in ("initial", "final"):
+        rest = row[f"{label}_rest"]
+        assert rest["checked"] == rest["not_at_rest"] == 3
+        assert rest["largest_swing"] > 1000  # counts: docs/results.md's 1480
+    code, out, err = _cli(capsys, "status", str(store))
+    assert code == 0 and "Z final gains: 3 of 3 experiments do not come to rest" in out
+
+    report = tmp_path / "r.html"
+    code, _, err = _cli(capsys, "report", str(store), "-o", str(report))
+    assert code == 0, err
+    assert "Not at rest: Z initial gains: 3 of 3" in report.read_text()
+    assert tt.CampaignResult.from_store(store).axes["Z"].final_rest["not_at_rest"] == 3
+
+
+def test_a_rig_program_whose_current_gains_hunt_is_told_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    campaign, store = tmp_path / "rig.toml", tmp_path / "rig.sqlite"
+    campaign.write_text(EXTERNAL.format(python=sys.executable, rig=RIG))
+    code, out, err = _cli(capsys, "run", str(campaign), "--store", str(store))
+    assert code == 0, err
+    assert "! X initial gains: 3 of 3 experiments do not come to rest" in out
+    assert " mm with the command standing still" in out
+    assert "X final gains" not in out  # the adopted gains hold the carriage still
+    code, out, err = _cli(capsys, "status", str(store), "--json")
+    doc = json.loads(out)
+    assert doc["axes"]["X"]["final_rest"] == {"checked": 3, "not_at_rest": 0,
+                                             "largest_swing": pytest.approx(
+                                                 doc["axes"]["X"]["final_rest"]
+                                                 ["largest_swing"])}
+    code, out, err = _cli(capsys, "export", str(store), "-o", str(tmp_path / "x.json"))
+    assert code == 0, err
+    experiments = json.loads((tmp_path / "x.json").read_text())["experiments"]
+    flagged = [e for e in experiments if e.get("metric.not_at_rest")]
+    assert {e["key"].split("/")[2] for e in flagged} >= {"initial"}
+    assert all(isinstance(e.get("metric.rest_swing"), float) for e in experiments
+               if e["status"] == "done")
