@@ -16,7 +16,13 @@ from taguchi_tune.study.compare import (
     study_tasks,
     summarise,
 )
-from taguchi_tune.study.runner import Task, heldout_sn, paper_campaign, run_task
+from taguchi_tune.study.runner import (
+    Task,
+    heldout_not_at_rest,
+    heldout_sn,
+    paper_campaign,
+    run_task,
+)
 from taguchi_tune.tuning.base import StudySpec
 
 STUDY = {"plants": ["M5"], "budgets": [33], "repetitions": 2, "heldout": 1,
@@ -102,6 +108,34 @@ def test_summary_median_spread_gap(study, local):
     assert rows["taguchi"]["gap_db"] == pytest.approx(best - rows["taguchi"]["median_sn"])
     assert "| 33 | M5 | taguchi |" in markdown_table(summary)
     json.dumps(summary)
+
+
+def test_a_final_that_does_not_come_to_rest_is_left_out_of_the_best_known(study, local):
+    """docs/results.md, "M2's best-known is a limit cycle": the gains score 27.6 dB on the
+    index, every re-evaluation run of them swings at rest; a final like it is reported, not
+    taken as the best-known."""
+    from dataclasses import replace
+
+    spec = StudySpec("t", "t", ("M2",), paper_campaign().factor_list, "feedrate",
+                     (1350.0, 4000.0, 6800.0), "axis")
+    cycle = {"M2": {"KP": 101.0, "KI": 18.0, "KL": 4144.0, "KF": 2250.0}}
+    still = {"M2": {"KP": 190.0, "KI": 0.0, "KL": 9647.0, "KF": 1396.0}}
+    assert heldout_not_at_rest(spec, cycle, 2) == 6
+    assert heldout_not_at_rest(spec, still, 2) == 0
+    assert heldout_sn(spec, cycle, 2)[0] > heldout_sn(spec, still, 2)[0]
+
+    clean = max(r.heldout_sn for r in local)
+    first = next(r for r in local if r.task.method == "random" and r.task.rep < 1000)
+    restless = replace(first, heldout_sn=clean + 1.0, heldout_not_at_rest=3)
+    summary = summarise(study, [restless if r is first else r for r in local])
+    assert summary["best_known_sn"]["M5"] == pytest.approx(
+        max(r.heldout_sn for r in local if r is not first))
+    assert summary["best_not_at_rest_sn"] == {"M5": clean + 1.0}
+    rows = {r["method"]: r for r in summary["rows"]}
+    assert rows["random"]["not_at_rest"] == 1 and rows["taguchi"]["not_at_rest"] == 0
+    text = markdown_table(summary)
+    assert "Finals that do not come to rest" in text and "M5 random at 33: 1 of" in text
+    assert restless.to_dict()["heldout_not_at_rest"] == 3
 
 
 def test_bad_study_files_are_input_errors():
