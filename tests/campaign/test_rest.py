@@ -62,7 +62,11 @@ bounds = [0.05, 5]
 resolution = 0.01
 [axes.X]
 initial = {{Pgain = 30, Igain = 2000, FF1 = 1, maxerrorI = 5}}
-windows = {{Pgain = [100, 150, 200], Igain = [0, 200, 400], FF1 = [0.9, 1.0, 1.1], maxerrorI = [1, 2, 5]}}
+[axes.X.windows]
+Pgain = [100, 150, 200]
+Igain = [0, 200, 400]
+FF1 = [0.9, 1.0, 1.1]
+maxerrorI = [1, 2, 5]
 [doe1]
 noise = {{feedrate = [1000, 2000, 4000]}}
 max_stages = 1

@@ -47,7 +47,8 @@ from taguchi_tune.tuning.taguchi import TaguchiStrategy
 from taguchi_tune.tuning.windows import Window
 
 __all__ = ["Task", "TaskResult", "run_task", "paper_campaign", "task_campaign", "task_backend",
-           "heldout_sn", "heldout_not_at_rest", "budgeted_strategy", "taguchi_stage_runs", "BASELINE_RUNS"]
+           "heldout_sn", "heldout_not_at_rest", "budgeted_strategy", "taguchi_stage_runs",
+           "BASELINE_RUNS"]
 
 #: Experiments of a study's baseline (the starting gains at the three feedrates, Section 4).
 BASELINE_RUNS = 3
