@@ -14,7 +14,11 @@ for a plant and prints, per gain set, what the index does not show:
   whose traces are at every control period): the dominant frequency of the following error
   while moving, and its peak-to-peak at rest after the stroke: from 100 ms after the command's
   last step to the end (the stop's own transient excluded; an axis that holds still stays
-  within a few counts there, one in a limit cycle does not).
+  within a few counts there, one in a limit cycle does not);
+- the product's own rest check on the held-out runs (:mod:`taguchi_tune.control.rest`, what
+  every backend with servo-period traces reports): per feedrate the largest ``rest_swing``
+  and how many runs are ``not_at_rest``, and ``heldout_not_at_rest`` over all of them (what
+  the comparison study leaves out of the best-known).
 
     python bench/hidden_oscillation.py [--plant M2] [--top 12]
 
@@ -32,7 +36,13 @@ import numpy as np
 
 from taguchi_tune.control.gains import Gains
 from taguchi_tune.plant import DEFAULT_AXIS, AxisRequest, simulate
-from taguchi_tune.study.runner import _heldout_records, _study, heldout_sn, task_campaign
+from taguchi_tune.study.runner import (
+    _heldout_records,
+    _study,
+    heldout_not_at_rest,
+    heldout_sn,
+    task_campaign,
+)
 
 FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
 
@@ -91,15 +101,22 @@ def main(argv: list[str] | None = None) -> int:
         per: dict[str, dict[str, float]] = {}
         for r in _heldout_records("", spec, gains, args.seeds):
             level = per.setdefault(f"{r.request.noise[spec.noise_name]:g}",
-                                   {"rms": 0.0, "max": 0.0, "overshoot": 0.0, "n": 0})
+                                   {"rms": 0.0, "max": 0.0, "overshoot": 0.0, "n": 0,
+                                    "rest_swing": 0.0, "not_at_rest": 0})
             level["rms"] += r.metrics["rms_following_error"]
             level["max"] = max(level["max"], r.metrics["max_following_error"])
             level["overshoot"] = max(level["overshoot"], r.metrics["overshoot"])
+            # The product's rest check (taguchi_tune.control.rest), as every backend reports it.
+            level["rest_swing"] = max(level["rest_swing"], r.metrics.get("rest_swing") or 0.0)
+            level["not_at_rest"] += bool(r.metrics.get("not_at_rest"))
             level["n"] += 1
         held = {k: {"rms_following_error": v["rms"] / v["n"], "max_following_error": v["max"],
-                    "overshoot": v["overshoot"]} for k, v in per.items()}
+                    "overshoot": v["overshoot"], "rest_swing": v["rest_swing"],
+                    "not_at_rest": f"{v['not_at_rest']:g} of {v['n']:g}"}
+                for k, v in per.items()}
         lowest = min(float(k) for k in per)
         out.append({**row, "heldout_sn_here": sn, "heldout": held,
+                    "heldout_not_at_rest": heldout_not_at_rest(spec, gains, args.seeds),
                     "nominal_lowest_feedrate": _nominal(args.plant, row["gains"], lowest)})
     print(json.dumps({"plant": args.plant, "seeds": args.seeds, "gain_sets": out}, indent=1))
     return 0

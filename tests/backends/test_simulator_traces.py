@@ -12,6 +12,7 @@ import numpy as np
 
 from taguchi_tune.backends.base import ExperimentRequest
 from taguchi_tune.backends.simulator import EclipseSimulatorBackend
+from taguchi_tune.control.rest import rest_check
 from taguchi_tune.plant.eclipse import ACTUATED_AXES
 
 GAINS = {"KP": 100.0, "KI": 3.0, "KL": 800.0, "KF": 300.0}
@@ -43,6 +44,11 @@ def test_machine_runs_log_every_axis_each_servo_period_without_changing_a_result
             idx = np.arange(err50.size) * 50
             idx = idx[idx < n]
             np.testing.assert_array_equal((cmd - fb)[idx], err50[:idx.size])
+            # The rest check reads each axis's log (docs/campaigns.md, "Coming to rest").
+            assert b.metrics[f"{axis}.rest_swing"] == rest_check(cmd, fb, 1e-3)["rest_swing"]
+        assert b.metrics["rest_swing"] == max(b.metrics[f"{a}.rest_swing"] for a in ACTUATED_AXES)
+        assert b.metrics["not_at_rest"] is False  # these gains hold every axis
+        assert not any("rest" in k for k in a.metrics)  # without the log, no check
     # Each feedrate's path has its own length (a faster path is shorter).
     assert lengths[0] > lengths[1] > lengths[2]
 

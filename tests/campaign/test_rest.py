@@ -127,3 +127,51 @@ def test_a_rig_program_whose_current_gains_hunt_is_told_so(
     assert {e["key"].split("/")[2] for e in flagged} >= {"initial"}
     assert all(isinstance(e.get("metric.rest_swing"), float) for e in experiments
                if e["status"] == "done")
+
+
+def _ringing_rows(mode: str) -> str:
+    """The rig campaign from gains that hold the carriage, with a stage whose weak Pgain under
+    a strong Igain rings on at rest in most rows."""
+    text = EXTERNAL.format(python=sys.executable, rig=RIG)
+    for old, new in (("Pgain = 30, Igain = 2000, FF1 = 1, maxerrorI = 5",
+                      "Pgain = 60, Igain = 500, FF1 = 1, maxerrorI = 1"),
+                     ("Pgain = [100, 150, 200]", "Pgain = [10, 30, 60]"),
+                     ("Igain = [0, 200, 400]", "Igain = [500, 1000, 2000]"),
+                     ("[doe1]", f'[safety]\nnot_at_rest = "{mode}"\n[doe1]')):
+        assert old in text
+        text = text.replace(old, new)
+    return text
+
+
+def test_not_at_rest_as_a_trip_is_scored_as_one(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``[safety] not_at_rest = "trip"``: the same experiments, stored as trips with their
+    swing in the message (and the index in y_partial); "report" keeps them as measurements."""
+    stores = {}
+    for mode in ("report", "trip"):
+        campaign, stores[mode] = tmp_path / f"{mode}.toml", tmp_path / f"{mode}.sqlite"
+        campaign.write_text(_ringing_rows(mode))
+        code, out, err = _cli(capsys, "run", str(campaign), "--store", str(stores[mode]))
+        assert code == 0, err
+    frames = {m: tt.CampaignResult.from_store(s).to_pandas().set_index("key")
+              for m, s in stores.items()}
+    ringing = frames["report"].index[frames["report"]["metric.not_at_rest"] == True]  # noqa: E712
+    assert len(ringing) >= 10  # most of the stage's 27 rows
+    tripped = frames["trip"][frames["trip"]["status"] == "tripped"]
+    assert sorted(tripped.index) == sorted(ringing)
+    assert tripped["message"].str.startswith("X not at rest: the following error swings").all()
+    assert tripped["y"].isna().all()
+    assert (tripped["metric.y_partial"] == frames["report"].loc[tripped.index, "y"]).all()
+    code, out, err = _cli(capsys, "status", str(stores["trip"]))
+    assert code == 0 and "X not at rest" in out
+
+
+def test_a_mistyped_not_at_rest_is_one_line_and_no_store(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    campaign, store = tmp_path / "typo.toml", tmp_path / "typo.sqlite"
+    campaign.write_text(_ringing_rows("trips"))
+    code, out, err = _cli(capsys, "run", str(campaign), "--store", str(store))
+    assert code == 2 and not store.exists()
+    assert err.strip().splitlines() == [
+        f"taguchi-tune run: error: {campaign}, line 37, key 'safety.not_at_rest': Input "
+        "should be 'report' or 'trip' (got 'trips')"]

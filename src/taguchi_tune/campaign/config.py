@@ -315,13 +315,21 @@ class Doe2Config(_Strict):
 
 
 class SafetyConfig(_Strict):
-    """Safety limits sent with every request; a backend that cannot enforce one refuses."""
+    """Safety limits sent with every request; a backend that cannot enforce one refuses.
+
+    ``not_at_rest``: what an experiment whose axis does not come to rest is
+    (docs/campaigns.md, "Coming to rest"): ``"report"`` (a measurement, named in every
+    output) or ``"trip"`` (a trip, scored with the trip penalty, so every strategy steers
+    away from it). It is the loop's, not a limit sent to the backend.
+    """
 
     following_error_limit: float | None = Field(default=None, gt=0)
+    not_at_rest: Literal["report", "trip"] = "report"
 
     def limits(self) -> dict[str, float]:
         """The limits that are set, as sent in each request."""
-        return {k: float(v) for k, v in self.model_dump().items() if v is not None}
+        return {k: float(v) for k, v in self.model_dump(exclude={"not_at_rest"}).items()
+                if v is not None}
 
 
 class ReferenceConfig(_Strict):

@@ -45,7 +45,8 @@ __all__ = ["CampaignEngine", "CampaignFailed", "StudyOutcome", "loop_settings", 
 def loop_settings(config: CampaignConfig, **more: Any) -> LoopSettings:
     """The loop's settings from a campaign: its safety limits, retries, response and units."""
     return LoopSettings(safety=config.safety.limits(), retries=config.retries,
-                        response=config.quality.response, units=dict(config.units), **more)
+                        response=config.quality.response, units=dict(config.units),
+                        rest_trips=config.safety.not_at_rest == "trip", **more)
 
 
 class CampaignEngine:

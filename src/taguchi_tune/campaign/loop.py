@@ -48,6 +48,7 @@ from taguchi_tune.campaign.requests import (
     experiment_key,
     identification_requests,
 )
+from taguchi_tune.campaign.rest import rest_trip
 from taguchi_tune.campaign.storage import Store
 from taguchi_tune.campaign.trips import describe_trips, trips_in
 from taguchi_tune.errors import InputError, RuntimeFailure
@@ -109,6 +110,9 @@ class LoopSettings:
     budget
         Experiments per study, its baseline included: a batch that would exceed it is not run
         and the study stops (``"study budget reached"``); ``None``: the strategy decides.
+    rest_trips
+        An experiment whose axis did not come to rest is stored as tripped (``[safety]
+        not_at_rest = "trip"``, :func:`rest_trip`).
     """
 
     safety: Mapping[str, float] = field(default_factory=dict)
@@ -117,6 +121,7 @@ class LoopSettings:
     units: Mapping[str, str] = field(default_factory=dict)
     key_prefix: str = ""
     budget: int | None = None
+    rest_trips: bool = False
 
 
 class StudyLoop:
@@ -233,6 +238,9 @@ class StudyLoop:
                     if outcome.status == "failed" and attempts[rec.id] <= self.settings.retries:
                         retry.append(rec)
                         return
+                    if self.settings.rest_trips:
+                        outcome = rest_trip(outcome, rec.request.axes,
+                                            self.settings.units.get("position", ""))
                     store.record(rec.id, outcome)
                     self.progress.advance()
 

@@ -6,7 +6,9 @@ following error's peak-to-peak in the second half of the command's standstills) 
 :mod:`taguchi_tune.control.rest`). The paper's index y, read every 50 ms, does not see an
 oscillation near 20 Hz: a strategy can end on gains that hold the axis in a limit cycle with a
 good S/N. The summary document (``initial_rest`` / ``final_rest`` per axis), ``run``'s and
-``status``'s table and the report say so (docs/campaigns.md, "Coming to rest").
+``status``'s table and the report say so; with ``[safety] not_at_rest = "trip"`` the loop stores
+such an experiment as a trip (:func:`rest_trip`), which every strategy steers away from
+(docs/campaigns.md, "Coming to rest").
 """
 
 from __future__ import annotations
@@ -14,9 +16,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
+from taguchi_tune.backends.base import ExperimentOutcome
 from taguchi_tune.campaign._records import ExperimentRecord
 
-__all__ = ["rest_note", "rest_of_gains"]
+__all__ = ["rest_note", "rest_of_gains", "rest_trip"]
 
 
 def _of_axis(record: ExperimentRecord, axis: str, key: str) -> Any:
@@ -61,3 +66,31 @@ def rest_note(axis: str, label: str, doc: Mapping[str, Any] | None,
             f"come to rest (the following error still swings up to {swing} with the command "
             "standing still: a limit cycle, or a stop that has not died out, which the index y "
             "may not see)")
+
+
+def rest_trip(outcome: ExperimentOutcome, axes: Sequence[str] = (), unit: str = ""
+              ) -> ExperimentOutcome:
+    """A finished experiment whose axis (or one of whose ``axes``) did not come to rest, as a
+    trip: no response, the backend's metrics kept (``y_partial`` the index it measured), the
+    axes and the swing in its message; any other outcome as it is (docs/campaigns.md, "Coming
+    to rest")."""
+    metrics = outcome.metrics
+    if outcome.status != "done" or not metrics.get("not_at_rest"):
+        return outcome
+    named = sorted({k.rsplit(".", 1)[0] for k, v in metrics.items()
+                    if k.endswith(".not_at_rest") and v})
+    swing = max([float(metrics[f"{a}.rest_swing"]) for a in named]
+                or [float(metrics["rest_swing"])])
+    if not named and len(axes) == 1:  # a one-axis run's metrics are not prefixed
+        named = [axes[0]]
+    where = f"{', '.join(named)} " if named else ""
+    partial = outcome.y if outcome.y is not None else (
+        float(np.mean(list(outcome.y_axes.values()))) if outcome.y_axes else None)
+    extra: dict[str, Any] = {"trip_axis": named[0]} if named else {}
+    if partial is not None and "y_partial" not in metrics:
+        extra["y_partial"] = partial
+    return ExperimentOutcome(
+        status="tripped", metrics={**metrics, **extra}, traces=outcome.traces,
+        message=f"{where}not at rest: the following error swings {swing:.4g}"
+                f"{' ' + unit if unit else ''} with the command standing still "
+                "([safety] not_at_rest = \"trip\")")

@@ -14,9 +14,9 @@ servo-period traces do show it, wherever the command stands still:
   following error and more than :data:`REST_QUANTA` steps of the feedback's resolution (an
   encoder dithering by a few counts is at rest).
 
-On the simulated Eclipse the final gains of every method that hold the axis still swing 2-10
+On the built-in simulator the final gains of every method that hold the axis still swing 2-10
 counts at rest (at most 6 % of their largest error), the limit cycles 480-1485 counts (70-190 %):
-the quarter sits far from both (docs/results.md).
+the quarter sits far from both (docs/campaigns.md, "Coming to rest").
 """
 
 from __future__ import annotations
