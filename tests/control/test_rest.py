@@ -73,6 +73,19 @@ def test_a_move_without_a_standstill_of_a_tenth_of_a_second_is_not_checked() -> 
     assert rest_check([], [], TS) == {}
 
 
+def test_a_programs_rounding_at_rest_is_a_standstill_and_a_nan_no_check() -> None:
+    command, feedback = _move(lambda t: 50.0 * np.sin(2 * np.pi * 20.0 * t), counts=False)
+    jitter = command + np.where(np.arange(command.size) % 2, 1e-12, -1e-12)
+    exact, rounded = rest_check(command, feedback, TS), rest_check(jitter, feedback, TS)
+    assert rounded["not_at_rest"] is exact["not_at_rest"] is True
+    assert rounded["rest_swing"] == pytest.approx(exact["rest_swing"], abs=1e-9)
+    crawl = command + np.arange(command.size) * 1e-3  # 1 count/s: never at rest
+    assert rest_check(crawl, feedback, TS) == {}
+    bad = feedback.copy()
+    bad[100] = np.nan
+    assert rest_check(command, bad, TS) == {}
+
+
 def test_every_standstill_is_read_the_largest_counts() -> None:
     # Rest before, at the top and at the end; the error rings only in the top dwell.
     t = np.arange(0.0, 2.0, TS)

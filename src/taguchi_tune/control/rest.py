@@ -41,9 +41,10 @@ REST_QUANTA = 10
 
 
 def _standstills(command: np.ndarray, samples: int) -> list[tuple[int, int]]:
-    """``(first, end)`` sample ranges where the command does not change, at least ``samples``
-    long."""
-    still = np.concatenate([[False], np.diff(command) == 0, [False]])
+    """``(first, end)`` sample ranges where the command does not change (by more than a part in
+    10^9 of its largest magnitude: a program's arithmetic), at least ``samples`` long."""
+    tolerance = 1e-9 * float(np.max(np.abs(command)))
+    still = np.concatenate([[False], np.abs(np.diff(command)) <= tolerance, [False]])
     # still[k] says command[k] == command[k - 1]: a run of them from k = j + 1 to m spans the
     # samples j .. m.
     edges = np.flatnonzero(np.diff(still.astype(np.int8)))
@@ -68,12 +69,13 @@ def rest_swing(command: ArrayLike, feedback: ArrayLike, ts_s: float,
     -------
     float or None
         In position units; ``None`` when the command never stands still that long (the check
-        cannot be made: a move without a dwell, or a run cut short).
+        cannot be made: a move without a dwell, or a run cut short) or a trace holds a NaN or
+        an infinity.
     """
     c = np.asarray(command, dtype=np.float64)
     f = np.asarray(feedback, dtype=np.float64)
     n = min(c.size, f.size)
-    if n == 0 or not ts_s > 0:
+    if n == 0 or not ts_s > 0 or not (np.isfinite(c[:n]).all() and np.isfinite(f[:n]).all()):
         return None
     c, f = c[:n], f[:n]
     swings = [float(np.ptp((c - f)[first + (end - first) // 2: end]))
