@@ -20,8 +20,8 @@ TS = 1e-3
 
 def _move(rest_error, dwell_s: float = 0.3, counts: bool = True):
     """A ramp of 500 counts in 0.5 s, then ``dwell_s`` at rest; the feedback trails the ramp
-    by 20 counts and, at rest, differs from the command by ``rest_error(t)`` (t from the
-    stop)."""
+    by 20 counts (the largest following error) and, at rest, differs from the command by
+    ``rest_error(t)`` (t from the stop)."""
     t = np.arange(0.0, 0.5 + dwell_s, TS)
     command = np.minimum(t, 0.5) * 1000.0
     lag = np.where(t < 0.5, 20.0 * np.minimum(t / 0.05, 1.0), 0.0)
@@ -43,6 +43,25 @@ def test_a_stop_that_dies_out_in_half_the_dwell_is_at_rest() -> None:
     command, feedback = _move(lambda t: 50.0 * np.sin(2 * np.pi * 20.0 * t) * np.exp(-t / 0.02))
     out = rest_check(command, feedback, TS)
     assert out == {"rest_swing": 0.0, "not_at_rest": False}
+
+
+def test_a_stop_still_creeping_in_is_not_a_swing() -> None:
+    # The 20 counts of lag at the stop pulled in slowly and monotonically (a weak integrator
+    # under full feed-forward: the LinuxCNC example's Pgain 15, Igain 40, FF1 1, FF2 0.01
+    # goes 30 -> 20 um in the dwell's second half, against 42 um while moving): in the second
+    # half of a 0.1 s dwell the error still falls by 37 % of the largest, but it does not
+    # oscillate.
+    def creep(t):
+        return 20.0 - 150.0 * t  # counts, from the stop
+
+    command, feedback = _move(creep, dwell_s=0.1, counts=False)
+    out = rest_check(command, feedback, TS)
+    assert out["rest_swing"] == pytest.approx(7.5, abs=0.2)  # 37 % of the 20 counts
+    assert out["not_at_rest"] is False
+    # The same creep with a 25 Hz ringing of a third of the lag on it is told.
+    command, feedback = _move(lambda t: creep(t) + 3.5 * np.sin(2 * np.pi * 25.0 * t),
+                              dwell_s=0.1, counts=False)
+    assert rest_check(command, feedback, TS)["not_at_rest"] is True
 
 
 def test_the_encoders_dither_is_at_rest() -> None:

@@ -10,13 +10,15 @@ servo-period traces do show it, wherever the command stands still:
 - ``rest_swing``: in every standstill of the command at least :data:`REST_WINDOW_S` long, the
   peak-to-peak following error over the standstill's second half (the first half is the stop's
   own transient); the largest over the standstills, in position units;
-- ``not_at_rest``: ``rest_swing`` is at least :data:`REST_FRACTION` of the run's largest
-  following error and more than :data:`REST_QUANTA` steps of the feedback's resolution (an
-  encoder dithering by a few counts is at rest).
+- ``not_at_rest``: what oscillates in those halves (their peak-to-peak about their
+  least-squares line: a stop still creeping in monotonically is not a swing, and y's position
+  term sees it) is at least :data:`REST_FRACTION` of the run's largest following error and more
+  than :data:`REST_QUANTA` steps of the feedback's resolution (an encoder dithering by a few
+  counts is at rest).
 
-On the built-in simulator the final gains of every method that hold the axis still swing 2-10
-counts at rest (at most 6 % of their largest error), the limit cycles 480-1485 counts (70-190 %):
-the quarter sits far from both (docs/campaigns.md, "Coming to rest").
+On the built-in simulator what oscillates at rest is at most 6 % of the largest error for the
+final gains of every method that hold the axis still, 110-220 % for the limit cycles: the
+quarter sits far from both (docs/campaigns.md, "Coming to rest").
 """
 
 from __future__ import annotations
@@ -52,6 +54,30 @@ def _standstills(command: np.ndarray, samples: int) -> list[tuple[int, int]]:
             if int(m) + 1 - int(j) >= samples]
 
 
+def _tails(command: ArrayLike, feedback: ArrayLike, ts_s: float, window_s: float
+           ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray] | None:
+    """The following error over the second half of every standstill at least ``window_s``
+    long, and the command and feedback; ``None`` for no sample, a NaN or an infinity."""
+    c = np.asarray(command, dtype=np.float64)
+    f = np.asarray(feedback, dtype=np.float64)
+    n = min(c.size, f.size)
+    c, f = c[:n], f[:n]
+    if n == 0 or not ts_s > 0 or not (np.isfinite(c).all() and np.isfinite(f).all()):
+        return None
+    error = c - f
+    return ([error[first + (end - first) // 2: end]
+             for first, end in _standstills(c, max(4, int(round(window_s / ts_s))))], c, f)
+
+
+def _oscillating(error: np.ndarray) -> float:
+    """Peak-to-peak of ``error`` about its least-squares line: what oscillates, not a stop
+    still creeping in (a slow settle is in y's own position term; an oscillation near the log's
+    rate is not)."""
+    t = np.arange(error.size, dtype=np.float64)
+    slope, offset = np.polyfit(t, error, 1)
+    return float(np.ptp(error - (slope * t + offset)))
+
+
 def rest_swing(command: ArrayLike, feedback: ArrayLike, ts_s: float,
                window_s: float = REST_WINDOW_S) -> float | None:
     """Largest peak-to-peak following error over the second half of the command's standstills.
@@ -72,15 +98,10 @@ def rest_swing(command: ArrayLike, feedback: ArrayLike, ts_s: float,
         cannot be made: a move without a dwell, or a run cut short) or a trace holds a NaN or
         an infinity.
     """
-    c = np.asarray(command, dtype=np.float64)
-    f = np.asarray(feedback, dtype=np.float64)
-    n = min(c.size, f.size)
-    if n == 0 or not ts_s > 0 or not (np.isfinite(c[:n]).all() and np.isfinite(f[:n]).all()):
+    found = _tails(command, feedback, ts_s, window_s)
+    if found is None or not found[0]:
         return None
-    c, f = c[:n], f[:n]
-    swings = [float(np.ptp((c - f)[first + (end - first) // 2: end]))
-              for first, end in _standstills(c, max(2, int(round(window_s / ts_s))))]
-    return max(swings) if swings else None
+    return max(float(np.ptp(tail)) for tail in found[0])
 
 
 def feedback_resolution(feedback: ArrayLike) -> float:
@@ -96,15 +117,16 @@ def feedback_resolution(feedback: ArrayLike) -> float:
 def rest_check(command: ArrayLike, feedback: ArrayLike, ts_s: float) -> dict[str, Any]:
     """``{"rest_swing": s, "not_at_rest": bool}`` of one axis's run, ``{}`` when the command
     never stands still for :data:`REST_WINDOW_S` (see the module docstring)."""
-    swing = rest_swing(command, feedback, ts_s)
-    if swing is None:
+    found = _tails(command, feedback, ts_s, REST_WINDOW_S)
+    if found is None or not found[0]:
         return {}
-    c = np.asarray(command, dtype=np.float64)
-    f = np.asarray(feedback, dtype=np.float64)
-    n = min(c.size, f.size)
-    largest = float(np.max(np.abs(c[:n] - f[:n])))
-    restless = swing >= REST_FRACTION * largest and swing > REST_QUANTA * feedback_resolution(f)
-    return {"rest_swing": swing, "not_at_rest": bool(restless and swing > 0)}
+    tails, c, f = found
+    swing = max(float(np.ptp(tail)) for tail in tails)
+    oscillating = max(_oscillating(tail) for tail in tails)
+    largest = float(np.max(np.abs(c - f)))
+    restless = (oscillating >= REST_FRACTION * largest
+                and oscillating > REST_QUANTA * feedback_resolution(f) and oscillating > 0)
+    return {"rest_swing": swing, "not_at_rest": bool(restless)}
 
 
 def rest_metrics(axes: Mapping[str, tuple[ArrayLike, ArrayLike]], ts_s: float

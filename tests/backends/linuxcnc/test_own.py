@@ -112,23 +112,29 @@ def test_a_velocity_pin_is_logged_every_servo_period(tmp_path: Path) -> None:
 
 
 def test_gains_that_ring_at_rest_are_told_from_the_dwells(tmp_path: Path) -> None:
-    """A weak proportional gain under a strong integrator rings on long after the stop: the
-    rest check (docs/campaigns.md, "Coming to rest") reads it in the move's 0.1 s dwells; a
-    move with shorter dwells is not checked."""
-    b = backend(tmp_path, dwell_s=0.1)
+    """machine.hal's Z (a 20 ms drive lag): at Pgain 200 the axis rings at about 12 Hz long
+    after the stop; the rest check (docs/campaigns.md, "Coming to rest") reads it in the
+    move's 0.1 s dwells, and not at Pgain 40. A move with shorter dwells is not checked."""
+    axes = {"Z": {"pid": "pid.z", "stroke": 2.0}}
+    b = backend(tmp_path, hal_files=["machine.hal"], axes=axes, dwell_s=0.1)
     try:
-        ringing, still = (request("ring", 3000.0, Pgain=5.0, Igain=500.0),
-                          request("still", 3000.0, Pgain=150.0))
+        ringing, still = (request("ring", 3000.0, axes=("Z",), Pgain=200.0),
+                          request("still", 3000.0, axes=("Z",), Pgain=40.0))
         out = dict(zip(("ring", "still"), b.run_batch([ringing, still]), strict=True))
-        assert out["ring"].metrics["not_at_rest"] is True
-        assert out["ring"].metrics["rest_swing"] > 0.5 * out["ring"].metrics[
-            "max_following_error"]
+        ring = out["ring"]
+        assert ring.metrics["not_at_rest"] is True
+        assert ring.metrics["rest_swing"] > 0.25 * ring.metrics["max_following_error"]
+        # An independent read: the error still changes sign after the stop's first half.
+        fe = ring.traces["Z.command"] - ring.traces["Z.feedback"]
+        tail = fe[-50:]
+        assert np.count_nonzero(np.diff(np.sign(tail - tail.mean()))) >= 1
         assert out["still"].metrics["not_at_rest"] is False
     finally:
         b.close()
-    short = backend(tmp_path, state="short", dwell_s=0.05)
+    short = backend(tmp_path, state="short", hal_files=["machine.hal"], axes=axes,
+                    dwell_s=0.05)
     try:
-        (o,) = short.run_batch([request("ring", 3000.0, Pgain=5.0, Igain=500.0)])
+        (o,) = short.run_batch([request("ring", 3000.0, axes=("Z",), Pgain=200.0)])
         assert o.status == "done" and "rest_swing" not in o.metrics
     finally:
         short.close()
