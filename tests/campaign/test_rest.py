@@ -103,6 +103,12 @@ def test_a_final_in_a_limit_cycle_is_named_in_every_output(
     assert code == 0, err
     assert "Not at rest: Z initial gains: 3 of 3" in report.read_text()
     assert tt.CampaignResult.from_store(store).axes["Z"].final_rest["not_at_rest"] == 3
+    # The live view's latest experiment says so too.
+    from taguchi_tune.serve.reading import look
+    from taguchi_tune.serve.views import SvgCache, text_sections
+
+    latest = text_sections(look(str(store)), None, SvgCache())["live-latest"]
+    assert "came to rest" in latest and "no: " in latest and "peak-to-peak at standstill" in latest
 
 
 def test_a_rig_program_whose_current_gains_hunt_is_told_so(

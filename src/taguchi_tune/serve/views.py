@@ -332,9 +332,21 @@ def _latest(look: Look) -> list[Block]:
     y = sig(last.y) if last.y is not None else None
     rows = ((Cell("experiment"), Cell(last.key)), (Cell("stage"), Cell(stage)),
             (Cell("status"), Cell(last.status, last.status != "done")),
-            (Cell("y"), cell(y)), (Cell("finished"), Cell(last.finished_at or "")),
+            (Cell("y"), cell(y)), *_at_rest(last, units_of(look).get("position", "")),
+            (Cell("finished"), Cell(last.finished_at or "")),
             (Cell("message"), Cell(last.message or "\u2014")))
     return [Table("Latest experiment", ("item", "value"), rows, "latest")]
+
+
+def _at_rest(record: Any, unit: str) -> tuple[tuple[Cell, Cell], ...]:
+    """The row "came to rest" of an experiment whose backend checked it (docs/campaigns.md,
+    "Coming to rest"); none otherwise."""
+    swing = record.metrics.get("rest_swing")
+    if not isinstance(swing, int | float):
+        return ()
+    text = f"{sig(float(swing))}{' ' + unit if unit else ''} peak-to-peak at standstill"
+    restless = bool(record.metrics.get("not_at_rest"))
+    return ((Cell("came to rest"), Cell(("no: " if restless else "yes: ") + text, restless)),)
 
 
 def _latest_traces(look: Look) -> list[Block]:
