@@ -30,47 +30,28 @@ windows = {KP = [96, 101, 106], KI = [17, 18, 19], KL = [4044, 4144, 4244], KF =
 max_stages = 1
 """
 
-#: A user's rig program (examples/pid_rig) with its stiction, whose current gains (a weak
-#: proportional gain under a strong integrator) hunt at rest; the stage moves away from them.
-EXTERNAL = """
-name = "hunting start, rig"
-[backend]
-kind = "external"
-command = "{python} {rig}"
-law = "linuxcnc_pid"
-law_settings = {{ error_previous_target = 0 }}
-servo_period_s = 0.001
-log_period_s = 0.01
-[units]
-position = "mm"
-feedrate = "mm/min"
-[factors.Pgain]
-integer = false
-bounds = [1, 300]
-resolution = 0.5
-[factors.Igain]
-integer = false
-bounds = [0, 2000]
-resolution = 1
-[factors.FF1]
-integer = false
-bounds = [0, 1.5]
-resolution = 0.01
-[factors.maxerrorI]
-integer = false
-bounds = [0.05, 5]
-resolution = 0.01
-[axes.X]
-initial = {{Pgain = 30, Igain = 2000, FF1 = 1, maxerrorI = 5}}
-[axes.X.windows]
-Pgain = [100, 150, 200]
-Igain = [0, 200, 400]
-FF1 = [0.9, 1.0, 1.1]
-maxerrorI = [1, 2, 5]
-[doe1]
-noise = {{feedrate = [1000, 2000, 4000]}}
-max_stages = 1
-"""
+def _rig(initial: str, windows: str, safety: str = "") -> str:
+    """The example rig's own campaign (examples/pid_rig) with other starting gains, windows,
+    one stage and ``safety`` keys added; the program run with this interpreter."""
+    text = (RIG.parent / "campaign.toml").read_text()
+    for old, new in (('command = "python3 rig.py"', f'command = "{sys.executable} {RIG}"'),
+                     ("initial = { Pgain = 30, Igain = 0, FF1 = 0, FF2 = 0, maxerrorI = 1 }",
+                      f"initial = {{ {initial} }}"),
+                     ("windows = { Pgain = [20, 40, 60], Igain = [0, 50, 100], FF1 = [0.0, 0.5, "
+                      "1.0], FF2 = [0.0, 0.004, 0.008], maxerrorI = [0.1, 0.5, 1.0] }",
+                      f"windows = {{ {windows} }}"),
+                     ("max_stages = 4", "max_stages = 1"),
+                     ("[safety]\n", f"[safety]\n{safety}")):
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
+
+
+#: The rig (with its stiction) from gains that hunt at rest: a weak proportional gain under a
+#: strong integrator; the stage moves away from them.
+HUNTING = ("Pgain = 30, Igain = 2000, FF1 = 1, FF2 = 0, maxerrorI = 5",
+           "Pgain = [100, 150, 200], Igain = [0, 200, 400], FF1 = [0.9, 1.0, 1.1], "
+           "FF2 = [0, 0.004, 0.008], maxerrorI = [1, 2, 5]")
 
 
 def _cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
@@ -114,7 +95,7 @@ def test_a_final_in_a_limit_cycle_is_named_in_every_output(
 def test_a_rig_program_whose_current_gains_hunt_is_told_so(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     campaign, store = tmp_path / "rig.toml", tmp_path / "rig.sqlite"
-    campaign.write_text(EXTERNAL.format(python=sys.executable, rig=RIG))
+    campaign.write_text(_rig(*HUNTING))
     code, out, err = _cli(capsys, "run", str(campaign), "--store", str(store))
     assert code == 0, err
     assert "! X initial gains: 3 of 3 experiments do not come to rest" in out
@@ -136,17 +117,11 @@ def test_a_rig_program_whose_current_gains_hunt_is_told_so(
 
 
 def _ringing_rows(mode: str) -> str:
-    """The rig campaign from gains that hold the carriage, with a stage whose weak Pgain under
-    a strong Igain rings on at rest in most rows."""
-    text = EXTERNAL.format(python=sys.executable, rig=RIG)
-    for old, new in (("Pgain = 30, Igain = 2000, FF1 = 1, maxerrorI = 5",
-                      "Pgain = 60, Igain = 500, FF1 = 1, maxerrorI = 1"),
-                     ("Pgain = [100, 150, 200]", "Pgain = [10, 30, 60]"),
-                     ("Igain = [0, 200, 400]", "Igain = [500, 1000, 2000]"),
-                     ("[doe1]", f'[safety]\nnot_at_rest = "{mode}"\n[doe1]')):
-        assert old in text
-        text = text.replace(old, new)
-    return text
+    """The rig from gains that hold the carriage, with a stage whose weak Pgain under a strong
+    Igain rings on at rest in most rows."""
+    return _rig("Pgain = 60, Igain = 500, FF1 = 1, FF2 = 0, maxerrorI = 1",
+                "Pgain = [10, 30, 60], Igain = [500, 1000, 2000], FF1 = [0.9, 1.0, 1.1], "
+                "FF2 = [0, 0.004, 0.008], maxerrorI = [1, 2, 5]", f'not_at_rest = "{mode}"\n')
 
 
 def test_not_at_rest_as_a_trip_is_scored_as_one(
@@ -163,11 +138,14 @@ def test_not_at_rest_as_a_trip_is_scored_as_one(
               for m, s in stores.items()}
     ringing = frames["report"].index[frames["report"]["metric.not_at_rest"] == True]  # noqa: E712
     assert len(ringing) >= 10  # most of the stage's 27 rows
+    report = frames["report"]
     tripped = frames["trip"][frames["trip"]["status"] == "tripped"]
-    assert sorted(tripped.index) == sorted(ringing)
+    already = set(report.index[report["status"] == "tripped"])  # the rig's own trips
+    assert set(tripped.index) == set(ringing) | already
+    tripped = tripped.loc[sorted(set(tripped.index) - already)]
     assert tripped["message"].str.startswith("X not at rest: the following error swings").all()
     assert tripped["y"].isna().all()
-    assert (tripped["metric.y_partial"] == frames["report"].loc[tripped.index, "y"]).all()
+    assert (tripped["metric.y_partial"] == report.loc[tripped.index, "y"]).all()
     code, out, err = _cli(capsys, "status", str(stores["trip"]))
     assert code == 0 and "X not at rest" in out
 
@@ -178,6 +156,7 @@ def test_a_mistyped_not_at_rest_is_one_line_and_no_store(
     campaign.write_text(_ringing_rows("trips"))
     code, out, err = _cli(capsys, "run", str(campaign), "--store", str(store))
     assert code == 2 and not store.exists()
+    line = campaign.read_text().splitlines().index('not_at_rest = "trips"') + 1
     assert err.strip().splitlines() == [
-        f"taguchi-tune run: error: {campaign}, line 37, key 'safety.not_at_rest': Input "
+        f"taguchi-tune run: error: {campaign}, line {line}, key 'safety.not_at_rest': Input "
         "should be 'report' or 'trip' (got 'trips')"]
