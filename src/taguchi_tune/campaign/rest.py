@@ -2,7 +2,7 @@
 
 A backend that logs every servo period reports, per experiment, ``rest_swing`` (the
 following error's peak-to-peak in the second half of the command's standstills) and
-``not_at_rest`` (a swing of at least a quarter of the run's largest error:
+``not_at_rest`` (what oscillates there is at least a quarter of the run's largest error:
 :mod:`taguchi_tune.control.rest`). The paper's index y, read every 50 ms, does not see an
 oscillation near 20 Hz: a strategy can end on gains that hold the axis in a limit cycle with a
 good S/N. The summary document (``initial_rest`` / ``final_rest`` per axis), ``run``'s and

@@ -80,7 +80,9 @@ def test_run_kill_9_resume(tmp_path: Path) -> None:
     run.kill()
     run.wait()
     before = _done(store)
-    deadline = time.monotonic() + 10
+    # The agent unloads HAL when the pipe from its killed parent closes; on a loaded machine
+    # (the other test worker compiling) halrun's unload has taken over 10 s.
+    deadline = time.monotonic() + 30
     while rtapi_running() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not rtapi_running(), "kill -9 of taguchi-tune left HAL loaded"
