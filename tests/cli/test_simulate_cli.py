@@ -24,6 +24,21 @@ def test_json_contract(capsys) -> None:
     assert set(doc["sn"]) == {"M5"} and doc["sn"]["M5"] > 34
 
 
+def test_a_limit_cycle_scores_well_and_is_not_at_rest(capsys) -> None:
+    # docs/results.md, "M2's best-known is a limit cycle": a small y at every feedrate, and
+    # the error swinging more than its largest value during the move with the command still.
+    gains = "KP=101,KI=18,KL=4144,KF=2250"
+    assert main(["simulate", "--motor", "CSMG-06", "--gains", gains, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for r in doc["results"]:
+        assert r["y"] < 0.08 and r["not_at_rest"] is True
+        assert r["rest_swing"] > r["max_following_error"]
+    assert main(["simulate", "--motor", "CSMG-06", "--gains", gains]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[-2:] == ["at", "rest"]
+    assert [line.split()[-1] for line in lines[2:5]] == ["no", "no", "no"]
+
+
 def test_defaults_are_table1_and_motor_picks_the_axis(capsys) -> None:
     assert main(["simulate", "--motor", "CSMG-02", "--feedrate", "4000", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)

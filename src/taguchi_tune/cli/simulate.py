@@ -106,7 +106,8 @@ def _run_axis(args: argparse.Namespace) -> int:
                 "axis": axis, "feedrate": _number(r.request.feedrate), "status": r.status,
                 "y": r.y, "max_following_error": r.max_following_error,
                 "rms_following_error": r.rms_following_error, "overshoot": r.overshoot,
-                "settling_s": r.settling_s, "trip_reason": r.trip_reason,
+                "settling_s": r.settling_s, "rest_swing": r.rest_swing,
+                "not_at_rest": r.not_at_rest, "trip_reason": r.trip_reason,
             } for r in results],
             "sn": {axis: sn},
         })
@@ -114,10 +115,13 @@ def _run_axis(args: argparse.Namespace) -> int:
     g = gains.as_dict()
     print(f"{axis} ({args.motor}), KP={g['KP']:g} KI={g['KI']:g} KL={g['KL']:g} "
           f"KF={g['KF']:g}")
-    print(f"{'feedrate':>9} {'status':>8} {'y':>9} {'max FE':>8} {'RMS FE':>8}")
+    print(f"{'feedrate':>9} {'status':>8} {'y':>9} {'max FE':>8} {'RMS FE':>8} {'at rest':>8}")
     for r in results:
+        # Whether the axis came to rest in the stroke's dwells (docs/campaigns.md, "Coming to
+        # rest"): a tripped run is not checked.
+        rest = "-" if r.rest_swing is None else ("no" if r.not_at_rest else "yes")
         print(f"{r.request.feedrate:>9g} {r.status:>8} {r.y:>9.5f} "
-              f"{r.max_following_error:>8.0f} {r.rms_following_error:>8.1f}")
+              f"{r.max_following_error:>8.0f} {r.rms_following_error:>8.1f} {rest:>8}")
     print(f"S/N (smaller-the-better): {sn:.2f} dB")
     return 0
 
