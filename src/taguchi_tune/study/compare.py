@@ -223,7 +223,8 @@ def markdown_table(summary: Mapping[str, Any]) -> str:
         higher = ", ".join(f"{p} {v:.2f} dB" for p, v in
                            (summary.get("best_not_at_rest_sn") or {}).items())
         lines.append("Finals that do not come to rest (a limit cycle the index does not see; "
-                     "left out of the best-known): " + "; ".join(restless)
+                     "left out of the best-known wherever a final comes to rest): "
+                     + "; ".join(restless)
                      + (f"; the best of them: {higher}" if higher else "") + ".")
     return "\n".join(lines)
 
