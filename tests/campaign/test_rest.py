@@ -160,3 +160,27 @@ def test_a_mistyped_not_at_rest_is_one_line_and_no_store(
     assert err.strip().splitlines() == [
         f"taguchi-tune run: error: {campaign}, line {line}, key 'safety.not_at_rest': Input "
         "should be 'report' or 'trip' (got 'trips')"]
+
+
+def test_trip_where_the_runs_are_not_checked_is_refused_at_the_door(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A program without a declared law (its traces are not read) and the paper's Design of
+    Experiment II on the simulator (its machine runs log no servo period): one line naming the
+    key, exit 2, no store."""
+    rig = _ringing_rows("trip")
+    for old in ('law = "linuxcnc_pid"', "law_settings = { error_previous_target = 0 }",
+                "servo_period_s = 0.001", "log_period_s = 0.01"):
+        assert old in rig
+        rig = rig.replace(old, "")
+    from taguchi_tune.paper import campaign_text
+
+    cases = {"rig.toml": (rig, "axis runs", "read only with a declared law"),
+             "paper.toml": (campaign_text() + '\n[safety]\nnot_at_rest = "trip"\n',
+                            "machine runs", "the simulator's machine runs log no servo-period")}
+    for name, (text, runs, why) in cases.items():
+        campaign, store = tmp_path / name, tmp_path / f"{name}.sqlite"
+        campaign.write_text(text)
+        code, out, err = _cli(capsys, "run", str(campaign), "--store", str(store))
+        assert code == 2 and not store.exists()
+        (line,) = err.strip().splitlines()
+        assert "key 'safety.not_at_rest'" in line and runs in line and why in line

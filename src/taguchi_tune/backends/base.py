@@ -285,6 +285,13 @@ class ExperimentBackend(ABC):
         refusal names the file, line and key. The default accepts everything.
         """
 
+    def checks_rest(self, mode: str) -> str | None:
+        """``None`` when every finished run of ``mode`` reports whether the axis came to rest
+        (``rest_swing``, ``not_at_rest``: docs/campaigns.md, "Coming to rest"), otherwise why
+        not, one clause (``[safety] not_at_rest = "trip"`` is refused at the door then). The
+        default: no servo-period traces are read."""
+        return f"the {self.name} backend reads no servo-period traces"
+
     def responses(self, mode: str) -> tuple[str, ...] | None:
         """The metrics, besides ``y``, that a measured outcome of ``mode`` runs carries.
 

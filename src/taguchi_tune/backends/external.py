@@ -266,6 +266,14 @@ class ExternalProgramBackend(SingleRunBackend):
     #: law): of its identification moves' commands and of the traces the rest check reads.
     servo_period_s: float | None = None
 
+    def checks_rest(self, mode: str) -> str | None:
+        """With a declared law (and its ``servo_period_s``) the program's servo traces are
+        read (:meth:`_rest`); without, they are not."""
+        if self.servo_period_s is None:
+            return ("the program's servo traces are read only with a declared law ([backend] "
+                    "law = ... and servo_period_s)")
+        return None
+
     def request_document(self, request: ExperimentRequest) -> dict[str, Any]:
         """The JSON document the program reads: the request, and for an identification move
         its command, one relative position per servo period (``extra.identification.command``,

@@ -131,6 +131,13 @@ class EclipseSimulatorBackend(ExperimentBackend):
                  "machine": ("max_following_error", "rms_following_error",
                              "max_contour_error_mm", "rms_contour_error_mm")}
 
+    def checks_rest(self, mode: str) -> str | None:
+        """Axis runs always (their stroke's 0.3 s dwells); machine runs only with the
+        servo-period log (``servo_traces``, the twin's Design of Experiment II)."""
+        if mode == "machine" and not self.servo_traces:
+            return "the simulator's machine runs log no servo-period traces"
+        return None
+
     def responses(self, mode: str) -> tuple[str, ...] | None:
         """The metrics an axis or machine run reports (a quality characteristic may use one)."""
         return self.RESPONSES.get(mode, ())

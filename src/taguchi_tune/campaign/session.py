@@ -99,6 +99,7 @@ def prepare(config: CampaignConfig, store_path: str | Path,
         check_identification(backend, requests)
         backend.check(requests)
         _check_response(config, backend, {r.mode for r in requests}, doc)
+        _check_rest(config, backend, {r.mode for r in requests}, doc)
     except InputError as exc:
         backend.close()
         raise placed(exc, config, doc) from None
@@ -122,6 +123,20 @@ def _check_response(config: CampaignConfig, backend: ExperimentBackend, modes: s
             raise InputError(f"the {backend.name} backend's {mode} runs do not report "
                              f"{response!r} (they report {offer})",
                              where_in(doc, ("quality", "response")))
+
+
+def _check_rest(config: CampaignConfig, backend: ExperimentBackend, modes: set[str],
+                doc: TomlDocument | None) -> None:
+    # A rule that trips what does not come to rest is a promise about every run: one the
+    # backend cannot check would pass such gains as measured, silently.
+    if config.safety.not_at_rest != "trip":
+        return
+    for mode in sorted(modes):
+        why = backend.checks_rest(mode)
+        if why is not None:
+            raise InputError(f'not_at_rest = "trip" needs {mode} runs that are checked for '
+                             f"rest, and these are not: {why} (docs/campaigns.md, \"Coming "
+                             "to rest\")", where_in(doc, ("safety", "not_at_rest")))
 
 
 def _run(store: CampaignStore, config: CampaignConfig, backend: ExperimentBackend,

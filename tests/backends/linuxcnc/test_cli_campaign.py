@@ -107,6 +107,21 @@ def test_a_campaign_the_backend_cannot_run_is_one_line_and_writes_nothing(
     assert not rtapi_running()
 
 
+def test_trip_on_not_at_rest_with_short_dwells_is_refused_at_the_door(tmp_path: Path) -> None:
+    """This campaign's 0.05 s dwells cannot hold the rest check's 0.1 s: a rule that trips
+    what does not come to rest could not keep its promise (docs/campaigns.md)."""
+    campaign, store = _campaign(tmp_path), tmp_path / "trip.sqlite"
+    campaign.write_text(campaign.read_text().replace(
+        "[safety]\n", '[safety]\nnot_at_rest = "trip"\n'))
+    result = _cli("run", str(campaign), "--store", str(store))
+    assert result.returncode == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert "key 'safety.not_at_rest'" in line
+    assert "the moves' dwells ([backend] dwell_s = 0.05) are shorter than the 0.1 s" in line
+    assert not store.exists()
+    assert not rtapi_running()
+
+
 def test_the_twin_tunes_on_the_hal_traces(tmp_path: Path) -> None:
     # LinuxCNC logs no 50 ms time trace: the twin reads the servo period from the
     # experiments' metrics (it fell back to the Taguchi rule on every LinuxCNC campaign

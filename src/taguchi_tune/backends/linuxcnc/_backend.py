@@ -127,6 +127,17 @@ class LinuxCNCBackend(RequestChecks, ExperimentBackend):
                 outcome = ExperimentOutcome.failed(f"{type(exc).__name__}: {exc}")
             yield index, outcome
 
+    def checks_rest(self, mode: str) -> str | None:
+        """Every run is read in the move's dwells, when they are at least
+        :data:`~taguchi_tune.control.rest.REST_WINDOW_S` long."""
+        from taguchi_tune.control.rest import REST_WINDOW_S
+
+        if self.options.dwell_s < REST_WINDOW_S:
+            return (f"the moves' dwells ([backend] dwell_s = {self.options.dwell_s:g}) are "
+                    f"shorter than the {REST_WINDOW_S:g} s the check reads: raise dwell_s to "
+                    f"{REST_WINDOW_S:g}")
+        return None
+
     def describe(self) -> dict[str, Any]:
         """Name, plant line, units, details (HAL files, pid instances, mode) and the traces
         (docs/backends.md) for the report."""
