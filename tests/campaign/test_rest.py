@@ -102,11 +102,11 @@ def test_a_rig_program_whose_current_gains_hunt_is_told_so(
     assert " mm with the command standing still" in out
     assert "X final gains" not in out  # the adopted gains hold the carriage still
     code, out, err = _cli(capsys, "status", str(store), "--json")
-    doc = json.loads(out)
-    assert doc["axes"]["X"]["final_rest"] == {"checked": 3, "not_at_rest": 0,
-                                             "largest_swing": pytest.approx(
-                                                 doc["axes"]["X"]["final_rest"]
-                                                 ["largest_swing"])}
+    row = json.loads(out)["axes"]["X"]
+    final, initial = row["final_rest"], row["initial_rest"]
+    assert final["checked"] == initial["checked"] == initial["not_at_rest"] == 3
+    assert final["not_at_rest"] == 0
+    assert final["largest_swing"] < 0.2 * initial["largest_swing"]
     code, out, err = _cli(capsys, "export", str(store), "-o", str(tmp_path / "x.json"))
     assert code == 0, err
     experiments = json.loads((tmp_path / "x.json").read_text())["experiments"]
