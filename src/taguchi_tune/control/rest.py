@@ -35,10 +35,12 @@ __all__ = ["REST_FRACTION", "REST_QUANTA", "REST_WINDOW_S", "feedback_resolution
 #: The shortest standstill of the command that is read (s): its second half, 50 ms, holds a
 #: whole period of an oscillation at 20 Hz.
 REST_WINDOW_S = 0.1
-#: A swing at rest of at least this fraction of the run's largest following error is a limit
-#: cycle (or a stop that has not died out in half the standstill), not noise.
+#: An oscillation at rest (about the tail's least-squares line) of at least this fraction of
+#: the run's largest following error is a limit cycle (or a ringing that has not died out in
+#: half the standstill), not noise.
 REST_FRACTION = 0.25
-#: A swing at rest of at most this many feedback resolution steps is the encoder's dither.
+#: An oscillation at rest of at most this many feedback resolution steps is the encoder's
+#: dither.
 REST_QUANTA = 10
 
 
