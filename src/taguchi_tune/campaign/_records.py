@@ -308,6 +308,11 @@ class ExperimentRecord:
         """Whether the experiment reached a final state (done, failed or tripped)."""
         return self.status in OUTCOME_STATUSES
 
+    def ran(self, gains: Mapping[str, Mapping[str, float]]) -> bool:
+        """Whether this experiment ran ``gains`` on every axis they name (a machine run is
+        matched as a whole)."""
+        return all(dict(self.request.gains.get(a, {})) == dict(g) for a, g in gains.items())
+
     def y_of(self, axis: str) -> float | None:
         """The measured y of one axis (its ``y_axes`` entry, else ``y``); None unless done."""
         if self.status != "done":

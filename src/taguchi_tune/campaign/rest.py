@@ -42,7 +42,7 @@ def rest_of_gains(records: Sequence[ExperimentRecord], axis: str,
     for r in records:
         if r.status != "done" or axis not in r.request.axes:
             continue
-        if not all(dict(r.request.gains.get(a, {})) == dict(g) for a, g in gains.items()):
+        if not r.ran(gains):
             continue
         swing = _of_axis(r, axis, "rest_swing")
         if not isinstance(swing, int | float):

@@ -95,8 +95,7 @@ def trips_of_measurement(records: Sequence[ExperimentRecord], axis: str,
             continue
         match = next((r for r in records if r.status in MISSING and axis in r.request.axes
                       and r.request.noise.get(noise_name) == level
-                      and all(dict(r.request.gains.get(a, {})) == dict(g)
-                              for a, g in gains.items())), None)
+                      and r.ran(gains)), None)
         if match is not None:
             out.append(Trip(match.key, match.status, dict(match.request.noise),
                             match.message or ""))

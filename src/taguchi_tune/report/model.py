@@ -237,8 +237,7 @@ def _final_traces(store: CampaignStore, stages: list[StageRecord],
         final: list[ExperimentRecord] = []
         if final_gains and final_gains != start_gains:
             pool = [r for m in members for r in by_stage[m.id]]
-            final = _one_per_level([r for r in pool if r.finished and all(
-                dict(r.request.gains.get(a, {})) == dict(g) for a, g in final_gains.items())])
+            final = _one_per_level([r for r in pool if r.finished and r.ran(final_gains)])
         name = str((s.plan or {}).get("study_name") or s.study)
         axes = tuple(start[0].request.axes) if start else ()
         out.append(FinalTraces(name, axes, _runs(store, _one_per_level(
